@@ -1,0 +1,57 @@
+//! Tangential part: linear spring with history, Coulomb limit (SPEC 1.3).
+//!
+//! ```text
+//! k_t  = 8 G* sqrt(R* delta)
+//! xi  += v_t dt                    (after rotating xi into the current tangent plane)
+//! F_t  = -k_t xi - eta_t v_t       (eta_t = gamma_t sqrt(m* k_t); gamma_t = 0 in the study)
+//! |F_t| > mu |F_n|  =>  F_t = mu |F_n| F_t/|F_t|,  xi = -(F_t + eta_t v_t)/k_t
+//! ```
+//! Mindlin (1949) stiffness without the micro-slip correction, as in LIGGGHTS' `tangential
+//! history` model. The spring starts at zero when a contact forms and is dropped when it ends.
+
+use nalgebra::Vector3;
+
+use super::normal::NormalOutput;
+use crate::dem::material::PairParams;
+
+/// Tangential force on particle i (N). `spring` is the contact's history `xi` (m), updated in
+/// place; `n` the unit normal towards i; `v_t` the tangential relative velocity (m/s).
+#[inline(always)]
+pub fn spring_coulomb(
+    p: &PairParams,
+    normal: &NormalOutput,
+    m_eff: f64,
+    spring: &mut Vector3<f64>,
+    n: &Vector3<f64>,
+    v_t: &Vector3<f64>,
+    dt: f64,
+) -> Vector3<f64> {
+    // Keep the spring in the tangent plane as the pair rolls, at unchanged length.
+    let len2 = spring.norm_squared();
+    if len2 > 0.0 {
+        let projected = *spring - *n * spring.dot(n);
+        let plen2 = projected.norm_squared();
+        *spring = if plen2 > 0.0 {
+            projected * (len2 / plen2).sqrt()
+        } else {
+            Vector3::zeros()
+        };
+    }
+    *spring += v_t * dt;
+    let k_t = 8.0 * p.g_star * normal.sqrt_r_delta;
+    let eta_t = if p.tangential_damping > 0.0 {
+        p.tangential_damping * (m_eff * k_t).sqrt()
+    } else {
+        0.0
+    };
+    let mut force = -k_t * *spring - eta_t * v_t;
+    let limit = p.sliding_friction * normal.force;
+    let f2 = force.norm_squared();
+    if f2 > limit * limit {
+        if f2 > 0.0 {
+            force *= limit / f2.sqrt();
+        }
+        *spring = -(force + eta_t * v_t) / k_t;
+    }
+    force
+}

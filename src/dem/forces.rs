@@ -1,0 +1,322 @@
+//! The two force stages of a step.
+//!
+//! 1. `pair_forces`: one slot per candidate pair, each computed independently (parallel over
+//!    pairs): contact geometry, then the contact law, writing the force and both torques.
+//! 2. `gather_walls_kick`: per particle (parallel over particles) the sum of its pair slots in
+//!    the fixed order of the gather index, its wall contacts and gravity, then the closing half
+//!    kick of velocity Verlet and the blow-up guard.
+//!
+//! This gather form needs no atomics and no per-thread buffers, and every sum runs in the same
+//! order at any thread count: results are bit-identical for any rayon pool size.
+
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+use super::contact::{ContactPoint, resolve};
+use super::material::PairTable;
+use super::neighbours::Neighbours;
+use super::particles::Particles;
+use super::walls::{MAX_WALL_CONTACTS, Wall};
+
+/// Work items per rayon task: large enough that scheduling costs little.
+pub(crate) const CHUNK: usize = 512;
+
+/// Result of one pair for one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairSlot {
+    /// Force on i, N (j gets the opposite).
+    pub force: Vector3<f64>,
+    /// Torque on i, N m.
+    pub torque_i: Vector3<f64>,
+    /// Torque on j, N m.
+    pub torque_j: Vector3<f64>,
+    /// Overlap over the smaller radius (0 when apart).
+    pub overlap_ratio: f64,
+}
+
+/// Tangential histories of one particle's wall contacts, keyed by (wall, feature).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WallHistory {
+    len: u8,
+    keys: [u32; MAX_WALL_CONTACTS],
+    springs: [Vector3<f64>; MAX_WALL_CONTACTS],
+}
+
+impl WallHistory {
+    /// Number of wall contacts at the last step.
+    pub fn len(&self) -> usize {
+        self.len as usize
+    }
+
+    /// True when the particle touched no wall at the last step.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    fn find(&self, key: u32) -> Vector3<f64> {
+        for k in 0..self.len as usize {
+            if self.keys[k] == key {
+                return self.springs[k];
+            }
+        }
+        Vector3::zeros()
+    }
+}
+
+/// Why a step failed, for the particle with the smallest index that failed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fault {
+    /// Particle index.
+    pub particle: usize,
+    /// What went wrong, in words.
+    pub reason: String,
+}
+
+fn first(a: Option<Fault>, b: Option<Fault>) -> Option<Fault> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(if x.particle <= y.particle { x } else { y }),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+/// Stage 1: every candidate pair's contact, independently.
+pub fn pair_forces(
+    p: &Particles,
+    table: &PairTable,
+    nb: &mut Neighbours,
+    slots: &mut Vec<PairSlot>,
+    dt: f64,
+) {
+    slots.resize(nb.pairs.len(), PairSlot::default());
+    let pairs = &nb.pairs;
+    pairs
+        .par_chunks(CHUNK)
+        .zip(nb.springs.par_chunks_mut(CHUNK))
+        .zip(slots.par_chunks_mut(CHUNK))
+        .for_each(|((pairs, springs), slots)| {
+            for ((&[i, j], spring), slot) in pairs.iter().zip(springs).zip(slots) {
+                *slot = pair_contact(p, table, i as usize, j as usize, spring, dt);
+            }
+        });
+}
+
+#[inline(always)]
+fn pair_contact(
+    p: &Particles,
+    table: &PairTable,
+    i: usize,
+    j: usize,
+    spring: &mut Vector3<f64>,
+    dt: f64,
+) -> PairSlot {
+    let d = p.position[i] - p.position[j];
+    let (ri, rj) = (p.radius[i], p.radius[j]);
+    let sum = ri + rj;
+    let dist2 = d.norm_squared();
+    if dist2 >= sum * sum {
+        *spring = Vector3::zeros();
+        return PairSlot::default();
+    }
+    let dist = dist2.sqrt();
+    let n = d / dist;
+    let (wi, wj) = (p.angular_velocity[i], p.angular_velocity[j]);
+    let c = ContactPoint {
+        normal: n,
+        overlap: sum - dist,
+        r_eff: ri * rj / sum,
+        m_eff: p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]),
+        inv_inertia_sum: p.inv_inertia[i] + p.inv_inertia[j],
+        v_rel: p.velocity[i] - p.velocity[j] - (wi * ri + wj * rj).cross(&n),
+        w_rel: wi - wj,
+    };
+    let params = table.get(p.material[i] as usize, p.material[j] as usize);
+    let f = resolve(params, &c, spring, dt);
+    let lever = n.cross(&f.tangential);
+    PairSlot {
+        force: f.force,
+        torque_i: f.rolling - lever * ri,
+        torque_j: -f.rolling - lever * rj,
+        overlap_ratio: c.overlap / ri.min(rj),
+    }
+}
+
+/// What stage 2 needs besides the particles.
+pub struct GatherInput<'a> {
+    /// Pair parameters.
+    pub table: &'a PairTable,
+    /// Neighbour lists (gather index and wall candidates).
+    pub nb: &'a Neighbours,
+    /// Stage 1's pair slots.
+    pub slots: &'a [PairSlot],
+    /// Walls, at their current positions.
+    pub walls: &'a [Wall],
+    /// Gravity, m/s^2.
+    pub gravity: Vector3<f64>,
+    /// Time step, s.
+    pub dt: f64,
+    /// Half-step of the closing kick, s (0 to evaluate forces without moving).
+    pub half_kick: f64,
+    /// Overlap over radius above which the step fails.
+    pub max_overlap_ratio: f64,
+}
+
+/// Stage 2: sums, wall contacts, gravity and the closing half kick, per particle.
+pub fn gather_walls_kick(
+    p: &mut Particles,
+    history: &mut [WallHistory],
+    inp: &GatherInput,
+) -> Option<Fault> {
+    let Particles {
+        position,
+        velocity,
+        angular_velocity,
+        force,
+        torque,
+        radius,
+        mass,
+        inv_mass,
+        inv_inertia,
+        material,
+    } = p;
+    let (position, radius, mass, inv_mass, inv_inertia, material) = (
+        &*position,
+        &*radius,
+        &*mass,
+        &*inv_mass,
+        &*inv_inertia,
+        &*material,
+    );
+    velocity
+        .par_chunks_mut(CHUNK)
+        .zip(angular_velocity.par_chunks_mut(CHUNK))
+        .zip(force.par_chunks_mut(CHUNK))
+        .zip(torque.par_chunks_mut(CHUNK))
+        .zip(history.par_chunks_mut(CHUNK))
+        .enumerate()
+        .map(|(c, ((((vel, omg), frc), trq), hist))| {
+            let mut fault = None;
+            for k in 0..vel.len() {
+                let i = c * CHUNK + k;
+                let (mut f, mut t) = (mass[i] * inp.gravity, Vector3::zeros());
+                let mut worst = 0.0_f64;
+                let g0 = inp.nb.gather_start[i] as usize;
+                let g1 = inp.nb.gather_start[i + 1] as usize;
+                for &e in &inp.nb.gather[g0..g1] {
+                    let s = &inp.slots[(e >> 1) as usize];
+                    if e & 1 == 0 {
+                        f += s.force;
+                        t += s.torque_i;
+                    } else {
+                        f -= s.force;
+                        t += s.torque_j;
+                    }
+                    worst = worst.max(s.overlap_ratio);
+                }
+                // Wall contacts, with their histories keyed by (wall, feature).
+                let (x, r, v, w) = (position[i], radius[i], vel[k], omg[k]);
+                let old = hist[k];
+                let mut new = WallHistory::default();
+                let mut overflow = false;
+                let w0 = inp.nb.wall_start[i] as usize;
+                let w1 = inp.nb.wall_start[i + 1] as usize;
+                for &wi in &inp.nb.walls[w0..w1] {
+                    let wall = &inp.walls[wi as usize];
+                    let params = inp.table.get(material[i] as usize, wall.material);
+                    wall.contacts(&x, r, |hit| {
+                        let key = ((wi as u32) << 16) | hit.feature;
+                        let mut spring = old.find(key);
+                        let n = hit.normal;
+                        let cp = ContactPoint {
+                            normal: n,
+                            overlap: hit.overlap,
+                            r_eff: r,
+                            m_eff: mass[i],
+                            inv_inertia_sum: inv_inertia[i],
+                            v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
+                            w_rel: w - wall.motion.omega(),
+                        };
+                        let cf = resolve(params, &cp, &mut spring, inp.dt);
+                        f += cf.force;
+                        t += cf.rolling - n.cross(&cf.tangential) * r;
+                        worst = worst.max(hit.overlap / r);
+                        let slot = new.len as usize;
+                        if slot < MAX_WALL_CONTACTS {
+                            new.keys[slot] = key;
+                            new.springs[slot] = spring;
+                            new.len += 1;
+                        } else {
+                            overflow = true;
+                        }
+                    });
+                }
+                hist[k] = new;
+                let vn = v + f * (inv_mass[i] * inp.half_kick);
+                let wn = w + t * (inv_inertia[i] * inp.half_kick);
+                vel[k] = vn;
+                omg[k] = wn;
+                frc[k] = f;
+                trq[k] = t;
+                if fault.is_none() {
+                    let reason = if !(vn.iter().chain(wn.iter()).chain(x.iter()))
+                        .all(|a| a.is_finite())
+                    {
+                        Some("has a non-finite position or velocity".to_string())
+                    } else if worst > inp.max_overlap_ratio {
+                        Some(format!(
+                            "overlaps a neighbour or wall by {:.1} % of its radius (limit {:.1} %)",
+                            100.0 * worst,
+                            100.0 * inp.max_overlap_ratio
+                        ))
+                    } else if overflow {
+                        Some(format!(
+                            "touches more than {MAX_WALL_CONTACTS} wall features at once"
+                        ))
+                    } else {
+                        None
+                    };
+                    fault = reason.map(|reason| Fault {
+                        particle: i,
+                        reason,
+                    });
+                }
+            }
+            fault
+        })
+        .reduce(|| None, first)
+}
+
+/// Opening half kick and drift of velocity Verlet; returns the largest displacement (m) from
+/// `reference` (the positions at the last neighbour build).
+pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64 {
+    let h = 0.5 * dt;
+    let Particles {
+        position,
+        velocity,
+        angular_velocity,
+        force,
+        torque,
+        inv_mass,
+        inv_inertia,
+        ..
+    } = p;
+    let (force, torque, inv_mass, inv_inertia) = (&*force, &*torque, &*inv_mass, &*inv_inertia);
+    position
+        .par_chunks_mut(CHUNK)
+        .zip(velocity.par_chunks_mut(CHUNK))
+        .zip(angular_velocity.par_chunks_mut(CHUNK))
+        .enumerate()
+        .map(|(c, ((pos, vel), omg))| {
+            let mut worst = 0.0_f64;
+            for k in 0..pos.len() {
+                let i = c * CHUNK + k;
+                vel[k] += force[i] * (inv_mass[i] * h);
+                omg[k] += torque[i] * (inv_inertia[i] * h);
+                pos[k] += vel[k] * dt;
+                worst = worst.max((pos[k] - reference[i]).norm_squared());
+            }
+            worst
+        })
+        .reduce(|| 0.0, f64::max)
+        .sqrt()
+}

@@ -1,0 +1,307 @@
+//! Materials and the per-pair parameter table (SPEC 1.1–1.4).
+//!
+//! Bulk properties (`Material`) belong to one material; contact coefficients (`Interaction`)
+//! belong to a pair of materials. `PairTable` combines both once, before the run, into
+//! `PairParams` for every ordered pair, walls included, so the contact kernel only looks up.
+
+use serde::{Deserialize, Serialize};
+
+use super::damping::alpha_for_restitution;
+
+/// Bulk elastic properties of one material.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Name used in files and errors, e.g. `beech_dry`, `steel_316`.
+    pub name: String,
+    /// Density in kg/m^3.
+    pub density: f64,
+    /// Young's modulus used by the simulation, in Pa.
+    pub youngs_modulus: f64,
+    /// Poisson's ratio (dimensionless).
+    pub poisson_ratio: f64,
+}
+
+impl Material {
+    /// Shear modulus G = E / (2 (1 + nu)), in Pa.
+    pub fn shear_modulus(&self) -> f64 {
+        self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+    }
+
+    /// Checks the values; the error names the field, the value and the valid range.
+    pub fn validate(&self) -> Result<(), String> {
+        let m = &self.name;
+        if !(self.density.is_finite() && self.density > 0.0) {
+            return Err(format!(
+                "material '{m}': density = {} kg/m^3 must be positive",
+                self.density
+            ));
+        }
+        if !(self.youngs_modulus.is_finite() && self.youngs_modulus > 0.0) {
+            return Err(format!(
+                "material '{m}': youngs_modulus = {} Pa must be positive",
+                self.youngs_modulus
+            ));
+        }
+        if !(self.poisson_ratio > -1.0 && self.poisson_ratio < 0.5) {
+            return Err(format!(
+                "material '{m}': poisson_ratio = {} must lie in (-1, 0.5)",
+                self.poisson_ratio
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// How the rolling-friction coefficient is to be read (SPEC 1.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum RollingUnit {
+    /// The coefficient is a length in metres and multiplies |F_n| directly (the study's form).
+    #[default]
+    #[serde(rename = "m")]
+    Metres,
+    /// The coefficient is dimensionless and multiplies R* |F_n| (LIGGGHTS `cdt`, EDEM type A).
+    Radius,
+}
+
+/// Rolling resistance of a material pair: constant torque (Zhou et al. 1999).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rolling {
+    /// Coefficient: metres for `unit = "m"`, dimensionless for `unit = "radius"`.
+    pub coefficient: f64,
+    /// Unit convention of `coefficient`.
+    #[serde(default)]
+    pub unit: RollingUnit,
+}
+
+impl Rolling {
+    /// No rolling resistance.
+    pub const NONE: Rolling = Rolling {
+        coefficient: 0.0,
+        unit: RollingUnit::Metres,
+    };
+}
+
+/// Contact coefficients of one pair of materials.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Interaction {
+    /// Coefficient of normal restitution (0 < e <= 1).
+    pub restitution: f64,
+    /// Coulomb coefficient of sliding friction (dimensionless, >= 0).
+    pub sliding_friction: f64,
+    /// Rolling resistance.
+    pub rolling: Rolling,
+    /// Optional tangential damping ratio, as a multiple of `sqrt(m* k_t)`; 0 (off) in the study.
+    #[serde(default)]
+    pub tangential_damping: f64,
+}
+
+impl Interaction {
+    /// Checks the values; the error names the field and the value.
+    pub fn validate(&self, pair: &str) -> Result<(), String> {
+        if !(self.restitution > 1e-3 && self.restitution <= 1.0) {
+            return Err(format!(
+                "interaction {pair}: restitution = {} must lie in (0.001, 1]",
+                self.restitution
+            ));
+        }
+        if !(self.sliding_friction.is_finite() && self.sliding_friction >= 0.0) {
+            return Err(format!(
+                "interaction {pair}: sliding_friction = {} must be >= 0",
+                self.sliding_friction
+            ));
+        }
+        if !(self.rolling.coefficient.is_finite() && self.rolling.coefficient >= 0.0) {
+            return Err(format!(
+                "interaction {pair}: rolling.coefficient = {} must be >= 0",
+                self.rolling.coefficient
+            ));
+        }
+        if !(self.tangential_damping.is_finite() && self.tangential_damping >= 0.0) {
+            return Err(format!(
+                "interaction {pair}: tangential_damping = {} must be >= 0",
+                self.tangential_damping
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Everything the contact law needs about a material pair, computed once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairParams {
+    /// Effective Young's modulus E* = 1/((1-nu_i^2)/E_i + (1-nu_j^2)/E_j), Pa.
+    pub e_star: f64,
+    /// Effective shear modulus G* = 1/((2-nu_i)/G_i + (2-nu_j)/G_j), Pa.
+    pub g_star: f64,
+    /// Normal damping coefficient alpha_n(e) (dimensionless), see `damping`.
+    pub alpha_n: f64,
+    /// Restitution the damping was computed from.
+    pub restitution: f64,
+    /// Coulomb sliding friction.
+    pub sliding_friction: f64,
+    /// Rolling coefficient as given.
+    pub rolling_coefficient: f64,
+    /// Unit convention of `rolling_coefficient`.
+    pub rolling_unit: RollingUnit,
+    /// Tangential damping ratio (0 = off).
+    pub tangential_damping: f64,
+}
+
+impl PairParams {
+    /// Combines two materials and their interaction.
+    pub fn new(a: &Material, b: &Material, i: &Interaction) -> Self {
+        let e_star = 1.0
+            / ((1.0 - a.poisson_ratio.powi(2)) / a.youngs_modulus
+                + (1.0 - b.poisson_ratio.powi(2)) / b.youngs_modulus);
+        let g_star = 1.0
+            / ((2.0 - a.poisson_ratio) / a.shear_modulus()
+                + (2.0 - b.poisson_ratio) / b.shear_modulus());
+        PairParams {
+            e_star,
+            g_star,
+            alpha_n: alpha_for_restitution(i.restitution),
+            restitution: i.restitution,
+            sliding_friction: i.sliding_friction,
+            rolling_coefficient: i.rolling.coefficient,
+            rolling_unit: i.rolling.unit,
+            tangential_damping: i.tangential_damping,
+        }
+    }
+
+    /// Rolling-resistance lever arm in metres for a contact of effective radius `r_eff`.
+    #[inline(always)]
+    pub fn rolling_arm(&self, r_eff: f64) -> f64 {
+        match self.rolling_unit {
+            RollingUnit::Metres => self.rolling_coefficient,
+            RollingUnit::Radius => self.rolling_coefficient * r_eff,
+        }
+    }
+}
+
+/// Materials and the square table of their pair parameters. Materials are referred to by index.
+#[derive(Clone, Debug)]
+pub struct PairTable {
+    materials: Vec<Material>,
+    params: Vec<PairParams>,
+}
+
+impl PairTable {
+    /// Builds the table. `interactions` lists (material a, material b, coefficients); every pair
+    /// that can meet must be present (order within a pair does not matter). Pairs that are never
+    /// listed get no entry and are reported when asked for by `check_pair`.
+    pub fn new(
+        materials: Vec<Material>,
+        interactions: &[(usize, usize, Interaction)],
+    ) -> Result<Self, String> {
+        for m in &materials {
+            m.validate()?;
+        }
+        let n = materials.len();
+        let mut params: Vec<Option<PairParams>> = vec![None; n * n];
+        for &(a, b, ref inter) in interactions {
+            if a >= n || b >= n {
+                return Err(format!(
+                    "interaction ({a}, {b}) refers to a material index beyond the {n} materials"
+                ));
+            }
+            let label = format!("{}-{}", materials[a].name, materials[b].name);
+            inter.validate(&label)?;
+            let p = PairParams::new(&materials[a], &materials[b], inter);
+            params[a * n + b] = Some(p);
+            params[b * n + a] = Some(p);
+        }
+        // Pairs without coefficients get a NaN-filled entry so a missed configuration cannot
+        // silently simulate: `World::new` checks the pairs that occur.
+        let nan = PairParams {
+            e_star: f64::NAN,
+            g_star: f64::NAN,
+            alpha_n: f64::NAN,
+            restitution: f64::NAN,
+            sliding_friction: f64::NAN,
+            rolling_coefficient: f64::NAN,
+            rolling_unit: RollingUnit::Metres,
+            tangential_damping: f64::NAN,
+        };
+        Ok(PairTable {
+            materials,
+            params: params.into_iter().map(|p| p.unwrap_or(nan)).collect(),
+        })
+    }
+
+    /// The materials, by index.
+    pub fn materials(&self) -> &[Material] {
+        &self.materials
+    }
+
+    /// Parameters of the pair (a, b).
+    #[inline(always)]
+    pub fn get(&self, a: usize, b: usize) -> &PairParams {
+        &self.params[a * self.materials.len() + b]
+    }
+
+    /// Errors when the pair (a, b) has no interaction coefficients.
+    pub fn check_pair(&self, a: usize, b: usize) -> Result<(), String> {
+        if self.get(a, b).e_star.is_nan() {
+            return Err(format!(
+                "no interaction given for materials '{}' and '{}': add restitution, \
+                 sliding_friction and rolling for this pair",
+                self.materials[a].name, self.materials[b].name
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mat(e: f64, nu: f64) -> Material {
+        Material {
+            name: "m".into(),
+            density: 1000.0,
+            youngs_modulus: e,
+            poisson_ratio: nu,
+        }
+    }
+
+    #[test]
+    fn effective_moduli_of_identical_materials() {
+        let m = mat(1e7, 0.35);
+        let i = Interaction {
+            restitution: 0.5,
+            sliding_friction: 0.3,
+            rolling: Rolling::NONE,
+            tangential_damping: 0.0,
+        };
+        let p = PairParams::new(&m, &m, &i);
+        assert!((p.e_star - 1e7 / (2.0 * (1.0 - 0.35 * 0.35))).abs() < 1e-6);
+        let g = 1e7 / 2.7;
+        assert!((p.g_star - g / (2.0 * 1.65)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn missing_pair_is_reported_by_name() {
+        let t = PairTable::new(vec![mat(1e7, 0.3), mat(1e8, 0.3)], &[]).unwrap();
+        let err = t.check_pair(0, 1).unwrap_err();
+        assert!(err.contains("no interaction"), "{err}");
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let mut m = mat(1e7, 0.3);
+        m.poisson_ratio = 0.7;
+        assert!(m.validate().unwrap_err().contains("poisson_ratio"));
+        let i = Interaction {
+            restitution: 1.5,
+            sliding_friction: 0.3,
+            rolling: Rolling::NONE,
+            tangential_damping: 0.0,
+        };
+        assert!(i.validate("a-b").unwrap_err().contains("restitution = 1.5"));
+    }
+}

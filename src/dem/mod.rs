@@ -1,0 +1,17 @@
+//! The DEM engine: soft spheres, Hertz–Mindlin contacts with constant-torque rolling resistance,
+//! rotating rigid walls, velocity-Verlet stepping (SPEC 1).
+
+pub mod contact;
+pub mod damping;
+pub mod forces;
+pub mod material;
+pub mod neighbours;
+pub mod particles;
+pub mod timestep;
+pub mod walls;
+pub mod world;
+
+pub use material::{Interaction, Material, PairParams, PairTable, Rolling, RollingUnit};
+pub use particles::Particles;
+pub use walls::{Motion, Shape, Wall};
+pub use world::{Energy, SimError, World, WorldSettings};

@@ -1,0 +1,300 @@
+//! Neighbour search: a cell grid builds Verlet lists (pairs within the sum of radii plus a skin,
+//! and candidate walls per particle), rebuilt only when the particles or the moving walls have
+//! moved more than half the skin since the last build. Tangential spring history is carried
+//! over a rebuild by a merge of the old and new sorted pair lists.
+//!
+//! Everything here runs in a fixed order (particles by index, pairs sorted by (i, j)), so the
+//! lists, and with them the simulation, do not depend on the thread count.
+
+use nalgebra::Vector3;
+
+use super::particles::Particles;
+use super::walls::Wall;
+
+/// Verlet lists and the per-particle gather index.
+#[derive(Clone, Debug, Default)]
+pub struct Neighbours {
+    /// Verlet skin, m.
+    pub skin: f64,
+    /// Candidate pairs (i, j) with i < j, sorted.
+    pub pairs: Vec<[u32; 2]>,
+    /// Tangential spring history per pair, m (zero while the pair does not touch).
+    pub springs: Vec<Vector3<f64>>,
+    /// For particle p, `gather[gather_start[p]..gather_start[p + 1]]` lists `2 * pair + side`
+    /// (side 0: p is the pair's i, side 1: p is its j), in pair order.
+    pub gather_start: Vec<u32>,
+    /// See `gather_start`.
+    pub gather: Vec<u32>,
+    /// For particle p, `walls[wall_start[p]..wall_start[p + 1]]` are the walls it may touch.
+    pub wall_start: Vec<u32>,
+    /// See `wall_start`.
+    pub walls: Vec<u16>,
+    /// Number of list builds so far.
+    pub builds: u64,
+    reference: Vec<Vector3<f64>>,
+    wall_angles: Vec<f64>,
+    // Scratch kept between builds so a rebuild allocates only when the system grows.
+    cell_of: Vec<u32>,
+    cell_start: Vec<u32>,
+    order: Vec<u32>,
+    new_pairs: Vec<[u32; 2]>,
+    new_springs: Vec<Vector3<f64>>,
+    row: Vec<u32>,
+}
+
+impl Neighbours {
+    /// Empty lists with the given skin (m); call `build` before use.
+    pub fn new(skin: f64) -> Self {
+        Neighbours {
+            skin,
+            ..Default::default()
+        }
+    }
+
+    /// Positions at the last build, m (the displacement reference).
+    pub fn reference(&self) -> &[Vector3<f64>] {
+        &self.reference
+    }
+
+    /// True when the lists must be rebuilt: a particle moved `max_disp` (m) since the last build,
+    /// and the walls turned by their current angles since then.
+    pub fn needs_rebuild(&self, max_disp: f64, walls: &[Wall]) -> bool {
+        let wall_disp = walls
+            .iter()
+            .zip(&self.wall_angles)
+            .map(|(w, a0)| {
+                let turned = (w.motion.angle - a0).abs();
+                if turned == 0.0 {
+                    0.0
+                } else {
+                    w.moving_radius() * turned
+                }
+            })
+            .fold(0.0, f64::max);
+        max_disp + wall_disp > 0.5 * self.skin
+    }
+
+    /// Rebuilds all lists from the current positions and wall angles.
+    pub fn build(&mut self, particles: &Particles, walls: &[Wall]) {
+        self.build_pairs(particles);
+        self.build_walls(particles, walls);
+        self.reference.clear();
+        self.reference.extend_from_slice(&particles.position);
+        self.wall_angles.clear();
+        self.wall_angles.extend(walls.iter().map(|w| w.motion.angle));
+        self.builds += 1;
+    }
+
+    fn build_pairs(&mut self, particles: &Particles) {
+        let pos = &particles.position;
+        let rad = &particles.radius;
+        let n = pos.len();
+        self.new_pairs.clear();
+        if n > 0 {
+            let (lo, hi) = bounds(pos);
+            let mut cell = 2.0 * particles.max_radius() + self.skin;
+            let mut dims = grid_dims(&lo, &hi, cell);
+            // Never more cells than a few per particle (a stray particle must not allocate a
+            // huge grid): coarsen until that holds.
+            let limit = 8 * n + 1024;
+            while dims.iter().product::<usize>() > limit {
+                cell *= 1.5;
+                dims = grid_dims(&lo, &hi, cell);
+            }
+            let [nx, ny, nz] = dims;
+            let ncell = nx * ny * nz;
+            let coord = |p: &Vector3<f64>| -> [usize; 3] {
+                [
+                    (((p.x - lo.x) / cell) as usize).min(nx - 1),
+                    (((p.y - lo.y) / cell) as usize).min(ny - 1),
+                    (((p.z - lo.z) / cell) as usize).min(nz - 1),
+                ]
+            };
+            // Counting sort of particle indices by cell.
+            self.cell_of.clear();
+            self.cell_of.extend(pos.iter().map(|p| {
+                let [x, y, z] = coord(p);
+                (x + nx * (y + ny * z)) as u32
+            }));
+            self.cell_start.clear();
+            self.cell_start.resize(ncell + 1, 0);
+            for &c in &self.cell_of {
+                self.cell_start[c as usize + 1] += 1;
+            }
+            for c in 0..ncell {
+                self.cell_start[c + 1] += self.cell_start[c];
+            }
+            self.order.clear();
+            self.order.resize(n, 0);
+            let mut fill = self.cell_start.clone();
+            for (i, &c) in self.cell_of.iter().enumerate() {
+                self.order[fill[c as usize] as usize] = i as u32;
+                fill[c as usize] += 1;
+            }
+            for i in 0..n {
+                let [cx, cy, cz] = coord(&pos[i]);
+                self.row.clear();
+                for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
+                    for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                        let base = nx * (y + ny * z);
+                        let c0 = base + cx.saturating_sub(1);
+                        let c1 = base + (cx + 1).min(nx - 1);
+                        let (a, b) = (
+                            self.cell_start[c0] as usize,
+                            self.cell_start[c1 + 1] as usize,
+                        );
+                        for &j in &self.order[a..b] {
+                            let ju = j as usize;
+                            if ju > i {
+                                let reach = rad[i] + rad[ju] + self.skin;
+                                if (pos[i] - pos[ju]).norm_squared() < reach * reach {
+                                    self.row.push(j);
+                                }
+                            }
+                        }
+                    }
+                }
+                self.row.sort_unstable();
+                self.new_pairs
+                    .extend(self.row.iter().map(|&j| [i as u32, j]));
+            }
+        }
+        // Carry spring history over: both lists are sorted, so a merge finds the survivors.
+        self.new_springs.clear();
+        let mut k = 0;
+        for pair in &self.new_pairs {
+            while k < self.pairs.len() && self.pairs[k] < *pair {
+                k += 1;
+            }
+            let carried = if k < self.pairs.len() && self.pairs[k] == *pair {
+                self.springs[k]
+            } else {
+                Vector3::zeros()
+            };
+            self.new_springs.push(carried);
+        }
+        std::mem::swap(&mut self.pairs, &mut self.new_pairs);
+        std::mem::swap(&mut self.springs, &mut self.new_springs);
+        // Gather index: each particle's pairs in pair order.
+        self.gather_start.clear();
+        self.gather_start.resize(n + 1, 0);
+        for &[i, j] in &self.pairs {
+            self.gather_start[i as usize + 1] += 1;
+            self.gather_start[j as usize + 1] += 1;
+        }
+        for p in 0..n {
+            self.gather_start[p + 1] += self.gather_start[p];
+        }
+        self.gather.clear();
+        self.gather.resize(2 * self.pairs.len(), 0);
+        self.row.clear();
+        self.row.extend_from_slice(&self.gather_start[..n]);
+        for (k, &[i, j]) in self.pairs.iter().enumerate() {
+            let k = k as u32;
+            let (i, j) = (i as usize, j as usize);
+            self.gather[self.row[i] as usize] = 2 * k;
+            self.row[i] += 1;
+            self.gather[self.row[j] as usize] = 2 * k + 1;
+            self.row[j] += 1;
+        }
+    }
+
+    fn build_walls(&mut self, particles: &Particles, walls: &[Wall]) {
+        self.wall_start.clear();
+        self.walls.clear();
+        self.wall_start.push(0);
+        for (p, r) in particles.position.iter().zip(&particles.radius) {
+            for (w, wall) in walls.iter().enumerate() {
+                if wall.gap(p, *r) < self.skin {
+                    self.walls.push(w as u16);
+                }
+            }
+            self.wall_start.push(self.walls.len() as u32);
+        }
+    }
+}
+
+fn bounds(pos: &[Vector3<f64>]) -> (Vector3<f64>, Vector3<f64>) {
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for p in pos {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    (lo, hi)
+}
+
+fn grid_dims(lo: &Vector3<f64>, hi: &Vector3<f64>, cell: f64) -> [usize; 3] {
+    let d = |a: f64, b: f64| (((b - a) / cell).floor() as usize).saturating_add(1);
+    [d(lo.x, hi.x), d(lo.y, hi.y), d(lo.z, hi.z)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::material::{Interaction, Material, PairTable, Rolling};
+
+    fn table() -> PairTable {
+        let m = Material {
+            name: "m".into(),
+            density: 1000.0,
+            youngs_modulus: 1e7,
+            poisson_ratio: 0.3,
+        };
+        let i = Interaction {
+            restitution: 0.5,
+            sliding_friction: 0.3,
+            rolling: Rolling::NONE,
+            tangential_damping: 0.0,
+        };
+        PairTable::new(vec![m], &[(0, 0, i)]).unwrap()
+    }
+
+    #[test]
+    fn grid_finds_exactly_the_brute_force_pairs() {
+        let t = table();
+        let mut p = Particles::default();
+        let mut s: u64 = 12345;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..400 {
+            let x = Vector3::new(rnd() * 0.1, rnd() * 0.1, rnd() * 0.05);
+            p.push(&t, 0, 0.002 + 0.002 * rnd(), x);
+        }
+        let mut nb = Neighbours::new(0.001);
+        nb.build(&p, &[]);
+        let mut brute = Vec::new();
+        for i in 0..p.len() {
+            for j in i + 1..p.len() {
+                let reach = p.radius[i] + p.radius[j] + 0.001;
+                if (p.position[i] - p.position[j]).norm_squared() < reach * reach {
+                    brute.push([i as u32, j as u32]);
+                }
+            }
+        }
+        assert!(!brute.is_empty());
+        assert_eq!(nb.pairs, brute);
+        // Every pair appears once for i and once for j in the gather index.
+        assert_eq!(nb.gather.len(), 2 * brute.len());
+    }
+
+    #[test]
+    fn history_survives_a_rebuild() {
+        let t = table();
+        let mut p = Particles::default();
+        for k in 0..3 {
+            p.push(&t, 0, 0.01, Vector3::new(0.019 * k as f64, 0.0, 0.0));
+        }
+        let mut nb = Neighbours::new(0.002);
+        nb.build(&p, &[]);
+        assert_eq!(nb.pairs, vec![[0, 1], [1, 2]]);
+        nb.springs[1] = Vector3::new(0.0, 1e-5, 0.0);
+        // Move particle 0 away: pair (0,1) disappears, (1,2) keeps its spring.
+        p.position[0].x = -0.1;
+        nb.build(&p, &[]);
+        assert_eq!(nb.pairs, vec![[1, 2]]);
+        assert_eq!(nb.springs[0], Vector3::new(0.0, 1e-5, 0.0));
+    }
+}

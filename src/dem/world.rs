@@ -1,0 +1,273 @@
+//! The world and its time step.
+
+use nalgebra::Vector3;
+use thiserror::Error;
+
+use super::contact::hertz_energy;
+use super::forces::{self, GatherInput, PairSlot, WallHistory};
+use super::material::PairTable;
+use super::neighbours::Neighbours;
+use super::particles::Particles;
+use super::walls::Wall;
+
+/// Errors of building or stepping a world.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SimError {
+    /// The set-up is inconsistent (names the part and the value).
+    #[error("invalid simulation set-up: {0}")]
+    Setup(String),
+    /// The integration became unstable.
+    #[error(
+        "simulation unstable at step {step} (t = {time:.6} s): particle {particle} {reason}; \
+         reduce the time step (dt = {dt:.3e} s now), or lower the impact speeds or check the \
+         stiffness"
+    )]
+    BlowUp {
+        /// Step index at which it happened.
+        step: u64,
+        /// Simulated time, s.
+        time: f64,
+        /// Particle index.
+        particle: usize,
+        /// What was wrong.
+        reason: String,
+        /// The time step in use, s.
+        dt: f64,
+    },
+}
+
+/// Tunables of the engine that are not physics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldSettings {
+    /// Verlet skin, m; `None` picks 0.3 of the smallest radius.
+    pub skin: Option<f64>,
+    /// Overlap over radius that stops the run as unstable.
+    pub max_overlap_ratio: f64,
+}
+
+impl Default for WorldSettings {
+    fn default() -> Self {
+        WorldSettings {
+            skin: None,
+            max_overlap_ratio: 0.3,
+        }
+    }
+}
+
+/// Energies of the system, J.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Energy {
+    /// Sum of m v^2 / 2.
+    pub translational: f64,
+    /// Sum of I w^2 / 2.
+    pub rotational: f64,
+    /// Sum of -m g . x (zero at the origin).
+    pub gravitational: f64,
+    /// Elastic energy of the normal Hertz springs.
+    pub elastic: f64,
+}
+
+impl Energy {
+    /// Total mechanical energy, J.
+    pub fn total(&self) -> f64 {
+        self.translational + self.rotational + self.gravitational + self.elastic
+    }
+}
+
+/// Particles, walls, pair parameters and the state of the contacts.
+#[derive(Clone, Debug)]
+pub struct World {
+    /// The spheres.
+    pub particles: Particles,
+    /// The walls.
+    pub walls: Vec<Wall>,
+    /// Materials and pair parameters.
+    pub table: PairTable,
+    /// Gravity, m/s^2.
+    pub gravity: Vector3<f64>,
+    /// Time step, s.
+    pub dt: f64,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Steps taken.
+    pub step_index: u64,
+    settings: WorldSettings,
+    neighbours: Neighbours,
+    slots: Vec<PairSlot>,
+    wall_history: Vec<WallHistory>,
+}
+
+impl World {
+    /// Builds a world and evaluates the initial forces. Fails when a material pair that can
+    /// meet has no coefficients, a wall is malformed, or dt is not positive.
+    pub fn new(
+        particles: Particles,
+        walls: Vec<Wall>,
+        table: PairTable,
+        gravity: Vector3<f64>,
+        dt: f64,
+        settings: WorldSettings,
+    ) -> Result<World, SimError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SimError::Setup(format!(
+                "time step dt = {dt} s must be positive"
+            )));
+        }
+        let nmat = table.materials().len();
+        let mut used: Vec<usize> = particles.material.iter().map(|&m| m as usize).collect();
+        used.sort_unstable();
+        used.dedup();
+        for w in &walls {
+            w.validate().map_err(SimError::Setup)?;
+            if w.material >= nmat {
+                return Err(SimError::Setup(format!(
+                    "wall '{}' has material index {} but there are {nmat} materials",
+                    w.name, w.material
+                )));
+            }
+        }
+        for &a in &used {
+            if a >= nmat {
+                return Err(SimError::Setup(format!(
+                    "a particle has material index {a} but there are {nmat} materials"
+                )));
+            }
+            for &b in used.iter().chain(walls.iter().map(|w| &w.material)) {
+                table.check_pair(a, b).map_err(SimError::Setup)?;
+            }
+        }
+        if walls.len() > u16::MAX as usize {
+            return Err(SimError::Setup(format!(
+                "{} walls, at most {} supported",
+                walls.len(),
+                u16::MAX
+            )));
+        }
+        let skin = settings
+            .skin
+            .unwrap_or_else(|| 0.3 * particles.min_radius());
+        if !(skin.is_finite() && skin > 0.0) && !particles.is_empty() {
+            return Err(SimError::Setup(format!(
+                "Verlet skin = {skin} m must be positive"
+            )));
+        }
+        let n = particles.len();
+        let mut world = World {
+            particles,
+            walls,
+            table,
+            gravity,
+            dt,
+            time: 0.0,
+            step_index: 0,
+            settings,
+            neighbours: Neighbours::new(skin),
+            slots: Vec::new(),
+            wall_history: vec![WallHistory::default(); n],
+        };
+        world.neighbours.build(&world.particles, &world.walls);
+        // Forces at t = 0 for the first half kick (no velocity change, no history).
+        world.forces(0.0, 0.0)?;
+        Ok(world)
+    }
+
+    /// Advances one step of velocity Verlet.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        let dt = self.dt;
+        // Half kick with the last forces, then drift; tells how far particles moved.
+        let moved = forces::kick_drift(&mut self.particles, self.neighbours.reference(), dt);
+        // Prescribed wall motion to the end of the step.
+        for w in &mut self.walls {
+            w.motion.angle += w.motion.angular_velocity * dt;
+        }
+        // Verlet lists: rebuild only past half the skin; springs carried over.
+        if self.neighbours.needs_rebuild(moved, &self.walls) {
+            self.neighbours.build(&self.particles, &self.walls);
+        }
+        self.time += dt;
+        self.step_index += 1;
+        // Contact forces at the new positions, then the closing half kick.
+        self.forces(dt, 0.5 * dt)
+    }
+
+    /// Runs `steps` steps, stopping at the first error.
+    pub fn run(&mut self, steps: u64) -> Result<(), SimError> {
+        for _ in 0..steps {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn forces(&mut self, dt: f64, half_kick: f64) -> Result<(), SimError> {
+        // Pairs: geometry + law, one independent slot each.
+        forces::pair_forces(
+            &self.particles,
+            &self.table,
+            &mut self.neighbours,
+            &mut self.slots,
+            dt,
+        );
+        // Per particle: gather pairs, walls, gravity; closing half kick; guard.
+        let input = GatherInput {
+            table: &self.table,
+            nb: &self.neighbours,
+            slots: &self.slots,
+            walls: &self.walls,
+            gravity: self.gravity,
+            dt,
+            half_kick,
+            max_overlap_ratio: self.settings.max_overlap_ratio,
+        };
+        match forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input) {
+            None => Ok(()),
+            Some(f) => Err(SimError::BlowUp {
+                step: self.step_index,
+                time: self.time,
+                particle: f.particle,
+                reason: f.reason,
+                dt: self.dt,
+            }),
+        }
+    }
+
+    /// Number of neighbour-list builds so far.
+    pub fn neighbour_builds(&self) -> u64 {
+        self.neighbours.builds
+    }
+
+    /// Number of touching particle pairs and particle–wall contacts.
+    pub fn contact_count(&self) -> (usize, usize) {
+        let pairs = self.slots.iter().filter(|s| s.overlap_ratio > 0.0).count();
+        let walls = self.wall_history.iter().map(|h| h.len()).sum();
+        (pairs, walls)
+    }
+
+    /// Mechanical energy, J (elastic energy from the current overlaps).
+    pub fn energy(&self) -> Energy {
+        let p = &self.particles;
+        let mut e = Energy::default();
+        for i in 0..p.len() {
+            e.translational += 0.5 * p.mass[i] * p.velocity[i].norm_squared();
+            if p.inv_inertia[i] > 0.0 {
+                e.rotational += 0.5 * p.angular_velocity[i].norm_squared() / p.inv_inertia[i];
+            }
+            e.gravitational -= p.mass[i] * self.gravity.dot(&p.position[i]);
+            for wall in &self.walls {
+                let params = self.table.get(p.material[i] as usize, wall.material);
+                wall.contacts(&p.position[i], p.radius[i], |h| {
+                    e.elastic += hertz_energy(params, p.radius[i], h.overlap);
+                });
+            }
+        }
+        for &[i, j] in &self.neighbours.pairs {
+            let (i, j) = (i as usize, j as usize);
+            let overlap = p.radius[i] + p.radius[j] - (p.position[i] - p.position[j]).norm();
+            if overlap > 0.0 {
+                let params = self.table.get(p.material[i] as usize, p.material[j] as usize);
+                let r_eff = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
+                e.elastic += hertz_energy(params, r_eff, overlap);
+            }
+        }
+        e
+    }
+}

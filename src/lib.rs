@@ -2,4 +2,6 @@
 //!
 //! Layers, top to bottom: `cli` -> `verify` -> `dem`. See README.md and ../shared/SPEC.md.
 
+pub mod cli;
 pub mod dem;
+pub mod verify;

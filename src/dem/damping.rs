@@ -72,7 +72,12 @@ pub fn alpha_for_restitution(e: f64) -> f64 {
     }
     static CACHE: OnceLock<Mutex<HashMap<u64, f64>>> = OnceLock::new();
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    if let Some(a) = cache.lock().map(|c| c.get(&e.to_bits()).copied()).ok().flatten() {
+    if let Some(a) = cache
+        .lock()
+        .map(|c| c.get(&e.to_bits()).copied())
+        .ok()
+        .flatten()
+    {
         return a;
     }
     // e(alpha) decreases monotonically; bracket then bisect.

@@ -81,7 +81,8 @@ impl Neighbours {
         self.reference.clear();
         self.reference.extend_from_slice(&particles.position);
         self.wall_angles.clear();
-        self.wall_angles.extend(walls.iter().map(|w| w.motion.angle));
+        self.wall_angles
+            .extend(walls.iter().map(|w| w.motion.angle));
         self.builds += 1;
     }
 
@@ -256,7 +257,9 @@ mod tests {
         let mut p = Particles::default();
         let mut s: u64 = 12345;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..400 {

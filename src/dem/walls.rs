@@ -68,7 +68,7 @@ impl Motion {
     }
 
     #[inline(always)]
-    fn to_body(&self, p: &Vector3<f64>) -> Vector3<f64> {
+    fn body_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
         let (s, c) = self.angle.sin_cos();
         let (x, y) = (p.x - self.centre.x, p.y - self.centre.y);
         Vector3::new(c * x + s * y, -s * x + c * y, p.z)
@@ -133,8 +133,12 @@ impl Wall {
     pub fn validate(&self) -> Result<(), String> {
         let n = &self.name;
         match &self.shape {
-            Shape::Cylinder { radius, .. } if !(*radius > 0.0) => {
-                Err(format!("wall '{n}': cylinder radius = {radius} m must be positive"))
+            Shape::Cylinder { radius, .. }
+                if radius.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) =>
+            {
+                Err(format!(
+                    "wall '{n}': cylinder radius = {radius} m must be positive"
+                ))
             }
             Shape::Plane { normal, .. } if (normal.norm() - 1.0).abs() > 1e-9 => Err(format!(
                 "wall '{n}': plane normal has length {}, must be a unit vector",
@@ -144,8 +148,10 @@ impl Wall {
                 if points.len() < 2 {
                     return Err(format!("wall '{n}': a polyline needs at least two points"));
                 }
-                if !(*thickness >= 0.0) {
-                    return Err(format!("wall '{n}': thickness = {thickness} m must be >= 0"));
+                if !thickness.is_finite() || *thickness < 0.0 {
+                    return Err(format!(
+                        "wall '{n}': thickness = {thickness} m must be >= 0"
+                    ));
                 }
                 if points.windows(2).any(|w| (w[1] - w[0]).norm() == 0.0) {
                     return Err(format!("wall '{n}': polyline has a zero-length segment"));
@@ -159,7 +165,7 @@ impl Wall {
     /// Distance from the particle surface to the wall surface, m (negative when overlapping);
     /// used to list candidate walls.
     pub fn gap(&self, p: &Vector3<f64>, radius: f64) -> f64 {
-        let b = self.motion.to_body(p);
+        let b = self.motion.body_point(p);
         match &self.shape {
             Shape::Cylinder { centre, radius: rc } => {
                 rc - (Vector2::new(b.x, b.y) - centre).norm() - radius
@@ -202,7 +208,7 @@ impl Wall {
     /// Contacts of a sphere (centre `p`, radius `radius`) with this wall; calls `hit` for each.
     #[inline(always)]
     pub fn contacts(&self, p: &Vector3<f64>, radius: f64, mut hit: impl FnMut(WallHit)) {
-        let b = self.motion.to_body(p);
+        let b = self.motion.body_point(p);
         match &self.shape {
             Shape::Cylinder { centre, radius: rc } => {
                 let d = Vector2::new(b.x - centre.x, b.y - centre.y);
@@ -232,8 +238,7 @@ impl Wall {
                     if t <= 0.0 && k > 0 {
                         continue;
                     }
-                    if t >= 1.0 && k < last && project(&points[k + 1], &points[k + 2], &q).0 > 0.0
-                    {
+                    if t >= 1.0 && k < last && project(&points[k + 1], &points[k + 2], &q).0 > 0.0 {
                         continue;
                     }
                     let d = q - c;

@@ -146,7 +146,8 @@ impl World {
         let skin = settings
             .skin
             .unwrap_or_else(|| 0.3 * particles.min_radius());
-        if !(skin.is_finite() && skin > 0.0) && !particles.is_empty() {
+        let skin_ok = skin.is_finite() && skin > 0.0;
+        if !particles.is_empty() && !skin_ok {
             return Err(SimError::Setup(format!(
                 "Verlet skin = {skin} m must be positive"
             )));
@@ -263,7 +264,9 @@ impl World {
             let (i, j) = (i as usize, j as usize);
             let overlap = p.radius[i] + p.radius[j] - (p.position[i] - p.position[j]).norm();
             if overlap > 0.0 {
-                let params = self.table.get(p.material[i] as usize, p.material[j] as usize);
+                let params = self
+                    .table
+                    .get(p.material[i] as usize, p.material[j] as usize);
                 let r_eff = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
                 e.elastic += hertz_energy(params, r_eff, overlap);
             }

@@ -56,10 +56,8 @@ pub fn resolve(
     let v_n = c.v_rel.dot(&c.normal);
     let v_t = c.v_rel - c.normal * v_n;
     let normal = hertz_normal(p, c.r_eff, c.m_eff, c.overlap, v_n);
-    let tangential =
-        tangential::spring_coulomb(p, &normal, c.m_eff, spring, &c.normal, &v_t, dt);
-    let rolling =
-        rolling::constant_torque(p, &normal, c.r_eff, &c.w_rel, c.inv_inertia_sum, dt);
+    let tangential = tangential::spring_coulomb(p, &normal, c.m_eff, spring, &c.normal, &v_t, dt);
+    let rolling = rolling::constant_torque(p, &normal, c.r_eff, &c.w_rel, c.inv_inertia_sum, dt);
     ContactForce {
         force: c.normal * normal.force + tangential,
         tangential,

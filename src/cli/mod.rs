@@ -1,0 +1,80 @@
+//! Command-line interface: argument parsing and the commands, one file each. Commands only
+//! parse, validate and call the library.
+
+pub mod verify;
+
+use clap::{Parser, Subcommand};
+
+/// Exit code for a check or measurement that failed.
+pub const EXIT_FAILED: i32 = 1;
+/// Exit code for bad input (file, field or value).
+pub const EXIT_BAD_INPUT: i32 = 2;
+
+/// An error of a command, with the exit code it maps to.
+#[derive(Debug)]
+pub enum CliError {
+    /// A check or measurement failed (exit 1).
+    Failed(String),
+    /// Bad input: the message names the file, field and value (exit 2).
+    BadInput(anyhow::Error),
+    /// Anything else (exit 1).
+    Other(anyhow::Error),
+}
+
+impl CliError {
+    /// The process exit code.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Failed(_) | CliError::Other(_) => EXIT_FAILED,
+            CliError::BadInput(_) => EXIT_BAD_INPUT,
+        }
+    }
+}
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CliError::Failed(m) => write!(f, "{m}"),
+            CliError::BadInput(e) => write!(f, "bad input: {e:#}"),
+            CliError::Other(e) => write!(f, "{e:#}"),
+        }
+    }
+}
+
+/// drumcal: fit DEM contact parameters from rotating-drum photos and run drum studies.
+#[derive(Debug, Parser)]
+#[command(name = "drumcal", version, about)]
+pub struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the engine's verification suite (Chung & Ooi 1-8, rolling resistance, incline,
+    /// energy) and print reference vs simulated values.
+    Verify(verify::VerifyArgs),
+}
+
+/// Parses nothing; runs the parsed command.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    if let Some(n) = cli.threads {
+        if n == 0 {
+            return Err(CliError::BadInput(anyhow::anyhow!(
+                "--threads 0: give at least 1 thread"
+            )));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| CliError::Other(e.into()))?;
+    }
+    match cli.command {
+        Command::Verify(a) => verify::run(a),
+    }
+}

@@ -1,0 +1,63 @@
+//! `drumcal verify [--json] [--only NAME]`
+
+use clap::Args;
+use serde::Serialize;
+
+use super::CliError;
+use crate::verify::{self, Check};
+
+/// Arguments of `verify`.
+#[derive(Debug, Args)]
+pub struct VerifyArgs {
+    /// Print `{"checks":[...]}` on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Run only the groups whose name contains this (e.g. `rolling`, `hertz`).
+    #[arg(long)]
+    pub only: Option<String>,
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    checks: &'a [Check],
+}
+
+/// Runs the suite; exit 1 when any check fails.
+pub fn run(args: VerifyArgs) -> Result<(), CliError> {
+    let start = std::time::Instant::now();
+    let checks = verify::run(args.only.as_deref());
+    if checks.is_empty() {
+        let names: Vec<&str> = verify::SUITES.iter().map(|s| s.name).collect();
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--only {:?} matches no check group; groups are: {}",
+            args.only.unwrap_or_default(),
+            names.join(", ")
+        )));
+    }
+    if args.json {
+        let s = serde_json::to_string(&Report { checks: &checks })
+            .map_err(|e| CliError::Other(e.into()))?;
+        println!("{s}");
+    } else {
+        print!("{}", verify::table(&checks));
+    }
+    let failed: Vec<&Check> = checks.iter().filter(|c| !c.pass).collect();
+    eprintln!(
+        "{} checks, {} failed, {:.1} s",
+        checks.len(),
+        failed.len(),
+        start.elapsed().as_secs_f64()
+    );
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        let names: Vec<String> = failed
+            .iter()
+            .map(|c| format!("{} ({})", c.name, c.quantity))
+            .collect();
+        Err(CliError::Failed(format!(
+            "verification failed: {}",
+            names.join("; ")
+        )))
+    }
+}

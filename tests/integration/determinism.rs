@@ -1,0 +1,178 @@
+//! Same input and seed give bit-identical states at any thread count, and the blow-up guard.
+
+use drumcal::dem::{
+    Interaction, Material, Motion, PairTable, Particles, Rolling, RollingUnit, Shape, SimError,
+    Wall, World, WorldSettings,
+};
+use nalgebra::{Vector2, Vector3};
+
+fn drum_world(youngs_modulus: f64, dt: f64) -> World {
+    let beech = Material {
+        name: "beech".into(),
+        density: 727.0,
+        youngs_modulus,
+        poisson_ratio: 0.35,
+    };
+    let steel = Material {
+        name: "steel".into(),
+        density: 8030.0,
+        youngs_modulus,
+        poisson_ratio: 0.33,
+    };
+    let pp = Interaction {
+        restitution: 0.68,
+        sliding_friction: 0.32,
+        rolling: Rolling {
+            coefficient: 1e-5,
+            unit: RollingUnit::Metres,
+        },
+        tangential_damping: 0.0,
+    };
+    let pw = Interaction {
+        restitution: 0.57,
+        sliding_friction: 0.47,
+        rolling: Rolling {
+            coefficient: 5e-5,
+            unit: RollingUnit::Metres,
+        },
+        tangential_damping: 0.0,
+    };
+    let table = PairTable::new(vec![beech, steel], &[(0, 0, pp), (0, 1, pw)]).unwrap();
+    let (radius, length) = (0.1, 0.05);
+    let omega = 2.0;
+    let motion = Motion::rotating(omega);
+    let mut walls = vec![
+        Wall {
+            name: "shell".into(),
+            shape: Shape::Cylinder {
+                centre: Vector2::zeros(),
+                radius,
+            },
+            material: 1,
+            motion,
+        },
+        Wall {
+            name: "front".into(),
+            shape: Shape::Plane {
+                point: Vector3::zeros(),
+                normal: Vector3::z(),
+            },
+            material: 1,
+            motion,
+        },
+        Wall {
+            name: "back".into(),
+            shape: Shape::Plane {
+                point: Vector3::new(0.0, 0.0, length),
+                normal: -Vector3::z(),
+            },
+            material: 1,
+            motion,
+        },
+    ];
+    for k in 0..4 {
+        let a = k as f64 * std::f64::consts::FRAC_PI_2;
+        let (s, c) = a.sin_cos();
+        let base = Vector2::new(c, s) * radius;
+        let tip = Vector2::new(c, s) * (radius - 0.02);
+        let end = tip + Vector2::new(-s, c) * 0.02;
+        walls.push(Wall {
+            name: format!("lifter_{k}"),
+            shape: Shape::Polyline {
+                points: vec![base, tip, end],
+                thickness: 0.002,
+            },
+            material: 1,
+            motion,
+        });
+    }
+    let mut p = Particles::default();
+    let r = 0.004;
+    let mut k = 0u32;
+    'fill: for iz in 0..6 {
+        for iy in 0..30 {
+            for ix in 0..30 {
+                let x = Vector3::new(
+                    -0.08 + ix as f64 * 0.0083,
+                    -0.085 + iy as f64 * 0.0083,
+                    0.005 + iz as f64 * 0.0083,
+                );
+                if x.xy().norm() < radius - 0.025 {
+                    k += 1;
+                    // Slightly polydisperse, deterministic.
+                    let rr = r * (1.0 + 0.05 * ((k * 7919 % 11) as f64 / 10.0 - 0.5));
+                    p.push(&table, 0, rr, x);
+                    if p.len() == 1200 {
+                        break 'fill;
+                    }
+                }
+            }
+        }
+    }
+    World::new(
+        p,
+        walls,
+        table,
+        Vector3::new(0.0, -9.81, 0.0),
+        dt,
+        WorldSettings::default(),
+    )
+    .unwrap()
+}
+
+fn run_on(threads: usize, steps: u64) -> Particles {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut w = drum_world(1e7, 2e-5);
+        w.run(steps).unwrap();
+        assert!(w.contact_count().0 > 500, "the bed must be in contact");
+        w.particles
+    })
+}
+
+fn bits(v: &[Vector3<f64>]) -> Vec<[u64; 3]> {
+    v.iter()
+        .map(|x| [x.x.to_bits(), x.y.to_bits(), x.z.to_bits()])
+        .collect()
+}
+
+#[test]
+fn bit_identical_on_one_and_two_threads() {
+    let a = run_on(1, 10_000);
+    let b = run_on(2, 10_000);
+    assert_eq!(a.len(), 1200);
+    assert!(bits(&a.position) == bits(&b.position), "positions differ");
+    assert!(bits(&a.velocity) == bits(&b.velocity), "velocities differ");
+    assert!(
+        bits(&a.angular_velocity) == bits(&b.angular_velocity),
+        "angular velocities differ"
+    );
+    // The particles did move (the test is not trivially satisfied by a frozen system).
+    let moved = a.velocity.iter().filter(|v| v.norm() > 1e-3).count();
+    assert!(moved > 100, "only {moved} particles move");
+}
+
+#[test]
+fn too_large_a_step_is_an_error_naming_step_and_particle() {
+    let mut w = drum_world(1e7, 2e-3);
+    let err = w.run(20_000).unwrap_err();
+    match &err {
+        SimError::BlowUp { step, particle, .. } => {
+            assert!(*step > 0);
+            assert!(*particle < 1200);
+        }
+        other => panic!("unexpected error {other}"),
+    }
+    let msg = err.to_string();
+    assert!(msg.contains("reduce the time step"), "{msg}");
+    // Nothing non-finite was written into the state.
+    assert!(
+        w.particles
+            .position
+            .iter()
+            .all(|x| x.iter().all(|c| c.is_finite()))
+    );
+}

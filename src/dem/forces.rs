@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::contact::{ContactPoint, resolve};
 use super::material::PairTable;
-use super::neighbours::Neighbours;
+use super::neighbours::{Neighbours, PairStatic};
 use super::particles::Particles;
 use super::walls::{MAX_WALL_CONTACTS, Wall};
 
@@ -89,14 +89,15 @@ pub fn pair_forces(
     dt: f64,
 ) {
     slots.resize(nb.pairs.len(), PairSlot::default());
-    let pairs = &nb.pairs;
-    pairs
+    nb.pairs
         .par_chunks(CHUNK)
+        .zip(nb.statics.par_chunks(CHUNK))
         .zip(nb.springs.par_chunks_mut(CHUNK))
         .zip(slots.par_chunks_mut(CHUNK))
-        .for_each(|((pairs, springs), slots)| {
-            for ((&[i, j], spring), slot) in pairs.iter().zip(springs).zip(slots) {
-                *slot = pair_contact(p, table, i as usize, j as usize, spring, dt);
+        .for_each(|(((pairs, statics), springs), slots)| {
+            for (((&[i, j], st), spring), slot) in pairs.iter().zip(statics).zip(springs).zip(slots)
+            {
+                *slot = pair_contact(p, table, i as usize, j as usize, st, spring, dt);
             }
         });
 }
@@ -107,6 +108,7 @@ fn pair_contact(
     table: &PairTable,
     i: usize,
     j: usize,
+    st: &PairStatic,
     spring: &mut Vector3<f64>,
     dt: f64,
 ) -> PairSlot {
@@ -119,14 +121,14 @@ fn pair_contact(
         return PairSlot::default();
     }
     let dist = dist2.sqrt();
-    let n = d / dist;
+    let n = d * (1.0 / dist);
     let (wi, wj) = (p.angular_velocity[i], p.angular_velocity[j]);
     let c = ContactPoint {
         normal: n,
         overlap: sum - dist,
-        r_eff: ri * rj / sum,
-        m_eff: p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]),
-        inv_inertia_sum: p.inv_inertia[i] + p.inv_inertia[j],
+        r_eff: st.r_eff,
+        m_eff: st.m_eff,
+        inv_inertia_sum: st.inv_inertia_sum,
         v_rel: p.velocity[i] - p.velocity[j] - (wi * ri + wj * rj).cross(&n),
         w_rel: wi - wj,
     };
@@ -215,8 +217,10 @@ pub fn gather_walls_kick(
                 }
                 // Wall contacts, with their histories keyed by (wall, feature).
                 let (x, r, v, w) = (position[i], radius[i], vel[k], omg[k]);
-                let old = hist[k];
-                let mut new = WallHistory::default();
+                let old = &hist[k];
+                let mut keys = [0u32; MAX_WALL_CONTACTS];
+                let mut springs = [Vector3::zeros(); MAX_WALL_CONTACTS];
+                let mut count = 0usize;
                 let mut overflow = false;
                 let w0 = inp.nb.wall_start[i] as usize;
                 let w1 = inp.nb.wall_start[i + 1] as usize;
@@ -240,17 +244,19 @@ pub fn gather_walls_kick(
                         f += cf.force;
                         t += cf.rolling - n.cross(&cf.tangential) * r;
                         worst = worst.max(hit.overlap / r);
-                        let slot = new.len as usize;
-                        if slot < MAX_WALL_CONTACTS {
-                            new.keys[slot] = key;
-                            new.springs[slot] = spring;
-                            new.len += 1;
+                        if count < MAX_WALL_CONTACTS {
+                            keys[count] = key;
+                            springs[count] = spring;
+                            count += 1;
                         } else {
                             overflow = true;
                         }
                     });
                 }
-                hist[k] = new;
+                let h = &mut hist[k];
+                h.len = count as u8;
+                h.keys[..count].copy_from_slice(&keys[..count]);
+                h.springs[..count].copy_from_slice(&springs[..count]);
                 let vn = v + f * (inv_mass[i] * inp.half_kick);
                 let wn = w + t * (inv_inertia[i] * inp.half_kick);
                 vel[k] = vn;
@@ -258,9 +264,9 @@ pub fn gather_walls_kick(
                 frc[k] = f;
                 trq[k] = t;
                 if fault.is_none() {
-                    let reason = if !(vn.iter().chain(wn.iter()).chain(x.iter()))
-                        .all(|a| a.is_finite())
-                    {
+                    // A sum is finite only when every term is.
+                    let sum = vn.x + vn.y + vn.z + wn.x + wn.y + wn.z + x.x + x.y + x.z;
+                    let reason = if !sum.is_finite() {
                         Some("has a non-finite position or velocity".to_string())
                     } else if worst > inp.max_overlap_ratio {
                         Some(format!(

@@ -11,6 +11,17 @@ use nalgebra::Vector3;
 use super::particles::Particles;
 use super::walls::Wall;
 
+/// Constants of one candidate pair: they depend only on the two particles.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairStatic {
+    /// Effective radius R* = R_i R_j / (R_i + R_j), m.
+    pub r_eff: f64,
+    /// Effective mass m* = m_i m_j / (m_i + m_j), kg.
+    pub m_eff: f64,
+    /// 1/I_i + 1/I_j, 1/(kg m^2).
+    pub inv_inertia_sum: f64,
+}
+
 /// Verlet lists and the per-particle gather index.
 #[derive(Clone, Debug, Default)]
 pub struct Neighbours {
@@ -20,6 +31,8 @@ pub struct Neighbours {
     pub pairs: Vec<[u32; 2]>,
     /// Tangential spring history per pair, m (zero while the pair does not touch).
     pub springs: Vec<Vector3<f64>>,
+    /// Per-pair constants of the contact law, computed at the build.
+    pub statics: Vec<PairStatic>,
     /// For particle p, `gather[gather_start[p]..gather_start[p + 1]]` lists `2 * pair + side`
     /// (side 0: p is the pair's i, side 1: p is its j), in pair order.
     pub gather_start: Vec<u32>,
@@ -37,6 +50,7 @@ pub struct Neighbours {
     cell_of: Vec<u32>,
     cell_start: Vec<u32>,
     order: Vec<u32>,
+    fill: Vec<u32>,
     new_pairs: Vec<[u32; 2]>,
     new_springs: Vec<Vector3<f64>>,
     row: Vec<u32>,
@@ -63,7 +77,7 @@ impl Neighbours {
             .iter()
             .zip(&self.wall_angles)
             .map(|(w, a0)| {
-                let turned = (w.motion.angle - a0).abs();
+                let turned = (w.motion.angle() - a0).abs();
                 if turned == 0.0 {
                     0.0
                 } else {
@@ -82,7 +96,7 @@ impl Neighbours {
         self.reference.extend_from_slice(&particles.position);
         self.wall_angles.clear();
         self.wall_angles
-            .extend(walls.iter().map(|w| w.motion.angle));
+            .extend(walls.iter().map(|w| w.motion.angle()));
         self.builds += 1;
     }
 
@@ -127,7 +141,9 @@ impl Neighbours {
             }
             self.order.clear();
             self.order.resize(n, 0);
-            let mut fill = self.cell_start.clone();
+            self.fill.clear();
+            self.fill.extend_from_slice(&self.cell_start);
+            let fill = &mut self.fill;
             for (i, &c) in self.cell_of.iter().enumerate() {
                 self.order[fill[c as usize] as usize] = i as u32;
                 fill[c as usize] += 1;
@@ -176,6 +192,17 @@ impl Neighbours {
         }
         std::mem::swap(&mut self.pairs, &mut self.new_pairs);
         std::mem::swap(&mut self.springs, &mut self.new_springs);
+        self.statics.clear();
+        self.statics.extend(self.pairs.iter().map(|&[i, j]| {
+            let (i, j) = (i as usize, j as usize);
+            let (ri, rj) = (rad[i], rad[j]);
+            let (mi, mj) = (particles.mass[i], particles.mass[j]);
+            PairStatic {
+                r_eff: ri * rj / (ri + rj),
+                m_eff: mi * mj / (mi + mj),
+                inv_inertia_sum: particles.inv_inertia[i] + particles.inv_inertia[j],
+            }
+        }));
         // Gather index: each particle's pairs in pair order.
         self.gather_start.clear();
         self.gather_start.resize(n + 1, 0);

@@ -47,8 +47,10 @@ pub struct Motion {
     pub centre: Vector2<f64>,
     /// Angular velocity about +z, rad/s (a clockwise drum seen from the front is positive).
     pub angular_velocity: f64,
-    /// Current rotation angle, rad.
-    pub angle: f64,
+    angle: f64,
+    // cos and sin of `angle`, kept with it so contacts do not evaluate them per particle.
+    cos: f64,
+    sin: f64,
 }
 
 impl Motion {
@@ -57,6 +59,8 @@ impl Motion {
         centre: Vector2::new(0.0, 0.0),
         angular_velocity: 0.0,
         angle: 0.0,
+        cos: 1.0,
+        sin: 0.0,
     };
 
     /// Rotation about the z axis through the origin at `angular_velocity` rad/s.
@@ -67,16 +71,40 @@ impl Motion {
         }
     }
 
+    /// The same motion, turned to `angle` rad.
+    pub fn at_angle(mut self, angle: f64) -> Motion {
+        self.set_angle(angle);
+        self
+    }
+
+    /// Current rotation angle, rad.
+    pub fn angle(&self) -> f64 {
+        self.angle
+    }
+
+    /// Sets the rotation angle, rad.
+    pub fn set_angle(&mut self, angle: f64) {
+        self.angle = angle;
+        (self.sin, self.cos) = angle.sin_cos();
+    }
+
+    /// Advances the prescribed motion by `dt` s.
+    pub fn advance(&mut self, dt: f64) {
+        if self.angular_velocity != 0.0 {
+            self.set_angle(self.angle + self.angular_velocity * dt);
+        }
+    }
+
     #[inline(always)]
     fn body_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        let (s, c) = self.angle.sin_cos();
+        let (s, c) = (self.sin, self.cos);
         let (x, y) = (p.x - self.centre.x, p.y - self.centre.y);
         Vector3::new(c * x + s * y, -s * x + c * y, p.z)
     }
 
     #[inline(always)]
     fn rotate_to_world(&self, v: &Vector3<f64>) -> Vector3<f64> {
-        let (s, c) = self.angle.sin_cos();
+        let (s, c) = (self.sin, self.cos);
         Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
     }
 
@@ -335,10 +363,7 @@ mod tests {
                 radius: 1.0,
             },
             material: 0,
-            motion: Motion {
-                angle: 0.7,
-                ..Motion::rotating(2.0)
-            },
+            motion: Motion::rotating(2.0).at_angle(0.7),
         };
         let h = collect(&w, Vector3::new(0.0, -0.95, 0.3), 0.1);
         assert_eq!(h.len(), 1);
@@ -353,10 +378,7 @@ mod tests {
     #[test]
     fn rotated_polyline_is_found_in_world() {
         let mut w = l_lifter();
-        w.motion = Motion {
-            angle: std::f64::consts::FRAC_PI_2,
-            ..Motion::FIXED
-        };
+        w.motion = Motion::FIXED.at_angle(std::f64::consts::FRAC_PI_2);
         // The first leg (0,0)-(1,0) now lies along +y.
         let h = collect(&w, Vector3::new(0.1, 0.5, 0.0), 0.15);
         assert_eq!(h.len(), 1);

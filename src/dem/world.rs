@@ -1,5 +1,7 @@
 //! The world and its time step.
 
+use std::time::Instant;
+
 use nalgebra::Vector3;
 use thiserror::Error;
 
@@ -74,6 +76,19 @@ impl Energy {
     }
 }
 
+/// Wall-clock time spent in each stage of the step, s (for benchmarks and profiles).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Opening half kick and drift.
+    pub kick_drift: f64,
+    /// Neighbour-list rebuilds.
+    pub neighbours: f64,
+    /// Pair contacts.
+    pub pairs: f64,
+    /// Gather, wall contacts, closing half kick.
+    pub gather_walls: f64,
+}
+
 /// Particles, walls, pair parameters and the state of the contacts.
 #[derive(Clone, Debug)]
 pub struct World {
@@ -95,6 +110,7 @@ pub struct World {
     neighbours: Neighbours,
     slots: Vec<PairSlot>,
     wall_history: Vec<WallHistory>,
+    times: StageTimes,
 }
 
 impl World {
@@ -165,6 +181,7 @@ impl World {
             neighbours: Neighbours::new(skin),
             slots: Vec::new(),
             wall_history: vec![WallHistory::default(); n],
+            times: StageTimes::default(),
         };
         world.neighbours.build(&world.particles, &world.walls);
         // Forces at t = 0 for the first half kick (no velocity change, no history).
@@ -175,15 +192,19 @@ impl World {
     /// Advances one step of velocity Verlet.
     pub fn step(&mut self) -> Result<(), SimError> {
         let dt = self.dt;
+        let t0 = Instant::now();
         // Half kick with the last forces, then drift; tells how far particles moved.
         let moved = forces::kick_drift(&mut self.particles, self.neighbours.reference(), dt);
         // Prescribed wall motion to the end of the step.
         for w in &mut self.walls {
-            w.motion.angle += w.motion.angular_velocity * dt;
+            w.motion.advance(dt);
         }
+        let t1 = Instant::now();
+        self.times.kick_drift += (t1 - t0).as_secs_f64();
         // Verlet lists: rebuild only past half the skin; springs carried over.
         if self.neighbours.needs_rebuild(moved, &self.walls) {
             self.neighbours.build(&self.particles, &self.walls);
+            self.times.neighbours += t1.elapsed().as_secs_f64();
         }
         self.time += dt;
         self.step_index += 1;
@@ -200,6 +221,7 @@ impl World {
     }
 
     fn forces(&mut self, dt: f64, half_kick: f64) -> Result<(), SimError> {
+        let t0 = Instant::now();
         // Pairs: geometry + law, one independent slot each.
         forces::pair_forces(
             &self.particles,
@@ -208,6 +230,8 @@ impl World {
             &mut self.slots,
             dt,
         );
+        let t1 = Instant::now();
+        self.times.pairs += (t1 - t0).as_secs_f64();
         // Per particle: gather pairs, walls, gravity; closing half kick; guard.
         let input = GatherInput {
             table: &self.table,
@@ -219,7 +243,9 @@ impl World {
             half_kick,
             max_overlap_ratio: self.settings.max_overlap_ratio,
         };
-        match forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input) {
+        let fault = forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input);
+        self.times.gather_walls += t1.elapsed().as_secs_f64();
+        match fault {
             None => Ok(()),
             Some(f) => Err(SimError::BlowUp {
                 step: self.step_index,
@@ -229,6 +255,16 @@ impl World {
                 dt: self.dt,
             }),
         }
+    }
+
+    /// Time spent per stage so far, s.
+    pub fn stage_times(&self) -> StageTimes {
+        self.times
+    }
+
+    /// Number of candidate pairs in the Verlet list.
+    pub fn candidate_pairs(&self) -> usize {
+        self.neighbours.pairs.len()
     }
 
     /// Number of neighbour-list builds so far.

@@ -3,5 +3,7 @@
 //! Layers, top to bottom: `cli` -> `verify` -> `dem`. See README.md and ../shared/SPEC.md.
 
 pub mod cli;
+pub mod config;
 pub mod dem;
+pub mod drum;
 pub mod verify;

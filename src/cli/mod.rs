@@ -1,6 +1,8 @@
 //! Command-line interface: argument parsing and the commands, one file each. Commands only
 //! parse, validate and call the library.
 
+pub mod bench;
+pub mod simulate;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -59,6 +61,10 @@ pub enum Command {
     /// Run the engine's verification suite (Chung & Ooi 1-8, rolling resistance, incline,
     /// energy) and print reference vs simulated values.
     Verify(verify::VerifyArgs),
+    /// Simulate a drum: fill (or load the cached settled bed), rotate, write outputs.
+    Simulate(simulate::SimulateArgs),
+    /// Measure particle-timesteps per second on the standard drums.
+    Bench(bench::BenchArgs),
 }
 
 /// Parses nothing; runs the parsed command.
@@ -76,5 +82,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     }
     match cli.command {
         Command::Verify(a) => verify::run(a),
+        Command::Simulate(a) => simulate::run_command(a),
+        Command::Bench(a) => bench::run_command(a),
     }
 }

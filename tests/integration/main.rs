@@ -1,4 +1,5 @@
 //! The integration test binary: one binary, one module per area.
 
 mod determinism;
+mod drum;
 mod verify_suite;

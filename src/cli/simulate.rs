@@ -1,0 +1,230 @@
+//! `drumcal simulate [SCENARIO] [--out DIR] [overrides]`
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use super::CliError;
+use crate::config::ConfigError;
+use crate::config::scenario::{Scenario, ScenarioFile};
+use crate::drum::run::{Observer, RunReport, TimeSeries, run};
+use crate::drum::{drum_world, fill};
+
+/// Common scenario fields that flags can set or override.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ScenarioFlags {
+    /// Drum configuration: 0L+0I, 10L+0I, 10L+1I or 10L+4I.
+    #[arg(long)]
+    pub drum: Option<String>,
+    /// Material: dry, wet, or a material TOML file.
+    #[arg(long)]
+    pub material: Option<String>,
+    /// Fill level (bulk volume / drum volume, e.g. 0.10).
+    #[arg(long, conflicts_with = "particles")]
+    pub fill: Option<f64>,
+    /// Explicit particle count.
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// Drum speed, rpm.
+    #[arg(long)]
+    pub rpm: Option<f64>,
+    /// Run length in revolutions.
+    #[arg(long, conflicts_with = "seconds")]
+    pub revolutions: Option<f64>,
+    /// Run length in seconds.
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Filling seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Time step, s (default automatic).
+    #[arg(long)]
+    pub dt: Option<f64>,
+}
+
+impl ScenarioFlags {
+    /// Applies the flags on top of a scenario file.
+    pub fn apply(&self, f: &mut ScenarioFile) {
+        if let Some(d) = &self.drum {
+            f.drum.configuration = Some(d.clone());
+            f.drum.lifters = None;
+            f.drum.crosses = None;
+        }
+        if let Some(m) = &self.material {
+            f.material.name = m.clone();
+        }
+        if let Some(x) = self.fill {
+            f.operating.fill = Some(x);
+            f.operating.particles = None;
+        }
+        if let Some(n) = self.particles {
+            f.operating.particles = Some(n);
+            f.operating.fill = None;
+        }
+        if let Some(r) = self.rpm {
+            f.operating.rpm = Some(r);
+        }
+        if let Some(r) = self.revolutions {
+            f.run.revolutions = Some(r);
+            f.run.seconds = None;
+        }
+        if let Some(s) = self.seconds {
+            f.run.seconds = Some(s);
+            f.run.revolutions = None;
+        }
+        if let Some(s) = self.seed {
+            f.run.seed = Some(s);
+        }
+        if let Some(dt) = self.dt {
+            f.run.dt = Some(dt);
+        }
+    }
+}
+
+/// Arguments of `simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Scenario TOML file (optional when the flags give drum, fill and rpm).
+    pub scenario: Option<PathBuf>,
+    /// Output folder (default results/simulate-<drum>-<rpm>rpm).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Folder of the settled-bed cache.
+    #[arg(long, default_value = "results/cache")]
+    pub cache: PathBuf,
+    /// Scenario overrides.
+    #[command(flatten)]
+    pub flags: ScenarioFlags,
+}
+
+/// Loads the scenario file (if any), applies the flags and validates.
+pub fn scenario(path: Option<&Path>, flags: &ScenarioFlags) -> Result<Scenario, ConfigError> {
+    let (mut file, name, dir) = match path {
+        Some(p) => (
+            ScenarioFile::load(p)?,
+            p.display().to_string(),
+            p.parent().map(Path::to_path_buf).unwrap_or_default(),
+        ),
+        None => (
+            ScenarioFile::default(),
+            "<command line>".to_string(),
+            PathBuf::from("."),
+        ),
+    };
+    flags.apply(&mut file);
+    file.resolve(&name, &dir)
+}
+
+#[derive(Serialize)]
+struct Summary<'a> {
+    drum: &'a str,
+    material: &'a str,
+    fill: Option<f64>,
+    rpm: f64,
+    seed: u64,
+    settle_time_s: f64,
+    #[serde(flatten)]
+    report: &'a RunReport,
+}
+
+/// A spinner for settling, then a bar over the run's steps.
+pub fn progress_bar(steps: u64) -> ProgressBar {
+    let pb = ProgressBar::new(steps);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {percent}% {msg} ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    pb
+}
+
+/// Fills (or loads the cached bed), reporting settling progress on a spinner.
+pub fn settled(s: &Scenario, cache: &Path) -> Result<fill::SettledBed, CliError> {
+    let pb = ProgressBar::new_spinner();
+    let bed = fill::settled_bed(
+        &s.geometry,
+        &s.material,
+        s.particles,
+        s.seed,
+        s.dt,
+        Some(cache),
+        |t| {
+            pb.set_message(format!("settling {} particles: t = {t:.2} s", s.particles));
+            pb.tick();
+        },
+    )
+    .map_err(|e| CliError::Failed(e.to_string()))?;
+    pb.finish_and_clear();
+    Ok(bed)
+}
+
+/// Runs the command.
+pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
+    let s = scenario(args.scenario.as_deref(), &args.flags)
+        .map_err(|e| CliError::BadInput(e.into()))?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("results/simulate-{}-{}rpm", s.geometry.name, s.rpm))
+    });
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("cannot create the output folder {}", out.display()))
+        .map_err(CliError::Other)?;
+    let bed = settled(&s, &args.cache)?;
+    let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let io = |e: std::io::Error| {
+        CliError::Other(anyhow::Error::new(e).context(format!("writing into {}", out.display())))
+    };
+    let mut observers: Vec<Box<dyn Observer>> = vec![Box::new(
+        TimeSeries::create(
+            &out.join("timeseries.csv"),
+            s.output.timeseries_interval.max(s.dt),
+        )
+        .map_err(io)?,
+    )];
+    let steps = (s.duration / s.dt).round() as u64;
+    let pb = progress_bar(steps);
+    let report = run(
+        &mut world,
+        &s.geometry,
+        s.duration,
+        &mut observers,
+        |t, done| {
+            pb.set_position(done);
+            let rate = done as f64 / pb.elapsed().as_secs_f64().max(1e-9);
+            pb.set_message(format!("t = {t:.2}/{:.2} s, {rate:.0} steps/s", s.duration));
+        },
+    )
+    .map_err(io)?;
+    pb.finish_and_clear();
+    let summary = Summary {
+        drum: &s.geometry.name,
+        material: &s.material.name,
+        fill: s.fill,
+        rpm: s.rpm,
+        seed: s.seed,
+        settle_time_s: bed.settle_time,
+        report: &report,
+    };
+    let json = serde_json::to_string_pretty(&summary).expect("serialisable");
+    std::fs::write(out.join("summary.json"), &json).map_err(io)?;
+    eprintln!(
+        "{} particles, dt {:.3e} s, {} steps in {:.1} s: {:.3e} particle-steps/s; wrote {}",
+        report.particles,
+        report.dt,
+        report.steps,
+        report.wall_s,
+        report.particle_steps_per_s,
+        out.display()
+    );
+    match report.error {
+        None => Ok(()),
+        Some(e) => Err(CliError::Failed(format!(
+            "{e} (outputs up to the failure are in {})",
+            out.display()
+        ))),
+    }
+}

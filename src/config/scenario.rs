@@ -1,0 +1,326 @@
+//! Scenario files: one drum run (drum, material, operating point, run length, outputs).
+//!
+//! ```toml
+//! [drum]
+//! configuration = "10L+1I"      # or explicit [[drum.lifters]] / [[drum.crosses]]
+//! [material]
+//! name = "dry"                  # dry | wet | path/to/material.toml
+//! [operating]
+//! fill = 0.10                   # bulk volume / drum volume (or particles = N)
+//! rpm = 5.0
+//! [run]
+//! revolutions = 3.0             # or seconds = 10.0
+//! seed = 1
+//! [output]
+//! snapshot_interval = 0.5       # s between VTK snapshots (0: none)
+//! ```
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::material::MaterialFile;
+use super::{ConfigError, read_toml};
+use crate::drum::geometry::{DrumGeometry, DrumSpec};
+
+fn default_packing() -> f64 {
+    0.6
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_material() -> String {
+    "dry".into()
+}
+
+/// `[material]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialRef {
+    /// `dry`, `wet`, or a material TOML path (relative to the scenario file).
+    #[serde(default = "default_material")]
+    pub name: String,
+}
+
+impl Default for MaterialRef {
+    fn default() -> Self {
+        MaterialRef {
+            name: default_material(),
+        }
+    }
+}
+
+/// `[operating]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct OperatingSpec {
+    /// Fill level: bulk particle volume over drum volume (0.10 = 10 %).
+    #[serde(default)]
+    pub fill: Option<f64>,
+    /// Explicit particle count (instead of `fill`).
+    #[serde(default)]
+    pub particles: Option<usize>,
+    /// Bulk packing fraction used to turn `fill` into a count (SPEC 2: 0.6).
+    #[serde(default)]
+    pub packing_fraction: Option<f64>,
+    /// Drum speed, rpm.
+    #[serde(default)]
+    pub rpm: Option<f64>,
+}
+
+/// `[run]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// Run length in drum revolutions.
+    #[serde(default)]
+    pub revolutions: Option<f64>,
+    /// Run length in seconds (instead of `revolutions`).
+    #[serde(default)]
+    pub seconds: Option<f64>,
+    /// Time step, s (default: automatic, SPEC 1.6).
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// Largest expected impact speed for the automatic step, m/s (default sqrt(2 g D)).
+    #[serde(default)]
+    pub max_impact_speed: Option<f64>,
+    /// Seed of the filling.
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// Worker threads.
+    #[serde(default)]
+    pub threads: Option<usize>,
+}
+
+/// `[output]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Seconds between VTK snapshots (0: none).
+    pub snapshot_interval: f64,
+    /// Seconds between rendered front-view frames (0: none).
+    pub frame_interval: f64,
+    /// Seconds between rows of the time-series CSV.
+    pub timeseries_interval: f64,
+    /// Width and height of rendered frames, px.
+    pub frame_size: u32,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            snapshot_interval: 0.5,
+            frame_interval: 0.5,
+            timeseries_interval: 0.01,
+            frame_size: 1000,
+        }
+    }
+}
+
+/// A scenario file as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// The drum.
+    #[serde(default)]
+    pub drum: DrumSpec,
+    /// The material.
+    #[serde(default)]
+    pub material: MaterialRef,
+    /// The operating point.
+    #[serde(default)]
+    pub operating: OperatingSpec,
+    /// Run length and numerics.
+    #[serde(default)]
+    pub run: RunSpec,
+    /// Outputs.
+    #[serde(default)]
+    pub output: OutputSpec,
+}
+
+/// A validated scenario, ready to run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// The drum.
+    pub geometry: DrumGeometry,
+    /// The material.
+    pub material: MaterialFile,
+    /// Particle count.
+    pub particles: usize,
+    /// Fill level the count came from (None for an explicit count).
+    pub fill: Option<f64>,
+    /// Drum speed, rpm.
+    pub rpm: f64,
+    /// Simulated time, s.
+    pub duration: f64,
+    /// Time step, s.
+    pub dt: f64,
+    /// Filling seed.
+    pub seed: u64,
+    /// Worker threads (None: all cores).
+    pub threads: Option<usize>,
+    /// Outputs.
+    pub output: OutputSpec,
+}
+
+impl ScenarioFile {
+    /// Reads a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        read_toml(path)
+    }
+
+    /// Validates and resolves; `file` names the scenario and `dir` resolves relative paths.
+    pub fn resolve(&self, file: &str, dir: &Path) -> Result<Scenario, ConfigError> {
+        let err = |m: String| ConfigError::new(file, m);
+        let geometry = DrumGeometry::from_spec(&self.drum, file)?;
+        let mname = &self.material.name;
+        let material = if mname.ends_with(".toml") {
+            MaterialFile::load(&dir.join(mname))?
+        } else {
+            MaterialFile::builtin(mname).map_err(|e| err(e.message))?
+        };
+        let op = &self.operating;
+        let packing = op.packing_fraction.unwrap_or(default_packing());
+        if !(packing > 0.0 && packing < 0.75) {
+            return Err(err(format!(
+                "[operating] packing_fraction = {packing} must lie in (0, 0.75)"
+            )));
+        }
+        let (particles, fill) = match (op.fill, op.particles) {
+            (Some(_), Some(_)) => {
+                return Err(err(
+                    "[operating] give either fill or particles, not both".into()
+                ));
+            }
+            (None, None) => {
+                return Err(err(
+                    "[operating] fill (e.g. 0.10) or particles is required".into()
+                ));
+            }
+            (Some(f), None) => {
+                if !(f > 0.0 && f < 1.0) {
+                    return Err(err(format!(
+                        "[operating] fill = {f} must lie in (0, 1): it is the bulk volume over \
+                         the drum volume (0.10 for 10 %)"
+                    )));
+                }
+                (
+                    crate::drum::fill::particle_count(&geometry, &material, f, packing),
+                    Some(f),
+                )
+            }
+            (None, Some(n)) => (n, None),
+        };
+        if particles == 0 {
+            return Err(err("[operating] the particle count is zero".into()));
+        }
+        let rpm = op
+            .rpm
+            .ok_or_else(|| err("[operating] rpm is required (e.g. rpm = 5)".into()))?;
+        if !(rpm.is_finite() && rpm >= 0.0) {
+            return Err(err(format!("[operating] rpm = {rpm} must be >= 0")));
+        }
+        let run = &self.run;
+        let duration = match (run.revolutions, run.seconds) {
+            (Some(_), Some(_)) => {
+                return Err(err(
+                    "[run] give either revolutions or seconds, not both".into()
+                ));
+            }
+            (Some(r), None) => {
+                if rpm == 0.0 {
+                    return Err(err(
+                        "[run] revolutions needs rpm > 0; give seconds for a resting drum".into(),
+                    ));
+                }
+                r * 60.0 / rpm
+            }
+            (None, Some(s)) => s,
+            (None, None) => {
+                return Err(err("[run] revolutions or seconds is required".into()));
+            }
+        };
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(err(format!(
+                "[run] the run length {duration} s must be positive"
+            )));
+        }
+        let dt = match run.dt {
+            Some(dt) if !(dt.is_finite() && dt > 0.0) => {
+                return Err(err(format!("[run] dt = {dt} s must be positive")));
+            }
+            Some(dt) => dt,
+            None => crate::drum::auto_dt(&geometry, &material, run.max_impact_speed),
+        };
+        if let Some(t) = run.threads
+            && t == 0
+        {
+            return Err(err("[run] threads = 0: give at least 1".into()));
+        }
+        let o = &self.output;
+        for (name, v) in [
+            ("snapshot_interval", o.snapshot_interval),
+            ("frame_interval", o.frame_interval),
+            ("timeseries_interval", o.timeseries_interval),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(err(format!("[output] {name} = {v} s must be >= 0")));
+            }
+        }
+        if !(64..=8192).contains(&o.frame_size) {
+            return Err(err(format!(
+                "[output] frame_size = {} px must lie in 64..=8192",
+                o.frame_size
+            )));
+        }
+        Ok(Scenario {
+            geometry,
+            material,
+            particles,
+            fill,
+            rpm,
+            duration,
+            dt,
+            seed: run.seed.unwrap_or(default_seed()),
+            threads: run.threads,
+            output: self.output.clone(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::parse_toml;
+
+    fn resolve(text: &str) -> Result<Scenario, ConfigError> {
+        parse_toml::<ScenarioFile>(text, "s.toml")?.resolve("s.toml", Path::new("."))
+    }
+
+    #[test]
+    fn plain_drum_at_ten_percent() {
+        let s = resolve("[operating]\nfill = 0.10\nrpm = 5\n[run]\nrevolutions = 1\n").unwrap();
+        // SPEC 2: about 3478 dry particles (9.9 mm nominal; the histogram shifts it a little).
+        assert!(
+            (s.particles as f64 - 3478.0).abs() < 100.0,
+            "{}",
+            s.particles
+        );
+        assert!((s.duration - 12.0).abs() < 1e-12);
+        assert!(s.dt > 1e-6 && s.dt < 1e-4, "{}", s.dt);
+    }
+
+    #[test]
+    fn bad_values_name_key_and_value() {
+        let e = resolve("[operating]\nfill = 1.5\nrpm = 5\n[run]\nseconds = 1\n").unwrap_err();
+        assert!(e.to_string().contains("fill = 1.5"), "{e}");
+        let e = resolve("[operating]\nfill = 0.1\nrpm = 5\nspeed = 3\n[run]\nseconds = 1\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("speed"), "{e}");
+        let e = resolve("[operating]\nfill = 0.1\n[run]\nseconds = 1\n").unwrap_err();
+        assert!(e.to_string().contains("rpm"), "{e}");
+        let e =
+            resolve("[operating]\nfill = 0.1\nrpm = 5\n[run]\nseconds = 1\ndt = -1\n").unwrap_err();
+        assert!(e.to_string().contains("dt = -1"), "{e}");
+    }
+}

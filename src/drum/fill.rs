@@ -1,0 +1,258 @@
+//! Filling a drum and settling the bed, with an on-disk cache of settled beds.
+//!
+//! Particles are placed without overlap on a cubic lattice (spacing 1.02 x the largest
+//! diameter) inside the drum, clear of the shell, the end walls and the internals, taking the
+//! lowest lattice sites first with a small seeded jitter; radii are drawn from the material's
+//! size histogram. The bed then settles under gravity in the resting drum until the mean
+//! kinetic energy per particle is below `SETTLED_SPEED` squared times half the mean mass (a mean
+//! speed of about 2 mm/s), checked every 0.02 s of simulated time.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Vector2, Vector3};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use rand_xoshiro::rand_core::{RngCore, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use super::geometry::DrumGeometry;
+use crate::config::material::{MaterialFile, PARTICLE, WALL};
+use crate::dem::{Particles, SimError, World, WorldSettings};
+
+/// Version of the filling procedure; part of the cache key, bump it when filling changes.
+pub const FILL_VERSION: u32 = 1;
+/// Mean particle speed below which a bed counts as settled, m/s.
+pub const SETTLED_SPEED: f64 = 0.002;
+/// Longest settling time before giving up, s.
+pub const MAX_SETTLE_TIME: f64 = 10.0;
+
+fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Number of particles for fill level `fill` (bulk volume over drum volume) at packing fraction
+/// `packing`: N = F V_drum phi / V_p,mean (SPEC 2).
+pub fn particle_count(
+    geometry: &DrumGeometry,
+    material: &MaterialFile,
+    fill: f64,
+    packing: f64,
+) -> usize {
+    (fill * geometry.volume() * packing / material.mean_particle_volume()).round() as usize
+}
+
+/// Places `n` particles (radii from the histogram) on free lattice sites, lowest first.
+pub fn place(
+    geometry: &DrumGeometry,
+    material: &MaterialFile,
+    n: usize,
+    seed: u64,
+) -> Result<Particles, String> {
+    let table = material.pair_table();
+    let dist = material.size_distribution();
+    let (_, dmax) = material.diameter_range();
+    let spacing = 1.02 * dmax;
+    let clear = 0.5 * dmax * 1.01;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let r = geometry.radius;
+    let m = (2.0 * r / spacing).ceil() as i64;
+    let nz = ((geometry.length - 2.0 * clear) / spacing).floor() as i64 + 1;
+    let mut sites = Vec::new();
+    for iy in -m..=m {
+        for ix in -m..=m {
+            let q = Vector2::new(ix as f64 * spacing, iy as f64 * spacing);
+            if q.norm() + clear > r || geometry.plate_clearance(q) < clear {
+                continue;
+            }
+            for iz in 0..nz.max(0) {
+                sites.push(Vector3::new(q.x, q.y, clear + iz as f64 * spacing));
+            }
+        }
+    }
+    if sites.len() < n {
+        return Err(format!(
+            "{n} particles do not fit in the drum: at most {} can be placed (lower the fill \
+             level or the particle count)",
+            sites.len()
+        ));
+    }
+    // Lowest first; ties in a fixed order (x, then z).
+    sites.sort_by(|a, b| {
+        (a.y, a.x, a.z)
+            .partial_cmp(&(b.y, b.x, b.z))
+            .expect("finite")
+    });
+    let mut p = Particles::default();
+    let jitter = 0.5 * (spacing - dmax);
+    for site in sites.into_iter().take(n) {
+        let mut u = uniform(&mut rng);
+        let mut d = dist.last().expect("validated").0;
+        for &(di, fi) in &dist {
+            if u < fi {
+                d = di;
+                break;
+            }
+            u -= fi;
+        }
+        let j = Vector3::new(uniform(&mut rng), uniform(&mut rng), uniform(&mut rng))
+            .map(|v| (v - 0.5) * jitter);
+        p.push(&table, PARTICLE, 0.5 * d, site + j);
+    }
+    Ok(p)
+}
+
+/// A settled bed as stored in the cache.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SettledBed {
+    /// Hash of everything the bed depends on.
+    pub key: String,
+    /// Particle radii, m.
+    pub radii: Vec<f64>,
+    /// Positions, m.
+    pub positions: Vec<[f64; 3]>,
+    /// Simulated settling time, s.
+    pub settle_time: f64,
+}
+
+/// What a settled bed depends on; hashed into the cache key.
+#[derive(Serialize)]
+struct BedKey<'a> {
+    version: u32,
+    geometry: &'a DrumGeometry,
+    particle: &'a crate::config::material::BulkSpec,
+    wall: &'a crate::config::material::BulkSpec,
+    pp: &'a crate::dem::Interaction,
+    pw: &'a crate::dem::Interaction,
+    n: usize,
+    seed: u64,
+    dt: u64,
+}
+
+/// FNV-1a 64-bit hash, stable across platforms and releases (std's hasher is not).
+pub fn stable_hash(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Cache key of the settled bed for these inputs.
+pub fn bed_key(
+    geometry: &DrumGeometry,
+    material: &MaterialFile,
+    n: usize,
+    seed: u64,
+    dt: f64,
+) -> String {
+    let key = BedKey {
+        version: FILL_VERSION,
+        geometry,
+        particle: &material.particle,
+        wall: &material.wall,
+        pp: &material.particle_particle,
+        pw: &material.particle_wall,
+        n,
+        seed,
+        dt: dt.to_bits(),
+    };
+    let json = serde_json::to_vec(&key).expect("serialisable");
+    format!("{:016x}", stable_hash(&json))
+}
+
+/// Fills and settles, or loads the settled bed from `cache_dir` when present. `progress` is
+/// called with the simulated settling time so far.
+pub fn settled_bed(
+    geometry: &DrumGeometry,
+    material: &MaterialFile,
+    n: usize,
+    seed: u64,
+    dt: f64,
+    cache_dir: Option<&Path>,
+    mut progress: impl FnMut(f64),
+) -> Result<SettledBed, FillError> {
+    let key = bed_key(geometry, material, n, seed, dt);
+    let path: Option<PathBuf> = cache_dir.map(|d| d.join(format!("bed-{key}.json")));
+    if let Some(p) = &path
+        && let Ok(text) = std::fs::read_to_string(p)
+        && let Ok(bed) = serde_json::from_str::<SettledBed>(&text)
+        && bed.key == key
+        && bed.radii.len() == n
+    {
+        return Ok(bed);
+    }
+    let particles = place(geometry, material, n, seed).map_err(FillError::Fill)?;
+    let walls = geometry.walls(WALL, 0.0);
+    let gravity = Vector3::new(0.0, -9.81, 0.0);
+    let mut world = World::new(
+        particles,
+        walls,
+        material.pair_table(),
+        gravity,
+        dt,
+        WorldSettings::default(),
+    )
+    .map_err(FillError::Sim)?;
+    let mean_mass = world.particles.mass.iter().sum::<f64>() / n.max(1) as f64;
+    let threshold = 0.5 * mean_mass * SETTLED_SPEED * SETTLED_SPEED;
+    let check = (0.02 / dt).ceil() as u64;
+    loop {
+        world.run(check).map_err(FillError::Sim)?;
+        progress(world.time);
+        let e = world.energy();
+        if (e.translational + e.rotational) / n.max(1) as f64 <= threshold {
+            break;
+        }
+        if world.time > MAX_SETTLE_TIME {
+            return Err(FillError::Fill(format!(
+                "the bed did not settle within {MAX_SETTLE_TIME} s (mean kinetic energy still \
+                 above {threshold:.2e} J per particle): check the material and the time step"
+            )));
+        }
+    }
+    let bed = SettledBed {
+        key,
+        radii: world.particles.radius.clone(),
+        positions: world
+            .particles
+            .position
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect(),
+        settle_time: world.time,
+    };
+    if let Some(p) = &path {
+        // The cache is an optimisation: a failed write costs only a later re-settle.
+        if let Some(dir) = p.parent() {
+            let _ = std::fs::create_dir_all(dir);
+        }
+        let tmp = p.with_extension("json.tmp");
+        if std::fs::write(&tmp, serde_json::to_vec(&bed).expect("serialisable")).is_ok() {
+            let _ = std::fs::rename(&tmp, p);
+        }
+    }
+    Ok(bed)
+}
+
+impl SettledBed {
+    /// The bed as particles of `material`, at rest.
+    pub fn particles(&self, material: &MaterialFile) -> Particles {
+        let table = material.pair_table();
+        let mut p = Particles::default();
+        for (r, x) in self.radii.iter().zip(&self.positions) {
+            p.push(&table, PARTICLE, *r, Vector3::new(x[0], x[1], x[2]));
+        }
+        p
+    }
+}
+
+/// Errors of filling.
+#[derive(Debug, thiserror::Error)]
+pub enum FillError {
+    /// The particles do not fit or do not settle.
+    #[error("filling the drum: {0}")]
+    Fill(String),
+    /// The settling simulation failed.
+    #[error("settling the bed: {0}")]
+    Sim(SimError),
+}

@@ -1,0 +1,228 @@
+//! The run loop of a drum simulation: steps the world, calls the output writers at their
+//! intervals, reports progress, and always leaves a summary behind (also when the run fails).
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::geometry::DrumGeometry;
+use super::measure::surface_angle;
+use crate::dem::{Energy, SimError, StageTimes, World};
+
+/// An output writer called at a fixed simulated-time interval.
+pub trait Observer {
+    /// Seconds of simulated time between calls (> 0).
+    fn interval(&self) -> f64;
+    /// Writes what it wants of the current state.
+    fn observe(&mut self, world: &World, geometry: &DrumGeometry) -> std::io::Result<()>;
+    /// Flushes at the end of the run (also after a failure).
+    fn finish(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// What a run did.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunReport {
+    /// Number of particles.
+    pub particles: usize,
+    /// Time step, s.
+    pub dt: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Simulated time, s.
+    pub simulated_s: f64,
+    /// Wall-clock time of the stepping, s.
+    pub wall_s: f64,
+    /// Particle-timesteps per second of wall time.
+    pub particle_steps_per_s: f64,
+    /// Neighbour-list builds.
+    pub neighbour_builds: u64,
+    /// Final energies, J.
+    pub final_energy: EnergyReport,
+    /// Wall time per stage, s.
+    pub stage_times: StageReport,
+    /// Error that stopped the run, if any.
+    pub error: Option<String>,
+}
+
+/// Energies in the report, J.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct EnergyReport {
+    /// Translational kinetic energy.
+    pub kinetic_translational: f64,
+    /// Rotational kinetic energy.
+    pub kinetic_rotational: f64,
+    /// Elastic energy in the contacts.
+    pub elastic: f64,
+}
+
+impl From<Energy> for EnergyReport {
+    fn from(e: Energy) -> Self {
+        EnergyReport {
+            kinetic_translational: e.translational,
+            kinetic_rotational: e.rotational,
+            elastic: e.elastic,
+        }
+    }
+}
+
+/// Stage times in the report, s.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct StageReport {
+    /// Opening half kick and drift.
+    pub kick_drift: f64,
+    /// Neighbour rebuilds.
+    pub neighbours: f64,
+    /// Pair contacts.
+    pub pairs: f64,
+    /// Gather, walls and closing kick.
+    pub gather_walls: f64,
+}
+
+impl From<StageTimes> for StageReport {
+    fn from(s: StageTimes) -> Self {
+        StageReport {
+            kick_drift: s.kick_drift,
+            neighbours: s.neighbours,
+            pairs: s.pairs,
+            gather_walls: s.gather_walls,
+        }
+    }
+}
+
+/// Runs `world` for `duration` s of simulated time. Observers are called at t = start and then
+/// every `interval`; `progress(simulated time done, steps done)` about every 0.2 s of wall time.
+/// On a simulation error the observers are still finished and the report carries the error.
+pub fn run(
+    world: &mut World,
+    geometry: &DrumGeometry,
+    duration: f64,
+    observers: &mut [Box<dyn Observer>],
+    mut progress: impl FnMut(f64, u64),
+) -> std::io::Result<RunReport> {
+    let t0 = world.time;
+    let steps_total = (duration / world.dt).round() as u64;
+    let mut next: Vec<f64> = observers.iter().map(|_| t0).collect();
+    let start = Instant::now();
+    let mut last_report = Instant::now();
+    let times0 = world.stage_times();
+    let builds0 = world.neighbour_builds();
+    let mut error: Option<SimError> = None;
+    let mut done = 0;
+    while done < steps_total {
+        for (o, n) in observers.iter_mut().zip(next.iter_mut()) {
+            if world.time + 0.5 * world.dt >= *n {
+                o.observe(world, geometry)?;
+                *n += o.interval();
+            }
+        }
+        if let Err(e) = world.step() {
+            error = Some(e);
+            break;
+        }
+        done += 1;
+        if last_report.elapsed().as_secs_f64() > 0.2 {
+            progress(world.time - t0, done);
+            last_report = Instant::now();
+        }
+    }
+    if error.is_none() {
+        for o in observers.iter_mut() {
+            o.observe(world, geometry)?;
+        }
+    }
+    for o in observers.iter_mut() {
+        o.finish()?;
+    }
+    progress(world.time - t0, done);
+    let wall = start.elapsed().as_secs_f64();
+    let t = world.stage_times();
+    Ok(RunReport {
+        particles: world.particles.len(),
+        dt: world.dt,
+        steps: done,
+        simulated_s: world.time - t0,
+        wall_s: wall,
+        particle_steps_per_s: world.particles.len() as f64 * done as f64 / wall.max(1e-9),
+        neighbour_builds: world.neighbour_builds() - builds0,
+        final_energy: world.energy().into(),
+        stage_times: StageTimes {
+            kick_drift: t.kick_drift - times0.kick_drift,
+            neighbours: t.neighbours - times0.neighbours,
+            pairs: t.pairs - times0.pairs,
+            gather_walls: t.gather_walls - times0.gather_walls,
+        }
+        .into(),
+        error: error.map(|e| e.to_string()),
+    })
+}
+
+/// The time-series CSV: energies, contacts, drum revolutions and, in a plain drum, the direct
+/// free-surface angle.
+pub struct TimeSeries {
+    interval: f64,
+    writer: csv::Writer<std::fs::File>,
+}
+
+impl TimeSeries {
+    /// Creates `path` and writes the header.
+    pub fn create(path: &std::path::Path, interval: f64) -> std::io::Result<Self> {
+        let mut writer = csv::Writer::from_path(path)?;
+        writer.write_record([
+            "time_s",
+            "revolutions",
+            "kinetic_translational_J",
+            "kinetic_rotational_J",
+            "pair_contacts",
+            "wall_contacts",
+            "max_speed_m_s",
+            "surface_angle_deg",
+        ])?;
+        Ok(TimeSeries { interval, writer })
+    }
+}
+
+impl Observer for TimeSeries {
+    fn interval(&self) -> f64 {
+        self.interval
+    }
+
+    fn observe(&mut self, world: &World, geometry: &DrumGeometry) -> std::io::Result<()> {
+        let e = world.energy();
+        let (pc, wc) = world.contact_count();
+        let turned = world.walls.first().map_or(0.0, |w| w.motion.angle());
+        let vmax = world
+            .particles
+            .velocity
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0, f64::max);
+        let angle = if geometry.lifters.is_empty() && geometry.crosses.is_empty() {
+            surface_angle(
+                &world.particles.position,
+                &world.particles.radius,
+                geometry.radius,
+                0.15,
+            )
+            .map_or(String::new(), |f| format!("{:.3}", f.angle_deg))
+        } else {
+            String::new()
+        };
+        self.writer.write_record([
+            format!("{:.6}", world.time),
+            format!("{:.6}", turned / (2.0 * std::f64::consts::PI)),
+            format!("{:.6e}", e.translational),
+            format!("{:.6e}", e.rotational),
+            pc.to_string(),
+            wc.to_string(),
+            format!("{vmax:.4}"),
+            angle,
+        ])?;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> std::io::Result<()> {
+        self.writer.flush()
+    }
+}

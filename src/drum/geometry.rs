@@ -301,7 +301,10 @@ impl DrumGeometry {
         for p in &plates {
             // A lifter's radial leg starts on the shell; every other point must be inside.
             let skip = usize::from(p.group < self.lifters.len());
-            if let Some(q) = p.points[skip..].iter().find(|q| q.norm() + half > self.radius) {
+            if let Some(q) = p.points[skip..]
+                .iter()
+                .find(|q| q.norm() + half > self.radius)
+            {
                 return Err(err(format!(
                     "[drum] {} reaches radius {:.4} m, outside the drum (radius {} m): shorten it",
                     p.name,

@@ -7,3 +7,4 @@ pub mod config;
 pub mod dem;
 pub mod drum;
 pub mod verify;
+pub mod vision;

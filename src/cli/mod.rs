@@ -2,6 +2,7 @@
 //! parse, validate and call the library.
 
 pub mod bench;
+pub mod measure;
 pub mod simulate;
 pub mod verify;
 
@@ -65,6 +66,12 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Measure particle-timesteps per second on the standard drums.
     Bench(bench::BenchArgs),
+    /// Measure angles in drum photos (or rendered frames).
+    Measure {
+        /// Which measurement.
+        #[command(subcommand)]
+        what: measure::MeasureCommand,
+    },
 }
 
 /// Parses nothing; runs the parsed command.
@@ -84,5 +91,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Verify(a) => verify::run(a),
         Command::Simulate(a) => simulate::run_command(a),
         Command::Bench(a) => bench::run_command(a),
+        Command::Measure { what } => measure::run(what),
     }
 }

@@ -1,5 +1,7 @@
 //! The integration test binary: one binary, one module per area.
 
+mod cli;
 mod determinism;
 mod drum;
 mod verify_suite;
+mod vision;

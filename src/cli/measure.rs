@@ -1,0 +1,256 @@
+//! `drumcal measure repose|discharge PHOTO... [--manifest FILE] [...]`
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand, ValueEnum};
+
+use super::CliError;
+use crate::config::experiment::ExperimentManifest;
+use crate::vision::discharge::{
+    DischargeOptions, Frame, frames_at_rate, measure_discharge_sequence,
+};
+use crate::vision::repose::{
+    ReposeOptions, measure_repose_batch, measure_repose_batch_with_overlays,
+};
+use crate::vision::{DrumCircle, PhotoError, Polarity, expand_photo_paths};
+
+/// Bed polarity flag.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Bed {
+    /// The bed is lighter than the background.
+    Light,
+    /// The bed is darker.
+    Dark,
+    /// Decide per photo.
+    Auto,
+}
+
+impl From<Bed> for Polarity {
+    fn from(b: Bed) -> Self {
+        match b {
+            Bed::Light => Polarity::Light,
+            Bed::Dark => Polarity::Dark,
+            Bed::Auto => Polarity::Auto,
+        }
+    }
+}
+
+/// Options shared by both measurements.
+#[derive(Debug, Args)]
+pub struct PhotoArgs {
+    /// Photos or folders of photos (a folder means all images in it).
+    pub photos: Vec<PathBuf>,
+    /// Experiment manifest (TOML); flags override it.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// Drum centre in pixels, X,Y (with --drum-radius; absent: detect the rim).
+    #[arg(long, requires = "drum_radius", value_parser = parse_point)]
+    pub drum_center: Option<(f64, f64)>,
+    /// Drum inner radius in pixels.
+    #[arg(long, requires = "drum_center")]
+    pub drum_radius: Option<f64>,
+    /// Which is the bed.
+    #[arg(long, value_enum)]
+    pub bed: Option<Bed>,
+    /// Print exactly one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `discharge` besides the photos.
+#[derive(Debug, Args)]
+pub struct DischargeArgs {
+    /// Photos and shared options.
+    #[command(flatten)]
+    pub photo: PhotoArgs,
+    /// Drum speed, rpm (overrides the manifest).
+    #[arg(long)]
+    pub rpm: Option<f64>,
+    /// Angle of lifter 1 at t = 0, degrees (overrides the manifest).
+    #[arg(long)]
+    pub phase_deg: Option<f64>,
+    /// Frame rate, Hz: frame i at i / rate (overrides the manifest).
+    #[arg(long)]
+    pub frame_rate: Option<f64>,
+}
+
+/// The measurements.
+#[derive(Debug, Subcommand)]
+pub enum MeasureCommand {
+    /// Dynamic angle of repose of the bed in plain-drum photos.
+    Repose {
+        /// Photos and shared options.
+        #[command(flatten)]
+        photo: PhotoArgs,
+        /// Write each photo with its detected boundary and fitted line into this folder.
+        #[arg(long)]
+        overlay: Option<PathBuf>,
+    },
+    /// Final discharge angle of the lifters in a photo sequence.
+    Discharge(DischargeArgs),
+}
+
+fn bad(e: impl Into<anyhow::Error>) -> CliError {
+    CliError::BadInput(e.into())
+}
+
+fn manifest(a: &PhotoArgs) -> Result<Option<ExperimentManifest>, CliError> {
+    a.manifest
+        .as_deref()
+        .map(ExperimentManifest::load)
+        .transpose()
+        .map_err(bad)
+}
+
+fn photos(a: &PhotoArgs, m: Option<&ExperimentManifest>) -> Result<Vec<PathBuf>, CliError> {
+    let paths = if a.photos.is_empty() {
+        match m {
+            Some(m) => m.photo_paths().map_err(bad)?,
+            None => {
+                return Err(bad(anyhow::anyhow!(
+                    "no photos: give photo files or folders, or --manifest"
+                )));
+            }
+        }
+    } else {
+        expand_photo_paths(&a.photos).map_err(bad)?
+    };
+    if paths.is_empty() {
+        return Err(bad(anyhow::anyhow!(
+            "no image files found in {:?}",
+            a.photos
+        )));
+    }
+    Ok(paths)
+}
+
+fn parse_point(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("'{s}' is not X,Y in pixels (e.g. 960,540)");
+    let (x, y) = s.split_once(',').ok_or_else(bad)?;
+    Ok((
+        x.trim().parse().map_err(|_| bad())?,
+        y.trim().parse().map_err(|_| bad())?,
+    ))
+}
+
+fn circle(a: &PhotoArgs) -> Option<DrumCircle> {
+    match (a.drum_center, a.drum_radius) {
+        (Some((cx, cy)), Some(radius)) => Some(DrumCircle { cx, cy, radius }),
+        _ => None,
+    }
+}
+
+fn report_failures(failures: &[PhotoError], total: usize) -> Result<(), CliError> {
+    for f in failures {
+        eprintln!("error: {f}");
+    }
+    if failures.is_empty() {
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!(
+            "{} of {total} photos could not be measured (named above); the others are reported",
+            failures.len()
+        )))
+    }
+}
+
+/// Runs a measurement.
+pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
+    match cmd {
+        MeasureCommand::Repose { photo, overlay } => {
+            let m = manifest(&photo)?;
+            let paths = photos(&photo, m.as_ref())?;
+            let mut opts = m
+                .as_ref()
+                .map_or_else(ReposeOptions::default, |m| m.repose_options());
+            if let Some(c) = circle(&photo) {
+                opts.photo.drum = Some(c);
+            }
+            if let Some(b) = photo.bed {
+                opts.photo.polarity = b.into();
+            }
+            let batch = match &overlay {
+                Some(dir) => {
+                    std::fs::create_dir_all(dir).map_err(|e| {
+                        CliError::Other(anyhow::anyhow!("cannot create {}: {e}", dir.display()))
+                    })?;
+                    measure_repose_batch_with_overlays(&paths, &opts, dir)
+                }
+                None => measure_repose_batch(&paths, &opts),
+            }
+            .map_err(bad)?;
+            if photo.json {
+                println!("{}", batch.to_json());
+            } else {
+                println!(
+                    "{:<40} {:>10} {:>7} {:>12}",
+                    "file", "angle_deg", "points", "residual_px"
+                );
+                for i in &batch.report.images {
+                    println!(
+                        "{:<40} {:>10.2} {:>7} {:>12.2}",
+                        i.file, i.angle_deg, i.points, i.residual_px
+                    );
+                }
+                let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
+                println!(
+                    "mean {} deg, std {} deg",
+                    f(batch.report.mean_deg),
+                    f(batch.report.std_deg)
+                );
+            }
+            report_failures(&batch.failures, paths.len())
+        }
+        MeasureCommand::Discharge(a) => {
+            let m = manifest(&a.photo)?;
+            let paths = photos(&a.photo, m.as_ref())?;
+            let mut opts = match &m {
+                Some(m) => m.discharge_options().map_err(bad)?,
+                None => DischargeOptions::default(),
+            };
+            if let Some(c) = circle(&a.photo) {
+                opts.photo.drum = Some(c);
+            }
+            if let Some(b) = a.photo.bed {
+                opts.photo.polarity = b.into();
+            }
+            if let Some(r) = a.rpm {
+                opts.speed_rpm = r;
+            }
+            if let Some(p) = a.phase_deg {
+                opts.phase_deg = p;
+            }
+            let frames: Vec<Frame> = match (a.frame_rate, &m) {
+                (Some(hz), _) => {
+                    if !(hz.is_finite() && hz > 0.0) {
+                        return Err(bad(anyhow::anyhow!("--frame-rate {hz} must be positive")));
+                    }
+                    frames_at_rate(&paths, hz, 0.0)
+                }
+                (None, Some(m)) if a.photo.photos.is_empty() => m.frames().map_err(bad)?,
+                _ => {
+                    return Err(bad(anyhow::anyhow!(
+                        "frame times unknown: give --frame-rate HZ or a manifest with frame \
+                         times or frame_rate_hz"
+                    )));
+                }
+            };
+            let batch = measure_discharge_sequence(&frames, &opts).map_err(bad)?;
+            if a.photo.json {
+                println!("{}", batch.to_json());
+            } else {
+                println!("{:>6} {:>10} {:>10}", "lifter", "revolution", "angle_deg");
+                for p in &batch.report.passes {
+                    println!("{:>6} {:>10} {:>10.2}", p.lifter, p.revolution, p.angle_deg);
+                }
+                let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
+                println!(
+                    "mean {} deg, std {} deg",
+                    f(batch.report.mean_deg),
+                    f(batch.report.std_deg)
+                );
+            }
+            report_failures(&batch.failures, frames.len())
+        }
+    }
+}

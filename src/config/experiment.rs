@@ -1,0 +1,524 @@
+//! Experiment manifest: one TOML file per operating point (issue 4).
+//!
+//! ```toml
+//! [drum]
+//! configuration = "10L+0I"     # "0L+0I", "10L+0I", "10L+1I", "10L+4I"
+//! diameter_m = 0.5
+//! lifters = 10
+//! radial_leg_m = 0.05
+//! tip_leg_m = 0.05
+//! plate_thickness_m = 0.002    # optional, default 0.002
+//!
+//! [photos]
+//! folder = "photos"            # or: files = ["a.png", "b.png"]; relative to this file
+//! centre_px = [960.0, 540.0]   # optional with radius_px; absent: detect the rim
+//! radius_px = 480.0
+//! bed = "light"                # light | dark | auto (default auto)
+//! rotation = "clockwise"       # clockwise | counterclockwise (default clockwise)
+//! frame_rate_hz = 30.0         # or: frame_times_s = [0.0, 0.033, ...]
+//! lifter1_phase_deg = 0.0      # mounting angle of lifter 1 at t = 0
+//!
+//! [operating_point]
+//! material = "beech"
+//! moisture_percent = 0.0
+//! fill_percent = 20.0
+//! speed_rpm = 5.0
+//!
+//! [measured]                   # optional
+//! angle_mean_deg = 31.2
+//! angle_std_deg = 0.8
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::vision::{
+    DischargeOptions, DrumCircle, Frame, LifterGeometry, Polarity, ReposeOptions, RotationSense,
+    expand_photo_paths,
+};
+
+/// Errors of loading a manifest; each names the file, and validation errors the field.
+#[derive(Debug, thiserror::Error)]
+pub enum ManifestError {
+    /// The file could not be read.
+    #[error("manifest {}: cannot read: {source}", file.display())]
+    Read {
+        /// The manifest.
+        file: PathBuf,
+        /// The io error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// TOML syntax or schema error (toml's message names the key and line).
+    #[error("manifest {}: {message}", file.display())]
+    Parse {
+        /// The manifest.
+        file: PathBuf,
+        /// toml's message.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("manifest {}: {field} = {value} is invalid: {hint}", file.display())]
+    Invalid {
+        /// The manifest.
+        file: PathBuf,
+        /// Dotted field name, e.g. `photos.radius_px`.
+        field: &'static str,
+        /// The value found.
+        value: String,
+        /// What would fix it.
+        hint: &'static str,
+    },
+    /// The photo folder could not be listed.
+    #[error("manifest {}: photos: {source}", file.display())]
+    Photos {
+        /// The manifest.
+        file: PathBuf,
+        /// The photo error.
+        #[source]
+        source: Box<crate::vision::PhotoError>,
+    },
+}
+
+/// `[drum]`: geometry.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DrumSection {
+    /// Configuration name, e.g. "0L+0I" or "10L+0I".
+    pub configuration: String,
+    /// Inner drum diameter, m.
+    pub diameter_m: f64,
+    /// Number of lifters (0 for a plain drum).
+    #[serde(default)]
+    pub lifters: usize,
+    /// Radial leg length, m.
+    #[serde(default)]
+    pub radial_leg_m: f64,
+    /// Tip leg length, m.
+    #[serde(default)]
+    pub tip_leg_m: f64,
+    /// Plate thickness, m (default 0.002).
+    #[serde(default = "default_plate")]
+    pub plate_thickness_m: f64,
+}
+
+fn default_plate() -> f64 {
+    0.002
+}
+
+/// `[photos]`: where the photos are and how to read them.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhotosSection {
+    /// Photo files, relative to the manifest's folder unless absolute.
+    #[serde(default)]
+    pub files: Vec<PathBuf>,
+    /// A folder of photos (all png/jpg/jpeg/tif/tiff files, sorted by name).
+    pub folder: Option<PathBuf>,
+    /// Drum centre [x, y], pixels (with `radius_px`); absent: detect the rim.
+    pub centre_px: Option<[f64; 2]>,
+    /// Drum inner radius, pixels.
+    pub radius_px: Option<f64>,
+    /// Which is the bed: light | dark | auto.
+    #[serde(default)]
+    pub bed: Polarity,
+    /// Rotation sense in the photos.
+    #[serde(default)]
+    pub rotation: RotationSense,
+    /// Frame rate, Hz (frame i at i / rate).
+    pub frame_rate_hz: Option<f64>,
+    /// Explicit frame times, s (one per photo).
+    pub frame_times_s: Option<Vec<f64>>,
+    /// Mounting angle of lifter 1 at t = 0, degrees.
+    #[serde(default)]
+    pub lifter1_phase_deg: f64,
+}
+
+/// `[operating_point]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperatingPoint {
+    /// Material name, e.g. "beech".
+    pub material: String,
+    /// Moisture content, percent.
+    pub moisture_percent: f64,
+    /// Fill level (bulk volume / drum volume), percent.
+    pub fill_percent: f64,
+    /// Drum speed, rpm.
+    pub speed_rpm: f64,
+}
+
+/// `[measured]`: the lab result, if already known.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Measured {
+    /// Mean angle, degrees.
+    pub angle_mean_deg: f64,
+    /// Standard deviation, degrees.
+    pub angle_std_deg: Option<f64>,
+}
+
+/// An experiment manifest.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentManifest {
+    /// Drum geometry.
+    pub drum: DrumSection,
+    /// Photos.
+    pub photos: PhotosSection,
+    /// Operating point.
+    pub operating_point: OperatingPoint,
+    /// Measured result.
+    pub measured: Option<Measured>,
+    /// Folder of the manifest file (relative photo paths are resolved against it).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+    /// The manifest file.
+    #[serde(skip)]
+    pub file: PathBuf,
+}
+
+impl ExperimentManifest {
+    /// Read, parse and validate a manifest.
+    pub fn load(path: &Path) -> Result<Self, ManifestError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Read {
+            file: path.into(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parse and validate manifest text; `path` names it in errors and anchors relative paths.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ManifestError> {
+        let mut m: ExperimentManifest = toml::from_str(text).map_err(|e| ManifestError::Parse {
+            file: path.into(),
+            message: e.to_string(),
+        })?;
+        m.file = path.to_path_buf();
+        m.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        m.validate()?;
+        Ok(m)
+    }
+
+    fn invalid(
+        &self,
+        field: &'static str,
+        value: impl std::fmt::Display,
+        hint: &'static str,
+    ) -> ManifestError {
+        ManifestError::Invalid {
+            file: self.file.clone(),
+            field,
+            value: value.to_string(),
+            hint,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ManifestError> {
+        let d = &self.drum;
+        if !(d.diameter_m > 0.0 && d.diameter_m.is_finite()) {
+            return Err(self.invalid(
+                "drum.diameter_m",
+                d.diameter_m,
+                "give the inner drum diameter in metres (> 0), e.g. 0.5",
+            ));
+        }
+        if d.lifters > 0 {
+            if !(d.radial_leg_m > 0.0 && d.radial_leg_m < d.diameter_m / 2.0) {
+                return Err(self.invalid(
+                    "drum.radial_leg_m",
+                    d.radial_leg_m,
+                    "give the radial leg in metres, > 0 and below the radius",
+                ));
+            }
+            if d.tip_leg_m <= 0.0 {
+                return Err(self.invalid(
+                    "drum.tip_leg_m",
+                    d.tip_leg_m,
+                    "give the tip leg length in metres (> 0)",
+                ));
+            }
+        }
+        if d.plate_thickness_m < 0.0 {
+            return Err(self.invalid(
+                "drum.plate_thickness_m",
+                d.plate_thickness_m,
+                "use a thickness >= 0 m",
+            ));
+        }
+        let p = &self.photos;
+        if p.files.is_empty() == p.folder.is_none() {
+            return Err(self.invalid(
+                "photos.files/photos.folder",
+                format!("{} files, folder {:?}", p.files.len(), p.folder),
+                "give either a list of files or a folder, not both",
+            ));
+        }
+        match (p.centre_px, p.radius_px) {
+            (Some(_), None) | (None, Some(_)) => {
+                return Err(self.invalid(
+                    "photos.centre_px/radius_px",
+                    format!("{:?}/{:?}", p.centre_px, p.radius_px),
+                    "give both the drum centre and radius, or neither to detect the rim",
+                ));
+            }
+            (_, Some(r)) if !(r > 0.0 && r.is_finite()) => {
+                return Err(self.invalid(
+                    "photos.radius_px",
+                    r,
+                    "give the drum radius in pixels (> 0)",
+                ));
+            }
+            _ => {}
+        }
+        if let Some(rate) = p.frame_rate_hz
+            && !(rate > 0.0 && rate.is_finite())
+        {
+            return Err(self.invalid(
+                "photos.frame_rate_hz",
+                rate,
+                "give the frame rate in Hz (> 0)",
+            ));
+        }
+        if p.frame_rate_hz.is_some() && p.frame_times_s.is_some() {
+            return Err(self.invalid(
+                "photos.frame_times_s",
+                "given with frame_rate_hz",
+                "give either frame times or a frame rate",
+            ));
+        }
+        if let Some(t) = &p.frame_times_s
+            && !p.files.is_empty()
+            && t.len() != p.files.len()
+        {
+            return Err(self.invalid(
+                "photos.frame_times_s",
+                format!("{} times for {} files", t.len(), p.files.len()),
+                "give one time per photo file",
+            ));
+        }
+        let o = &self.operating_point;
+        if !(o.speed_rpm > 0.0 && o.speed_rpm.is_finite()) {
+            return Err(self.invalid(
+                "operating_point.speed_rpm",
+                o.speed_rpm,
+                "give the drum speed in rpm (> 0)",
+            ));
+        }
+        if !(0.0..=100.0).contains(&o.fill_percent) || o.fill_percent == 0.0 {
+            return Err(self.invalid(
+                "operating_point.fill_percent",
+                o.fill_percent,
+                "give the fill level in percent, in (0, 100]",
+            ));
+        }
+        if !(0.0..100.0).contains(&o.moisture_percent) {
+            return Err(self.invalid(
+                "operating_point.moisture_percent",
+                o.moisture_percent,
+                "give the moisture content in percent, in [0, 100)",
+            ));
+        }
+        if let Some(m) = &self.measured
+            && m.angle_std_deg.is_some_and(|s| s < 0.0)
+        {
+            return Err(self.invalid(
+                "measured.angle_std_deg",
+                m.angle_std_deg.unwrap_or_default(),
+                "a standard deviation is >= 0",
+            ));
+        }
+        Ok(())
+    }
+
+    fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+
+    /// The photo files: the listed files, or the folder's images sorted by name.
+    pub fn photo_paths(&self) -> Result<Vec<PathBuf>, ManifestError> {
+        match &self.photos.folder {
+            Some(folder) => expand_photo_paths(&[self.resolve(folder)]).map_err(|source| {
+                ManifestError::Photos {
+                    file: self.file.clone(),
+                    source: Box::new(source),
+                }
+            }),
+            None => Ok(self.photos.files.iter().map(|f| self.resolve(f)).collect()),
+        }
+    }
+
+    /// The drum circle, if given.
+    pub fn drum_circle(&self) -> Option<DrumCircle> {
+        match (self.photos.centre_px, self.photos.radius_px) {
+            (Some([cx, cy]), Some(radius)) => Some(DrumCircle { cx, cy, radius }),
+            _ => None,
+        }
+    }
+
+    /// Repose options from the manifest (other settings at their defaults).
+    pub fn repose_options(&self) -> ReposeOptions {
+        let mut o = ReposeOptions::default();
+        o.photo.drum = self.drum_circle();
+        o.photo.polarity = self.photos.bed;
+        o.photo.sense = self.photos.rotation;
+        o
+    }
+
+    /// Discharge options from the manifest.
+    pub fn discharge_options(&self) -> Result<DischargeOptions, ManifestError> {
+        if self.drum.lifters == 0 {
+            return Err(self.invalid(
+                "drum.lifters",
+                0,
+                "a discharge measurement needs a drum with lifters",
+            ));
+        }
+        let mut o = DischargeOptions {
+            photo: self.repose_options().photo,
+            ..Default::default()
+        };
+        o.geometry = LifterGeometry {
+            drum_radius_m: self.drum.diameter_m / 2.0,
+            count: self.drum.lifters,
+            radial_leg_m: self.drum.radial_leg_m,
+            tip_leg_m: self.drum.tip_leg_m,
+            plate_thickness_m: self.drum.plate_thickness_m,
+        };
+        o.speed_rpm = self.operating_point.speed_rpm;
+        o.phase_deg = self.photos.lifter1_phase_deg;
+        Ok(o)
+    }
+
+    /// Frames with time stamps (frame times, or frame rate from t = 0).
+    pub fn frames(&self) -> Result<Vec<Frame>, ManifestError> {
+        let paths = self.photo_paths()?;
+        let times: Vec<f64> = match (&self.photos.frame_times_s, self.photos.frame_rate_hz) {
+            (Some(t), _) if t.len() == paths.len() => t.clone(),
+            (Some(t), _) => {
+                return Err(self.invalid(
+                    "photos.frame_times_s",
+                    format!("{} times for {} photos", t.len(), paths.len()),
+                    "give one time per photo",
+                ));
+            }
+            (None, Some(rate)) => (0..paths.len()).map(|i| i as f64 / rate).collect(),
+            (None, None) => {
+                return Err(self.invalid(
+                    "photos.frame_rate_hz",
+                    "missing",
+                    "give frame_rate_hz or frame_times_s for lifter positions",
+                ));
+            }
+        };
+        Ok(paths
+            .into_iter()
+            .zip(times)
+            .map(|(file, time_s)| Frame { file, time_s })
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[drum]
+configuration = "10L+0I"
+diameter_m = 0.5
+lifters = 10
+radial_leg_m = 0.05
+tip_leg_m = 0.05
+
+[photos]
+files = ["a.png", "/abs/b.png"]
+centre_px = [960.0, 540.0]
+radius_px = 480.0
+bed = "dark"
+rotation = "counterclockwise"
+frame_times_s = [0.0, 0.1]
+lifter1_phase_deg = 12.0
+
+[operating_point]
+material = "beech"
+moisture_percent = 37.0
+fill_percent = 20.0
+speed_rpm = 10.0
+
+[measured]
+angle_mean_deg = 120.5
+angle_std_deg = 2.0
+"#;
+
+    #[test]
+    fn good_manifest_resolves_paths_and_converts_to_options() {
+        let m = ExperimentManifest::parse(GOOD, Path::new("/data/op1/manifest.toml")).unwrap();
+        let paths = m.photo_paths().unwrap();
+        assert_eq!(
+            paths,
+            [
+                PathBuf::from("/data/op1/a.png"),
+                PathBuf::from("/abs/b.png")
+            ]
+        );
+        let r = m.repose_options();
+        assert_eq!(
+            r.photo.drum,
+            Some(DrumCircle {
+                cx: 960.0,
+                cy: 540.0,
+                radius: 480.0
+            })
+        );
+        assert_eq!(
+            (r.photo.polarity, r.photo.sense),
+            (Polarity::Dark, RotationSense::Counterclockwise)
+        );
+        let d = m.discharge_options().unwrap();
+        assert_eq!(
+            (d.geometry.count, d.speed_rpm, d.phase_deg),
+            (10, 10.0, 12.0)
+        );
+        assert!((d.geometry.drum_radius_m - 0.25).abs() < 1e-12);
+        let f = m.frames().unwrap();
+        assert_eq!(f[1].time_s, 0.1);
+    }
+
+    #[test]
+    fn errors_name_the_file_and_the_field() {
+        let path = Path::new("/x/op.toml");
+        let unknown = GOOD.replace("bed = \"dark\"", "bed = \"dark\"\nbed_colour = 3");
+        let e = ExperimentManifest::parse(&unknown, path)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/x/op.toml") && e.contains("bed_colour"), "{e}");
+        let bad_rpm = GOOD.replace("speed_rpm = 10.0", "speed_rpm = -1.0");
+        let e = ExperimentManifest::parse(&bad_rpm, path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("/x/op.toml") && e.contains("operating_point.speed_rpm") && e.contains("-1"),
+            "{e}"
+        );
+        let bad_r = GOOD.replace("radius_px = 480.0", "radius_px = -4.0");
+        let e = ExperimentManifest::parse(&bad_r, path)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("photos.radius_px") && e.contains("-4"), "{e}");
+        let wrong_type = GOOD.replace("diameter_m = 0.5", "diameter_m = \"big\"");
+        let e = ExperimentManifest::parse(&wrong_type, path)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/x/op.toml") && e.contains("diameter_m"), "{e}");
+        let e = ExperimentManifest::load(Path::new("/nonexistent/m.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/nonexistent/m.toml"), "{e}");
+    }
+}

@@ -1,0 +1,475 @@
+//! Stage 1: from a greyscale photo to a binary bed-class mask of the drum interior.
+//!
+//! Only pixels inside the analysed disc (the drum circle shrunk by the rim exclusion) take part;
+//! everything else is cleared. The threshold is Otsu's on the histogram of those pixels (or
+//! fixed), optionally after removing a planar illumination gradient.
+
+use image::{GrayImage, Luma};
+use nalgebra::{Matrix4, Vector4};
+
+use super::error::PhotoProblem;
+use super::{DrumCircle, Polarity};
+
+/// Lowest Otsu separability (between-class over total variance) of the drum interior for it to
+/// count as two-toned. A single Gaussian gives 2/pi = 0.64, a flat histogram 0.75; bed photos
+/// are typically above 0.85.
+pub const MIN_SEPARABILITY: f64 = 0.7;
+
+/// How the grey-level threshold is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase", tag = "method", content = "level")]
+pub enum ThresholdMethod {
+    /// Otsu's threshold over the pixels of the analysed disc.
+    Otsu,
+    /// A fixed grey level 0..255 (pixels above it are "light"); applied after illumination
+    /// correction, which keeps the level at the drum centre unchanged.
+    Fixed(u8),
+}
+
+/// Illumination flattening before thresholding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Illumination {
+    /// Use the grey levels as they are.
+    None,
+    /// Fit `ln(v + 1) = a_class + b x + c y` over the analysed disc (one intercept per
+    /// provisional Otsu class, a shared planar gradient) and divide the gradient out. This
+    /// removes a multiplicative lighting gradient without confusing the bed with the light
+    /// (unlike dividing by a large blur, which would also flatten the bed/empty contrast).
+    Plane,
+}
+
+/// Binarization settings (a subset of the repose/discharge options).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BinarizeSettings {
+    /// Fraction of the drum radius cut off at the rim (rim, its reflections, wall shadow).
+    pub rim_exclusion: f64,
+    /// Threshold choice.
+    pub threshold: ThresholdMethod,
+    /// Illumination flattening.
+    pub illumination: Illumination,
+    /// Which class is the bed.
+    pub polarity: Polarity,
+}
+
+/// The binarized drum interior, cropped to the bounding box of the analysed disc.
+#[derive(Debug, Clone)]
+pub struct BinaryDrum {
+    /// Crop offset x in the full image, pixels.
+    pub x0: u32,
+    /// Crop offset y in the full image, pixels.
+    pub y0: u32,
+    /// The drum circle in crop coordinates.
+    pub circle: DrumCircle,
+    /// Radius of the analysed disc, pixels.
+    pub inner_radius: f64,
+    /// Per crop row, the inclusive x range inside the analysed disc (`None` if the row misses it).
+    pub spans: Vec<Option<(u32, u32)>>,
+    /// 255 where the pixel is of the bed class, 0 elsewhere (and outside the disc).
+    pub bed: GrayImage,
+    /// The grey level used (after illumination correction).
+    pub threshold: u8,
+    /// Whether the bed was the light class.
+    pub bed_is_light: bool,
+}
+
+impl BinaryDrum {
+    /// True if crop pixel (x, y) lies in the analysed disc.
+    pub fn inside(&self, x: u32, y: u32) -> bool {
+        self.spans
+            .get(y as usize)
+            .copied()
+            .flatten()
+            .is_some_and(|(a, b)| x >= a && x <= b)
+    }
+}
+
+/// Fail with [`PhotoProblem::Uniform`] when the whole image has (almost) no contrast: the
+/// 1st-to-99th percentile spread of grey levels is below 8 levels.
+pub fn check_contrast(grey: &GrayImage) -> Result<(), PhotoProblem> {
+    let mut hist = [0u64; 256];
+    for p in grey.pixels().step_by(3) {
+        hist[p[0] as usize] += 1;
+    }
+    let spread = percentile_spread(&hist);
+    if spread < 8 {
+        Err(PhotoProblem::Uniform { spread })
+    } else {
+        Ok(())
+    }
+}
+
+fn percentile_spread(hist: &[u64; 256]) -> u8 {
+    let total: u64 = hist.iter().sum();
+    if total == 0 {
+        return 0;
+    }
+    let level = |q: f64| {
+        let target = (q * total as f64).ceil().max(1.0) as u64;
+        let mut acc = 0;
+        for (i, &h) in hist.iter().enumerate() {
+            acc += h;
+            if acc >= target {
+                return i as u8;
+            }
+        }
+        255
+    };
+    level(0.99) - level(0.01)
+}
+
+/// Otsu's threshold of a histogram and its separability (between-class / total variance).
+/// Pixels with value > threshold form the light class.
+pub fn otsu(hist: &[u64; 256]) -> (u8, f64) {
+    let total: f64 = hist.iter().map(|&h| h as f64).sum();
+    let sum_all: f64 = hist
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| i as f64 * h as f64)
+        .sum();
+    let mean = sum_all / total.max(1.0);
+    let var_total: f64 = hist
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| h as f64 * (i as f64 - mean).powi(2))
+        .sum::<f64>()
+        / total.max(1.0);
+    let (mut best_t, mut best_var) = (0u8, -1.0);
+    let (mut w0, mut sum0) = (0.0, 0.0);
+    for (t, &h) in hist.iter().enumerate().take(255) {
+        w0 += h as f64;
+        sum0 += t as f64 * h as f64;
+        let w1 = total - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (sum0 / w0, (sum_all - sum0) / w1);
+        let between = w0 * w1 * (m0 - m1).powi(2) / (total * total);
+        if between > best_var {
+            best_var = between;
+            best_t = t as u8;
+        }
+    }
+    let sep = if var_total > 0.0 {
+        best_var.max(0.0) / var_total
+    } else {
+        0.0
+    };
+    (best_t, sep)
+}
+
+/// Row spans of a disc of radius `r` centred at (cx, cy) in a `w` x `h` crop.
+fn disc_spans(cx: f64, cy: f64, r: f64, w: u32, h: u32) -> Vec<Option<(u32, u32)>> {
+    (0..h)
+        .map(|y| {
+            let dy = f64::from(y) - cy;
+            let half = (r * r - dy * dy).max(-1.0);
+            if half < 0.0 {
+                return None;
+            }
+            let half = half.sqrt();
+            let a = (cx - half).ceil().max(0.0);
+            let b = (cx + half).floor().min(f64::from(w) - 1.0);
+            (a <= b).then_some((a as u32, b as u32))
+        })
+        .collect()
+}
+
+/// Binarize the drum interior of `grey` into bed / not bed.
+///
+/// Fails with [`PhotoProblem::DrumOutsideImage`] if the circle does not fit in the image and
+/// with [`PhotoProblem::EmptyDrum`] if the interior is not two-toned (Otsu separability below
+/// [`MIN_SEPARABILITY`]).
+pub fn binarize(
+    grey: &GrayImage,
+    circle: &DrumCircle,
+    settings: &BinarizeSettings,
+) -> Result<BinaryDrum, PhotoProblem> {
+    let (width, height) = grey.dimensions();
+    if !circle.fits_in(width, height) {
+        return Err(PhotoProblem::DrumOutsideImage {
+            circle: *circle,
+            width,
+            height,
+        });
+    }
+    let r_in = circle.radius * (1.0 - settings.rim_exclusion);
+    let x0 = (circle.cx - r_in).floor().max(0.0) as u32;
+    let y0 = (circle.cy - r_in).floor().max(0.0) as u32;
+    let x1 = ((circle.cx + r_in).ceil() as u32).min(width - 1);
+    let y1 = ((circle.cy + r_in).ceil() as u32).min(height - 1);
+    let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+    let local = DrumCircle {
+        cx: circle.cx - f64::from(x0),
+        cy: circle.cy - f64::from(y0),
+        ..*circle
+    };
+    let spans = disc_spans(local.cx, local.cy, r_in, w, h);
+    let px = |x: u32, y: u32| grey.get_pixel(x + x0, y + y0)[0];
+
+    let mut hist = [0u64; 256];
+    for (y, span) in spans.iter().enumerate() {
+        if let Some((a, b)) = *span {
+            for x in a..=b {
+                hist[px(x, y as u32) as usize] += 1;
+            }
+        }
+    }
+    let (raw_level, raw_separability) = otsu(&hist);
+
+    // Per-column and per-row gain factors of the illumination model (1 without flattening).
+    let (mut fx, mut fy) = (vec![1.0f32; w as usize], vec![1.0f32; h as usize]);
+    let (mut otsu_level, mut separability) = (raw_level, raw_separability);
+    if settings.illumination == Illumination::Plane {
+        // Alternate: classes from the current correction -> gradient fit -> new correction and
+        // Otsu level. A few rounds converge even when the first split is poor.
+        for _ in 0..4 {
+            let (b, c) = fit_plane_gradient(
+                &spans,
+                &local,
+                &|x, y| {
+                    f32::from(px(x, y)) * fx[x as usize] * fy[y as usize] > f32::from(otsu_level)
+                },
+                &px,
+            );
+            for (x, f) in fx.iter_mut().enumerate() {
+                *f = (-(b * (x as f64 - local.cx) / local.radius)).exp() as f32;
+            }
+            for (y, f) in fy.iter_mut().enumerate() {
+                *f = (-(c * (y as f64 - local.cy) / local.radius)).exp() as f32;
+            }
+            let mut hist = [0u64; 256];
+            for (y, span) in spans.iter().enumerate() {
+                if let Some((a, e)) = *span {
+                    let fyy = fy[y];
+                    for x in a..=e {
+                        let v = f32::from(px(x, y as u32)) * fx[x as usize] * fyy;
+                        hist[v.round().clamp(0.0, 255.0) as usize] += 1;
+                    }
+                }
+            }
+            (otsu_level, separability) = otsu(&hist);
+        }
+    }
+    let corrected = |x: u32, y: u32| f32::from(px(x, y)) * fx[x as usize] * fy[y as usize];
+    if separability < MIN_SEPARABILITY {
+        return Err(PhotoProblem::EmptyDrum(format!(
+            "the drum interior is not two-toned (Otsu separability {separability:.2} < \
+             {MIN_SEPARABILITY}); no bed to measure"
+        )));
+    }
+    let level = match settings.threshold {
+        ThresholdMethod::Fixed(t) => t,
+        ThresholdMethod::Otsu => otsu_level,
+    };
+
+    let mut light = GrayImage::new(w, h);
+    let (mut n_light, mut y_light, mut n_dark, mut y_dark) = (0u64, 0.0f64, 0u64, 0.0f64);
+    for (y, span) in spans.iter().enumerate() {
+        if let Some((a, b)) = *span {
+            for x in a..=b {
+                if corrected(x, y as u32) > f32::from(level) {
+                    light.put_pixel(x, y as u32, Luma([255]));
+                    n_light += 1;
+                    y_light += y as f64;
+                } else {
+                    n_dark += 1;
+                    y_dark += y as f64;
+                }
+            }
+        }
+    }
+    let bed_is_light = match settings.polarity {
+        Polarity::Light => true,
+        Polarity::Dark => false,
+        Polarity::Auto => {
+            n_dark == 0 || (n_light > 0 && y_light / n_light as f64 > y_dark / n_dark as f64)
+        }
+    };
+    let bed = if bed_is_light {
+        light
+    } else {
+        let mut dark = light;
+        for (y, span) in spans.iter().enumerate() {
+            if let Some((a, b)) = *span {
+                for x in a..=b {
+                    let p = dark.get_pixel_mut(x, y as u32);
+                    p[0] = 255 - p[0];
+                }
+            }
+        }
+        dark
+    };
+    Ok(BinaryDrum {
+        x0,
+        y0,
+        circle: local,
+        inner_radius: r_in,
+        spans,
+        bed,
+        threshold: level,
+        bed_is_light,
+    })
+}
+
+/// Least-squares fit of `ln(v + 1) = a_light [light] + a_dark [dark] + b dx + c dy` over
+/// every 4th pixel in each direction of the disc (dx, dy in units of the drum radius);
+/// returns the gradient (b, c). Falls back to no gradient if the system is singular.
+fn fit_plane_gradient(
+    spans: &[Option<(u32, u32)>],
+    circle: &DrumCircle,
+    is_light: &impl Fn(u32, u32) -> bool,
+    px: &impl Fn(u32, u32) -> u8,
+) -> (f64, f64) {
+    let mut ata = Matrix4::<f64>::zeros();
+    let mut atb = Vector4::<f64>::zeros();
+    for (y, span) in spans.iter().enumerate().step_by(4) {
+        if let Some((a, b)) = *span {
+            let dy = (y as f64 - circle.cy) / circle.radius;
+            for x in (a..=b).step_by(4) {
+                let v = px(x, y as u32);
+                let dx = (f64::from(x) - circle.cx) / circle.radius;
+                let row = if is_light(x, y as u32) {
+                    Vector4::new(1.0, 0.0, dx, dy)
+                } else {
+                    Vector4::new(0.0, 1.0, dx, dy)
+                };
+                ata += row * row.transpose();
+                atb += row * (f64::from(v) + 1.0).ln();
+            }
+        }
+    }
+    match ata.try_inverse() {
+        Some(inv) => {
+            let sol = inv * atb;
+            (sol[2], sol[3])
+        }
+        None => (0.0, 0.0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_tone(w: u32, h: u32, split_y: u32, top: u8, bottom: u8) -> GrayImage {
+        GrayImage::from_fn(w, h, |_, y| Luma([if y < split_y { top } else { bottom }]))
+    }
+
+    #[test]
+    fn otsu_splits_two_levels_between_them() {
+        let mut hist = [0u64; 256];
+        hist[40] = 500;
+        hist[200] = 300;
+        let (t, sep) = otsu(&hist);
+        assert!((40..200).contains(&t));
+        assert!(sep > 0.99);
+    }
+
+    #[test]
+    fn auto_polarity_picks_the_lower_class_as_bed() {
+        let circle = DrumCircle {
+            cx: 50.0,
+            cy: 50.0,
+            radius: 45.0,
+        };
+        let settings = BinarizeSettings {
+            rim_exclusion: 0.03,
+            threshold: ThresholdMethod::Otsu,
+            illumination: Illumination::None,
+            polarity: Polarity::Auto,
+        };
+        for (top, bottom, light) in [(30u8, 220u8, true), (220, 30, false)] {
+            let img = two_tone(101, 101, 60, top, bottom);
+            let b = binarize(&img, &circle, &settings).unwrap();
+            assert_eq!(b.bed_is_light, light);
+            let (lx, ly) = (50 - b.x0, 80 - b.y0);
+            assert_eq!(b.bed.get_pixel(lx, ly)[0], 255);
+            assert_eq!(b.bed.get_pixel(lx, 30 - b.y0)[0], 0);
+        }
+    }
+
+    #[test]
+    fn plane_correction_recovers_a_split_hidden_by_a_strong_gradient() {
+        // Bed (bottom) 120, empty 60, times a gain falling from 1.9 on the left to 0.3 on the
+        // right: without correction, light and dark overlap in grey level.
+        let img = GrayImage::from_fn(201, 201, |x, y| {
+            let base = if y >= 120 { 120.0 } else { 60.0 };
+            let gain = 1.9 - 1.6 * f64::from(x) / 200.0;
+            Luma([(base * gain).round() as u8])
+        });
+        let circle = DrumCircle {
+            cx: 100.0,
+            cy: 100.0,
+            radius: 98.0,
+        };
+        let mut settings = BinarizeSettings {
+            rim_exclusion: 0.03,
+            threshold: ThresholdMethod::Otsu,
+            illumination: Illumination::Plane,
+            polarity: Polarity::Light,
+        };
+        let b = binarize(&img, &circle, &settings).unwrap();
+        let wrong = |b: &BinaryDrum| {
+            let mut n = 0;
+            for (y, span) in b.spans.iter().enumerate() {
+                if let Some((a, e)) = *span {
+                    for x in a..=e {
+                        let truth = (y as u32 + b.y0) >= 120;
+                        n += usize::from((b.bed.get_pixel(x, y as u32)[0] == 255) != truth);
+                    }
+                }
+            }
+            n
+        };
+        assert!(wrong(&b) < 30, "{} pixels misclassified", wrong(&b));
+        settings.illumination = Illumination::None;
+        // Without flattening the gradient defeats a global threshold: either the interior does
+        // not look two-toned at all or many pixels are misclassified.
+        match binarize(&img, &circle, &settings) {
+            Err(PhotoProblem::EmptyDrum(_)) => {}
+            Ok(plain) => assert!(wrong(&plain) > 1000),
+            Err(e) => panic!("unexpected {e}"),
+        }
+    }
+
+    #[test]
+    fn single_tone_drum_is_empty_and_flat_image_is_uniform() {
+        let img = GrayImage::from_pixel(80, 80, Luma([128]));
+        assert!(matches!(
+            check_contrast(&img),
+            Err(PhotoProblem::Uniform { .. })
+        ));
+        let mut noisy = img.clone();
+        let mut s = 1u32;
+        for p in noisy.pixels_mut() {
+            // Sum of three uniform draws: a unimodal, roughly Gaussian noise.
+            let mut v = 100u8;
+            for _ in 0..3 {
+                s = s.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                v += ((s >> 16) % 7) as u8;
+            }
+            p[0] = v;
+        }
+        let circle = DrumCircle {
+            cx: 40.0,
+            cy: 40.0,
+            radius: 35.0,
+        };
+        let settings = BinarizeSettings {
+            rim_exclusion: 0.03,
+            threshold: ThresholdMethod::Otsu,
+            illumination: Illumination::None,
+            polarity: Polarity::Auto,
+        };
+        assert!(matches!(
+            binarize(&noisy, &circle, &settings),
+            Err(PhotoProblem::EmptyDrum(_))
+        ));
+        let off = DrumCircle { cx: 20.0, ..circle };
+        assert!(matches!(
+            binarize(&noisy, &off, &settings),
+            Err(PhotoProblem::DrumOutsideImage { .. })
+        ));
+    }
+}

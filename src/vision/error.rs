@@ -1,0 +1,120 @@
+//! Typed errors of the photo pipeline. Every error about a photo names the file.
+
+use std::path::PathBuf;
+
+use super::DrumCircle;
+
+/// What is wrong with one photo (without the file name; see [`PhotoError`]).
+#[derive(Debug, thiserror::Error)]
+pub enum PhotoProblem {
+    /// The file could not be opened or read.
+    #[error("cannot read the file: {0}")]
+    Unreadable(#[source] std::io::Error),
+    /// The file content is not an image format we decode (png, jpeg, tiff).
+    #[error("not a supported image (png, jpeg or tiff): {0}")]
+    UnknownFormat(String),
+    /// The format was recognised but decoding failed: truncated or corrupt data.
+    #[error("truncated or corrupt {format} image data: {detail}")]
+    Corrupt {
+        /// The recognised format.
+        format: String,
+        /// The decoder's message.
+        detail: String,
+    },
+    /// The image has (almost) no contrast at all.
+    #[error(
+        "uniform image: grey levels span only {spread} (1st to 99th percentile); \
+         nothing can be measured"
+    )]
+    Uniform {
+        /// Spread of grey levels, 0..255.
+        spread: u8,
+    },
+    /// The drum circle does not lie inside the image.
+    #[error(
+        "drum circle (centre {:.1},{:.1}, radius {:.1} px) lies partly outside the \
+         {width}x{height} image; check the drum centre and radius",
+        circle.cx, circle.cy, circle.radius
+    )]
+    DrumOutsideImage {
+        /// The circle that was given or detected.
+        circle: DrumCircle,
+        /// Image width, pixels.
+        width: u32,
+        /// Image height, pixels.
+        height: u32,
+    },
+    /// The drum rim could not be detected; give the drum centre and radius instead.
+    #[error("drum rim not found ({0}); give the drum centre and radius explicitly")]
+    RimNotFound(String),
+    /// No bed was found in the drum.
+    #[error("empty drum: {0}")]
+    EmptyDrum(String),
+    /// Too few free-surface points to fit a line.
+    #[error("no usable free surface: {points} boundary points in the fit window (need {needed})")]
+    NoSurface {
+        /// Points found.
+        points: usize,
+        /// Points needed.
+        needed: usize,
+    },
+    /// Writing an output image failed.
+    #[error("cannot write the overlay {}: {source}", path.display())]
+    OverlayWrite {
+        /// The overlay file.
+        path: PathBuf,
+        /// The encoder or io error.
+        #[source]
+        source: image::ImageError,
+    },
+}
+
+/// A problem with one named photo.
+#[derive(Debug, thiserror::Error)]
+#[error("photo {}: {problem}", file.display())]
+pub struct PhotoError {
+    /// The photo file (as given).
+    pub file: PathBuf,
+    /// What is wrong.
+    pub problem: PhotoProblem,
+}
+
+impl PhotoError {
+    /// Attach a file name to a problem.
+    pub fn new(file: impl Into<PathBuf>, problem: PhotoProblem) -> Self {
+        PhotoError {
+            file: file.into(),
+            problem,
+        }
+    }
+}
+
+/// An invalid measurement option: names the option, its value and what would fix it.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("option {field} = {value} is invalid: {hint}")]
+pub struct OptionsError {
+    /// The option's name.
+    pub field: &'static str,
+    /// Its value, formatted.
+    pub value: String,
+    /// What would fix it.
+    pub hint: &'static str,
+}
+
+/// Check `cond` or return an [`OptionsError`].
+pub(crate) fn require(
+    cond: bool,
+    field: &'static str,
+    value: impl std::fmt::Display,
+    hint: &'static str,
+) -> Result<(), OptionsError> {
+    if cond {
+        Ok(())
+    } else {
+        Err(OptionsError {
+            field,
+            value: value.to_string(),
+            hint,
+        })
+    }
+}

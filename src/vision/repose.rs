@@ -1,0 +1,333 @@
+//! The dynamic angle of repose of one photo and of a batch (SPEC 4.1).
+//!
+//! Per photo: greyscale -> whole-image contrast check -> drum circle (given or detected) ->
+//! [`binarize`] (illumination flattening, Otsu or fixed threshold, polarity) -> [`clean`]
+//! (opening + closing) -> [`find_bed`] (largest region on the drum bottom) ->
+//! [`extract_surface`] (top of the bed per column, minus the wall margin) ->
+//! [`fit_surface_line`] (least squares over the chosen window) -> angle.
+
+use std::path::{Path, PathBuf};
+
+use image::GrayImage;
+use rayon::prelude::*;
+
+use super::bed::{clean, extract_surface, find_bed};
+use super::binarize::{BinarizeSettings, BinaryDrum, binarize, check_contrast};
+pub use super::binarize::{Illumination, ThresholdMethod};
+use super::error::{OptionsError, PhotoError, PhotoProblem, require};
+pub use super::fit::FitWindow;
+use super::fit::{ImageLine, fit_surface_line};
+use super::image_io::load_rgb_or_grey;
+use super::overlay::{overlay_path, write_repose_overlay};
+use super::report::{ImageAngle, ReposeReport, mean_and_std};
+use super::rim::{RimOptions, detect_drum_circle};
+use super::{DrumCircle, Polarity, RotationSense};
+
+/// Settings shared by the repose and discharge measurements: how a photo becomes a binary
+/// bed mask.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhotoOptions {
+    /// Drum circle in pixels; `None` detects it from the rim in every photo.
+    pub drum: Option<DrumCircle>,
+    /// Which class is the bed (default auto: the class lying lower in the drum).
+    pub polarity: Polarity,
+    /// Rotation sense in the photo (default clockwise).
+    pub sense: RotationSense,
+    /// Threshold choice (default Otsu over the analysed disc).
+    pub threshold: ThresholdMethod,
+    /// Illumination flattening (default: planar gradient removal, harmless without one).
+    pub illumination: Illumination,
+    /// Fraction of the drum radius excluded at the rim before binarizing (default 0.03: the
+    /// rim ring, its reflections and the wall's shadow; about 0.4 particle diameters at the
+    /// study's 10 mm / 500 mm scale).
+    pub rim_exclusion: f64,
+    /// Radius of the morphological opening and closing, as a fraction of the drum radius
+    /// (default 0.006, rounded to whole pixels, at least 1: 3 px on a 500 px radius, i.e.
+    /// 0.15 particle diameters; removes noise specks and fills inter-particle gaps without
+    /// moving a straight boundary).
+    pub clean_radius_frac: f64,
+    /// Rim detection settings (used when `drum` is `None`).
+    pub rim: RimOptions,
+}
+
+impl Default for PhotoOptions {
+    fn default() -> Self {
+        PhotoOptions {
+            drum: None,
+            polarity: Polarity::Auto,
+            sense: RotationSense::Clockwise,
+            threshold: ThresholdMethod::Otsu,
+            illumination: Illumination::Plane,
+            rim_exclusion: 0.03,
+            clean_radius_frac: 0.006,
+            rim: RimOptions::default(),
+        }
+    }
+}
+
+impl PhotoOptions {
+    /// Check the values; errors name the option.
+    pub fn validate(&self) -> Result<(), OptionsError> {
+        if let Some(c) = self.drum {
+            require(
+                c.radius > 0.0 && c.radius.is_finite() && c.cx.is_finite() && c.cy.is_finite(),
+                "drum radius",
+                c.radius,
+                "give a positive, finite drum radius and centre in pixels",
+            )?;
+        }
+        require(
+            (0.0..0.5).contains(&self.rim_exclusion),
+            "rim_exclusion",
+            self.rim_exclusion,
+            "use a fraction of the radius in [0, 0.5)",
+        )?;
+        require(
+            (0.0..=0.05).contains(&self.clean_radius_frac),
+            "clean_radius_frac",
+            self.clean_radius_frac,
+            "use a fraction of the radius in [0, 0.05]",
+        )?;
+        require(
+            self.rim.iterations > 0,
+            "rim.iterations",
+            self.rim.iterations,
+            "use at least 1 RANSAC iteration",
+        )
+    }
+
+    pub(crate) fn settings(&self) -> BinarizeSettings {
+        BinarizeSettings {
+            rim_exclusion: self.rim_exclusion,
+            threshold: self.threshold,
+            illumination: self.illumination,
+            polarity: self.polarity,
+        }
+    }
+
+    /// Morphology radius in pixels for a drum of `radius_px`.
+    pub fn clean_radius_px(&self, radius_px: f64) -> u8 {
+        if self.clean_radius_frac <= 0.0 {
+            0
+        } else {
+            (self.clean_radius_frac * radius_px)
+                .round()
+                .clamp(1.0, 255.0) as u8
+        }
+    }
+
+    /// Contrast check, drum circle, binarization and clean-up of one greyscale photo.
+    pub fn binary_drum(&self, grey: &GrayImage) -> Result<(BinaryDrum, GrayImage), PhotoProblem> {
+        check_contrast(grey)?;
+        let circle = match self.drum {
+            Some(c) => c,
+            None => detect_drum_circle(grey, &self.rim)?,
+        };
+        let drum = binarize(grey, &circle, &self.settings())?;
+        let cleaned = clean(&drum, self.clean_radius_px(circle.radius));
+        Ok((drum, cleaned))
+    }
+}
+
+/// Options of the repose measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReposeOptions {
+    /// Binarization settings.
+    pub photo: PhotoOptions,
+    /// Boundary points farther than `(1 - wall_margin) R` from the centre are dropped
+    /// (default 0.08: 4 particle diameters at the study's scale, where the surface bends
+    /// along the wall).
+    pub wall_margin: f64,
+    /// Fit window along the chord (default the whole chord minus the margins).
+    pub window: FitWindow,
+    /// Fewest boundary points for a fit (default 20).
+    pub min_points: usize,
+}
+
+impl Default for ReposeOptions {
+    fn default() -> Self {
+        ReposeOptions {
+            photo: PhotoOptions::default(),
+            wall_margin: 0.08,
+            window: FitWindow::WholeChord,
+            min_points: 20,
+        }
+    }
+}
+
+impl ReposeOptions {
+    /// Check the values; errors name the option and say what would fix it.
+    pub fn validate(&self) -> Result<(), OptionsError> {
+        self.photo.validate()?;
+        require(
+            (self.photo.rim_exclusion..0.9).contains(&self.wall_margin),
+            "wall_margin",
+            self.wall_margin,
+            "use a fraction of the radius at least rim_exclusion and below 0.9",
+        )?;
+        if let FitWindow::Central(f) = self.window {
+            require(
+                f > 0.0 && f <= 1.0,
+                "window fraction",
+                f,
+                "use a central fraction in (0, 1]",
+            )?;
+        }
+        require(
+            self.min_points >= 2,
+            "min_points",
+            self.min_points,
+            "use at least 2 points",
+        )
+    }
+}
+
+/// The repose measurement of one photo.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReposeMeasurement {
+    /// Drum circle used (given or detected), pixels.
+    pub circle: DrumCircle,
+    /// Repose angle, degrees (module sign convention).
+    pub angle_deg: f64,
+    /// The fitted line, image coordinates.
+    pub line: ImageLine,
+    /// Boundary points used by the fit, image pixels.
+    pub boundary: Vec<(f64, f64)>,
+    /// RMS perpendicular residual, pixels.
+    pub residual_px: f64,
+    /// Grey level of the threshold (after illumination correction).
+    pub threshold: u8,
+    /// Whether the bed was the light class.
+    pub bed_is_light: bool,
+}
+
+/// Measure the repose angle of a greyscale image (a photo or a rendered simulation frame).
+pub fn measure_repose_image(
+    grey: &GrayImage,
+    opts: &ReposeOptions,
+) -> Result<ReposeMeasurement, PhotoProblem> {
+    let (drum, cleaned) = opts.photo.binary_drum(grey)?;
+    let bed = find_bed(&drum, &cleaned)?;
+    let points = extract_surface(&drum, &bed, opts.wall_margin);
+    let circle = DrumCircle {
+        cx: drum.circle.cx + f64::from(drum.x0),
+        cy: drum.circle.cy + f64::from(drum.y0),
+        ..drum.circle
+    };
+    let fit = fit_surface_line(&points, &circle, opts.window, opts.min_points)?;
+    Ok(ReposeMeasurement {
+        circle,
+        angle_deg: fit.line.repose_angle_deg(opts.photo.sense),
+        line: fit.line,
+        boundary: fit.used,
+        residual_px: fit.residual_px,
+        threshold: drum.threshold,
+        bed_is_light: drum.bed_is_light,
+    })
+}
+
+/// Read a photo and measure it; errors name the file.
+pub fn measure_repose_file(
+    path: &Path,
+    opts: &ReposeOptions,
+) -> Result<ReposeMeasurement, PhotoError> {
+    measure_one(path, opts, None)
+}
+
+fn measure_one(
+    path: &Path,
+    opts: &ReposeOptions,
+    overlay_dir: Option<&Path>,
+) -> Result<ReposeMeasurement, PhotoError> {
+    let img = load_rgb_or_grey(path)?;
+    let grey = img.to_luma8();
+    let m = measure_repose_image(&grey, opts).map_err(|p| PhotoError::new(path, p))?;
+    if let Some(dir) = overlay_dir {
+        write_repose_overlay(
+            &img.into_rgb8(),
+            &m,
+            opts.wall_margin,
+            &overlay_path(dir, path),
+        )
+        .map_err(|p| PhotoError::new(path, p))?;
+    }
+    Ok(m)
+}
+
+/// A measured batch: the report (what `--json` prints), the full measurements and the photos
+/// that failed.
+#[derive(Debug)]
+pub struct ReposeBatch {
+    /// Per-photo angles of the photos that worked, and their mean and standard deviation.
+    pub report: ReposeReport,
+    /// Full measurements of the photos that worked, in input order.
+    pub measurements: Vec<(PathBuf, ReposeMeasurement)>,
+    /// Photos that failed, in input order, each naming its file.
+    pub failures: Vec<PhotoError>,
+}
+
+impl ReposeBatch {
+    /// The report as compact JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(&self.report).expect("report serializes")
+    }
+}
+
+/// Measure many photos in parallel (rayon, one photo per task). Photos that fail are listed in
+/// `failures` and left out of the statistics; the others are still reported.
+pub fn measure_repose_batch(
+    paths: &[PathBuf],
+    opts: &ReposeOptions,
+) -> Result<ReposeBatch, OptionsError> {
+    batch(paths, opts, None)
+}
+
+/// As [`measure_repose_batch`], also writing an overlay PNG per measured photo into `dir`
+/// (named by [`overlay_path`]).
+pub fn measure_repose_batch_with_overlays(
+    paths: &[PathBuf],
+    opts: &ReposeOptions,
+    dir: &Path,
+) -> Result<ReposeBatch, OptionsError> {
+    batch(paths, opts, Some(dir))
+}
+
+fn batch(
+    paths: &[PathBuf],
+    opts: &ReposeOptions,
+    overlay_dir: Option<&Path>,
+) -> Result<ReposeBatch, OptionsError> {
+    opts.validate()?;
+    let results: Vec<_> = paths
+        .par_iter()
+        .map(|p| measure_one(p, opts, overlay_dir))
+        .collect();
+    let mut measurements = Vec::new();
+    let mut failures = Vec::new();
+    for (path, r) in paths.iter().zip(results) {
+        match r {
+            Ok(m) => measurements.push((path.clone(), m)),
+            Err(e) => failures.push(e),
+        }
+    }
+    let images: Vec<ImageAngle> = measurements
+        .iter()
+        .map(|(p, m)| ImageAngle {
+            file: p.display().to_string(),
+            angle_deg: m.angle_deg,
+            points: m.boundary.len(),
+            residual_px: m.residual_px,
+        })
+        .collect();
+    let angles: Vec<f64> = images.iter().map(|i| i.angle_deg).collect();
+    let (mean_deg, std_deg) = mean_and_std(&angles);
+    Ok(ReposeBatch {
+        report: ReposeReport {
+            images,
+            mean_deg,
+            std_deg,
+        },
+        measurements,
+        failures,
+    })
+}

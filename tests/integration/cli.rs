@@ -1,0 +1,96 @@
+//! The binary end to end: exit codes, JSON shapes, errors that name the input.
+
+use std::process::Command;
+
+use drumcal::vision::synthetic::{BedSurface, DrumScene, Effects, bed_photo};
+
+fn drumcal(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_drumcal"))
+        .args(args)
+        .output()
+        .expect("runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn verify_json_has_exactly_the_documented_keys() {
+    let (code, stdout, _) = drumcal(&["verify", "--json", "--only", "incline"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let obj = v.as_object().unwrap();
+    assert_eq!(obj.keys().collect::<Vec<_>>(), ["checks"]);
+    let check = v["checks"][0].as_object().unwrap();
+    let mut keys: Vec<&str> = check.keys().map(|k| k.as_str()).collect();
+    keys.sort();
+    assert_eq!(
+        keys,
+        [
+            "name",
+            "pass",
+            "quantity",
+            "reference",
+            "rel_error",
+            "simulated",
+            "tolerance"
+        ]
+    );
+    let (code, _, stderr) = drumcal(&["verify", "--only", "nothing_like_this"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("nothing_like_this"), "{stderr}");
+}
+
+#[test]
+fn measure_repose_on_photos_with_a_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = DrumScene::centred(500, 500);
+    let surface = BedSurface {
+        angle_deg: 30.0,
+        fill_fraction: 0.3,
+        ..Default::default()
+    };
+    for k in 0..3 {
+        let (img, _) = bed_photo(&scene, &surface, &Effects::default(), 40 + k);
+        img.save(dir.path().join(format!("p{k}.png"))).unwrap();
+    }
+    std::fs::write(dir.path().join("broken.png"), b"not a png").unwrap();
+    let c = format!("{},{}", scene.circle.cx, scene.circle.cy);
+    let r = scene.circle.radius.to_string();
+    let folder = dir.path().to_str().unwrap();
+    let (code, stdout, stderr) = drumcal(&[
+        "measure",
+        "repose",
+        folder,
+        "--drum-center",
+        &c,
+        "--drum-radius",
+        &r,
+        "--json",
+    ]);
+    assert_eq!(code, 1, "a bad photo makes the batch exit 1");
+    assert!(stderr.contains("broken.png"), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["images"].as_array().unwrap().len(), 3);
+    let mean = v["mean_deg"].as_f64().unwrap();
+    assert!((mean - 30.0).abs() < 0.5, "{mean}");
+}
+
+#[test]
+fn bad_scenario_input_exits_2_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("s.toml");
+    std::fs::write(&p, "[operating]\nfill = 0.1\nrpm = 5\n[run]\nseconds = 1\n[drum]\nconfiguration = \"12L+2I\"\n").unwrap();
+    let (code, _, stderr) = drumcal(&["simulate", p.to_str().unwrap()]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("s.toml") && stderr.contains("12L+2I"),
+        "{stderr}"
+    );
+    let (code, _, stderr) =
+        drumcal(&["simulate", "--drum", "0L+0I", "--fill", "0.1", "--rpm", "5"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("revolutions or seconds"), "{stderr}");
+}

@@ -1,0 +1,418 @@
+//! Integration tests of the photo pipeline on generated images with known truth.
+
+use std::path::{Path, PathBuf};
+
+use drumcal::vision::synthetic::{
+    BedSurface, DrumScene, Effects, LifterScene, bed_photo, lifter_frame,
+};
+use drumcal::vision::{
+    DischargeOptions, DrumCircle, FitWindow, LifterGeometry, PhotoProblem, Polarity, ReposeOptions,
+    RimOptions, RotationSense, detect_drum_circle, frames_at_rate, measure_discharge_images,
+    measure_discharge_sequence, measure_repose_batch, measure_repose_batch_with_overlays,
+    measure_repose_file, measure_repose_image,
+};
+use image::{DynamicImage, GrayImage, RgbImage};
+
+fn grey(img: &RgbImage) -> GrayImage {
+    DynamicImage::ImageRgb8(img.clone()).to_luma8()
+}
+
+fn hard() -> Effects {
+    Effects {
+        noise_sigma: 15.0,
+        blur_sigma: 1.5,
+        lighting_gradient: 0.6,
+        lighting_direction_deg: 30.0,
+        rim_reflections: 3,
+    }
+}
+
+fn opts_for(scene: &DrumScene) -> ReposeOptions {
+    let mut o = ReposeOptions::default();
+    o.photo.drum = Some(scene.circle);
+    o.photo.sense = scene.sense;
+    o
+}
+
+#[test]
+fn straight_surfaces_are_measured_within_half_a_degree() {
+    let mut seed = 10;
+    for bed_light in [true, false] {
+        for angle in [15.0, 25.0, 35.0, 50.0] {
+            for (effects, airborne) in [
+                (
+                    Effects {
+                        noise_sigma: 6.0,
+                        ..Default::default()
+                    },
+                    0,
+                ),
+                (hard(), 6),
+            ] {
+                seed += 1;
+                let scene = DrumScene {
+                    bed_light,
+                    ..DrumScene::centred(600, 600)
+                };
+                let surface = BedSurface {
+                    angle_deg: angle,
+                    fill_fraction: 0.3,
+                    airborne,
+                    ..Default::default()
+                };
+                let (img, truth) = bed_photo(&scene, &surface, &effects, seed);
+                let m = measure_repose_image(&grey(&img), &opts_for(&scene)).unwrap();
+                let expected = truth.ls_angle_deg(0.08);
+                assert!((expected - angle).abs() < 1e-6);
+                assert!(
+                    (m.angle_deg - angle).abs() < 0.5,
+                    "light {bed_light} angle {angle} effects {effects:?}: measured {:.2}",
+                    m.angle_deg
+                );
+                assert_eq!(m.bed_is_light, bed_light, "auto polarity");
+                assert!(m.boundary.len() > 200 && m.residual_px < 8.0);
+            }
+        }
+    }
+}
+
+#[test]
+fn s_shaped_surfaces_match_the_least_squares_line_of_the_true_surface() {
+    for (i, (angle, amplitude)) in [(15.0, 10.0), (25.0, -12.0), (35.0, 12.0), (50.0, 8.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let scene = DrumScene::centred(600, 600);
+        let surface = BedSurface {
+            angle_deg: angle,
+            fill_fraction: 0.35,
+            s_amplitude_px: amplitude,
+            airborne: 3,
+        };
+        let (img, truth) = bed_photo(
+            &scene,
+            &surface,
+            &Effects {
+                noise_sigma: 8.0,
+                blur_sigma: 1.0,
+                ..Default::default()
+            },
+            100 + i as u64,
+        );
+        let m = measure_repose_image(&grey(&img), &opts_for(&scene)).unwrap();
+        let expected = truth.ls_angle_deg(0.08);
+        assert!(
+            (expected - angle).abs() > 0.5,
+            "the S-shape should move the LS angle"
+        );
+        assert!(
+            (m.angle_deg - expected).abs() < 0.5,
+            "angle {angle}: measured {:.2}, truth {expected:.2}",
+            m.angle_deg
+        );
+    }
+}
+
+#[test]
+fn counterclockwise_drum_reports_a_positive_angle_for_a_bed_rising_on_the_right() {
+    let scene = DrumScene {
+        sense: RotationSense::Counterclockwise,
+        ..DrumScene::centred(600, 600)
+    };
+    let (img, _) = bed_photo(
+        &scene,
+        &BedSurface {
+            angle_deg: 30.0,
+            ..Default::default()
+        },
+        &hard(),
+        5,
+    );
+    let m = measure_repose_image(&grey(&img), &opts_for(&scene)).unwrap();
+    assert!((m.angle_deg - 30.0).abs() < 0.5, "{}", m.angle_deg);
+    let mut cw = opts_for(&scene);
+    cw.photo.sense = RotationSense::Clockwise;
+    let m_cw = measure_repose_image(&grey(&img), &cw).unwrap();
+    assert!((m_cw.angle_deg + 30.0).abs() < 0.5, "{}", m_cw.angle_deg);
+}
+
+#[test]
+fn central_window_fits_fewer_points_and_agrees_on_a_straight_surface() {
+    let scene = DrumScene::centred(600, 600);
+    let (img, _) = bed_photo(
+        &scene,
+        &BedSurface {
+            angle_deg: 35.0,
+            ..Default::default()
+        },
+        &Effects::default(),
+        8,
+    );
+    let whole = measure_repose_image(&grey(&img), &opts_for(&scene)).unwrap();
+    let central = measure_repose_image(
+        &grey(&img),
+        &ReposeOptions {
+            window: FitWindow::Central(0.5),
+            ..opts_for(&scene)
+        },
+    )
+    .unwrap();
+    assert!(central.boundary.len() < whole.boundary.len() * 2 / 3);
+    assert!(
+        (central.angle_deg - 35.0).abs() < 1.0,
+        "{}",
+        central.angle_deg
+    );
+}
+
+#[test]
+fn rim_is_detected_and_the_detected_circle_measures_the_same_angle() {
+    for (seed, bed_light, effects) in [(21u64, true, Effects::default()), (22, false, hard())] {
+        let mut scene = DrumScene {
+            bed_light,
+            ..DrumScene::centred(640, 560)
+        };
+        scene.circle = DrumCircle {
+            cx: 330.0,
+            cy: 270.0,
+            radius: 240.0,
+        };
+        let (img, _) = bed_photo(
+            &scene,
+            &BedSurface {
+                angle_deg: 32.0,
+                ..Default::default()
+            },
+            &effects,
+            seed,
+        );
+        let c = detect_drum_circle(&grey(&img), &RimOptions::default()).unwrap();
+        let err = (c.cx - 330.0).hypot(c.cy - 270.0);
+        // Within 1.5 % of the radius (3.6 px) for centre and radius, also under noise, blur,
+        // uneven light and reflections.
+        assert!(
+            err < 3.6 && (c.radius - 240.0).abs() < 3.6,
+            "light {bed_light}: detected {c:?}"
+        );
+        let mut o = ReposeOptions::default();
+        o.photo.polarity = Polarity::Auto;
+        let m = measure_repose_image(&grey(&img), &o).unwrap();
+        assert!((m.angle_deg - 32.0).abs() < 0.5, "{}", m.angle_deg);
+    }
+}
+
+fn write(img: &RgbImage, dir: &Path, name: &str) -> PathBuf {
+    let p = dir.join(name);
+    img.save(&p).unwrap();
+    p
+}
+
+/// A bad photo, the options to read it with, and a check of the problem kind.
+type BadCase = (PathBuf, ReposeOptions, fn(&PhotoProblem) -> bool);
+
+#[test]
+fn each_bad_photo_kind_gives_its_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = DrumScene::centred(400, 400);
+    let opts = opts_for(&scene);
+    let (good, _) = bed_photo(&scene, &BedSurface::default(), &Effects::default(), 1);
+    let good_path = write(&good, dir.path(), "good.png");
+    let bytes = std::fs::read(&good_path).unwrap();
+    let truncated = dir.path().join("truncated.png");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 3]).unwrap();
+    let garbage = dir.path().join("garbage.jpg");
+    std::fs::write(&garbage, b"definitely not a jpeg").unwrap();
+    let (empty, _) = bed_photo(
+        &scene,
+        &BedSurface {
+            fill_fraction: 0.0,
+            ..Default::default()
+        },
+        &Effects {
+            noise_sigma: 4.0,
+            ..Default::default()
+        },
+        2,
+    );
+    let empty_path = write(&empty, dir.path(), "empty.png");
+    let uniform_path = write(
+        &RgbImage::from_pixel(400, 400, image::Rgb([120, 120, 120])),
+        dir.path(),
+        "uniform.png",
+    );
+
+    let cases: Vec<BadCase> = vec![
+        (dir.path().join("missing.png"), opts, |p| {
+            matches!(p, PhotoProblem::Unreadable(_))
+        }),
+        (truncated, opts, |p| {
+            matches!(p, PhotoProblem::Corrupt { .. })
+        }),
+        (garbage, opts, |p| {
+            matches!(p, PhotoProblem::UnknownFormat(_))
+        }),
+        (empty_path, opts, |p| {
+            matches!(p, PhotoProblem::EmptyDrum(_))
+        }),
+        (uniform_path, opts, |p| {
+            matches!(p, PhotoProblem::Uniform { .. })
+        }),
+        (
+            good_path.clone(),
+            {
+                let mut o = opts;
+                o.photo.drum = Some(DrumCircle {
+                    cx: 100.0,
+                    cy: 200.0,
+                    radius: 180.0,
+                });
+                o
+            },
+            |p| matches!(p, PhotoProblem::DrumOutsideImage { .. }),
+        ),
+    ];
+    for (path, o, is_kind) in cases {
+        let err = measure_repose_file(&path, &o).unwrap_err();
+        assert!(
+            is_kind(&err.problem),
+            "{}: unexpected {err}",
+            path.display()
+        );
+        let name = path.file_name().unwrap().to_str().unwrap();
+        assert!(
+            err.to_string().contains(name),
+            "error does not name {name}: {err}"
+        );
+    }
+    assert!(measure_repose_file(&good_path, &opts).is_ok());
+}
+
+#[test]
+fn batch_with_a_bad_photo_reports_the_others_and_names_the_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = DrumScene::centred(400, 400);
+    let mut paths = Vec::new();
+    for (i, angle) in [28.0, 30.0, 32.0].into_iter().enumerate() {
+        let (img, _) = bed_photo(
+            &scene,
+            &BedSurface {
+                angle_deg: angle,
+                ..Default::default()
+            },
+            &Effects::default(),
+            i as u64,
+        );
+        paths.push(write(&img, dir.path(), &format!("p{i}.png")));
+    }
+    let bad = dir.path().join("p_bad.png");
+    std::fs::write(&bad, b"\x89PNG\r\n\x1a\n broken").unwrap();
+    paths.insert(1, bad.clone());
+    let overlays = tempfile::tempdir().unwrap();
+    let batch =
+        measure_repose_batch_with_overlays(&paths, &opts_for(&scene), overlays.path()).unwrap();
+    assert_eq!(batch.report.images.len(), 3);
+    assert_eq!(batch.failures.len(), 1);
+    assert_eq!(batch.failures[0].file, bad);
+    assert!(batch.failures[0].to_string().contains("p_bad.png"));
+    let mean = batch.report.mean_deg.unwrap();
+    assert!((mean - 30.0).abs() < 0.5 && (batch.report.std_deg.unwrap() - 2.0).abs() < 0.5);
+    let json: serde_json::Value = serde_json::from_str(&batch.to_json()).unwrap();
+    assert_eq!(json["images"][1]["file"], paths[2].display().to_string());
+    for i in 0..3 {
+        let ov = overlays.path().join(format!("p{i}_overlay.png"));
+        assert_eq!(image::image_dimensions(&ov).unwrap(), (400, 400));
+    }
+    let plain = measure_repose_batch(&paths, &opts_for(&scene)).unwrap();
+    assert_eq!(plain.report, batch.report);
+}
+
+fn lifter_setup() -> (DrumScene, LifterScene, DischargeOptions) {
+    let mut scene = DrumScene::centred(560, 560);
+    scene.circle.radius = 250.0; // 1000 px/m
+    scene.particle_diameter_px = 10.0;
+    let lifters = LifterScene {
+        geometry: LifterGeometry::default(),
+        phase_deg: 7.0,
+        speed_rpm: 10.0,
+        discharge_tip_deg: 128.0,
+        emptying_span_deg: 40.0,
+        bed: BedSurface {
+            angle_deg: 35.0,
+            fill_fraction: 0.12,
+            ..Default::default()
+        },
+    };
+    let mut opts = DischargeOptions {
+        geometry: lifters.geometry,
+        speed_rpm: 10.0,
+        phase_deg: 7.0,
+        ..Default::default()
+    };
+    opts.photo.drum = Some(scene.circle);
+    (scene, lifters, opts)
+}
+
+#[test]
+fn discharge_angle_is_found_within_two_degrees_on_a_frame_sequence() {
+    let (scene, lifters, opts) = lifter_setup();
+    // 10 rpm = 60 deg/s; 30 frames/s = 2 deg per frame; one revolution.
+    let frames: Vec<(String, f64, GrayImage)> = (0..180)
+        .map(|i| {
+            let t = f64::from(i) / 30.0;
+            let fx = Effects {
+                noise_sigma: 6.0,
+                blur_sigma: 0.7,
+                ..Default::default()
+            };
+            (
+                format!("f{i:03}"),
+                t,
+                grey(&lifter_frame(&scene, &lifters, t, &fx, i as u64)),
+            )
+        })
+        .collect();
+    let batch = measure_discharge_images(&frames, &opts).unwrap();
+    assert!(batch.failures.is_empty());
+    let passes = &batch.report.passes;
+    assert!(passes.len() >= 8, "{passes:?}");
+    for p in passes {
+        assert!((p.angle_deg - 128.0).abs() < 2.0, "{p:?}");
+    }
+    assert!((batch.report.mean_deg.unwrap() - 128.0).abs() < 1.5);
+    let mut lifter_ids: Vec<_> = passes.iter().map(|p| p.lifter).collect();
+    lifter_ids.sort_unstable();
+    lifter_ids.dedup();
+    assert_eq!(
+        lifter_ids.len(),
+        passes.len(),
+        "one pass per lifter in one revolution"
+    );
+}
+
+#[test]
+fn discharge_from_files_skips_a_bad_frame_and_reports_mounting_angles() {
+    let (scene, lifters, mut opts) = lifter_setup();
+    let dir = tempfile::tempdir().unwrap();
+    // 3 deg per frame over 60 degrees: lifters pass the discharge only partly, at least one does.
+    let mut paths = Vec::new();
+    for i in 0..40 {
+        let t = f64::from(i) / 20.0;
+        let img = lifter_frame(&scene, &lifters, t, &Effects::default(), i as u64);
+        paths.push(write(&img, dir.path(), &format!("f{i:02}.png")));
+    }
+    std::fs::write(&paths[5], b"junk").unwrap();
+    let frames = frames_at_rate(&paths, 20.0, 0.0);
+    let batch = measure_discharge_sequence(&frames, &opts).unwrap();
+    assert_eq!(batch.failures.len(), 1);
+    assert!(batch.failures[0].to_string().contains("f05.png"));
+    assert!(!batch.report.passes.is_empty());
+    for p in &batch.report.passes {
+        assert!((p.angle_deg - 128.0).abs() < 2.0, "{p:?}");
+    }
+    opts.reference = drumcal::vision::AngleReference::Mounting;
+    let mounting = measure_discharge_sequence(&frames, &opts).unwrap();
+    let offset = LifterGeometry::default().tip_offset_deg();
+    for (a, b) in batch.report.passes.iter().zip(&mounting.report.passes) {
+        assert!((a.angle_deg - b.angle_deg - offset).abs() < 1e-9);
+    }
+}

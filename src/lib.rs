@@ -6,5 +6,7 @@ pub mod cli;
 pub mod config;
 pub mod dem;
 pub mod drum;
+pub mod output;
+pub mod render;
 pub mod verify;
 pub mod vision;

@@ -10,8 +10,10 @@ use serde::Serialize;
 use super::CliError;
 use crate::config::ConfigError;
 use crate::config::scenario::{Scenario, ScenarioFile};
+use crate::drum::outputs::{Frames, VtkSnapshots};
 use crate::drum::run::{Observer, RunReport, TimeSeries, run};
 use crate::drum::{drum_world, fill};
+use crate::render::FrontView;
 
 /// Common scenario fields that flags can set or override.
 #[derive(Debug, Args, Clone, Default)]
@@ -185,6 +187,15 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         )
         .map_err(io)?,
     )];
+    if s.output.snapshot_interval > 0.0 {
+        let vtk = VtkSnapshots::new(&out.join("vtk"), s.output.snapshot_interval).map_err(io)?;
+        observers.push(Box::new(vtk));
+    }
+    if s.output.frame_interval > 0.0 {
+        let view = FrontView::with_size(s.output.frame_size, s.output.frame_size);
+        let frames = Frames::new(&out.join("frames"), s.output.frame_interval, view).map_err(io)?;
+        observers.push(Box::new(frames));
+    }
     let steps = (s.duration / s.dt).round() as u64;
     let pb = progress_bar(steps);
     let report = run(

@@ -3,6 +3,7 @@
 pub mod fill;
 pub mod geometry;
 pub mod measure;
+pub mod outputs;
 pub mod run;
 
 use nalgebra::Vector3;

@@ -1,0 +1,8 @@
+//! Files written by drumcal runs.
+//!
+//! - [`geometry`]: plain geometric input data shared with the renderer ([`geometry::Plate`]).
+//! - [`vtk`]: ParaView files: particle snapshots and wall geometry as XML PolyData (`.vtp`),
+//!   and `.pvd` collections that turn a series of snapshots into one animated data set.
+
+pub mod geometry;
+pub mod vtk;

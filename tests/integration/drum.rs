@@ -4,7 +4,10 @@
 use drumcal::config::material::MaterialFile;
 use drumcal::drum::geometry::DrumGeometry;
 use drumcal::drum::measure::{packing_fraction, surface_angle};
+use drumcal::drum::outputs::scene;
 use drumcal::drum::{auto_dt, drum_world, fill};
+use drumcal::render::{FrontView, render_frame};
+use drumcal::vision::{DrumCircle, ReposeOptions, measure_repose_image};
 use nalgebra::Vector3;
 
 fn inside(g: &DrumGeometry, p: &Vector3<f64>, r: f64) -> bool {

@@ -19,7 +19,7 @@ use crate::config::material::{MaterialFile, PARTICLE, WALL};
 use crate::dem::{Particles, SimError, World, WorldSettings};
 
 /// Version of the filling procedure; part of the cache key, bump it when filling changes.
-pub const FILL_VERSION: u32 = 1;
+pub const FILL_VERSION: u32 = 2;
 /// Mean particle speed below which a bed counts as settled, m/s.
 pub const SETTLED_SPEED: f64 = 0.002;
 /// Longest settling time before giving up, s.
@@ -210,14 +210,22 @@ pub fn settled_bed(
             )));
         }
     }
+    // Number the particles along a space-filling (Morton) curve of the settled bed, so that
+    // neighbours in space are neighbours in memory.
+    let p = &world.particles;
+    let cell = 2.0 * dmax_of(&p.radius);
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by_key(|&i| {
+        let q = (p.position[i] + Vector3::repeat(geometry.radius + geometry.length)) / cell;
+        (morton(q.x as u32, q.y as u32, q.z as u32), i)
+    });
     let bed = SettledBed {
         key,
-        radii: world.particles.radius.clone(),
-        positions: world
-            .particles
-            .position
+        radii: order.iter().map(|&i| p.radius[i]).collect(),
+        positions: order
             .iter()
-            .map(|p| [p.x, p.y, p.z])
+            .map(|&i| p.position[i])
+            .map(|q| [q.x, q.y, q.z])
             .collect(),
         settle_time: world.time,
     };
@@ -232,6 +240,22 @@ pub fn settled_bed(
         }
     }
     Ok(bed)
+}
+
+fn dmax_of(radii: &[f64]) -> f64 {
+    radii.iter().copied().fold(0.0, f64::max)
+}
+
+/// Interleaves the low 10 bits of x, y and z (Morton / Z-order code).
+fn morton(x: u32, y: u32, z: u32) -> u32 {
+    fn spread(v: u32) -> u32 {
+        let mut v = v & 0x3ff;
+        v = (v | (v << 16)) & 0x0300_00ff;
+        v = (v | (v << 8)) & 0x0300_f00f;
+        v = (v | (v << 4)) & 0x030c_30c3;
+        (v | (v << 2)) & 0x0924_9249
+    }
+    spread(x) | (spread(y) << 1) | (spread(z) << 2)
 }
 
 impl SettledBed {

@@ -54,6 +54,18 @@ pub fn surface_angle(
     drum_radius: f64,
     margin: f64,
 ) -> Option<SurfaceFit> {
+    surface_angle_within(positions, radii, drum_radius, margin, f64::INFINITY)
+}
+
+/// `surface_angle` of the particles whose gap to the front wall z = 0 is at most `depth` m:
+/// the layer a camera sees through the front wall (compare with rendered frames).
+pub fn surface_angle_within(
+    positions: &[Vector3<f64>],
+    radii: &[f64],
+    drum_radius: f64,
+    margin: f64,
+    depth: f64,
+) -> Option<SurfaceFit> {
     let n = positions.len();
     if n == 0 {
         return None;
@@ -93,7 +105,7 @@ pub fn surface_angle(
     let ncol = (2.0 * limit / d).floor() as usize;
     let mut top = vec![f64::NEG_INFINITY; ncol];
     for (i, p) in positions.iter().enumerate() {
-        if p.x.abs() >= limit {
+        if p.x.abs() >= limit || p.z - radii[i] > depth {
             continue;
         }
         let c = (((p.x + limit) / d) as usize).min(ncol.saturating_sub(1));

@@ -1,12 +1,13 @@
 //! Stages 2-4: clean the binary mask, keep the bed, extract its free surface.
+//!
+//! All three work at the analysis resolution of the [`BinaryDrum`] (see
+//! [`super::resample`]); the surface points come back in photo pixels.
 
-use image::{GrayImage, Luma};
-use imageproc::distance_transform::Norm;
-use imageproc::morphology::{close_mut, open_mut};
-use imageproc::region_labelling::{Connectivity, connected_components};
+use image::GrayImage;
 
 use super::binarize::BinaryDrum;
 use super::error::PhotoProblem;
+use super::morphology::{close, flood_fill, open};
 
 /// Smallest bed area accepted, as a fraction of the analysed disc area (a 10 % fill covers
 /// about 10 %; below 2 % there is no bed worth measuring).
@@ -19,64 +20,71 @@ pub const MIN_BED_FRACTION: f64 = 0.02;
 pub fn clean(drum: &BinaryDrum, radius_px: u8) -> GrayImage {
     let mut mask = drum.bed.clone();
     if radius_px > 0 {
-        open_mut(&mut mask, Norm::L1, radius_px);
-        close_mut(&mut mask, Norm::L1, radius_px);
+        let mut scratch = Vec::new();
+        open(&mut mask, radius_px, &mut scratch);
+        close(&mut mask, radius_px, &mut scratch);
         clear_outside(drum, &mut mask);
     }
     mask
 }
 
 fn clear_outside(drum: &BinaryDrum, mask: &mut GrayImage) {
-    let w = mask.width();
-    for (y, span) in drum.spans.iter().enumerate() {
-        let (a, b) = span.unwrap_or((w, w));
-        for x in 0..w {
-            if x < a || x > b {
-                mask.put_pixel(x, y as u32, Luma([0]));
+    let w = mask.width() as usize;
+    let buf: &mut [u8] = mask;
+    for (row, span) in buf.chunks_exact_mut(w).zip(&drum.spans) {
+        match *span {
+            Some((a, b)) => {
+                row[..a as usize].fill(0);
+                row[b as usize + 1..].fill(0);
             }
+            None => row.fill(0),
         }
     }
 }
+
+/// Marks of the flood fill in the working copy of the mask.
+const UNSEEN: u8 = 255;
+const SEEN: u8 = 1;
+const BED: u8 = 2;
 
 /// The bed: the largest 8-connected region of the cleaned mask that touches the bottom of the
 /// analysed disc (a pixel within 3 px of the disc edge in its lower half). Airborne particles
 /// and specks are dropped. Returns the bed as a 0/255 mask in crop coordinates.
 ///
+/// Each bed-class pixel of the bottom band not yet reached seeds a scanline flood fill that
+/// measures its region; the largest region is then filled again to mark it. Only regions
+/// resting on the bottom are ever visited.
+///
 /// Fails with [`PhotoProblem::EmptyDrum`] when no region touches the bottom or the bed covers
 /// less than [`MIN_BED_FRACTION`] of the disc.
 pub fn find_bed(drum: &BinaryDrum, cleaned: &GrayImage) -> Result<GrayImage, PhotoProblem> {
-    let labels = connected_components(cleaned, Connectivity::Eight, Luma([0u8]));
-    let mut area: Vec<u64> = Vec::new();
-    let mut touches: Vec<bool> = Vec::new();
+    let mut work = cleaned.clone();
+    let w = work.width() as usize;
     let (cx, cy, r) = (drum.circle.cx, drum.circle.cy, drum.inner_radius);
     let band = (r - 3.0).max(0.0).powi(2);
+    let mut stack = Vec::new();
+    let mut best: Option<((usize, usize), u64)> = None;
     let mut disc_area = 0u64;
     for (y, span) in drum.spans.iter().enumerate() {
         let Some((a, b)) = *span else { continue };
+        disc_area += u64::from(b - a + 1);
         let dy = y as f64 - cy;
-        for x in a..=b {
-            disc_area += 1;
-            let l = labels.get_pixel(x, y as u32)[0] as usize;
-            if l == 0 {
-                continue;
-            }
-            if l >= area.len() {
-                area.resize(l + 1, 0);
-                touches.resize(l + 1, false);
-            }
-            area[l] += 1;
-            if dy > 0.0 && (f64::from(x) - cx).powi(2) + dy * dy >= band {
-                touches[l] = true;
+        if dy <= 0.0 {
+            continue;
+        }
+        for x in a as usize..=b as usize {
+            if work.as_raw()[y * w + x] == UNSEEN && (x as f64 - cx).powi(2) + dy * dy >= band {
+                let area = flood_fill(&mut work, (x, y), UNSEEN, SEEN, &mut stack);
+                if best.is_none_or(|(_, largest)| area > largest) {
+                    best = Some(((x, y), area));
+                }
             }
         }
     }
-    let best = (1..area.len())
-        .filter(|&l| touches[l])
-        .max_by_key(|&l| area[l])
-        .ok_or_else(|| {
-            PhotoProblem::EmptyDrum("no bed-coloured region rests on the drum bottom".into())
-        })?;
-    let fraction = area[best] as f64 / disc_area.max(1) as f64;
+    let (seed, area) = best.ok_or_else(|| {
+        PhotoProblem::EmptyDrum("no bed-coloured region rests on the drum bottom".into())
+    })?;
+    let fraction = area as f64 / disc_area.max(1) as f64;
     if fraction < MIN_BED_FRACTION {
         return Err(PhotoProblem::EmptyDrum(format!(
             "the bed resting on the drum bottom covers only {:.1} % of the drum (need {:.0} %)",
@@ -84,42 +92,44 @@ pub fn find_bed(drum: &BinaryDrum, cleaned: &GrayImage) -> Result<GrayImage, Pho
             100.0 * MIN_BED_FRACTION
         )));
     }
-    let best = best as u32;
-    let mut bed = GrayImage::new(cleaned.width(), cleaned.height());
-    for (p, l) in bed.pixels_mut().zip(labels.pixels()) {
-        if l[0] == best {
-            p[0] = 255;
-        }
+    flood_fill(&mut work, seed, SEEN, BED, &mut stack);
+    for p in work.iter_mut() {
+        *p = if *p == BED { 255 } else { 0 };
     }
-    Ok(bed)
+    Ok(work)
 }
 
-/// Free-surface boundary points of the bed, in full-image pixel coordinates.
+/// Free-surface boundary points of the bed, in photo pixel coordinates.
 ///
 /// Each column of the analysed disc is scanned downwards from the disc edge; the first bed
 /// pixel is a boundary point, placed at the top edge of that pixel (y - 0.5). Points farther
 /// than `(1 - wall_margin) * R` from the drum centre (R = drum radius) are dropped: there the
-/// surface bends along the wall or the column meets the bed along the shell.
+/// surface bends along the wall or the column meets the bed along the shell. At a reduced
+/// analysis resolution there is one point per analysis column.
 pub fn extract_surface(drum: &BinaryDrum, bed: &GrayImage, wall_margin: f64) -> Vec<(f64, f64)> {
     let (cx, cy) = (drum.circle.cx, drum.circle.cy);
     let r_keep = drum.circle.radius * (1.0 - wall_margin);
-    let (w, h) = bed.dimensions();
-    let first_row = drum.spans.iter().position(Option::is_some).unwrap_or(0);
+    let w = bed.width() as usize;
+    let buf = bed.as_raw();
     let mut points = Vec::new();
     for x in 0..w {
-        let dx = f64::from(x) - cx;
+        let dx = x as f64 - cx;
         if dx.abs() >= r_keep {
             continue;
         }
-        let y_start = (first_row..h as usize).find(|&y| drum.inside(x, y as u32));
-        let Some(y_start) = y_start else { continue };
-        let hit = (y_start..h as usize)
-            .take_while(|&y| drum.inside(x, y as u32))
-            .find(|&y| bed.get_pixel(x, y as u32)[0] != 0);
+        // The disc is convex: the rows containing column x form one run.
+        let inside =
+            |y: usize| drum.spans[y].is_some_and(|(a, b)| (a as usize..=b as usize).contains(&x));
+        let Some(y_start) = (0..drum.spans.len()).find(|&y| inside(y)) else {
+            continue;
+        };
+        let hit = (y_start..drum.spans.len())
+            .take_while(|&y| inside(y))
+            .find(|&y| buf[y * w + x] != 0);
         if let Some(y) = hit {
             let yy = y as f64 - 0.5;
             if dx * dx + (yy - cy).powi(2) < r_keep * r_keep {
-                points.push((dx + cx + f64::from(drum.x0), yy + f64::from(drum.y0)));
+                points.push(drum.to_photo(x as f64, yy));
             }
         }
     }
@@ -131,6 +141,7 @@ mod tests {
     use super::*;
     use crate::vision::binarize::{BinarizeSettings, Illumination, ThresholdMethod, binarize};
     use crate::vision::{DrumCircle, Polarity};
+    use image::Luma;
 
     fn settings() -> BinarizeSettings {
         BinarizeSettings {
@@ -138,6 +149,7 @@ mod tests {
             threshold: ThresholdMethod::Otsu,
             illumination: Illumination::None,
             polarity: Polarity::Light,
+            max_analysis_diameter_px: None,
         }
     }
 

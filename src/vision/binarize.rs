@@ -2,12 +2,15 @@
 //!
 //! Only pixels inside the analysed disc (the drum circle shrunk by the rim exclusion) take part;
 //! everything else is cleared. The threshold is Otsu's on the histogram of those pixels (or
-//! fixed), optionally after removing a planar illumination gradient.
+//! fixed), optionally after removing a planar illumination gradient. A large drum is analysed on
+//! an area-averaged reduction of its crop ([`super::resample`]); every loop runs over row
+//! slices of the crop.
 
-use image::{GrayImage, Luma};
+use image::GrayImage;
 use nalgebra::{Matrix4, Vector4};
 
 use super::error::PhotoProblem;
+use super::resample::{analysis_factor, crop_reduced, disc_spans, from_photo, to_photo};
 use super::{DrumCircle, Polarity};
 
 /// Lowest Otsu separability (between-class over total variance) of the drum interior for it to
@@ -50,18 +53,27 @@ pub struct BinarizeSettings {
     pub illumination: Illumination,
     /// Which class is the bed.
     pub polarity: Polarity,
+    /// Largest drum diameter analysed at full resolution, pixels (`None`: always full); see
+    /// [`super::resample`].
+    pub max_analysis_diameter_px: Option<u32>,
 }
 
-/// The binarized drum interior, cropped to the bounding box of the analysed disc.
+/// The binarized drum interior, cropped to the bounding box of the analysed disc and reduced
+/// to the analysis resolution: "crop coordinates" are analysis pixels, `factor` photo pixels
+/// wide, counted from (`x0`, `y0`) (see [`BinaryDrum::to_photo`]).
 #[derive(Debug, Clone)]
 pub struct BinaryDrum {
-    /// Crop offset x in the full image, pixels.
+    /// Crop offset x in the full image, photo pixels.
     pub x0: u32,
-    /// Crop offset y in the full image, pixels.
+    /// Crop offset y in the full image, photo pixels.
     pub y0: u32,
-    /// The drum circle in crop coordinates.
+    /// Photo pixels per analysis pixel (1: full resolution).
+    pub factor: u32,
+    /// The drum circle as given, photo pixels.
+    pub image_circle: DrumCircle,
+    /// The drum circle in crop coordinates (analysis pixels).
     pub circle: DrumCircle,
-    /// Radius of the analysed disc, pixels.
+    /// Radius of the analysed disc, analysis pixels.
     pub inner_radius: f64,
     /// Per crop row, the inclusive x range inside the analysed disc (`None` if the row misses it).
     pub spans: Vec<Option<(u32, u32)>>,
@@ -82,14 +94,22 @@ impl BinaryDrum {
             .flatten()
             .is_some_and(|(a, b)| x >= a && x <= b)
     }
+
+    /// Photo coordinates of the crop point (x, y) (analysis pixels).
+    pub fn to_photo(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            to_photo(x, self.x0, self.factor),
+            to_photo(y, self.y0, self.factor),
+        )
+    }
 }
 
 /// Fail with [`PhotoProblem::Uniform`] when the whole image has (almost) no contrast: the
 /// 1st-to-99th percentile spread of grey levels is below 8 levels.
 pub fn check_contrast(grey: &GrayImage) -> Result<(), PhotoProblem> {
     let mut hist = [0u64; 256];
-    for p in grey.pixels().step_by(3) {
-        hist[p[0] as usize] += 1;
+    for &v in grey.as_raw().iter().step_by(3) {
+        hist[v as usize] += 1;
     }
     let spread = percentile_spread(&hist);
     if spread < 8 {
@@ -158,23 +178,6 @@ pub fn otsu(hist: &[u64; 256]) -> (u8, f64) {
     (best_t, sep)
 }
 
-/// Row spans of a disc of radius `r` centred at (cx, cy) in a `w` x `h` crop.
-fn disc_spans(cx: f64, cy: f64, r: f64, w: u32, h: u32) -> Vec<Option<(u32, u32)>> {
-    (0..h)
-        .map(|y| {
-            let dy = f64::from(y) - cy;
-            let half = (r * r - dy * dy).max(-1.0);
-            if half < 0.0 {
-                return None;
-            }
-            let half = half.sqrt();
-            let a = (cx - half).ceil().max(0.0);
-            let b = (cx + half).floor().min(f64::from(w) - 1.0);
-            (a <= b).then_some((a as u32, b as u32))
-        })
-        .collect()
-}
-
 /// Binarize the drum interior of `grey` into bed / not bed.
 ///
 /// Fails with [`PhotoProblem::DrumOutsideImage`] if the circle does not fit in the image and
@@ -194,44 +197,50 @@ pub fn binarize(
         });
     }
     let r_in = circle.radius * (1.0 - settings.rim_exclusion);
+    let f = analysis_factor(circle.radius, settings.max_analysis_diameter_px);
     let x0 = (circle.cx - r_in).floor().max(0.0) as u32;
     let y0 = (circle.cy - r_in).floor().max(0.0) as u32;
     let x1 = ((circle.cx + r_in).ceil() as u32).min(width - 1);
     let y1 = ((circle.cy + r_in).ceil() as u32).min(height - 1);
-    let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+    // Whole blocks only: a partial block at the image border is dropped (it lies outside the
+    // analysed disc but for at most a sliver of one analysis pixel).
+    let w = (x1 - x0 + 1).div_ceil(f).min((width - x0) / f);
+    let h = (y1 - y0 + 1).div_ceil(f).min((height - y0) / f);
+    let img = crop_reduced(grey, x0, y0, w, h, f);
     let local = DrumCircle {
-        cx: circle.cx - f64::from(x0),
-        cy: circle.cy - f64::from(y0),
-        ..*circle
+        cx: from_photo(circle.cx, x0, f),
+        cy: from_photo(circle.cy, y0, f),
+        radius: circle.radius / f64::from(f),
     };
+    let r_in = r_in / f64::from(f);
     let spans = disc_spans(local.cx, local.cy, r_in, w, h);
-    let px = |x: u32, y: u32| grey.get_pixel(x + x0, y + y0)[0];
+    let wu = w as usize;
+    let rows = || {
+        img.as_raw()
+            .chunks_exact(wu)
+            .zip(&spans)
+            .enumerate()
+            .filter_map(|(y, (row, span))| {
+                span.map(|(a, b)| (y, a as usize, &row[a as usize..=b as usize]))
+            })
+    };
 
     let mut hist = [0u64; 256];
-    for (y, span) in spans.iter().enumerate() {
-        if let Some((a, b)) = *span {
-            for x in a..=b {
-                hist[px(x, y as u32) as usize] += 1;
-            }
+    for (_, _, row) in rows() {
+        for &v in row {
+            hist[v as usize] += 1;
         }
     }
     let (raw_level, raw_separability) = otsu(&hist);
 
     // Per-column and per-row gain factors of the illumination model (1 without flattening).
-    let (mut fx, mut fy) = (vec![1.0f32; w as usize], vec![1.0f32; h as usize]);
+    let (mut fx, mut fy) = (vec![1.0f32; wu], vec![1.0f32; h as usize]);
     let (mut otsu_level, mut separability) = (raw_level, raw_separability);
     if settings.illumination == Illumination::Plane {
         // Alternate: classes from the current correction -> gradient fit -> new correction and
         // Otsu level. A few rounds converge even when the first split is poor.
         for _ in 0..4 {
-            let (b, c) = fit_plane_gradient(
-                &spans,
-                &local,
-                &|x, y| {
-                    f32::from(px(x, y)) * fx[x as usize] * fy[y as usize] > f32::from(otsu_level)
-                },
-                &px,
-            );
+            let (b, c) = fit_plane_gradient(&img, &spans, &local, &fx, &fy, otsu_level);
             for (x, f) in fx.iter_mut().enumerate() {
                 *f = (-(b * (x as f64 - local.cx) / local.radius)).exp() as f32;
             }
@@ -239,19 +248,17 @@ pub fn binarize(
                 *f = (-(c * (y as f64 - local.cy) / local.radius)).exp() as f32;
             }
             let mut hist = [0u64; 256];
-            for (y, span) in spans.iter().enumerate() {
-                if let Some((a, e)) = *span {
-                    let fyy = fy[y];
-                    for x in a..=e {
-                        let v = f32::from(px(x, y as u32)) * fx[x as usize] * fyy;
-                        hist[v.round().clamp(0.0, 255.0) as usize] += 1;
-                    }
+            for (y, a, row) in rows() {
+                let fyy = fy[y];
+                for (&v, &fxx) in row.iter().zip(&fx[a..]) {
+                    // Gains are positive: adding 0.5 and truncating rounds; `as` saturates.
+                    let c = (f32::from(v) * fxx * fyy + 0.5).min(255.0);
+                    hist[c as usize] += 1;
                 }
             }
             (otsu_level, separability) = otsu(&hist);
         }
     }
-    let corrected = |x: u32, y: u32| f32::from(px(x, y)) * fx[x as usize] * fy[y as usize];
     if separability < MIN_SEPARABILITY {
         return Err(PhotoProblem::EmptyDrum(format!(
             "the drum interior is not two-toned (Otsu separability {separability:.2} < \
@@ -263,22 +270,24 @@ pub fn binarize(
         ThresholdMethod::Otsu => otsu_level,
     };
 
-    let mut light = GrayImage::new(w, h);
-    let (mut n_light, mut y_light, mut n_dark, mut y_dark) = (0u64, 0.0f64, 0u64, 0.0f64);
-    for (y, span) in spans.iter().enumerate() {
-        if let Some((a, b)) = *span {
-            for x in a..=b {
-                if corrected(x, y as u32) > f32::from(level) {
-                    light.put_pixel(x, y as u32, Luma([255]));
-                    n_light += 1;
-                    y_light += y as f64;
-                } else {
-                    n_dark += 1;
-                    y_dark += y as f64;
-                }
-            }
+    // The light class, and the mean row of each class (for the automatic polarity).
+    let mut mask = vec![0u8; img.as_raw().len()];
+    let (mut n_light, mut y_light, mut n_disc, mut y_disc) = (0u64, 0.0f64, 0u64, 0.0f64);
+    for (y, a, row) in rows() {
+        let out = &mut mask[y * wu + a..][..row.len()];
+        let fyy = fy[y];
+        let mut n = 0u64;
+        for ((o, &v), &fxx) in out.iter_mut().zip(row).zip(&fx[a..]) {
+            let light = f32::from(v) * fxx * fyy > f32::from(level);
+            *o = if light { 255 } else { 0 };
+            n += u64::from(light);
         }
+        n_light += n;
+        y_light += n as f64 * y as f64;
+        n_disc += row.len() as u64;
+        y_disc += row.len() as f64 * y as f64;
     }
+    let (n_dark, y_dark) = (n_disc - n_light, y_disc - y_light);
     let bed_is_light = match settings.polarity {
         Polarity::Light => true,
         Polarity::Dark => false,
@@ -286,57 +295,62 @@ pub fn binarize(
             n_dark == 0 || (n_light > 0 && y_light / n_light as f64 > y_dark / n_dark as f64)
         }
     };
-    let bed = if bed_is_light {
-        light
-    } else {
-        let mut dark = light;
-        for (y, span) in spans.iter().enumerate() {
-            if let Some((a, b)) = *span {
-                for x in a..=b {
-                    let p = dark.get_pixel_mut(x, y as u32);
-                    p[0] = 255 - p[0];
-                }
+    if !bed_is_light {
+        for (y, a, row) in rows() {
+            for o in &mut mask[y * wu + a..][..row.len()] {
+                *o = !*o;
             }
         }
-        dark
-    };
+    }
     Ok(BinaryDrum {
         x0,
         y0,
+        factor: f,
+        image_circle: *circle,
         circle: local,
         inner_radius: r_in,
         spans,
-        bed,
+        bed: GrayImage::from_raw(w, h, mask).expect("buffer matches the dimensions"),
         threshold: level,
         bed_is_light,
     })
 }
 
 /// Least-squares fit of `ln(v + 1) = a_light [light] + a_dark [dark] + b dx + c dy` over
-/// every 4th pixel in each direction of the disc (dx, dy in units of the drum radius);
-/// returns the gradient (b, c). Falls back to no gradient if the system is singular.
+/// every 4th pixel in each direction of the disc (dx, dy in units of the drum radius), the
+/// classes split at `level` after the current gain correction `fx[x] fy[y]`; returns the
+/// gradient (b, c). Falls back to no gradient if the system is singular.
 fn fit_plane_gradient(
+    img: &GrayImage,
     spans: &[Option<(u32, u32)>],
     circle: &DrumCircle,
-    is_light: &impl Fn(u32, u32) -> bool,
-    px: &impl Fn(u32, u32) -> u8,
+    fx: &[f32],
+    fy: &[f32],
+    level: u8,
 ) -> (f64, f64) {
+    let w = img.width() as usize;
     let mut ata = Matrix4::<f64>::zeros();
     let mut atb = Vector4::<f64>::zeros();
-    for (y, span) in spans.iter().enumerate().step_by(4) {
-        if let Some((a, b)) = *span {
-            let dy = (y as f64 - circle.cy) / circle.radius;
-            for x in (a..=b).step_by(4) {
-                let v = px(x, y as u32);
-                let dx = (f64::from(x) - circle.cx) / circle.radius;
-                let row = if is_light(x, y as u32) {
-                    Vector4::new(1.0, 0.0, dx, dy)
-                } else {
-                    Vector4::new(0.0, 1.0, dx, dy)
-                };
-                ata += row * row.transpose();
-                atb += row * (f64::from(v) + 1.0).ln();
-            }
+    let level = f32::from(level);
+    for (y, (row, span)) in img
+        .as_raw()
+        .chunks_exact(w)
+        .zip(spans)
+        .enumerate()
+        .step_by(4)
+    {
+        let Some((a, b)) = *span else { continue };
+        let dy = (y as f64 - circle.cy) / circle.radius;
+        for x in (a as usize..=b as usize).step_by(4) {
+            let v = row[x];
+            let dx = (x as f64 - circle.cx) / circle.radius;
+            let row = if f32::from(v) * fx[x] * fy[y] > level {
+                Vector4::new(1.0, 0.0, dx, dy)
+            } else {
+                Vector4::new(0.0, 1.0, dx, dy)
+            };
+            ata += row * row.transpose();
+            atb += row * (f64::from(v) + 1.0).ln();
         }
     }
     match ata.try_inverse() {
@@ -351,6 +365,7 @@ fn fit_plane_gradient(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use image::Luma;
 
     fn two_tone(w: u32, h: u32, split_y: u32, top: u8, bottom: u8) -> GrayImage {
         GrayImage::from_fn(w, h, |_, y| Luma([if y < split_y { top } else { bottom }]))
@@ -378,6 +393,7 @@ mod tests {
             threshold: ThresholdMethod::Otsu,
             illumination: Illumination::None,
             polarity: Polarity::Auto,
+            max_analysis_diameter_px: None,
         };
         for (top, bottom, light) in [(30u8, 220u8, true), (220, 30, false)] {
             let img = two_tone(101, 101, 60, top, bottom);
@@ -408,6 +424,7 @@ mod tests {
             threshold: ThresholdMethod::Otsu,
             illumination: Illumination::Plane,
             polarity: Polarity::Light,
+            max_analysis_diameter_px: None,
         };
         let b = binarize(&img, &circle, &settings).unwrap();
         let wrong = |b: &BinaryDrum| {
@@ -461,6 +478,7 @@ mod tests {
             threshold: ThresholdMethod::Otsu,
             illumination: Illumination::None,
             polarity: Polarity::Auto,
+            max_analysis_diameter_px: None,
         };
         assert!(matches!(
             binarize(&noisy, &circle, &settings),

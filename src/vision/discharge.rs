@@ -158,9 +158,10 @@ pub struct FrameOccupancy {
     pub time_s: f64,
     /// Pocket occupancy per lifter (0..1), index k = lifter k + 1.
     pub occupancy: Vec<f64>,
-    /// Pocket area per lifter, pixels.
+    /// Pocket area per lifter, pixels at the analysis resolution (see
+    /// [`PhotoOptions::max_analysis_diameter_px`]).
     pub pocket_px: Vec<usize>,
-    /// One particle's projected area, pixels.
+    /// One particle's projected area, pixels at the analysis resolution.
     pub particle_px: f64,
 }
 
@@ -173,12 +174,14 @@ pub fn frame_occupancy(
 ) -> Result<FrameOccupancy, PhotoProblem> {
     let (drum, cleaned) = opts.photo.binary_drum(grey)?;
     let g = &opts.geometry;
+    // Pixel sizes below are in analysis pixels (the plate margin is given in photo pixels).
     let scale = drum.circle.radius / g.drum_radius_m;
+    let margin_px = opts.plate_margin_px / f64::from(drum.factor);
     let (occupancy, pocket_px) = (0..g.count)
         .map(|k| {
             let mounting = g.mounting_angle_deg(k, time_s, opts.phase_deg, opts.speed_rpm);
             let lifter = g.place(&drum.circle, opts.photo.sense, mounting);
-            pocket_occupancy(&drum, &cleaned, &lifter, opts.plate_margin_px)
+            pocket_occupancy(&drum, &cleaned, &lifter, margin_px)
         })
         .unzip();
     let d_px = opts.particle_diameter_m * scale;

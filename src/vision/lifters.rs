@@ -151,7 +151,8 @@ impl PlacedLifter {
 }
 
 /// Fraction (0..1) of the pocket's pixels inside the analysed disc of `drum` that are set in
-/// `mask` (the cleaned bed-class mask in crop coordinates), and the number of pocket pixels.
+/// `mask` (the cleaned bed-class mask in crop coordinates), and the number of pocket pixels
+/// (analysis pixels; `lifter` and `margin_px` are in crop coordinates too).
 /// Plates are excluded by `margin_px` (see [`PlacedLifter::in_pocket`]); the shell side is cut
 /// by the rim exclusion of the binarization.
 pub fn pocket_occupancy(
@@ -181,11 +182,16 @@ pub fn pocket_occupancy(
     let y0 = ys.clone().fold(f64::INFINITY, f64::min).floor().max(0.0) as u32;
     let y1 = (ys.fold(f64::NEG_INFINITY, f64::max).ceil().max(0.0) as u32).min(h.saturating_sub(1));
     let (mut total, mut set) = (0usize, 0usize);
+    let stride = w as usize;
     for y in y0..=y1 {
-        for x in x0..=x1 {
-            if drum.inside(x, y) && lifter.in_pocket(&c, f64::from(x), f64::from(y), margin_px) {
+        let Some((a, b)) = drum.spans.get(y as usize).copied().flatten() else {
+            continue;
+        };
+        let row = &mask.as_raw()[y as usize * stride..][..stride];
+        for x in x0.max(a)..=x1.min(b) {
+            if lifter.in_pocket(&c, f64::from(x), f64::from(y), margin_px) {
                 total += 1;
-                set += usize::from(mask.get_pixel(x, y)[0] != 0);
+                set += usize::from(row[x as usize] != 0);
             }
         }
     }

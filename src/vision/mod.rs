@@ -30,9 +30,11 @@ mod error;
 pub mod fit;
 mod image_io;
 pub mod lifters;
+pub mod morphology;
 pub mod overlay;
 pub mod report;
 pub mod repose;
+pub mod resample;
 pub mod rim;
 pub mod synthetic;
 
@@ -45,8 +47,8 @@ pub use image_io::{expand_photo_paths, load_grey};
 pub use lifters::{AngleReference, LifterGeometry};
 pub use report::{DischargePass, DischargeReport, ImageAngle, ReposeReport, mean_and_std};
 pub use repose::{
-    FitWindow, Illumination, ReposeBatch, ReposeMeasurement, ReposeOptions, ThresholdMethod,
-    measure_repose_batch, measure_repose_batch_with_overlays, measure_repose_file,
+    FitWindow, Illumination, PhotoOptions, ReposeBatch, ReposeMeasurement, ReposeOptions,
+    ThresholdMethod, measure_repose_batch, measure_repose_batch_with_overlays, measure_repose_file,
     measure_repose_image,
 };
 pub use rim::{RimOptions, detect_drum_circle};

@@ -1,7 +1,8 @@
 //! The dynamic angle of repose of one photo and of a batch (SPEC 4.1).
 //!
 //! Per photo: greyscale -> whole-image contrast check -> drum circle (given or detected) ->
-//! [`binarize`] (illumination flattening, Otsu or fixed threshold, polarity) -> [`clean`]
+//! [`binarize`] (reduction to the analysis resolution, illumination flattening, Otsu or fixed
+//! threshold, polarity) -> [`clean`]
 //! (opening + closing) -> [`find_bed`] (largest region on the drum bottom) ->
 //! [`extract_surface`] (top of the bed per column, minus the wall margin) ->
 //! [`fit_surface_line`] (least squares over the chosen window) -> angle.
@@ -17,9 +18,10 @@ pub use super::binarize::{Illumination, ThresholdMethod};
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 pub use super::fit::FitWindow;
 use super::fit::{ImageLine, fit_surface_line};
-use super::image_io::load_rgb_or_grey;
+use super::image_io::{load_grey, load_rgb_or_grey};
 use super::overlay::{overlay_path, write_repose_overlay};
 use super::report::{ImageAngle, ReposeReport, mean_and_std};
+use super::resample::{DEFAULT_MAX_ANALYSIS_DIAMETER_PX, MIN_ANALYSIS_DIAMETER_PX};
 use super::rim::{RimOptions, detect_drum_circle};
 use super::{DrumCircle, Polarity, RotationSense};
 
@@ -48,6 +50,13 @@ pub struct PhotoOptions {
     pub clean_radius_frac: f64,
     /// Rim detection settings (used when `drum` is `None`).
     pub rim: RimOptions,
+    /// Largest drum diameter (pixels) analysed at full resolution (default
+    /// `Some(`[`DEFAULT_MAX_ANALYSIS_DIAMETER_PX`]`)`; `None`: always full resolution). A
+    /// larger drum is binarized, cleaned and measured on a copy of its crop reduced by the
+    /// smallest integer factor that brings the diameter to this limit, by area averaging (see
+    /// [`super::resample`]). `clean_radius_frac` then applies to the reduced radius; the
+    /// boundary points, the fitted line and `residual_px` stay in photo pixels.
+    pub max_analysis_diameter_px: Option<u32>,
 }
 
 impl Default for PhotoOptions {
@@ -61,6 +70,7 @@ impl Default for PhotoOptions {
             rim_exclusion: 0.03,
             clean_radius_frac: 0.006,
             rim: RimOptions::default(),
+            max_analysis_diameter_px: Some(DEFAULT_MAX_ANALYSIS_DIAMETER_PX),
         }
     }
 }
@@ -88,6 +98,14 @@ impl PhotoOptions {
             self.clean_radius_frac,
             "use a fraction of the radius in [0, 0.05]",
         )?;
+        if let Some(d) = self.max_analysis_diameter_px {
+            require(
+                d >= MIN_ANALYSIS_DIAMETER_PX,
+                "max_analysis_diameter_px",
+                d,
+                "use at least 100 px, or none for the full resolution",
+            )?;
+        }
         require(
             self.rim.iterations > 0,
             "rim.iterations",
@@ -96,12 +114,14 @@ impl PhotoOptions {
         )
     }
 
-    pub(crate) fn settings(&self) -> BinarizeSettings {
+    /// The binarization settings of these options.
+    pub fn settings(&self) -> BinarizeSettings {
         BinarizeSettings {
             rim_exclusion: self.rim_exclusion,
             threshold: self.threshold,
             illumination: self.illumination,
             polarity: self.polarity,
+            max_analysis_diameter_px: self.max_analysis_diameter_px,
         }
     }
 
@@ -116,7 +136,17 @@ impl PhotoOptions {
         }
     }
 
-    /// Contrast check, drum circle, binarization and clean-up of one greyscale photo.
+    /// Morphology radius in analysis pixels for a drum of `radius_px` (photo pixels) analysed
+    /// at `factor` photo pixels per analysis pixel: [`Self::clean_radius_px`] divided by the
+    /// factor and rounded up, so a reduced analysis never bridges narrower gaps than the full
+    /// resolution would (rounding down lost connections inside the bed at half resolution).
+    pub fn clean_radius_analysis_px(&self, radius_px: f64, factor: u32) -> u8 {
+        let full = u32::from(self.clean_radius_px(radius_px));
+        full.div_ceil(factor.max(1)) as u8
+    }
+
+    /// Contrast check, drum circle, binarization and clean-up of one greyscale photo (the mask
+    /// at the analysis resolution of the returned [`BinaryDrum`]).
     pub fn binary_drum(&self, grey: &GrayImage) -> Result<(BinaryDrum, GrayImage), PhotoProblem> {
         check_contrast(grey)?;
         let circle = match self.drum {
@@ -124,7 +154,10 @@ impl PhotoOptions {
             None => detect_drum_circle(grey, &self.rim)?,
         };
         let drum = binarize(grey, &circle, &self.settings())?;
-        let cleaned = clean(&drum, self.clean_radius_px(circle.radius));
+        let cleaned = clean(
+            &drum,
+            self.clean_radius_analysis_px(circle.radius, drum.factor),
+        );
         Ok((drum, cleaned))
     }
 }
@@ -209,11 +242,7 @@ pub fn measure_repose_image(
     let (drum, cleaned) = opts.photo.binary_drum(grey)?;
     let bed = find_bed(&drum, &cleaned)?;
     let points = extract_surface(&drum, &bed, opts.wall_margin);
-    let circle = DrumCircle {
-        cx: drum.circle.cx + f64::from(drum.x0),
-        cy: drum.circle.cy + f64::from(drum.y0),
-        ..drum.circle
-    };
+    let circle = drum.image_circle;
     let fit = fit_surface_line(&points, &circle, opts.window, opts.min_points)?;
     Ok(ReposeMeasurement {
         circle,
@@ -239,18 +268,20 @@ fn measure_one(
     opts: &ReposeOptions,
     overlay_dir: Option<&Path>,
 ) -> Result<ReposeMeasurement, PhotoError> {
+    let Some(dir) = overlay_dir else {
+        // No colour copy needed: decode straight to grey.
+        let grey = load_grey(path)?;
+        return measure_repose_image(&grey, opts).map_err(|p| PhotoError::new(path, p));
+    };
     let img = load_rgb_or_grey(path)?;
-    let grey = img.to_luma8();
-    let m = measure_repose_image(&grey, opts).map_err(|p| PhotoError::new(path, p))?;
-    if let Some(dir) = overlay_dir {
-        write_repose_overlay(
-            &img.into_rgb8(),
-            &m,
-            opts.wall_margin,
-            &overlay_path(dir, path),
-        )
-        .map_err(|p| PhotoError::new(path, p))?;
-    }
+    let m = measure_repose_image(&img.to_luma8(), opts).map_err(|p| PhotoError::new(path, p))?;
+    write_repose_overlay(
+        &img.into_rgb8(),
+        &m,
+        opts.wall_margin,
+        &overlay_path(dir, path),
+    )
+    .map_err(|p| PhotoError::new(path, p))?;
     Ok(m)
 }
 

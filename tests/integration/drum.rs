@@ -3,7 +3,7 @@
 
 use drumcal::config::material::MaterialFile;
 use drumcal::drum::geometry::DrumGeometry;
-use drumcal::drum::measure::{packing_fraction, surface_angle};
+use drumcal::drum::measure::{packing_fraction, surface_angle, surface_angle_within};
 use drumcal::drum::outputs::scene;
 use drumcal::drum::{auto_dt, drum_world, fill};
 use drumcal::render::{FrontView, render_frame};
@@ -47,6 +47,39 @@ fn plain_drum_settles_packs_and_rolls() {
     assert!(
         fit.angle_deg > 15.0 && fit.angle_deg < 40.0,
         "surface angle {fit:?}"
+    );
+    // The rendered front view, measured by the photo pipeline, agrees within 1 degree with
+    // the direct fit of the layer the camera sees (particles within 1.5 diameters of the front
+    // wall, the renderer's default depth) over the same chord (wall margin 0.08 R plus the
+    // 0.03 R rim exclusion of the pipeline).
+    let d = 2.0 * w.particles.radius.iter().sum::<f64>() / w.particles.len() as f64;
+    let front = surface_angle_within(
+        &w.particles.position,
+        &w.particles.radius,
+        g.radius,
+        0.11,
+        1.5 * d,
+    )
+    .unwrap();
+    let view = FrontView::with_size(800, 800);
+    let (img, meta) = render_frame(&scene(&w, &g), &view, w.time, 0.0).unwrap();
+    let grey = image::DynamicImage::ImageRgb8(img).to_luma8();
+    let mut opts = ReposeOptions::default();
+    opts.photo.drum = Some(DrumCircle {
+        cx: meta.centre_px[0],
+        cy: meta.centre_px[1],
+        radius: meta.drum_radius_px,
+    });
+    let m = measure_repose_image(&grey, &opts).unwrap();
+    eprintln!(
+        "surface angle: image {:.2} deg, front layer {:.2} deg, whole bed {:.2} deg",
+        m.angle_deg, front.angle_deg, fit.angle_deg
+    );
+    assert!(
+        (m.angle_deg - front.angle_deg).abs() < 1.0,
+        "image {:.2} deg vs front-layer geometric {:.2} deg",
+        m.angle_deg,
+        front.angle_deg
     );
 }
 

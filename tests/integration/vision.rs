@@ -416,3 +416,61 @@ fn discharge_from_files_skips_a_bad_frame_and_reports_mounting_angles() {
         assert!((a.angle_deg - b.angle_deg - offset).abs() < 1e-9);
     }
 }
+
+#[test]
+fn reduced_analysis_resolution_agrees_with_full_resolution_in_photo_pixels() {
+    // D = 900 px: the default limit (800 px) analyses at half resolution, 300 px at a third.
+    let default_limit = ReposeOptions::default().photo.max_analysis_diameter_px;
+    let mut seed = 300;
+    for bed_light in [true, false] {
+        for angle in [20.0, 40.0] {
+            seed += 1;
+            let scene = DrumScene {
+                bed_light,
+                ..DrumScene::centred(1200, 1000)
+            };
+            let surface = BedSurface {
+                angle_deg: angle,
+                fill_fraction: 0.3,
+                airborne: 4,
+                ..Default::default()
+            };
+            let (img, _) = bed_photo(&scene, &surface, &hard(), seed);
+            let g = grey(&img);
+            let mut o = opts_for(&scene);
+            o.photo.max_analysis_diameter_px = None;
+            let full = measure_repose_image(&g, &o).unwrap();
+            assert!((full.angle_deg - angle).abs() < 0.5, "{}", full.angle_deg);
+            for (limit, factor) in [(default_limit, 2.0), (Some(300), 3.0)] {
+                o.photo.max_analysis_diameter_px = limit;
+                let m = measure_repose_image(&g, &o).unwrap();
+                let what = format!("light {bed_light} angle {angle} limit {limit:?}");
+                assert!(
+                    (m.angle_deg - full.angle_deg).abs() < 0.2,
+                    "{what}: {:.3} vs full {:.3}",
+                    m.angle_deg,
+                    full.angle_deg
+                );
+                // One boundary point per analysis column: the reduction did take place.
+                let ratio = full.boundary.len() as f64 / (factor * m.boundary.len() as f64);
+                assert!((0.9..1.1).contains(&ratio), "{what}: point ratio {ratio}");
+                // Line, boundary and residual are in photo pixels: the line is placed to half
+                // an analysis pixel, and the residual (the particle-scale roughness of the
+                // surface) does not shrink with the factor.
+                let cx = scene.circle.cx;
+                let offset = m.line.y_at(cx) - full.line.y_at(cx);
+                assert!(
+                    offset.abs() < 0.5 * factor,
+                    "{what}: line moved {offset:.2} px"
+                );
+                let rel = m.residual_px / full.residual_px;
+                assert!((0.8..1.25).contains(&rel), "{what}: residual ratio {rel}");
+                assert_eq!(m.circle, scene.circle);
+            }
+        }
+    }
+    let mut o = ReposeOptions::default();
+    o.photo.max_analysis_diameter_px = Some(50);
+    let err = o.validate().unwrap_err().to_string();
+    assert!(err.contains("max_analysis_diameter_px"), "{err}");
+}

@@ -26,13 +26,21 @@ pub fn spring_coulomb(
     v_t: &Vector3<f64>,
     dt: f64,
 ) -> Vector3<f64> {
-    // Keep the spring in the tangent plane as the pair rolls, at unchanged length.
-    let len2 = spring.norm_squared();
-    if len2 > 0.0 {
-        let projected = *spring - *n * spring.dot(n);
-        let plen2 = projected.norm_squared();
+    // Keep the spring in the tangent plane as the pair rolls, at unchanged length: remove the
+    // normal part s_n and rescale by sqrt(|xi|^2 / |xi_t|^2) = sqrt(1 + c), c = s_n^2 / |xi_t|^2.
+    // The normal turns little per step, so c is tiny and a series replaces the square root
+    // (error below c^3 / 16 < 1e-16 for c < 1e-5; the exact root otherwise).
+    let s_n = spring.dot(n);
+    if s_n != 0.0 {
+        let plen2 = spring.norm_squared() - s_n * s_n;
         *spring = if plen2 > 0.0 {
-            projected * (len2 / plen2).sqrt()
+            let c = s_n * s_n / plen2;
+            let scale = if c < 1e-5 {
+                1.0 + c * (0.5 - 0.125 * c)
+            } else {
+                (1.0 + c).sqrt()
+            };
+            (*spring - *n * s_n) * scale
         } else {
             Vector3::zeros()
         };

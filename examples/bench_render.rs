@@ -1,0 +1,125 @@
+//! Times the front-view renderer on a 1000 x 1000 frame of about 3500 particles.
+//!
+//! Run with `cargo run --release -j 1 --example bench_render`. Two scenes:
+//! - `fill`: 3478 particles (F = 10 %, SPEC 2) on a cubic lattice through the whole drum
+//!   length under a 30 degree free surface, with 10 lifters and a central cross; only the
+//!   layers near the front wall pass the depth limit;
+//! - `front`: 3500 particles in the two layers nearest the front wall (worst case: every
+//!   disc passes the depth limit and is drawn);
+//! - `empty`: no particles, no plates (background, rim and quantization only).
+
+use std::time::Instant;
+
+use drumcal::render::{FrontView, Plate, Scene, Sphere, render_front_view};
+
+const R_DRUM: f64 = 0.25;
+const LENGTH: f64 = 0.15;
+const R_P: f64 = 0.00495;
+
+/// Lattice points inside the drum, lowest below a 30 degree surface (rising towards +x, the
+/// image's left) first.
+fn bed(n: usize, z_layers: &[f64]) -> Vec<Sphere> {
+    let d = 2.0 * R_P * 1.01;
+    let slope = 30f64.to_radians().tan();
+    let steps = (R_DRUM / d) as i32;
+    let mut candidates = Vec::new();
+    for &z in z_layers {
+        for i in -steps..=steps {
+            for j in -steps..=steps {
+                let (x, y) = (f64::from(i) * d, f64::from(j) * d);
+                if x.hypot(y) <= R_DRUM - R_P {
+                    candidates.push((
+                        y - slope * x,
+                        Sphere {
+                            x,
+                            y,
+                            z,
+                            radius: R_P,
+                        },
+                    ));
+                }
+            }
+        }
+    }
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+    candidates.into_iter().take(n).map(|(_, s)| s).collect()
+}
+
+/// 10 L-shaped lifters (50 mm legs, 2 mm thick) and a central cross of 150 mm arms.
+fn internals(angle: f64) -> Vec<Plate> {
+    let mut plates = Vec::new();
+    for k in 0..10 {
+        let a = angle + f64::from(k) * 36f64.to_radians();
+        let (c, s) = (a.cos(), a.sin());
+        let foot = [R_DRUM * c, R_DRUM * s];
+        let tip = [(R_DRUM - 0.05) * c, (R_DRUM - 0.05) * s];
+        let end = [tip[0] + 0.05 * s, tip[1] - 0.05 * c];
+        plates.push(Plate {
+            points: vec![foot, tip, end],
+            thickness: 0.002,
+        });
+    }
+    for k in 0..4 {
+        let a = angle + f64::from(k) * 90f64.to_radians();
+        plates.push(Plate {
+            points: vec![[0.0, 0.0], [0.15 * a.cos(), 0.15 * a.sin()]],
+            thickness: 0.002,
+        });
+    }
+    plates
+}
+
+fn time_scene(name: &str, scene: &Scene, view: &FrontView) {
+    let warm = render_front_view(scene, view).expect("valid scene");
+    std::hint::black_box(&warm);
+    let runs = 30;
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        let img = render_front_view(scene, view).expect("valid scene");
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        std::hint::black_box(img);
+    }
+    times.sort_by(f64::total_cmp);
+    let mean = times.iter().sum::<f64>() / runs as f64;
+    println!(
+        "{name:>5}: {} particles, {}x{} px: mean {mean:.2} ms, median {:.2} ms, min {:.2} ms ({runs} runs)",
+        scene.particles.len(),
+        view.width_px,
+        view.height_px,
+        times[runs / 2],
+        times[0],
+    );
+}
+
+fn main() {
+    let view = FrontView::with_size(1000, 1000);
+    println!("rayon threads: {}", rayon::current_num_threads());
+    let layers: Vec<f64> = (0..14).map(|k| R_P + f64::from(k) * 2.02 * R_P).collect();
+    let fill = Scene {
+        drum_radius: R_DRUM,
+        drum_length: LENGTH,
+        plates: internals(0.3),
+        particles: bed(3478, &layers),
+    };
+    time_scene("fill", &fill, &view);
+    let front = Scene {
+        drum_radius: R_DRUM,
+        drum_length: LENGTH,
+        plates: Vec::new(),
+        particles: bed(3500, &[R_P, 3.0 * R_P]),
+    };
+    time_scene("front", &front, &view);
+    let empty = Scene {
+        drum_radius: R_DRUM,
+        drum_length: LENGTH,
+        plates: Vec::new(),
+        particles: Vec::new(),
+    };
+    time_scene("empty", &empty, &view);
+    if let Some(path) = std::env::args().nth(1) {
+        let img = render_front_view(&fill, &view).expect("valid scene");
+        img.save(&path).expect("writable path");
+        println!("wrote {path}");
+    }
+}

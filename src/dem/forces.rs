@@ -1,10 +1,11 @@
 //! The two force stages of a step.
 //!
-//! 1. `pair_forces`: one slot per candidate pair, each computed independently (parallel over
-//!    pairs): contact geometry, then the contact law, writing the force and both torques.
-//! 2. `gather_walls_kick`: per particle (parallel over particles) the sum of its pair slots in
-//!    the fixed order of the gather index, its wall contacts and gravity, then the closing half
-//!    kick of velocity Verlet and the blow-up guard.
+//! 1. `pair_forces`: every candidate pair computed independently (parallel over pairs):
+//!    contact geometry, then the contact law; the pair writes its force and torque on each of
+//!    its two particles into the slot that particle reads (slots are stored in gather order).
+//! 2. `gather_walls_kick`: per particle (parallel over particles) the sum of its own contiguous
+//!    slots in pair order, its wall contacts and gravity, then the closing half kick of
+//!    velocity Verlet and the blow-up guard.
 //!
 //! This gather form needs no atomics and no per-thread buffers, and every sum runs in the same
 //! order at any thread count: results are bit-identical for any rayon pool size.
@@ -21,17 +22,32 @@ use super::walls::{MAX_WALL_CONTACTS, Wall};
 /// Work items per rayon task: large enough that scheduling costs little.
 pub(crate) const CHUNK: usize = 512;
 
-/// Result of one pair for one step.
+/// One side of one pair's result for one step, stored where its particle reads it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PairSlot {
-    /// Force on i, N (j gets the opposite).
+    /// Force on the particle, N.
     pub force: Vector3<f64>,
-    /// Torque on i, N m.
-    pub torque_i: Vector3<f64>,
-    /// Torque on j, N m.
-    pub torque_j: Vector3<f64>,
+    /// Torque on the particle, N m.
+    pub torque: Vector3<f64>,
     /// Overlap over the smaller radius (0 when apart).
     pub overlap_ratio: f64,
+}
+
+/// The gather-ordered slot array shared by the parallel pair tasks for writing.
+struct SlotWriter(*mut PairSlot, usize);
+
+// SAFETY: tasks write disjoint slots only (`Neighbours::slot_of` is a permutation), and nothing
+// reads the array until all pair tasks have finished.
+unsafe impl Sync for SlotWriter {}
+
+impl SlotWriter {
+    #[inline(always)]
+    fn write(&self, index: u32, slot: PairSlot) {
+        let index = index as usize;
+        assert!(index < self.1);
+        // SAFETY: in bounds (checked), and each index is written by exactly one pair side.
+        unsafe { self.0.add(index).write(slot) }
+    }
 }
 
 /// Tangential histories of one particle's wall contacts, keyed by (wall, feature).
@@ -80,7 +96,8 @@ fn first(a: Option<Fault>, b: Option<Fault>) -> Option<Fault> {
     }
 }
 
-/// Stage 1: every candidate pair's contact, independently.
+/// Stage 1: every candidate pair's contact, independently; each pair writes its two sides
+/// into the slots its particles read in stage 2.
 pub fn pair_forces(
     p: &Particles,
     table: &PairTable,
@@ -88,16 +105,20 @@ pub fn pair_forces(
     slots: &mut Vec<PairSlot>,
     dt: f64,
 ) {
-    slots.resize(nb.pairs.len(), PairSlot::default());
+    slots.resize(2 * nb.pairs.len(), PairSlot::default());
+    let out = SlotWriter(slots.as_mut_ptr(), slots.len());
+    let out = &out;
     nb.pairs
         .par_chunks(CHUNK)
         .zip(nb.statics.par_chunks(CHUNK))
+        .zip(nb.slot_of.par_chunks(CHUNK))
         .zip(nb.springs.par_chunks_mut(CHUNK))
-        .zip(slots.par_chunks_mut(CHUNK))
-        .for_each(|(((pairs, statics), springs), slots)| {
-            for (((&[i, j], st), spring), slot) in pairs.iter().zip(statics).zip(springs).zip(slots)
+        .for_each(|(((pairs, statics), slot_of), springs)| {
+            for (((&[i, j], st), to), spring) in pairs.iter().zip(statics).zip(slot_of).zip(springs)
             {
-                *slot = pair_contact(p, table, i as usize, j as usize, st, spring, dt);
+                let (a, b) = pair_contact(p, table, i as usize, j as usize, st, spring, dt);
+                out.write(to[0], a);
+                out.write(to[1], b);
             }
         });
 }
@@ -111,14 +132,14 @@ fn pair_contact(
     st: &PairStatic,
     spring: &mut Vector3<f64>,
     dt: f64,
-) -> PairSlot {
+) -> (PairSlot, PairSlot) {
     let d = p.position[i] - p.position[j];
     let (ri, rj) = (p.radius[i], p.radius[j]);
     let sum = ri + rj;
     let dist2 = d.norm_squared();
     if dist2 >= sum * sum {
         *spring = Vector3::zeros();
-        return PairSlot::default();
+        return (PairSlot::default(), PairSlot::default());
     }
     let dist = dist2.sqrt();
     let n = d * (1.0 / dist);
@@ -135,12 +156,19 @@ fn pair_contact(
     let params = table.get(p.material[i] as usize, p.material[j] as usize);
     let f = resolve(params, &c, spring, dt);
     let lever = n.cross(&f.tangential);
-    PairSlot {
-        force: f.force,
-        torque_i: f.rolling - lever * ri,
-        torque_j: -f.rolling - lever * rj,
-        overlap_ratio: c.overlap / ri.min(rj),
-    }
+    let overlap_ratio = c.overlap / ri.min(rj);
+    (
+        PairSlot {
+            force: f.force,
+            torque: f.rolling - lever * ri,
+            overlap_ratio,
+        },
+        PairSlot {
+            force: -f.force,
+            torque: -f.rolling - lever * rj,
+            overlap_ratio,
+        },
+    )
 }
 
 /// What stage 2 needs besides the particles.
@@ -204,15 +232,9 @@ pub fn gather_walls_kick(
                 let mut worst = 0.0_f64;
                 let g0 = inp.nb.gather_start[i] as usize;
                 let g1 = inp.nb.gather_start[i + 1] as usize;
-                for &e in &inp.nb.gather[g0..g1] {
-                    let s = &inp.slots[(e >> 1) as usize];
-                    if e & 1 == 0 {
-                        f += s.force;
-                        t += s.torque_i;
-                    } else {
-                        f -= s.force;
-                        t += s.torque_j;
-                    }
+                for s in &inp.slots[g0..g1] {
+                    f += s.force;
+                    t += s.torque;
                     worst = worst.max(s.overlap_ratio);
                 }
                 // Wall contacts, with their histories keyed by (wall, feature).

@@ -33,11 +33,12 @@ pub struct Neighbours {
     pub springs: Vec<Vector3<f64>>,
     /// Per-pair constants of the contact law, computed at the build.
     pub statics: Vec<PairStatic>,
-    /// For particle p, `gather[gather_start[p]..gather_start[p + 1]]` lists `2 * pair + side`
-    /// (side 0: p is the pair's i, side 1: p is its j), in pair order.
+    /// Particle p's pair contributions are slots `gather_start[p]..gather_start[p + 1]` of the
+    /// gather-ordered slot array, in pair order.
     pub gather_start: Vec<u32>,
-    /// See `gather_start`.
-    pub gather: Vec<u32>,
+    /// For pair k, the slots its contributions to i and to j go to: a permutation of
+    /// 0..2 * pairs, so every slot is written by exactly one pair.
+    pub slot_of: Vec<[u32; 2]>,
     /// For particle p, `walls[wall_start[p]..wall_start[p + 1]]` are the walls it may touch.
     pub wall_start: Vec<u32>,
     /// See `wall_start`.
@@ -213,16 +214,14 @@ impl Neighbours {
         for p in 0..n {
             self.gather_start[p + 1] += self.gather_start[p];
         }
-        self.gather.clear();
-        self.gather.resize(2 * self.pairs.len(), 0);
+        self.slot_of.clear();
+        self.slot_of.resize(self.pairs.len(), [0, 0]);
         self.row.clear();
         self.row.extend_from_slice(&self.gather_start[..n]);
         for (k, &[i, j]) in self.pairs.iter().enumerate() {
-            let k = k as u32;
             let (i, j) = (i as usize, j as usize);
-            self.gather[self.row[i] as usize] = 2 * k;
+            self.slot_of[k] = [self.row[i], self.row[j]];
             self.row[i] += 1;
-            self.gather[self.row[j] as usize] = 2 * k + 1;
             self.row[j] += 1;
         }
     }
@@ -306,8 +305,13 @@ mod tests {
         }
         assert!(!brute.is_empty());
         assert_eq!(nb.pairs, brute);
-        // Every pair appears once for i and once for j in the gather index.
-        assert_eq!(nb.gather.len(), 2 * brute.len());
+        // Every slot is written by exactly one pair side.
+        let mut seen = vec![false; 2 * brute.len()];
+        for s in nb.slot_of.iter().flatten() {
+            assert!(!seen[*s as usize]);
+            seen[*s as usize] = true;
+        }
+        assert!(seen.iter().all(|&x| x));
     }
 
     #[test]

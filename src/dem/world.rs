@@ -274,7 +274,7 @@ impl World {
 
     /// Number of touching particle pairs and particle–wall contacts.
     pub fn contact_count(&self) -> (usize, usize) {
-        let pairs = self.slots.iter().filter(|s| s.overlap_ratio > 0.0).count();
+        let pairs = self.slots.iter().filter(|s| s.overlap_ratio > 0.0).count() / 2;
         let walls = self.wall_history.iter().map(|h| h.len()).sum();
         (pairs, walls)
     }

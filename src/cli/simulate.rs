@@ -45,6 +45,9 @@ pub struct ScenarioFlags {
     /// Time step, s (default automatic).
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Simulation Young's modulus of particles and walls, Pa (default: the material's).
+    #[arg(long)]
+    pub youngs_modulus: Option<f64>,
 }
 
 impl ScenarioFlags {
@@ -82,6 +85,9 @@ impl ScenarioFlags {
         }
         if let Some(dt) = self.dt {
             f.run.dt = Some(dt);
+        }
+        if let Some(e) = self.youngs_modulus {
+            f.material.youngs_modulus = Some(e);
         }
     }
 }
@@ -128,6 +134,8 @@ struct Summary<'a> {
     rpm: f64,
     seed: u64,
     settle_time_s: f64,
+    /// Direct surface angle (plain drums) over the second half of the run.
+    surface_angle_deg: Option<crate::drum::run::WindowStats>,
     #[serde(flatten)]
     report: &'a RunReport,
 }
@@ -180,21 +188,28 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let io = |e: std::io::Error| {
         CliError::Other(anyhow::Error::new(e).context(format!("writing into {}", out.display())))
     };
-    let mut observers: Vec<Box<dyn Observer>> = vec![Box::new(
-        TimeSeries::create(
-            &out.join("timeseries.csv"),
-            s.output.timeseries_interval.max(s.dt),
-        )
-        .map_err(io)?,
-    )];
-    if s.output.snapshot_interval > 0.0 {
-        let vtk = VtkSnapshots::new(&out.join("vtk"), s.output.snapshot_interval).map_err(io)?;
-        observers.push(Box::new(vtk));
-    }
-    if s.output.frame_interval > 0.0 {
+    let mut series = TimeSeries::create(
+        &out.join("timeseries.csv"),
+        s.output.timeseries_interval.max(s.dt),
+    )
+    .map_err(io)?;
+    let mut vtk = if s.output.snapshot_interval > 0.0 {
+        Some(VtkSnapshots::new(&out.join("vtk"), s.output.snapshot_interval).map_err(io)?)
+    } else {
+        None
+    };
+    let mut frames = if s.output.frame_interval > 0.0 {
         let view = FrontView::with_size(s.output.frame_size, s.output.frame_size);
-        let frames = Frames::new(&out.join("frames"), s.output.frame_interval, view).map_err(io)?;
-        observers.push(Box::new(frames));
+        Some(Frames::new(&out.join("frames"), s.output.frame_interval, view).map_err(io)?)
+    } else {
+        None
+    };
+    let mut observers: Vec<&mut dyn Observer> = vec![&mut series];
+    if let Some(v) = vtk.as_mut() {
+        observers.push(v);
+    }
+    if let Some(f) = frames.as_mut() {
+        observers.push(f);
     }
     let steps = (s.duration / s.dt).round() as u64;
     let pb = progress_bar(steps);
@@ -211,7 +226,9 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     )
     .map_err(io)?;
     pb.finish_and_clear();
+    drop(observers);
     let summary = Summary {
+        surface_angle_deg: series.surface_angle_stats(world.time - 0.5 * report.simulated_s),
         drum: &s.geometry.name,
         material: &s.material.name,
         fill: s.fill,

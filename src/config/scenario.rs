@@ -40,12 +40,17 @@ pub struct MaterialRef {
     /// `dry`, `wet`, or a material TOML path (relative to the scenario file).
     #[serde(default = "default_material")]
     pub name: String,
+    /// Simulation Young's modulus for particles and walls, Pa (overrides the material file; the
+    /// stiffness study of SPEC 1.6 compares 1e7 and 1e8).
+    #[serde(default)]
+    pub youngs_modulus: Option<f64>,
 }
 
 impl Default for MaterialRef {
     fn default() -> Self {
         MaterialRef {
             name: default_material(),
+            youngs_modulus: None,
         }
     }
 }
@@ -174,11 +179,20 @@ impl ScenarioFile {
         let err = |m: String| ConfigError::new(file, m);
         let geometry = DrumGeometry::from_spec(&self.drum, file)?;
         let mname = &self.material.name;
-        let material = if mname.ends_with(".toml") {
+        let mut material = if mname.ends_with(".toml") {
             MaterialFile::load(&dir.join(mname))?
         } else {
             MaterialFile::builtin(mname).map_err(|e| err(e.message))?
         };
+        if let Some(e) = self.material.youngs_modulus {
+            if !(e.is_finite() && e > 0.0) {
+                return Err(err(format!(
+                    "[material] youngs_modulus = {e} Pa must be positive"
+                )));
+            }
+            material.particle.youngs_modulus = e;
+            material.wall.youngs_modulus = e;
+        }
         let op = &self.operating;
         let packing = op.packing_fraction.unwrap_or(default_packing());
         if !(packing > 0.0 && packing < 0.75) {

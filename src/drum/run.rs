@@ -98,7 +98,7 @@ pub fn run(
     world: &mut World,
     geometry: &DrumGeometry,
     duration: f64,
-    observers: &mut [Box<dyn Observer>],
+    observers: &mut [&mut dyn Observer],
     mut progress: impl FnMut(f64, u64),
 ) -> std::io::Result<RunReport> {
     let t0 = world.time;
@@ -163,6 +163,20 @@ pub fn run(
 pub struct TimeSeries {
     interval: f64,
     writer: csv::Writer<std::fs::File>,
+    angles: Vec<(f64, f64)>,
+}
+
+/// Mean and population standard deviation of a statistic over a time window.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct WindowStats {
+    /// Mean.
+    pub mean: f64,
+    /// Population standard deviation.
+    pub std: f64,
+    /// Number of samples.
+    pub samples: usize,
+    /// Start of the window, s.
+    pub from_s: f64,
 }
 
 impl TimeSeries {
@@ -179,7 +193,33 @@ impl TimeSeries {
             "max_speed_m_s",
             "surface_angle_deg",
         ])?;
-        Ok(TimeSeries { interval, writer })
+        Ok(TimeSeries {
+            interval,
+            writer,
+            angles: Vec::new(),
+        })
+    }
+
+    /// The direct surface angle (plain drums) averaged over samples at t >= `from_s`.
+    pub fn surface_angle_stats(&self, from_s: f64) -> Option<WindowStats> {
+        let v: Vec<f64> = self
+            .angles
+            .iter()
+            .filter(|(t, _)| *t >= from_s)
+            .map(|x| x.1)
+            .collect();
+        if v.is_empty() {
+            return None;
+        }
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let std = (v.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / n).sqrt();
+        Some(WindowStats {
+            mean,
+            std,
+            samples: v.len(),
+            from_s,
+        })
     }
 }
 
@@ -205,7 +245,10 @@ impl Observer for TimeSeries {
                 geometry.radius,
                 0.15,
             )
-            .map_or(String::new(), |f| format!("{:.3}", f.angle_deg))
+            .map_or(String::new(), |f| {
+                self.angles.push((world.time, f.angle_deg));
+                format!("{:.3}", f.angle_deg)
+            })
         } else {
             String::new()
         };

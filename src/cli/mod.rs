@@ -76,21 +76,21 @@ pub enum Command {
 
 /// Parses nothing; runs the parsed command.
 pub fn run(cli: Cli) -> Result<(), CliError> {
-    if let Some(n) = cli.threads {
-        if n == 0 {
-            return Err(CliError::BadInput(anyhow::anyhow!(
-                "--threads 0: give at least 1 thread"
-            )));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .map_err(|e| CliError::Other(e.into()))?;
+    if cli.threads == Some(0) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--threads 0: give at least 1 thread"
+        )));
     }
-    match cli.command {
+    // The whole command runs inside the pool, so the stepping loop is itself a worker thread:
+    // each parallel stage then starts without handing work over to another thread.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(cli.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CliError::Other(e.into()))?;
+    pool.install(|| match cli.command {
         Command::Verify(a) => verify::run(a),
         Command::Simulate(a) => simulate::run_command(a),
         Command::Bench(a) => bench::run_command(a),
         Command::Measure { what } => measure::run(what),
-    }
+    })
 }

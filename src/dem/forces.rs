@@ -19,8 +19,12 @@ use super::neighbours::{Neighbours, PairStatic};
 use super::particles::Particles;
 use super::walls::{MAX_WALL_CONTACTS, Wall};
 
-/// Work items per rayon task: large enough that scheduling costs little.
-pub(crate) const CHUNK: usize = 512;
+/// Work items per rayon task for `n` items: about eight tasks per thread, so the threads end
+/// together, and never so small that scheduling dominates. Every item is independent, so the
+/// split does not change any result.
+fn chunk(n: usize) -> usize {
+    (n / (8 * rayon::current_num_threads())).max(256)
+}
 
 /// One side of one pair's result for one step, stored where its particle reads it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -108,11 +112,12 @@ pub fn pair_forces(
     slots.resize(2 * nb.pairs.len(), PairSlot::default());
     let out = SlotWriter(slots.as_mut_ptr(), slots.len());
     let out = &out;
+    let ch = chunk(nb.pairs.len());
     nb.pairs
-        .par_chunks(CHUNK)
-        .zip(nb.statics.par_chunks(CHUNK))
-        .zip(nb.slot_of.par_chunks(CHUNK))
-        .zip(nb.springs.par_chunks_mut(CHUNK))
+        .par_chunks(ch)
+        .zip(nb.statics.par_chunks(ch))
+        .zip(nb.slot_of.par_chunks(ch))
+        .zip(nb.springs.par_chunks_mut(ch))
         .for_each(|(((pairs, statics), slot_of), springs)| {
             for (((&[i, j], st), to), spring) in pairs.iter().zip(statics).zip(slot_of).zip(springs)
             {
@@ -217,17 +222,18 @@ pub fn gather_walls_kick(
         &*inv_inertia,
         &*material,
     );
+    let ch = chunk(velocity.len());
     velocity
-        .par_chunks_mut(CHUNK)
-        .zip(angular_velocity.par_chunks_mut(CHUNK))
-        .zip(force.par_chunks_mut(CHUNK))
-        .zip(torque.par_chunks_mut(CHUNK))
-        .zip(history.par_chunks_mut(CHUNK))
+        .par_chunks_mut(ch)
+        .zip(angular_velocity.par_chunks_mut(ch))
+        .zip(force.par_chunks_mut(ch))
+        .zip(torque.par_chunks_mut(ch))
+        .zip(history.par_chunks_mut(ch))
         .enumerate()
         .map(|(c, ((((vel, omg), frc), trq), hist))| {
             let mut fault = None;
             for k in 0..vel.len() {
-                let i = c * CHUNK + k;
+                let i = c * ch + k;
                 let (mut f, mut t) = (mass[i] * inp.gravity, Vector3::zeros());
                 let mut worst = 0.0_f64;
                 let g0 = inp.nb.gather_start[i] as usize;
@@ -329,15 +335,16 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64
         ..
     } = p;
     let (force, torque, inv_mass, inv_inertia) = (&*force, &*torque, &*inv_mass, &*inv_inertia);
+    let ch = chunk(position.len());
     position
-        .par_chunks_mut(CHUNK)
-        .zip(velocity.par_chunks_mut(CHUNK))
-        .zip(angular_velocity.par_chunks_mut(CHUNK))
+        .par_chunks_mut(ch)
+        .zip(velocity.par_chunks_mut(ch))
+        .zip(angular_velocity.par_chunks_mut(ch))
         .enumerate()
         .map(|(c, ((pos, vel), omg))| {
             let mut worst = 0.0_f64;
             for k in 0..pos.len() {
-                let i = c * CHUNK + k;
+                let i = c * ch + k;
                 vel[k] += force[i] * (inv_mass[i] * h);
                 omg[k] += torque[i] * (inv_inertia[i] * h);
                 pos[k] += vel[k] * dt;

@@ -209,7 +209,19 @@ pub fn oblique_on_plane(
     velocity: Vector3<f64>,
     omega: Vector3<f64>,
 ) -> (RigidBody, RigidBody) {
-    let pair = PairParams::new(m, m, &inter);
+    oblique_on_wall(m, m, inter, radius, velocity, omega)
+}
+
+/// As `oblique_on_plane`, with the plane made of material `w`.
+pub fn oblique_on_wall(
+    m: &Material,
+    w: &Material,
+    inter: Interaction,
+    radius: f64,
+    velocity: Vector3<f64>,
+    omega: Vector3<f64>,
+) -> (RigidBody, RigidBody) {
+    let pair = PairParams::new(m, w, &inter);
     let h = HertzImpact::new(pair.e_star, radius, mass(m, radius), -velocity.y);
     let dt = h.duration / STEPS_PER_CONTACT;
     let gap = 1e-4 * radius;
@@ -221,7 +233,7 @@ pub fn oblique_on_plane(
     };
     let steps = (4.0 * STEPS_PER_CONTACT) as u64 + (gap / -velocity.y / dt) as u64;
     let rec = collide(
-        impact_world(m, m, inter, &[s], Partner::Plane, dt),
+        impact_world(m, w, inter, &[s], Partner::Plane, dt),
         Partner::Plane,
         steps,
     );
@@ -247,22 +259,9 @@ pub fn oblique_constant_speed() -> Vec<Check> {
     let (mu, e, r, speed) = (0.092, 0.98, 0.0025, 3.9);
     let inter = interaction(e, mu);
     // The wall is Al alloy: build the pair from both materials.
-    let run = |theta: f64| {
-        let v = Vector3::new(speed * theta.sin(), -speed * theta.cos(), 0.0);
-        let pair = PairParams::new(&sphere, &plane, &inter);
-        let h = HertzImpact::new(pair.e_star, r, mass(&sphere, r), speed * theta.cos());
-        let dt = h.duration / STEPS_PER_CONTACT;
-        let gap = 1e-4 * r;
-        let s = SphereInit {
-            radius: r,
-            position: Vector3::new(0.0, r + gap, 0.0),
-            velocity: v,
-            omega: Vector3::zeros(),
-        };
-        let steps = (4.0 * STEPS_PER_CONTACT) as u64 + (gap / -v.y / dt) as u64;
-        let world = impact_world(&sphere, &plane, inter, &[s], Partner::Plane, dt);
-        (collide(world, Partner::Plane, steps).after, v)
-    };
+    let velocity = |theta: f64| Vector3::new(speed * theta.sin(), -speed * theta.cos(), 0.0);
+    let run =
+        |theta: f64| oblique_on_wall(&sphere, &plane, inter, r, velocity(theta), Vector3::zeros());
     // The transition is where the sphere leaves with zero contact-point slip: above it the
     // contact point still slides forward (rigid theory: sliding throughout), below it the slip
     // has been stopped or reversed. With the elastic tangential spring the friction impulse
@@ -271,7 +270,7 @@ pub fn oblique_constant_speed() -> Vec<Check> {
     // from grazing incidence to the first sign change, then bisect.
     let slip_after = |theta: f64| {
         let (after, _) = run(theta);
-        after.velocity[0].x + after.angular_velocity[0].z * r
+        after.velocity.x + after.omega.z * r
     };
     let mut hi = 85f64.to_radians();
     let step = 2f64.to_radians();
@@ -297,22 +296,19 @@ pub fn oblique_constant_speed() -> Vec<Check> {
         found,
         1.0,
     )];
-    let theta = 60f64.to_radians();
-    let (after, v) = run(theta);
-    let a = RigidBody::sphere(sphere.density, r, v, Vector3::zeros());
-    let rigid = sliding_impact(&a, &RigidBody::wall(), &Vector3::y(), e, mu).a;
+    let (after, rigid) = run(60f64.to_radians());
     out.push(Check::relative(
         "co4_sliding",
         "rebound spin at 60 deg (rad/s)",
         rigid.omega.z,
-        after.angular_velocity[0].z,
+        after.omega.z,
         0.02,
     ));
     out.push(Check::relative(
         "co4_sliding",
         "rebound tangential velocity at 60 deg (m/s)",
         rigid.velocity.x,
-        after.velocity[0].x,
+        after.velocity.x,
         0.02,
     ));
     out

@@ -262,7 +262,8 @@ impl Observer for TimeSeries {
             format!("{vmax:.4}"),
             angle,
         ])?;
-        Ok(())
+        // Flushed per row: an interrupted run keeps every row written so far.
+        self.writer.flush()
     }
 
     fn finish(&mut self) -> std::io::Result<()> {

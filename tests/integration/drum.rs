@@ -114,3 +114,140 @@ fn cached_bed_is_reused_and_keyed_by_inputs() {
     let e = fill::place(&g, &m, 100_000, 1).unwrap_err();
     assert!(e.contains("at most"), "{e}");
 }
+
+/// Particles in lifter `k`'s pocket: radially within the radial leg, tangentially between the
+/// radial leg and the tip leg (in the direction of rotation).
+fn pocket_count(w: &drumcal::dem::World, g: &DrumGeometry, k: usize) -> (f64, usize) {
+    let l = &g.lifters[k];
+    let phi = l.angle_deg.to_radians() + w.walls[0].motion.angle();
+    let (s, c) = phi.sin_cos();
+    let count = w
+        .particles
+        .position
+        .iter()
+        .filter(|p| {
+            let radial = c * p.x + s * p.y;
+            let tangential = -s * p.x + c * p.y;
+            radial > g.radius - l.radial_leg
+                && radial < g.radius
+                && tangential > 0.0
+                && tangential < l.tip_leg
+        })
+        .count();
+    (phi.to_degrees().rem_euclid(360.0), count)
+}
+
+#[test]
+fn lifters_carry_and_discharge_and_crosses_hold() {
+    let g = DrumGeometry::named("10L+1I").unwrap();
+    let m = MaterialFile::builtin("dry").unwrap();
+    let n = fill::particle_count(&g, &m, 0.10, 0.6);
+    let dt = auto_dt(&g, &m, None);
+    let bed = fill::settled_bed(&g, &m, n, 1, dt, None, |_| {}).unwrap();
+    let mut w = drum_world(&g, &m, &bed, 10.0, dt).unwrap();
+    // 2 s at 10 rpm: a third of a revolution, the first lifters have risen past the top.
+    w.run((2.0 / dt) as u64).unwrap();
+    let pockets: Vec<(f64, usize)> = (0..g.lifters.len())
+        .map(|k| pocket_count(&w, &g, k))
+        .collect();
+    // Rising on the left above the horizontal (0..60 deg): loaded; past the top on the right
+    // (150..240 deg): emptied.
+    let rising: usize = pockets
+        .iter()
+        .filter(|(a, _)| *a > 0.0 && *a < 60.0)
+        .map(|x| x.1)
+        .sum();
+    let falling: usize = pockets
+        .iter()
+        .filter(|(a, _)| *a > 150.0 && *a < 240.0)
+        .map(|x| x.1)
+        .sum();
+    assert!(
+        rising >= 5,
+        "rising lifters hold {rising} particles: {pockets:?}"
+    );
+    assert_eq!(
+        falling, 0,
+        "descending lifters still hold particles: {pockets:?}"
+    );
+    // The cross lifts particles out of the bed: some touch an arm well above the bed.
+    let t = g.plate_thickness;
+    let plates = g.plates(w.walls[0].motion.angle());
+    let on_cross = w
+        .particles
+        .position
+        .iter()
+        .zip(&w.particles.radius)
+        .filter(|(p, r)| {
+            p.y > -0.05
+                && plates
+                    .iter()
+                    .filter(|pl| pl.name.starts_with("cross"))
+                    .any(|pl| {
+                        let (a, b) = (pl.points[0], pl.points[1]);
+                        let q = p.xy();
+                        let d = b - a;
+                        let s = ((q - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+                        (q - (a + d * s)).norm() < **r + 0.5 * t + 0.1 * **r
+                    })
+        })
+        .count();
+    assert!(
+        on_cross >= 5,
+        "only {on_cross} particles rest on the cross above the bed"
+    );
+}
+
+#[test]
+fn rotating_end_wall_drags_a_particle_by_friction() {
+    use drumcal::dem::{
+        Interaction, Material, Motion, PairTable, Particles, Rolling, Shape, Wall, World,
+        WorldSettings,
+    };
+    let mat = Material {
+        name: "m".into(),
+        density: 727.0,
+        youngs_modulus: 1e7,
+        poisson_ratio: 0.35,
+    };
+    let mu = 0.4;
+    let inter = Interaction {
+        restitution: 0.5,
+        sliding_friction: mu,
+        rolling: Rolling::NONE,
+        tangential_damping: 0.0,
+    };
+    let table = PairTable::new(vec![mat], &[(0, 0, inter)]).unwrap();
+    let mut p = Particles::default();
+    let r = 0.005;
+    // Resting on the end wall z = 0 (gravity along -z presses it on), 0.1 m off the axis.
+    p.push(&table, 0, r, Vector3::new(0.1, 0.0, r - 1e-6));
+    let wall = Wall {
+        name: "front".into(),
+        shape: Shape::Plane {
+            point: Vector3::zeros(),
+            normal: Vector3::z(),
+        },
+        material: 0,
+        motion: Motion::rotating(1.0),
+    };
+    let g = 9.81;
+    let mut w = World::new(
+        p,
+        vec![wall],
+        table,
+        Vector3::new(0.0, 0.0, -g),
+        2e-5,
+        WorldSettings::default(),
+    )
+    .unwrap();
+    w.particles.freeze_rotation(0);
+    w.run(1000).unwrap();
+    // The wall moves at +0.1 m/s in y under the particle: kinetic friction mu g pulls it along.
+    let v = w.particles.velocity[0];
+    let expected = mu * g * w.time;
+    assert!(
+        v.y > 0.0 && (v.y - expected).abs() < 0.02 * expected,
+        "v = {v:?}, expected {expected}"
+    );
+}

@@ -16,6 +16,27 @@ pub const PHOTO_EXTENSIONS: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
 /// [`PhotoProblem::Unreadable`], unknown content [`PhotoProblem::UnknownFormat`], and a known
 /// format that fails to decode (e.g. a truncated PNG) [`PhotoProblem::Corrupt`].
 pub fn load_grey(path: &Path) -> Result<GrayImage, PhotoError> {
+    let fail = |p| PhotoError::new(path, p);
+    let bytes = std::fs::read(path).map_err(|e| fail(PhotoProblem::Unreadable(e)))?;
+    if image::guess_format(&bytes).ok() == Some(image::ImageFormat::Jpeg) {
+        // JPEG straight to luma: the decoder skips the chroma planes and the colour conversion.
+        // Strict: a truncated or damaged file is an error, never a half-grey picture.
+        let options = zune_core::options::DecoderOptions::default()
+            .set_strict_mode(true)
+            .jpeg_set_out_colorspace(zune_core::colorspace::ColorSpace::Luma);
+        let mut decoder =
+            zune_jpeg::JpegDecoder::new_with_options(std::io::Cursor::new(&bytes), options);
+        let corrupt = |detail: String| PhotoProblem::Corrupt {
+            format: "Jpeg".into(),
+            detail,
+        };
+        let pixels = decoder.decode().map_err(|e| fail(corrupt(e.to_string())))?;
+        let (w, h) = decoder
+            .dimensions()
+            .ok_or_else(|| fail(corrupt("no image dimensions".into())))?;
+        return GrayImage::from_raw(w as u32, h as u32, pixels)
+            .ok_or_else(|| fail(corrupt("decoded size does not match the header".into())));
+    }
     load_rgb_or_grey(path).map(|img| img.into_luma8())
 }
 

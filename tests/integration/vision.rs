@@ -474,3 +474,34 @@ fn reduced_analysis_resolution_agrees_with_full_resolution_in_photo_pixels() {
     let err = o.validate().unwrap_err().to_string();
     assert!(err.contains("max_analysis_diameter_px"), "{err}");
 }
+
+#[test]
+fn jpeg_photos_decode_straight_to_grey_and_truncated_ones_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = DrumScene::centred(600, 600);
+    let surface = BedSurface {
+        angle_deg: 28.0,
+        fill_fraction: 0.3,
+        ..Default::default()
+    };
+    let (img, _) = bed_photo(&scene, &surface, &Effects::default(), 77);
+    let path = dir.path().join("photo.jpg");
+    img.save(&path).unwrap();
+    let m = measure_repose_file(&path, &opts_for(&scene)).unwrap();
+    assert!((m.angle_deg - 28.0).abs() < 0.5, "{}", m.angle_deg);
+    // The fast JPEG path gives the same grey levels as the generic decoder within rounding.
+    let fast = drumcal::vision::load_grey(&path).unwrap();
+    let slow = image::open(&path).unwrap().to_luma8();
+    let worst = fast
+        .pixels()
+        .zip(slow.pixels())
+        .map(|(a, b)| (a.0[0] as i32 - b.0[0] as i32).abs())
+        .max()
+        .unwrap();
+    assert!(worst <= 3, "grey levels differ by {worst}");
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.jpg");
+    std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
+    let err = measure_repose_file(&cut, &opts_for(&scene)).unwrap_err();
+    assert!(err.to_string().contains("cut.jpg"), "{err}");
+}

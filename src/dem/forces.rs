@@ -73,6 +73,21 @@ impl WallHistory {
         self.len == 0
     }
 
+    /// The (key, spring) entries.
+    pub fn entries(&self) -> impl Iterator<Item = (u32, Vector3<f64>)> + '_ {
+        (0..self.len as usize).map(|k| (self.keys[k], self.springs[k]))
+    }
+
+    /// Adds an entry (ignored when full).
+    pub fn push(&mut self, key: u32, spring: Vector3<f64>) {
+        let k = self.len as usize;
+        if k < MAX_WALL_CONTACTS {
+            self.keys[k] = key;
+            self.springs[k] = spring;
+            self.len += 1;
+        }
+    }
+
     fn find(&self, key: u32) -> Vector3<f64> {
         for k in 0..self.len as usize {
             if self.keys[k] == key {

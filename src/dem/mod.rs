@@ -14,4 +14,4 @@ pub mod world;
 pub use material::{Interaction, Material, PairParams, PairTable, Rolling, RollingUnit};
 pub use particles::Particles;
 pub use walls::{Motion, Shape, Wall};
-pub use world::{Energy, SimError, StageTimes, World, WorldSettings};
+pub use world::{Checkpoint, Energy, SimError, StageTimes, World, WorldSettings};

@@ -89,6 +89,35 @@ pub struct StageTimes {
     pub gather_walls: f64,
 }
 
+/// The dynamic state of a world (see `World::checkpoint`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    /// Simulated time, s.
+    pub time: f64,
+    /// Steps taken.
+    pub step_index: u64,
+    /// Time step, s.
+    pub dt: f64,
+    /// Radii, m (identify the particle set).
+    pub radius: Vec<f64>,
+    /// Positions, m.
+    pub position: Vec<[f64; 3]>,
+    /// Velocities, m/s.
+    pub velocity: Vec<[f64; 3]>,
+    /// Angular velocities, rad/s.
+    pub angular_velocity: Vec<[f64; 3]>,
+    /// Forces of the last step, N.
+    pub force: Vec<[f64; 3]>,
+    /// Torques of the last step, N m.
+    pub torque: Vec<[f64; 3]>,
+    /// Wall rotation angles, rad.
+    pub wall_angles: Vec<f64>,
+    /// Non-zero tangential springs of particle pairs (i, j, spring in m).
+    pub springs: Vec<(u32, u32, [f64; 3])>,
+    /// Tangential springs of wall contacts (particle, wall-feature key, spring in m).
+    pub wall_springs: Vec<(u32, u32, [f64; 3])>,
+}
+
 /// Particles, walls, pair parameters and the state of the contacts.
 #[derive(Clone, Debug)]
 pub struct World {
@@ -277,6 +306,101 @@ impl World {
         let pairs = self.slots.iter().filter(|s| s.overlap_ratio > 0.0).count() / 2;
         let walls = self.wall_history.iter().map(|h| h.len()).sum();
         (pairs, walls)
+    }
+
+    /// The complete dynamic state, enough to continue bit-identically with `restore`.
+    pub fn checkpoint(&self) -> Checkpoint {
+        let v3 = |v: &[Vector3<f64>]| v.iter().map(|x| [x.x, x.y, x.z]).collect();
+        let p = &self.particles;
+        let nb = &self.neighbours;
+        Checkpoint {
+            time: self.time,
+            step_index: self.step_index,
+            dt: self.dt,
+            radius: p.radius.clone(),
+            position: v3(&p.position),
+            velocity: v3(&p.velocity),
+            angular_velocity: v3(&p.angular_velocity),
+            force: v3(&p.force),
+            torque: v3(&p.torque),
+            wall_angles: self.walls.iter().map(|w| w.motion.angle()).collect(),
+            springs: nb
+                .pairs
+                .iter()
+                .zip(&nb.springs)
+                .filter(|(_, s)| s.norm_squared() > 0.0)
+                .map(|(&[i, j], s)| (i, j, [s.x, s.y, s.z]))
+                .collect(),
+            wall_springs: self
+                .wall_history
+                .iter()
+                .enumerate()
+                .flat_map(|(i, h)| {
+                    h.entries()
+                        .map(move |(k, s)| (i as u32, k, [s.x, s.y, s.z]))
+                })
+                .collect(),
+        }
+    }
+
+    /// Continues from a checkpoint of a world with the same particles, walls and materials.
+    /// The neighbour lists are rebuilt; that changes no force, so the run continues exactly as
+    /// it would have without the interruption.
+    pub fn restore(&mut self, c: &Checkpoint) -> Result<(), SimError> {
+        let n = self.particles.len();
+        let same = c.radius.len() == n
+            && c.radius
+                .iter()
+                .zip(&self.particles.radius)
+                .all(|(a, b)| a == b)
+            && c.wall_angles.len() == self.walls.len()
+            && [
+                &c.position,
+                &c.velocity,
+                &c.angular_velocity,
+                &c.force,
+                &c.torque,
+            ]
+            .iter()
+            .all(|v| v.len() == n)
+            && c.dt == self.dt;
+        if !same {
+            return Err(SimError::Setup(
+                "the checkpoint belongs to another set-up (particles, walls or dt differ):                  start afresh without --resume"
+                    .into(),
+            ));
+        }
+        let v3 =
+            |v: &[[f64; 3]]| -> Vec<Vector3<f64>> { v.iter().map(|x| Vector3::from(*x)).collect() };
+        let p = &mut self.particles;
+        p.position = v3(&c.position);
+        p.velocity = v3(&c.velocity);
+        p.angular_velocity = v3(&c.angular_velocity);
+        p.force = v3(&c.force);
+        p.torque = v3(&c.torque);
+        for (w, a) in self.walls.iter_mut().zip(&c.wall_angles) {
+            w.motion.set_angle(*a);
+        }
+        self.time = c.time;
+        self.step_index = c.step_index;
+        self.neighbours.build(&self.particles, &self.walls);
+        for &(i, j, s) in &c.springs {
+            match self.neighbours.pairs.binary_search(&[i, j]) {
+                Ok(k) => self.neighbours.springs[k] = Vector3::from(s),
+                Err(_) => {
+                    return Err(SimError::Setup(format!(
+                        "checkpoint spring of pair ({i}, {j}) has no contact: the checkpoint is                          damaged"
+                    )));
+                }
+            }
+        }
+        self.wall_history = vec![WallHistory::default(); n];
+        for &(i, key, s) in &c.wall_springs {
+            if let Some(h) = self.wall_history.get_mut(i as usize) {
+                h.push(key, Vector3::from(s));
+            }
+        }
+        Ok(())
     }
 
     /// Mechanical energy, J (elastic energy from the current overlaps).

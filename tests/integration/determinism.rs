@@ -176,3 +176,27 @@ fn too_large_a_step_is_an_error_naming_step_and_particle() {
             .all(|x| x.iter().all(|c| c.is_finite()))
     );
 }
+
+#[test]
+fn checkpoint_and_restore_continue_bit_identically() {
+    let mut a = drum_world(1e7, 2e-5);
+    a.run(1500).unwrap();
+    let cp = a.checkpoint();
+    // Through JSON, as simulate stores it.
+    let text = serde_json::to_string(&cp).unwrap();
+    let back: drumcal::dem::Checkpoint = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, cp);
+    a.run(1500).unwrap();
+    let mut b = drum_world(1e7, 2e-5);
+    b.restore(&back).unwrap();
+    b.run(1500).unwrap();
+    assert!(
+        bits(&a.particles.position) == bits(&b.particles.position),
+        "positions differ"
+    );
+    assert!(bits(&a.particles.angular_velocity) == bits(&b.particles.angular_velocity));
+    assert_eq!(a.time.to_bits(), b.time.to_bits());
+    // A checkpoint of another set-up is refused.
+    let mut c = drum_world(1e7, 1e-5);
+    assert!(c.restore(&back).is_err());
+}

@@ -11,7 +11,7 @@ use super::CliError;
 use crate::config::ConfigError;
 use crate::config::scenario::{Scenario, ScenarioFile};
 use crate::drum::outputs::{Frames, VtkSnapshots};
-use crate::drum::run::{Observer, RunReport, TimeSeries, run};
+use crate::drum::run::{Checkpointing, Observer, RunCheckpoint, RunReport, TimeSeries, run};
 use crate::drum::{drum_world, fill};
 use crate::render::FrontView;
 
@@ -103,6 +103,13 @@ pub struct SimulateArgs {
     /// Folder of the settled-bed cache.
     #[arg(long, default_value = "results/cache")]
     pub cache: PathBuf,
+    /// Continue an interrupted run from DIR/checkpoint.json (written every
+    /// --checkpoint-interval simulated seconds).
+    #[arg(long)]
+    pub resume: bool,
+    /// Simulated seconds between checkpoints.
+    #[arg(long, default_value_t = 0.5)]
+    pub checkpoint_interval: f64,
     /// Scenario overrides.
     #[command(flatten)]
     pub flags: ScenarioFlags,
@@ -188,10 +195,67 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let io = |e: std::io::Error| {
         CliError::Other(anyhow::Error::new(e).context(format!("writing into {}", out.display())))
     };
-    let mut series = TimeSeries::create(
-        &out.join("timeseries.csv"),
-        s.output.timeseries_interval.max(s.dt),
-    )
+    if !(args.checkpoint_interval.is_finite() && args.checkpoint_interval > 0.0) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--checkpoint-interval {} s must be positive",
+            args.checkpoint_interval
+        )));
+    }
+    // The run's identity: the bed and everything that changes the trajectory or the outputs.
+    let key = format!(
+        "{:016x}",
+        fill::stable_hash(
+            format!(
+                "{}|{}|{}|{}|{:?}",
+                fill::bed_key(&s.geometry, &s.material, s.particles, s.seed, s.dt),
+                s.rpm.to_bits(),
+                s.duration.to_bits(),
+                s.dt.to_bits(),
+                s.output
+            )
+            .as_bytes()
+        )
+    );
+    let cp_path = out.join("checkpoint.json");
+    let resumed: Option<RunCheckpoint> = if args.resume {
+        match std::fs::read_to_string(&cp_path) {
+            Ok(text) => {
+                let cp: RunCheckpoint = serde_json::from_str(&text).map_err(|e| {
+                    CliError::BadInput(anyhow::anyhow!(
+                        "{}: not a readable checkpoint ({e}); remove it to start afresh",
+                        cp_path.display()
+                    ))
+                })?;
+                if cp.key != key {
+                    return Err(CliError::BadInput(anyhow::anyhow!(
+                        "{} belongs to a run with other inputs; use another --out or start \
+                         afresh without --resume",
+                        cp_path.display()
+                    )));
+                }
+                world
+                    .restore(&cp.world)
+                    .map_err(|e| CliError::BadInput(e.into()))?;
+                eprintln!(
+                    "resuming at t = {:.3} s from {}",
+                    world.time,
+                    cp_path.display()
+                );
+                Some(cp)
+            }
+            Err(_) => {
+                eprintln!("no checkpoint in {}: starting afresh", out.display());
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let series_interval = s.output.timeseries_interval.max(s.dt);
+    let mut series = match &resumed {
+        Some(cp) => TimeSeries::reopen(&out.join("timeseries.csv"), series_interval, cp.world.time),
+        None => TimeSeries::create(&out.join("timeseries.csv"), series_interval),
+    }
     .map_err(io)?;
     let mut vtk = if s.output.snapshot_interval > 0.0 {
         Some(VtkSnapshots::new(&out.join("vtk"), s.output.snapshot_interval).map_err(io)?)
@@ -211,24 +275,41 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     if let Some(f) = frames.as_mut() {
         observers.push(f);
     }
-    let steps = (s.duration / s.dt).round() as u64;
+    if let Some(cp) = &resumed {
+        for (o, state) in observers.iter_mut().zip(&cp.observers) {
+            o.resume(state, cp.world.time).map_err(io)?;
+        }
+    }
+    let remaining = s.duration - world.time;
+    let steps = (remaining / s.dt).round() as u64;
     let pb = progress_bar(steps);
+    let checkpointing = Checkpointing {
+        path: &cp_path,
+        interval: args.checkpoint_interval,
+        key: &key,
+    };
     let report = run(
         &mut world,
         &s.geometry,
-        s.duration,
+        remaining,
         &mut observers,
+        resumed.as_ref().map(|cp| cp.next.clone()),
+        Some(&checkpointing),
         |t, done| {
             pb.set_position(done);
             let rate = done as f64 / pb.elapsed().as_secs_f64().max(1e-9);
-            pb.set_message(format!("t = {t:.2}/{:.2} s, {rate:.0} steps/s", s.duration));
+            pb.set_message(format!(
+                "t = {:.2}/{:.2} s, {rate:.0} steps/s",
+                t + s.duration - remaining,
+                s.duration
+            ));
         },
     )
     .map_err(io)?;
     pb.finish_and_clear();
     drop(observers);
     let summary = Summary {
-        surface_angle_deg: series.surface_angle_stats(world.time - 0.5 * report.simulated_s),
+        surface_angle_deg: series.surface_angle_stats(0.5 * s.duration),
         drum: &s.geometry.name,
         material: &s.material.name,
         fill: s.fill,

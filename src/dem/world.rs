@@ -303,7 +303,17 @@ impl World {
 
     /// Number of touching particle pairs and particle–wall contacts.
     pub fn contact_count(&self) -> (usize, usize) {
-        let pairs = self.slots.iter().filter(|s| s.overlap_ratio > 0.0).count() / 2;
+        let p = &self.particles;
+        let pairs = self
+            .neighbours
+            .pairs
+            .iter()
+            .filter(|&&[i, j]| {
+                let (i, j) = (i as usize, j as usize);
+                let reach = p.radius[i] + p.radius[j];
+                (p.position[i] - p.position[j]).norm_squared() < reach * reach
+            })
+            .count();
         let walls = self.wall_history.iter().map(|h| h.len()).sum();
         (pairs, walls)
     }

@@ -108,6 +108,16 @@ impl Observer for VtkSnapshots {
         write_collection_pvd(&self.dir.join("particles.pvd"), &self.particles).map_err(io_err)?;
         write_collection_pvd(&self.dir.join("walls.pvd"), &self.walls).map_err(io_err)
     }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::json!({ "particles": self.particles, "walls": self.walls })
+    }
+
+    fn resume(&mut self, state: &serde_json::Value, _time: f64) -> io::Result<()> {
+        self.particles = serde_json::from_value(state["particles"].clone()).map_err(io_err)?;
+        self.walls = serde_json::from_value(state["walls"].clone()).map_err(io_err)?;
+        Ok(())
+    }
 }
 
 /// Rendered front views `frame_NNNNN.png` with their `frame_NNNNN.json` (pixel scale, drum
@@ -148,6 +158,15 @@ impl Observer for Frames {
         let path = self.dir.join(format!("frame_{:05}.png", self.count));
         write_frame(&path, &img, &meta).map_err(io_err)?;
         self.count += 1;
+        Ok(())
+    }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::json!({ "count": self.count })
+    }
+
+    fn resume(&mut self, state: &serde_json::Value, _time: f64) -> io::Result<()> {
+        self.count = state["count"].as_u64().unwrap_or(0) as usize;
         Ok(())
     }
 }

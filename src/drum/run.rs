@@ -19,6 +19,57 @@ pub trait Observer {
     fn finish(&mut self) -> std::io::Result<()> {
         Ok(())
     }
+    /// What the writer needs to continue after a restart (stored in the run checkpoint).
+    fn state(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+    /// Continues from `state`, the run having been checkpointed at simulated time `time`.
+    fn resume(&mut self, _state: &serde_json::Value, _time: f64) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// A resumable run: the world, the writers' next output times and their states.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct RunCheckpoint {
+    /// Hash of the inputs of the run; a checkpoint of other inputs is refused.
+    pub key: String,
+    /// The world.
+    pub world: crate::dem::Checkpoint,
+    /// Next output time per writer, s.
+    pub next: Vec<f64>,
+    /// Writer states.
+    pub observers: Vec<serde_json::Value>,
+}
+
+/// Where and how often a run checkpoints itself.
+pub struct Checkpointing<'a> {
+    /// The checkpoint file (written atomically: temporary file, then rename).
+    pub path: &'a std::path::Path,
+    /// Simulated seconds between checkpoints.
+    pub interval: f64,
+    /// Hash of the inputs.
+    pub key: &'a str,
+}
+
+fn write_checkpoint(
+    c: &Checkpointing,
+    world: &World,
+    next: &[f64],
+    observers: &[&mut dyn Observer],
+) -> std::io::Result<()> {
+    let cp = RunCheckpoint {
+        key: c.key.to_string(),
+        world: world.checkpoint(),
+        next: next.to_vec(),
+        observers: observers.iter().map(|o| o.state()).collect(),
+    };
+    let tmp = c.path.with_extension("json.tmp");
+    std::fs::write(
+        &tmp,
+        serde_json::to_vec(&cp).map_err(std::io::Error::other)?,
+    )?;
+    std::fs::rename(&tmp, c.path)
 }
 
 /// What a run did.
@@ -91,19 +142,24 @@ impl From<StageTimes> for StageReport {
     }
 }
 
-/// Runs `world` for `duration` s of simulated time. Observers are called at t = start and then
-/// every `interval`; `progress(simulated time done, steps done)` about every 0.2 s of wall time.
-/// On a simulation error the observers are still finished and the report carries the error.
+/// Runs `world` for `duration` s of simulated time. Observers are called at t = start (or at
+/// `next_outputs` when resuming) and then every `interval`; with `checkpointing` the run writes
+/// a `RunCheckpoint` at its interval; `progress(simulated time done, steps done)` about every
+/// 0.2 s of wall time. On a simulation error the observers are still finished and the report
+/// carries the error.
 pub fn run(
     world: &mut World,
     geometry: &DrumGeometry,
     duration: f64,
     observers: &mut [&mut dyn Observer],
+    next_outputs: Option<Vec<f64>>,
+    checkpointing: Option<&Checkpointing>,
     mut progress: impl FnMut(f64, u64),
 ) -> std::io::Result<RunReport> {
     let t0 = world.time;
     let steps_total = (duration / world.dt).round() as u64;
-    let mut next: Vec<f64> = observers.iter().map(|_| t0).collect();
+    let mut next: Vec<f64> = next_outputs.unwrap_or_else(|| observers.iter().map(|_| t0).collect());
+    let mut next_checkpoint = t0 + checkpointing.map_or(f64::INFINITY, |c| c.interval);
     let start = Instant::now();
     let mut last_report = Instant::now();
     let times0 = world.stage_times();
@@ -122,6 +178,12 @@ pub fn run(
             break;
         }
         done += 1;
+        if let Some(c) = checkpointing
+            && world.time + 0.5 * world.dt >= next_checkpoint
+        {
+            write_checkpoint(c, world, &next, observers)?;
+            next_checkpoint += c.interval;
+        }
         if last_report.elapsed().as_secs_f64() > 0.2 {
             progress(world.time - t0, done);
             last_report = Instant::now();
@@ -268,5 +330,37 @@ impl Observer for TimeSeries {
 
     fn finish(&mut self) -> std::io::Result<()> {
         self.writer.flush()
+    }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::json!({ "angles": self.angles })
+    }
+
+    fn resume(&mut self, state: &serde_json::Value, _time: f64) -> std::io::Result<()> {
+        self.angles = serde_json::from_value(state["angles"].clone()).unwrap_or_default();
+        Ok(())
+    }
+}
+
+impl TimeSeries {
+    /// Reopens `path` to continue a run checkpointed at `time`: rows after `time` (written
+    /// before the interruption, and computed again now) are dropped.
+    pub fn reopen(path: &std::path::Path, interval: f64, time: f64) -> std::io::Result<Self> {
+        let text = std::fs::read_to_string(path)?;
+        let mut kept = String::new();
+        for (k, line) in text.lines().enumerate() {
+            let t: Option<f64> = line.split(',').next().and_then(|v| v.parse().ok());
+            if k == 0 || t.is_some_and(|t| t < time - 1e-12) {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
+        std::fs::write(path, kept)?;
+        let file = std::fs::OpenOptions::new().append(true).open(path)?;
+        Ok(TimeSeries {
+            interval,
+            writer: csv::WriterBuilder::new().from_writer(file),
+            angles: Vec::new(),
+        })
     }
 }

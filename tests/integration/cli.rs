@@ -94,3 +94,61 @@ fn bad_scenario_input_exits_2_naming_the_field() {
     assert_eq!(code, 2);
     assert!(stderr.contains("revolutions or seconds"), "{stderr}");
 }
+
+#[test]
+fn simulate_resumes_from_its_checkpoint_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = dir.path().join("small.toml");
+    std::fs::write(
+        &scen,
+        "[drum]\nconfiguration = \"4L+0I\"\ndiameter = 0.12\nlength = 0.03\n\
+         [operating]\nparticles = 40\nrpm = 30\n[run]\nseconds = 0.3\n\
+         [output]\nsnapshot_interval = 0.1\nframe_interval = 0.1\ntimeseries_interval = 0.01\nframe_size = 64\n",
+    )
+    .unwrap();
+    let cache = dir.path().join("cache");
+    let run = |out: &str, extra: &[&str]| {
+        let out = dir.path().join(out);
+        let mut args = vec![
+            "simulate",
+            scen.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--cache",
+            cache.to_str().unwrap(),
+            "--checkpoint-interval",
+            "0.12",
+        ];
+        args.extend_from_slice(extra);
+        let (code, _, stderr) = drumcal(&args);
+        assert_eq!(code, 0, "{stderr}");
+        (out, stderr)
+    };
+    let (a, _) = run("a", &[]);
+    // The last checkpoint (t = 0.24 s) is still there: resuming recomputes 0.24..0.3 s.
+    let (_, stderr) = run("a", &["--resume"]);
+    assert!(stderr.contains("resuming at t = 0.24"), "{stderr}");
+    let (b, _) = run("b", &[]);
+    let csv = |d: &std::path::Path| std::fs::read_to_string(d.join("timeseries.csv")).unwrap();
+    assert_eq!(csv(&a), csv(&b), "resumed time series differs");
+    let pvd = std::fs::read_to_string(a.join("vtk/particles.pvd")).unwrap();
+    assert_eq!(pvd.matches("<DataSet").count(), 4, "{pvd}");
+    // A checkpoint of other inputs is refused with exit 2.
+    std::fs::copy(a.join("checkpoint.json"), dir.path().join("c.json")).unwrap();
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::copy(dir.path().join("c.json"), other.join("checkpoint.json")).unwrap();
+    let (code, _, stderr) = drumcal(&[
+        "simulate",
+        scen.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+        "--resume",
+        "--rpm",
+        "20",
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("other inputs"), "{stderr}");
+}

@@ -37,7 +37,8 @@ pub struct BulkSpec {
 }
 
 impl BulkSpec {
-    fn material(&self) -> Material {
+    /// The engine's bulk material (simulation modulus).
+    pub fn material(&self) -> Material {
         Material {
             name: self.name.clone(),
             density: self.density,

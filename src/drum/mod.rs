@@ -26,12 +26,7 @@ pub fn auto_dt(
     let (dmin, _) = material.diameter_range();
     let r = 0.5 * dmin;
     let m = material.particle.density * std::f64::consts::PI / 6.0 * dmin.powi(3);
-    let bulk = crate::dem::Material {
-        name: material.particle.name.clone(),
-        density: material.particle.density,
-        youngs_modulus: material.particle.youngs_modulus,
-        poisson_ratio: material.particle.poisson_ratio,
-    };
+    let bulk = material.particle.material();
     let pp = PairParams::new(&bulk, &bulk, &material.particle_particle);
     let v = max_impact_speed.unwrap_or((2.0 * GRAVITY * 2.0 * geometry.radius).sqrt());
     timestep::auto_dt(&[(&bulk, r, m, &pp)], 0.2, v)

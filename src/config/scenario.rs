@@ -228,6 +228,17 @@ impl ScenarioFile {
         if particles == 0 {
             return Err(err("[operating] the particle count is zero".into()));
         }
+        let fits = crate::drum::fill::capacity(&geometry, &material);
+        if particles > fits {
+            let given = match fill {
+                Some(f) => format!("fill = {f} ({particles} particles)"),
+                None => format!("particles = {particles}"),
+            };
+            return Err(err(format!(
+                "[operating] {given} does not fit: at most {fits} particles can be placed in \
+                 this drum; lower it"
+            )));
+        }
         let rpm = op
             .rpm
             .ok_or_else(|| err("[operating] rpm is required (e.g. rpm = 5)".into()))?;
@@ -331,6 +342,11 @@ mod tests {
         let e = resolve("[operating]\nfill = 0.1\nrpm = 5\nspeed = 3\n[run]\nseconds = 1\n")
             .unwrap_err();
         assert!(e.to_string().contains("speed"), "{e}");
+        let e = resolve("[operating]\nfill = 0.9\nrpm = 5\n[run]\nseconds = 1\n").unwrap_err();
+        assert!(
+            e.to_string().contains("fill = 0.9") && e.to_string().contains("does not fit"),
+            "{e}"
+        );
         let e = resolve("[operating]\nfill = 0.1\n[run]\nseconds = 1\n").unwrap_err();
         assert!(e.to_string().contains("rpm"), "{e}");
         let e =

@@ -40,19 +40,11 @@ pub fn particle_count(
     (fill * geometry.volume() * packing / material.mean_particle_volume()).round() as usize
 }
 
-/// Places `n` particles (radii from the histogram) on free lattice sites, lowest first.
-pub fn place(
-    geometry: &DrumGeometry,
-    material: &MaterialFile,
-    n: usize,
-    seed: u64,
-) -> Result<Particles, String> {
-    let table = material.pair_table();
-    let dist = material.size_distribution();
+/// The free lattice sites of the filling, lowest first (ties in a fixed order: x, then z).
+fn lattice_sites(geometry: &DrumGeometry, material: &MaterialFile) -> Vec<Vector3<f64>> {
     let (_, dmax) = material.diameter_range();
     let spacing = 1.02 * dmax;
     let clear = 0.5 * dmax * 1.01;
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let r = geometry.radius;
     let m = (2.0 * r / spacing).ceil() as i64;
     let nz = ((geometry.length - 2.0 * clear) / spacing).floor() as i64 + 1;
@@ -68,6 +60,32 @@ pub fn place(
             }
         }
     }
+    sites.sort_by(|a, b| {
+        (a.y, a.x, a.z)
+            .partial_cmp(&(b.y, b.x, b.z))
+            .expect("finite")
+    });
+    sites
+}
+
+/// Most particles the filling can place in this drum.
+pub fn capacity(geometry: &DrumGeometry, material: &MaterialFile) -> usize {
+    lattice_sites(geometry, material).len()
+}
+
+/// Places `n` particles (radii from the histogram) on free lattice sites, lowest first.
+pub fn place(
+    geometry: &DrumGeometry,
+    material: &MaterialFile,
+    n: usize,
+    seed: u64,
+) -> Result<Particles, String> {
+    let table = material.pair_table();
+    let dist = material.size_distribution();
+    let (_, dmax) = material.diameter_range();
+    let jitter = 0.5 * (1.02 * dmax - dmax);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let sites = lattice_sites(geometry, material);
     if sites.len() < n {
         return Err(format!(
             "{n} particles do not fit in the drum: at most {} can be placed (lower the fill \
@@ -75,14 +93,7 @@ pub fn place(
             sites.len()
         ));
     }
-    // Lowest first; ties in a fixed order (x, then z).
-    sites.sort_by(|a, b| {
-        (a.y, a.x, a.z)
-            .partial_cmp(&(b.y, b.x, b.z))
-            .expect("finite")
-    });
     let mut p = Particles::default();
-    let jitter = 0.5 * (spacing - dmax);
     for site in sites.into_iter().take(n) {
         let mut u = uniform(&mut rng);
         let mut d = dist.last().expect("validated").0;

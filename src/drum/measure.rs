@@ -150,8 +150,79 @@ pub fn packing_fraction(
     solid / vol
 }
 
+/// Particles held by one lifter (SPEC 4.2: in simulations the final discharge angle is the
+/// tip angle at which this count drops to zero).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LifterHoldup {
+    /// Lifter index (0 = lifter 1).
+    pub lifter: usize,
+    /// Mounting angle of the radial leg, degrees in [0, 360) (9 o'clock = 0, clockwise).
+    pub mounting_deg: f64,
+    /// Polar angle of the free end of the tip leg, degrees in [0, 360): the angle the image
+    /// pipeline reports by default.
+    pub tip_deg: f64,
+    /// Particles whose centre lies in the pocket: radially along the radial leg, tangentially
+    /// between the radial leg and the tip leg (in the direction of rotation).
+    pub particles: usize,
+}
+
+/// The holdup of every lifter with the drum turned by `drum_angle` rad.
+pub fn lifter_holdup(
+    positions: &[Vector3<f64>],
+    geometry: &super::geometry::DrumGeometry,
+    drum_angle: f64,
+) -> Vec<LifterHoldup> {
+    geometry
+        .lifters
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let phi = l.angle_deg.to_radians() + drum_angle;
+            let (s, c) = phi.sin_cos();
+            let inner = geometry.radius - l.radial_leg;
+            let particles = positions
+                .iter()
+                .filter(|p| {
+                    let radial = c * p.x + s * p.y;
+                    let tangential = -s * p.x + c * p.y;
+                    radial > inner
+                        && radial < geometry.radius
+                        && tangential > 0.0
+                        && tangential < l.tip_leg
+                })
+                .count();
+            LifterHoldup {
+                lifter: k,
+                mounting_deg: phi.to_degrees().rem_euclid(360.0),
+                tip_deg: (phi + (l.tip_leg / inner).atan())
+                    .to_degrees()
+                    .rem_euclid(360.0),
+                particles,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn lifter_pocket_counts_only_particles_inside() {
+        let g = super::super::geometry::DrumGeometry::named("10L+0I").unwrap();
+        // Lifter 1 at 9 o'clock (+x): pocket x in (0.20, 0.25), y in (0, 0.05).
+        let pos = [
+            Vector3::new(0.225, 0.02, 0.07),  // inside
+            Vector3::new(0.225, -0.02, 0.07), // below the radial leg: outside
+            Vector3::new(0.19, 0.02, 0.07),   // inside the tip leg radius: outside
+        ];
+        let h = lifter_holdup(&pos, &g, 0.0);
+        assert_eq!(h[0].particles, 1);
+        assert!((h[0].tip_deg - (0.05f64 / 0.20).atan().to_degrees()).abs() < 1e-9);
+        // A quarter turn later lifter 1 is at 12 o'clock and the same points are outside.
+        let h = lifter_holdup(&pos, &g, std::f64::consts::FRAC_PI_2);
+        assert_eq!(h[0].particles, 0);
+        assert!((h[0].mounting_deg - 90.0).abs() < 1e-9);
+    }
+
     use super::*;
 
     #[test]

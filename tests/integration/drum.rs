@@ -3,7 +3,9 @@
 
 use drumcal::config::material::MaterialFile;
 use drumcal::drum::geometry::DrumGeometry;
-use drumcal::drum::measure::{packing_fraction, surface_angle, surface_angle_within};
+use drumcal::drum::measure::{
+    lifter_holdup, packing_fraction, surface_angle, surface_angle_within,
+};
 use drumcal::drum::outputs::scene;
 use drumcal::drum::{auto_dt, drum_world, fill};
 use drumcal::render::{FrontView, render_frame};
@@ -115,28 +117,6 @@ fn cached_bed_is_reused_and_keyed_by_inputs() {
     assert!(e.contains("at most"), "{e}");
 }
 
-/// Particles in lifter `k`'s pocket: radially within the radial leg, tangentially between the
-/// radial leg and the tip leg (in the direction of rotation).
-fn pocket_count(w: &drumcal::dem::World, g: &DrumGeometry, k: usize) -> (f64, usize) {
-    let l = &g.lifters[k];
-    let phi = l.angle_deg.to_radians() + w.walls[0].motion.angle();
-    let (s, c) = phi.sin_cos();
-    let count = w
-        .particles
-        .position
-        .iter()
-        .filter(|p| {
-            let radial = c * p.x + s * p.y;
-            let tangential = -s * p.x + c * p.y;
-            radial > g.radius - l.radial_leg
-                && radial < g.radius
-                && tangential > 0.0
-                && tangential < l.tip_leg
-        })
-        .count();
-    (phi.to_degrees().rem_euclid(360.0), count)
-}
-
 #[test]
 fn lifters_carry_and_discharge_and_crosses_hold() {
     let g = DrumGeometry::named("10L+1I").unwrap();
@@ -147,9 +127,11 @@ fn lifters_carry_and_discharge_and_crosses_hold() {
     let mut w = drum_world(&g, &m, &bed, 10.0, dt).unwrap();
     // 2 s at 10 rpm: a third of a revolution, the first lifters have risen past the top.
     w.run((2.0 / dt) as u64).unwrap();
-    let pockets: Vec<(f64, usize)> = (0..g.lifters.len())
-        .map(|k| pocket_count(&w, &g, k))
-        .collect();
+    let pockets: Vec<(f64, usize)> =
+        lifter_holdup(&w.particles.position, &g, w.walls[0].motion.angle())
+            .iter()
+            .map(|h| (h.mounting_deg, h.particles))
+            .collect();
     // Rising on the left above the horizontal (0..60 deg): loaded; past the top on the right
     // (150..240 deg): emptied.
     let rising: usize = pockets

@@ -34,6 +34,11 @@ fn plain_drum_settles_packs_and_rolls() {
     let lo = Vector3::new(-0.04, -0.225, 0.02);
     let hi = Vector3::new(0.04, -0.195, g.length - 0.02);
     let phi = packing_fraction(&pos, &bed.radii, lo, hi);
+    eprintln!(
+        "{} particles settled in {:.2} s, packing fraction {phi:.3}",
+        bed.radii.len(),
+        bed.settle_time
+    );
     assert!((0.55..=0.64).contains(&phi), "packing fraction {phi}");
     // Turn at 5 rpm for 1.5 s (45 degrees of drum rotation): the bed is lifted on the +x side
     // (the viewer's left) and rolls with a free surface between 15 and 40 degrees.

@@ -286,10 +286,16 @@ impl DischargeBatch {
 }
 
 fn finish(
-    frames: Vec<FrameOccupancy>,
-    failures: Vec<PhotoError>,
+    results: Vec<Result<FrameOccupancy, PhotoError>>,
     opts: &DischargeOptions,
 ) -> DischargeBatch {
+    let (mut frames, mut failures) = (Vec::new(), Vec::new());
+    for r in results {
+        match r {
+            Ok(o) => frames.push(o),
+            Err(e) => failures.push(e),
+        }
+    }
     let passes = assemble_passes(&frames, opts);
     let angles: Vec<f64> = passes.iter().map(|p| p.angle_deg).collect();
     let (mean_deg, std_deg) = mean_and_std(&angles);
@@ -318,14 +324,7 @@ pub fn measure_discharge_sequence(
                 .map_err(|p| PhotoError::new(&f.file, p))
         })
         .collect();
-    let (mut ok, mut failures) = (Vec::new(), Vec::new());
-    for r in results {
-        match r {
-            Ok(o) => ok.push(o),
-            Err(e) => failures.push(e),
-        }
-    }
-    Ok(finish(ok, failures, opts))
+    Ok(finish(results, opts))
 }
 
 /// Measure in-memory frames `(name, time_s, image)` (e.g. rendered simulation frames).
@@ -340,12 +339,5 @@ pub fn measure_discharge_images(
             frame_occupancy(img, *t, name, opts).map_err(|p| PhotoError::new(Path::new(name), p))
         })
         .collect();
-    let (mut ok, mut failures) = (Vec::new(), Vec::new());
-    for r in results {
-        match r {
-            Ok(o) => ok.push(o),
-            Err(e) => failures.push(e),
-        }
-    }
-    Ok(finish(ok, failures, opts))
+    Ok(finish(results, opts))
 }

@@ -319,23 +319,7 @@ fn hex_lattice(cx: f64, cy: f64, r: f64, spacing: f64, rng: &mut SplitMix64) -> 
                 if (x - cx).hypot(y - cy) > r || nearest_seed(x, y) != k {
                     continue;
                 }
-                let (kx, ky) = key(x, y);
-                let clash = (-1..=1).any(|dx| {
-                    (-1..=1).any(|dy| {
-                        let (a, b) = (kx + dx, ky + dy);
-                        a >= 0
-                            && b >= 0
-                            && a < gw
-                            && b < gw
-                            && grid[(a * gw + b) as usize]
-                                .iter()
-                                .any(|p| (p.0 - x).hypot(p.1 - y) < 0.85 * spacing)
-                    })
-                });
-                if !clash && kx >= 0 && ky >= 0 && kx < gw && ky < gw {
-                    grid[(kx * gw + ky) as usize].push((x, y));
-                    out.push((x, y));
-                }
+                insert_if_free(&mut grid, gw, key(x, y), (x, y), 0.85 * spacing, &mut out);
             }
         }
     }
@@ -346,23 +330,36 @@ fn hex_lattice(cx: f64, cy: f64, r: f64, spacing: f64, rng: &mut SplitMix64) -> 
         if (x - cx).hypot(y - cy) > r {
             continue;
         }
-        let (kx, ky) = key(x, y);
-        let clash = (-1..=1).any(|dx| {
-            (-1..=1).any(|dy| {
-                let (a, b) = (kx + dx, ky + dy);
-                a >= 0
-                    && b >= 0
-                    && a < gw
-                    && b < gw
-                    && grid[(a * gw + b) as usize]
-                        .iter()
-                        .any(|p| (p.0 - x).hypot(p.1 - y) < 0.7 * spacing)
-            })
-        });
-        if !clash && kx >= 0 && ky >= 0 && kx < gw && ky < gw {
-            grid[(kx * gw + ky) as usize].push((x, y));
-            out.push((x, y));
-        }
+        insert_if_free(&mut grid, gw, key(x, y), (x, y), 0.7 * spacing, &mut out);
     }
     out
+}
+
+/// Adds `p` (grid cell `(kx, ky)`) to the hash grid and to `out` unless an accepted point lies
+/// closer than `min_dist` in the 3x3 neighbouring cells, or the cell is off the grid.
+fn insert_if_free(
+    grid: &mut [Vec<(f64, f64)>],
+    gw: i64,
+    (kx, ky): (i64, i64),
+    p: (f64, f64),
+    min_dist: f64,
+    out: &mut Vec<(f64, f64)>,
+) {
+    let inside = |a: i64, b: i64| a >= 0 && b >= 0 && a < gw && b < gw;
+    if !inside(kx, ky) {
+        return;
+    }
+    let clash = (-1..=1).any(|dx| {
+        (-1..=1).any(|dy| {
+            let (a, b) = (kx + dx, ky + dy);
+            inside(a, b)
+                && grid[(a * gw + b) as usize]
+                    .iter()
+                    .any(|q| (q.0 - p.0).hypot(q.1 - p.1) < min_dist)
+        })
+    });
+    if !clash {
+        grid[(kx * gw + ky) as usize].push(p);
+        out.push(p);
+    }
 }

@@ -2,6 +2,7 @@
 //! parse, validate and call the library.
 
 pub mod bench;
+pub mod calibrate;
 pub mod measure;
 pub mod simulate;
 pub mod verify;
@@ -66,6 +67,8 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Measure particle-timesteps per second on the standard drums.
     Bench(bench::BenchArgs),
+    /// Fit sliding and rolling friction to measured angles (one calibration per file).
+    Calibrate(calibrate::CalibrateArgs),
     /// Measure angles in drum photos (or rendered frames).
     Measure {
         /// Which measurement.
@@ -92,5 +95,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Simulate(a) => simulate::run_command(a),
         Command::Bench(a) => bench::run_command(a),
         Command::Measure { what } => measure::run(what),
+        Command::Calibrate(a) => calibrate::run_command(a, cli.threads),
     })
 }

@@ -1,0 +1,783 @@
+//! Calibration files (`calibration/*.toml`): the starting material, the experiments, the
+//! parameters to fit with their bounds, fixed values, the solver and the simulation settings.
+//!
+//! ```toml
+//! name = "demo"                               # results go to OUT/NAME (default: file stem)
+//! material = "materials/beech_dry.toml"       # dry | wet | path (relative to this file)
+//!
+//! [[experiment]]                              # one per operating point
+//! manifest = "../experiments/demo/repose_10rpm/manifest.toml"   # photos measured by drumcal
+//! drum = { configuration = "0L+0I", diameter = 0.2, length = 0.05 }  # optional override
+//! fill = 0.15                                 # or particles = N; default from the manifest
+//!
+//! [[experiment]]                              # or the measured angle given directly
+//! kind = "repose"                             # repose | discharge (default by the drum)
+//! drum = { configuration = "0L+0I" }
+//! fill = 0.10
+//! rpm = 5.0
+//! measured = { mean_deg = 24.1, std_deg = 0.9 }
+//! plot = "dry F10%"                           # optional: the MAE-per-plot group
+//!
+//! [parameters]                                # any of the four, with bounds
+//! sliding_friction_pp = { min = 0.1, max = 0.8 }
+//! rolling_friction_pp = { min = 1e-6, max = 5e-4 }   # rolling: log space by default
+//!
+//! [fixed]                                     # set before fitting
+//! restitution_pp = 0.68
+//!
+//! [solver]
+//! method = "nelder-mead"                      # or "particle-swarm"
+//! evaluations = 60
+//!
+//! [simulation]
+//! warmup_s = 1.0
+//! measure_s = 2.0
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::experiment::ExperimentManifest;
+use crate::config::material::MaterialFile;
+use crate::config::{ConfigError, read_toml};
+use crate::drum::geometry::{DrumGeometry, DrumSpec};
+
+/// The four contact parameters a calibration can fit (SPEC 4.3), plus the restitution
+/// coefficients that `[fixed]` may set.
+pub const FITTABLE: [&str; 4] = [
+    "sliding_friction_pp",
+    "sliding_friction_pw",
+    "rolling_friction_pp",
+    "rolling_friction_pw",
+];
+
+/// Names `[fixed]` accepts.
+pub const FIXABLE: [&str; 6] = [
+    "sliding_friction_pp",
+    "sliding_friction_pw",
+    "rolling_friction_pp",
+    "rolling_friction_pw",
+    "restitution_pp",
+    "restitution_pw",
+];
+
+/// Sets parameter `name` on `material`.
+pub fn set_parameter(material: &mut MaterialFile, name: &str, value: f64) {
+    match name {
+        "sliding_friction_pp" => material.particle_particle.sliding_friction = value,
+        "sliding_friction_pw" => material.particle_wall.sliding_friction = value,
+        "rolling_friction_pp" => material.particle_particle.rolling.coefficient = value,
+        "rolling_friction_pw" => material.particle_wall.rolling.coefficient = value,
+        "restitution_pp" => material.particle_particle.restitution = value,
+        "restitution_pw" => material.particle_wall.restitution = value,
+        _ => unreachable!("parameter names are checked when the file is read"),
+    }
+}
+
+/// Reads parameter `name` of `material`.
+pub fn get_parameter(material: &MaterialFile, name: &str) -> f64 {
+    match name {
+        "sliding_friction_pp" => material.particle_particle.sliding_friction,
+        "sliding_friction_pw" => material.particle_wall.sliding_friction,
+        "rolling_friction_pp" => material.particle_particle.rolling.coefficient,
+        "rolling_friction_pw" => material.particle_wall.rolling.coefficient,
+        "restitution_pp" => material.particle_particle.restitution,
+        "restitution_pw" => material.particle_wall.restitution,
+        _ => unreachable!("parameter names are checked when the file is read"),
+    }
+}
+
+/// `{ min, max, log }` of one fitted parameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundSpec {
+    /// Lower bound.
+    pub min: f64,
+    /// Upper bound.
+    pub max: f64,
+    /// Search in log space (default: true for rolling friction, false otherwise).
+    #[serde(default)]
+    pub log: Option<bool>,
+}
+
+/// `measured = { mean_deg, std_deg }`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredSpec {
+    /// Mean angle, degrees.
+    pub mean_deg: f64,
+    /// Standard deviation over the photos, degrees.
+    #[serde(default)]
+    pub std_deg: Option<f64>,
+}
+
+/// Which angle an operating point measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Measurement {
+    /// Dynamic angle of repose (SPEC 4.1), plain drums.
+    Repose,
+    /// Final discharge angle of the lifters (SPEC 4.2).
+    Discharge,
+}
+
+/// One `[[experiment]]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSpec {
+    /// Label of the point (default: built from kind, drum, fill and speed).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Experiment manifest (relative to the calibration file): drum, operating point, photos.
+    #[serde(default)]
+    pub manifest: Option<PathBuf>,
+    /// Repose or discharge (default: repose without lifters, discharge with).
+    #[serde(default)]
+    pub kind: Option<Measurement>,
+    /// The simulated drum (default: the manifest's configuration and diameter).
+    #[serde(default)]
+    pub drum: Option<DrumSpec>,
+    /// Fill level as a fraction (default: the manifest's fill_percent / 100).
+    #[serde(default)]
+    pub fill: Option<f64>,
+    /// Explicit particle count (instead of `fill`).
+    #[serde(default)]
+    pub particles: Option<usize>,
+    /// Drum speed, rpm (default: the manifest's).
+    #[serde(default)]
+    pub rpm: Option<f64>,
+    /// Moisture content, % (default: the manifest's, else the material's).
+    #[serde(default)]
+    pub moisture_percent: Option<f64>,
+    /// The measured angle (default: the manifest's `[measured]`, else its photos measured by
+    /// drumcal's pipeline).
+    #[serde(default)]
+    pub measured: Option<MeasuredSpec>,
+    /// MAE-per-plot group (default: moisture and fill for repose, the geometry for discharge).
+    #[serde(default)]
+    pub plot: Option<String>,
+    /// Overrides `[simulation] warmup_s` for this point.
+    #[serde(default)]
+    pub warmup_s: Option<f64>,
+    /// Overrides `[simulation] measure_s` for this point.
+    #[serde(default)]
+    pub measure_s: Option<f64>,
+    /// Overrides `[simulation] frame_interval_s` for this point.
+    #[serde(default)]
+    pub frame_interval_s: Option<f64>,
+}
+
+/// The optimizer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// argmin's Nelder–Mead simplex, started from the best points of the initial design.
+    #[default]
+    NelderMead,
+    /// argmin's particle swarm, its swarm seeded by the initial design.
+    ParticleSwarm,
+}
+
+/// `[solver]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSpec {
+    /// Optimizer (default Nelder–Mead).
+    #[serde(default)]
+    pub method: Method,
+    /// Budget of objective evaluations, initial design included (default 60).
+    #[serde(default = "default_evaluations")]
+    pub evaluations: usize,
+    /// Size of the Latin-hypercube initial design (default: 2 x parameters + 1; for the swarm
+    /// the swarm size).
+    #[serde(default)]
+    pub initial_points: Option<usize>,
+    /// Seed of the initial design and the swarm.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Weight each point's absolute error by 1 / measured std (normalised, so the score stays
+    /// in degrees).
+    #[serde(default)]
+    pub weight_by_std: bool,
+    /// Score of an evaluation that blew up or could not be measured, degrees.
+    #[serde(default = "default_penalty")]
+    pub penalty_deg: f64,
+    /// Nelder–Mead stops when the standard deviation of the simplex costs falls below this, deg.
+    #[serde(default = "default_tolerance")]
+    pub tolerance_deg: f64,
+    /// Compute the sensitivity note (2 extra evaluations per parameter around the optimum).
+    #[serde(default = "default_true")]
+    pub sensitivity: bool,
+    /// Step of the sensitivity differences, as a fraction of each parameter's search range
+    /// (in log space for log parameters).
+    #[serde(default = "default_sens_step")]
+    pub sensitivity_step: f64,
+}
+
+fn default_evaluations() -> usize {
+    60
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_penalty() -> f64 {
+    90.0
+}
+fn default_tolerance() -> f64 {
+    0.02
+}
+fn default_true() -> bool {
+    true
+}
+fn default_sens_step() -> f64 {
+    0.1
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec {
+            method: Method::default(),
+            evaluations: default_evaluations(),
+            initial_points: None,
+            seed: default_seed(),
+            weight_by_std: false,
+            penalty_deg: default_penalty(),
+            tolerance_deg: default_tolerance(),
+            sensitivity: true,
+            sensitivity_step: default_sens_step(),
+        }
+    }
+}
+
+/// How the final discharge angle is taken from a simulation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DischargeMeasure {
+    /// Render the front view and run the photo pipeline (measured like the lab photos).
+    #[default]
+    Frames,
+    /// The tip angle at which the count of particles in a lifter pocket drops to zero.
+    Holdup,
+}
+
+/// `[simulation]`: how each operating point is simulated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Simulated time before measuring, s (the bed reaches its steady motion).
+    #[serde(default = "default_warmup")]
+    pub warmup_s: f64,
+    /// Simulated time measured, s.
+    #[serde(default = "default_measure")]
+    pub measure_s: f64,
+    /// Time between rendered frames, s.
+    #[serde(default = "default_frame_interval")]
+    pub frame_interval_s: f64,
+    /// Rendered frame size, pixels (square).
+    #[serde(default = "default_frame_size")]
+    pub frame_size: u32,
+    /// Seed of the filling (common random numbers: the same for every evaluation).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Time step, s (default: automatic, SPEC 1.6).
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// Largest impact speed for the automatic time step, m/s (default sqrt(2 g D)).
+    #[serde(default)]
+    pub max_impact_speed: Option<f64>,
+    /// Packing fraction that turns a fill level into a particle count.
+    #[serde(default = "default_packing")]
+    pub packing_fraction: f64,
+    /// Worker threads (default: all cores).
+    #[serde(default)]
+    pub threads: Option<usize>,
+    /// Discharge angle from rendered frames (default) or from the pocket holdup.
+    #[serde(default)]
+    pub discharge: DischargeMeasure,
+}
+
+fn default_warmup() -> f64 {
+    1.0
+}
+fn default_measure() -> f64 {
+    2.0
+}
+fn default_frame_interval() -> f64 {
+    0.1
+}
+fn default_frame_size() -> u32 {
+    400
+}
+fn default_packing() -> f64 {
+    0.6
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        SimulationSpec {
+            warmup_s: default_warmup(),
+            measure_s: default_measure(),
+            frame_interval_s: default_frame_interval(),
+            frame_size: default_frame_size(),
+            seed: default_seed(),
+            dt: None,
+            max_impact_speed: None,
+            packing_fraction: default_packing(),
+            threads: None,
+            discharge: DischargeMeasure::default(),
+        }
+    }
+}
+
+/// The calibration file as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationFile {
+    /// Name of the results folder (default: the file stem).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Starting material: `dry`, `wet` or a material TOML (relative to this file).
+    pub material: String,
+    /// The operating points.
+    #[serde(default)]
+    pub experiment: Vec<ExperimentSpec>,
+    /// Fitted parameters and their bounds.
+    #[serde(default)]
+    pub parameters: BTreeMap<String, BoundSpec>,
+    /// Values set before fitting.
+    #[serde(default)]
+    pub fixed: BTreeMap<String, f64>,
+    /// Optimizer settings.
+    #[serde(default)]
+    pub solver: SolverSpec,
+    /// Simulation settings.
+    #[serde(default)]
+    pub simulation: SimulationSpec,
+}
+
+/// One fitted parameter, validated.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Parameter {
+    /// One of [`FITTABLE`].
+    pub name: String,
+    /// Lower bound.
+    pub min: f64,
+    /// Upper bound.
+    pub max: f64,
+    /// Searched in log space.
+    pub log: bool,
+}
+
+/// One operating point, validated: what to simulate and what was measured.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OperatingPoint {
+    /// Unique label.
+    pub name: String,
+    /// Repose or discharge.
+    pub kind: Measurement,
+    /// The simulated drum.
+    pub geometry: DrumGeometry,
+    /// Particle count.
+    pub particles: usize,
+    /// Fill level, %, when given as a fill.
+    pub fill_percent: Option<f64>,
+    /// Drum speed, rpm.
+    pub rpm: f64,
+    /// Moisture, %.
+    pub moisture_percent: f64,
+    /// Measured mean angle, degrees.
+    pub measured_mean_deg: f64,
+    /// Measured standard deviation, degrees.
+    pub measured_std_deg: Option<f64>,
+    /// Photos measured for this point (0 when the angle was given).
+    pub photos: usize,
+    /// MAE-per-plot group.
+    pub plot: String,
+    /// Warm-up, s.
+    pub warmup_s: f64,
+    /// Measured simulated time, s.
+    pub measure_s: f64,
+    /// Frame interval, s.
+    pub frame_interval_s: f64,
+}
+
+/// A calibration ready to run.
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    /// The file it was read from.
+    pub file: PathBuf,
+    /// Results folder name.
+    pub name: String,
+    /// The starting material with `[fixed]` applied.
+    pub material: MaterialFile,
+    /// Fitted parameters, in file order of [`FITTABLE`].
+    pub parameters: Vec<Parameter>,
+    /// The operating points.
+    pub points: Vec<OperatingPoint>,
+    /// Solver settings.
+    pub solver: SolverSpec,
+    /// Simulation settings.
+    pub simulation: SimulationSpec,
+}
+
+impl Calibration {
+    /// Reads and validates a calibration file; measures the photos of its manifests.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file: CalibrationFile = read_toml(path)?;
+        file.resolve(path)
+    }
+}
+
+fn finite_positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+impl CalibrationFile {
+    /// Validates against `path` (relative paths are relative to its folder).
+    pub fn resolve(&self, path: &Path) -> Result<Calibration, ConfigError> {
+        let fname = path.display().to_string();
+        let err = |m: String| ConfigError::new(&fname, m);
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let name = match &self.name {
+            Some(n) => n.clone(),
+            None => path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "calibration".into()),
+        };
+        if name.is_empty() || name.contains(['/', '\\']) {
+            return Err(err(format!(
+                "name = {name:?} must be a plain folder name (no slashes)"
+            )));
+        }
+        let rel = dir.join(&self.material);
+        let mut material = if rel.exists() {
+            MaterialFile::load(&rel)?
+        } else {
+            MaterialFile::resolve(&self.material).map_err(|e| {
+                err(format!(
+                    "material = {:?}: {} (give dry, wet or a material TOML relative to this file)",
+                    self.material, e.message
+                ))
+            })?
+        };
+        for (k, &v) in &self.fixed {
+            if !FIXABLE.contains(&k.as_str()) {
+                return Err(err(format!(
+                    "[fixed] {k} is not a contact parameter; use one of {}",
+                    FIXABLE.join(", ")
+                )));
+            }
+            set_parameter(&mut material, k, v);
+        }
+        material
+            .validate(&fname)
+            .map_err(|e| err(format!("after [fixed]: {}", e.message)))?;
+        if self.parameters.is_empty() {
+            return Err(err(format!(
+                "[parameters] is empty: fit at least one of {}",
+                FITTABLE.join(", ")
+            )));
+        }
+        let mut parameters = Vec::new();
+        for name in FITTABLE {
+            let Some(b) = self.parameters.get(name) else {
+                continue;
+            };
+            if self.fixed.contains_key(name) {
+                return Err(err(format!(
+                    "{name} is both fitted ([parameters]) and fixed ([fixed]); keep one"
+                )));
+            }
+            let log = b.log.unwrap_or(name.starts_with("rolling"));
+            if !(b.min.is_finite() && b.max.is_finite() && b.min >= 0.0 && b.min < b.max) {
+                return Err(err(format!(
+                    "[parameters] {name}: min = {}, max = {} must satisfy 0 <= min < max",
+                    b.min, b.max
+                )));
+            }
+            if log && b.min <= 0.0 {
+                return Err(err(format!(
+                    "[parameters] {name}: min = {} must be positive for a log-space search \
+                     (or set log = false)",
+                    b.min
+                )));
+            }
+            parameters.push(Parameter {
+                name: name.into(),
+                min: b.min,
+                max: b.max,
+                log,
+            });
+        }
+        if let Some(k) = self
+            .parameters
+            .keys()
+            .find(|k| !FITTABLE.contains(&k.as_str()))
+        {
+            return Err(err(format!(
+                "[parameters] {k} cannot be fitted; use one of {}",
+                FITTABLE.join(", ")
+            )));
+        }
+        let s = &self.solver;
+        if s.evaluations < parameters.len() + 2 {
+            return Err(err(format!(
+                "[solver] evaluations = {} is too small for {} parameters; give at least {}",
+                s.evaluations,
+                parameters.len(),
+                parameters.len() + 2
+            )));
+        }
+        if !(finite_positive(s.penalty_deg)
+            && finite_positive(s.tolerance_deg)
+            && finite_positive(s.sensitivity_step)
+            && s.sensitivity_step <= 0.5)
+        {
+            return Err(err(
+                "[solver] penalty_deg and tolerance_deg must be positive, sensitivity_step in \
+                 (0, 0.5]"
+                    .into(),
+            ));
+        }
+        let sim = &self.simulation;
+        if !(finite_positive(sim.measure_s)
+            && sim.warmup_s.is_finite()
+            && sim.warmup_s >= 0.0
+            && finite_positive(sim.frame_interval_s)
+            && sim.frame_size >= 64
+            && sim.packing_fraction > 0.0
+            && sim.packing_fraction < 0.75)
+        {
+            return Err(err(format!(
+                "[simulation]: warmup_s = {} (>= 0), measure_s = {} (> 0), frame_interval_s = {} \
+                 (> 0), frame_size = {} (>= 64), packing_fraction = {} (0..0.75)",
+                sim.warmup_s,
+                sim.measure_s,
+                sim.frame_interval_s,
+                sim.frame_size,
+                sim.packing_fraction
+            )));
+        }
+        if let Some(dt) = sim.dt
+            && !finite_positive(dt)
+        {
+            return Err(err(format!("[simulation] dt = {dt} must be positive")));
+        }
+        if self.experiment.is_empty() {
+            return Err(err(
+                "no [[experiment]]: give at least one operating point".into()
+            ));
+        }
+        let mut points = Vec::new();
+        for (i, e) in self.experiment.iter().enumerate() {
+            let p = resolve_point(e, i, dir, &fname, &material, sim)?;
+            if points.iter().any(|q: &OperatingPoint| q.name == p.name) {
+                return Err(err(format!(
+                    "experiment {}: name {:?} is used twice; give each point its own name",
+                    i + 1,
+                    p.name
+                )));
+            }
+            points.push(p);
+        }
+        Ok(Calibration {
+            file: path.to_path_buf(),
+            name,
+            material,
+            parameters,
+            points,
+            solver: self.solver.clone(),
+            simulation: self.simulation.clone(),
+        })
+    }
+}
+
+fn resolve_point(
+    e: &ExperimentSpec,
+    i: usize,
+    dir: &Path,
+    fname: &str,
+    material: &MaterialFile,
+    sim: &SimulationSpec,
+) -> Result<OperatingPoint, ConfigError> {
+    let at = format!("experiment {}", i + 1);
+    let err = |m: String| ConfigError::new(fname, format!("{at}: {m}"));
+    let manifest = match &e.manifest {
+        Some(m) => Some(
+            ExperimentManifest::load(&dir.join(m)).map_err(|x| err(format!("manifest: {x}")))?,
+        ),
+        None => None,
+    };
+    let spec = match (&e.drum, &manifest) {
+        (Some(d), _) => d.clone(),
+        (None, Some(m)) => DrumSpec {
+            configuration: Some(m.drum.configuration.clone()),
+            diameter: m.drum.diameter_m,
+            plate_thickness: m.drum.plate_thickness_m,
+            lifter_phase_deg: m.photos.lifter1_phase_deg,
+            ..DrumSpec::default()
+        },
+        (None, None) => {
+            return Err(err(
+                "no drum: give `drum = {{ configuration = \"0L+0I\" }}` or a manifest".into(),
+            ));
+        }
+    };
+    let geometry = DrumGeometry::from_spec(&spec, fname).map_err(|x| err(x.message))?;
+    let kind = e.kind.unwrap_or(if geometry.lifters.is_empty() {
+        Measurement::Repose
+    } else {
+        Measurement::Discharge
+    });
+    if kind == Measurement::Discharge && geometry.lifters.is_empty() {
+        return Err(err(format!(
+            "kind = \"discharge\" needs a drum with lifters; {} has none",
+            geometry.name
+        )));
+    }
+    let op = manifest.as_ref().map(|m| &m.operating_point);
+    let rpm = e
+        .rpm
+        .or(op.map(|o| o.speed_rpm))
+        .ok_or_else(|| err("no rpm: give rpm or a manifest".into()))?;
+    if !finite_positive(rpm) {
+        return Err(err(format!("rpm = {rpm} must be positive")));
+    }
+    let fill = e.fill.or(op.map(|o| o.fill_percent / 100.0));
+    let particles = match (e.particles, fill) {
+        (Some(n), _) => n,
+        (None, Some(f)) if f > 0.0 && f < 0.6 => {
+            crate::drum::fill::particle_count(&geometry, material, f, sim.packing_fraction)
+        }
+        (None, Some(f)) => {
+            return Err(err(format!(
+                "fill = {f} must be a fraction in (0, 0.6), e.g. 0.15 for 15 %"
+            )));
+        }
+        (None, None) => {
+            return Err(err(
+                "no fill: give fill (a fraction), particles or a manifest".into(),
+            ));
+        }
+    };
+    let cap = crate::drum::fill::capacity(&geometry, material);
+    if particles == 0 || particles > cap {
+        return Err(err(format!(
+            "{particles} particles: the drum {} holds at most {cap} in the filling; lower the \
+             fill level",
+            geometry.name
+        )));
+    }
+    let moisture = e
+        .moisture_percent
+        .or(op.map(|o| o.moisture_percent))
+        .unwrap_or(material.moisture_percent);
+    let (mean, std, photos) = match (&e.measured, &manifest) {
+        (Some(m), _) => (m.mean_deg, m.std_deg, 0),
+        (None, Some(m)) => match &m.measured {
+            Some(x) => (x.angle_mean_deg, x.angle_std_deg, 0),
+            None => measure_manifest(m, kind).map_err(err)?,
+        },
+        (None, None) => {
+            return Err(err(
+                "no measured angle: give measured = { mean_deg = .., std_deg = .. } or a \
+                 manifest with photos"
+                    .into(),
+            ));
+        }
+    };
+    if !mean.is_finite() {
+        return Err(err(format!("measured mean {mean} is not a number")));
+    }
+    let fill_percent = if e.particles.is_some() {
+        None
+    } else {
+        fill.map(|f| f * 100.0)
+    };
+    let name = e.name.clone().unwrap_or_else(|| {
+        let f = fill_percent.map_or(format!("N{particles}"), |f| format!("F{f:.0}%"));
+        format!("{kind:?} {} {f} {rpm}rpm", geometry.name).to_lowercase()
+    });
+    let plot = e.plot.clone().unwrap_or_else(|| match kind {
+        Measurement::Repose => {
+            let f = fill_percent.map_or(format!("N{particles}"), |f| format!("F{f:.0}%"));
+            format!("repose w{moisture:.0}% {f}")
+        }
+        Measurement::Discharge => format!("discharge {}", geometry.name),
+    });
+    let warmup_s = e.warmup_s.unwrap_or(sim.warmup_s);
+    let measure_s = e.measure_s.unwrap_or(sim.measure_s);
+    let frame_interval_s = e.frame_interval_s.unwrap_or(sim.frame_interval_s);
+    if !(warmup_s >= 0.0 && finite_positive(measure_s) && finite_positive(frame_interval_s)) {
+        return Err(err(format!(
+            "warmup_s = {warmup_s}, measure_s = {measure_s}, frame_interval_s = \
+             {frame_interval_s}: use warmup >= 0 and positive others"
+        )));
+    }
+    Ok(OperatingPoint {
+        name,
+        kind,
+        geometry,
+        particles,
+        fill_percent,
+        rpm,
+        moisture_percent: moisture,
+        measured_mean_deg: mean,
+        measured_std_deg: std,
+        photos,
+        plot,
+        warmup_s,
+        measure_s,
+        frame_interval_s,
+    })
+}
+
+/// Measures the photos of a manifest: (mean, std, photos used).
+fn measure_manifest(
+    m: &ExperimentManifest,
+    kind: Measurement,
+) -> Result<(f64, Option<f64>, usize), String> {
+    match kind {
+        Measurement::Repose => {
+            let paths = m.photo_paths().map_err(|e| e.to_string())?;
+            let batch = crate::vision::measure_repose_batch(&paths, &m.repose_options())
+                .map_err(|e| format!("manifest {}: {e}", m.file.display()))?;
+            if let Some(f) = batch.failures.first() {
+                return Err(format!(
+                    "{} of {} photos could not be measured, first: {f} (fix or remove them)",
+                    batch.failures.len(),
+                    paths.len()
+                ));
+            }
+            let angles: Vec<f64> = batch.report.images.iter().map(|a| a.angle_deg).collect();
+            let (mean, std) = crate::vision::mean_and_std(&angles);
+            let mean = mean.ok_or_else(|| format!("manifest {}: no photos", m.file.display()))?;
+            Ok((mean, std, angles.len()))
+        }
+        Measurement::Discharge => {
+            let opts = m.discharge_options().map_err(|e| e.to_string())?;
+            let frames = m.frames().map_err(|e| e.to_string())?;
+            let batch = crate::vision::measure_discharge_sequence(&frames, &opts)
+                .map_err(|e| format!("manifest {}: {e}", m.file.display()))?;
+            if let Some(f) = batch.failures.first() {
+                return Err(format!(
+                    "{} of {} photos could not be measured, first: {f} (fix or remove them)",
+                    batch.failures.len(),
+                    frames.len()
+                ));
+            }
+            let mean = batch.report.mean_deg.ok_or_else(|| {
+                format!(
+                    "manifest {}: no lifter emptied in the {} photos; the sequence must show \
+                     lifters passing over the top",
+                    m.file.display(),
+                    frames.len()
+                )
+            })?;
+            Ok((mean, batch.report.std_deg, batch.report.passes.len()))
+        }
+    }
+}

@@ -1,0 +1,314 @@
+//! One operating point simulated at one parameter vector: start from the cached settled bed
+//! (filled once with the starting material and a fixed seed: common random numbers), turn the
+//! drum for the warm-up, then render front views and measure them with the photo pipeline.
+
+use std::path::Path;
+use std::time::Instant;
+
+use image::GrayImage;
+use serde::{Deserialize, Serialize};
+
+use super::config::{DischargeMeasure, Measurement, OperatingPoint, SimulationSpec};
+use crate::config::material::MaterialFile;
+use crate::dem::World;
+use crate::drum::fill::{SettledBed, settled_bed};
+use crate::drum::geometry::DrumGeometry;
+use crate::drum::measure::lifter_holdup;
+use crate::drum::outputs::{drum_angle, scene};
+use crate::drum::run::{Observer, run};
+use crate::drum::{auto_dt, drum_world};
+use crate::render::{FrontView, render_frame};
+use crate::vision::{
+    DischargeOptions, DrumCircle, LifterGeometry, ReposeOptions, mean_and_std,
+    measure_discharge_images, measure_repose_image,
+};
+
+/// The simulated angle of one operating point at one parameter vector.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointResult {
+    /// Mean simulated angle, degrees (`None` when the run failed or nothing was measurable).
+    pub angle_deg: Option<f64>,
+    /// Standard deviation over the frames (repose) or passes (discharge), degrees.
+    pub std_deg: Option<f64>,
+    /// Frames (repose) or lifter passes (discharge) measured.
+    pub samples: usize,
+    /// Frames that the pipeline could not measure.
+    pub failed_frames: usize,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Why there is no angle.
+    pub error: Option<String>,
+}
+
+/// The time step of a point: `[simulation] dt` or the automatic one of its drum.
+pub fn time_step(point: &OperatingPoint, base: &MaterialFile, sim: &SimulationSpec) -> f64 {
+    sim.dt
+        .unwrap_or_else(|| auto_dt(&point.geometry, base, sim.max_impact_speed))
+}
+
+/// The settled bed of a point (from the cache when present), filled with the starting material.
+pub fn bed(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    sim: &SimulationSpec,
+    cache: Option<&Path>,
+) -> Result<SettledBed, String> {
+    settled_bed(
+        &point.geometry,
+        base,
+        point.particles,
+        sim.seed,
+        time_step(point, base, sim),
+        cache,
+        |_| {},
+    )
+    .map_err(|e| format!("{}: filling failed: {e}", point.name))
+}
+
+/// The front view used for simulated frames (square, `size` pixels).
+pub fn view(size: u32) -> FrontView {
+    FrontView::with_size(size, size)
+}
+
+/// Frames rendered in memory: repose angles measured on the fly, grey frames kept for the
+/// discharge pipeline, pocket holdups for the direct discharge measurement.
+struct Grabber<'a> {
+    interval: f64,
+    start: f64,
+    view: FrontView,
+    kind: Measurement,
+    discharge: DischargeMeasure,
+    angles: Vec<f64>,
+    failed: usize,
+    frames: Vec<(String, f64, GrayImage)>,
+    circle: Option<DrumCircle>,
+    holdups: Vec<(f64, Vec<(f64, usize)>)>,
+    write_dir: Option<&'a Path>,
+    count: usize,
+}
+
+impl Observer for Grabber<'_> {
+    fn interval(&self) -> f64 {
+        self.interval
+    }
+
+    fn observe(&mut self, world: &World, geometry: &DrumGeometry) -> std::io::Result<()> {
+        if world.time + 0.5 * world.dt < self.start {
+            return Ok(());
+        }
+        let direct =
+            self.kind == Measurement::Discharge && self.discharge == DischargeMeasure::Holdup;
+        if direct && self.write_dir.is_none() {
+            let h = lifter_holdup(&world.particles.position, geometry, drum_angle(world));
+            self.holdups.push((
+                world.time,
+                h.iter().map(|l| (l.tip_deg, l.particles)).collect(),
+            ));
+            return Ok(());
+        }
+        let (rgb, meta) = render_frame(
+            &scene(world, geometry),
+            &self.view,
+            world.time,
+            drum_angle(world),
+        )
+        .map_err(std::io::Error::other)?;
+        if let Some(dir) = self.write_dir {
+            let path = dir.join(format!("frame_{:05}.png", self.count));
+            crate::render::write_frame(&path, &rgb, &meta).map_err(std::io::Error::other)?;
+        }
+        self.count += 1;
+        let grey = image::DynamicImage::ImageRgb8(rgb).into_luma8();
+        let circle = DrumCircle {
+            cx: meta.centre_px[0],
+            cy: meta.centre_px[1],
+            radius: meta.drum_radius_px,
+        };
+        self.circle = Some(circle);
+        match self.kind {
+            Measurement::Repose => {
+                let mut o = ReposeOptions::default();
+                o.photo.drum = Some(circle);
+                match measure_repose_image(&grey, &o) {
+                    Ok(m) => self.angles.push(m.angle_deg),
+                    Err(_) => self.failed += 1,
+                }
+            }
+            Measurement::Discharge => {
+                if direct {
+                    let h = lifter_holdup(&world.particles.position, geometry, drum_angle(world));
+                    self.holdups.push((
+                        world.time,
+                        h.iter().map(|l| (l.tip_deg, l.particles)).collect(),
+                    ));
+                } else {
+                    self.frames
+                        .push((format!("t={:.4}s", world.time), world.time, grey));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Final discharge angles from pocket holdups over time: for each lifter, each time its count
+/// drops from at least one particle to zero while its tip is in `(0, 180)` degrees, the tip
+/// angle halfway between the last held and the first empty sample.
+pub fn discharge_from_holdups(holdups: &[(f64, Vec<(f64, usize)>)]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for w in holdups.windows(2) {
+        let (a, b) = (&w[0].1, &w[1].1);
+        for (la, lb) in a.iter().zip(b) {
+            let (ta, tb) = (la.0, lb.0);
+            if la.1 > 0 && lb.1 == 0 && ta > 0.0 && tb < 180.0 && tb > ta {
+                out.push(0.5 * (ta + tb));
+            }
+        }
+    }
+    out
+}
+
+fn discharge_options(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    circle: DrumCircle,
+) -> DischargeOptions {
+    let g = &point.geometry;
+    let l = &g.lifters[0];
+    let mut o = DischargeOptions {
+        geometry: LifterGeometry {
+            drum_radius_m: g.radius,
+            count: g.lifters.len(),
+            radial_leg_m: l.radial_leg,
+            tip_leg_m: l.tip_leg,
+            plate_thickness_m: g.plate_thickness,
+        },
+        speed_rpm: point.rpm,
+        phase_deg: l.angle_deg,
+        particle_diameter_m: (6.0 * base.mean_particle_volume() / std::f64::consts::PI).cbrt(),
+        ..Default::default()
+    };
+    o.photo.drum = Some(circle);
+    o
+}
+
+/// Simulates `point` with material `trial` from `bed`, and measures it. Never panics on bad
+/// physics: a blow-up or an unmeasurable run comes back as `error`. With `write_frames` the
+/// rendered frames are also written there as PNG + JSON (the demo data generator).
+pub fn simulate(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    trial: &MaterialFile,
+    bed: &SettledBed,
+    sim: &SimulationSpec,
+    write_frames: Option<&Path>,
+) -> PointResult {
+    let t0 = Instant::now();
+    let dt = time_step(point, base, sim);
+    let fail = |e: String, t0: Instant| PointResult {
+        angle_deg: None,
+        std_deg: None,
+        samples: 0,
+        failed_frames: 0,
+        wall_s: t0.elapsed().as_secs_f64(),
+        error: Some(e),
+    };
+    let mut world = match drum_world(&point.geometry, trial, bed, point.rpm, dt) {
+        Ok(w) => w,
+        Err(e) => return fail(e.to_string(), t0),
+    };
+    let mut grab = Grabber {
+        interval: point.frame_interval_s,
+        start: point.warmup_s,
+        view: view(sim.frame_size),
+        kind: point.kind,
+        discharge: sim.discharge,
+        angles: Vec::new(),
+        failed: 0,
+        frames: Vec::new(),
+        circle: None,
+        holdups: Vec::new(),
+        write_dir: write_frames,
+        count: 0,
+    };
+    if let Some(d) = write_frames
+        && let Err(e) = std::fs::create_dir_all(d)
+    {
+        return fail(format!("cannot create {}: {e}", d.display()), t0);
+    }
+    let report = {
+        let mut obs: [&mut dyn Observer; 1] = [&mut grab];
+        let first = vec![point.warmup_s];
+        run(
+            &mut world,
+            &point.geometry,
+            point.warmup_s + point.measure_s,
+            &mut obs,
+            Some(first),
+            None,
+            |_, _| {},
+        )
+    };
+    match report {
+        Err(e) => return fail(format!("output: {e}"), t0),
+        Ok(r) => {
+            if let Some(e) = r.error {
+                return fail(e, t0);
+            }
+        }
+    }
+    let (values, failed) = match point.kind {
+        Measurement::Repose => (grab.angles, grab.failed),
+        Measurement::Discharge => match sim.discharge {
+            DischargeMeasure::Holdup => (discharge_from_holdups(&grab.holdups), 0),
+            DischargeMeasure::Frames => {
+                let Some(circle) = grab.circle else {
+                    return fail("no frames were rendered".into(), t0);
+                };
+                match measure_discharge_images(
+                    &grab.frames,
+                    &discharge_options(point, base, circle),
+                ) {
+                    Ok(b) => (
+                        b.report.passes.iter().map(|p| p.angle_deg).collect(),
+                        b.failures.len(),
+                    ),
+                    Err(e) => return fail(e.to_string(), t0),
+                }
+            }
+        },
+    };
+    let (mean, std) = mean_and_std(&values);
+    PointResult {
+        angle_deg: mean,
+        std_deg: std,
+        samples: values.len(),
+        failed_frames: failed,
+        wall_s: t0.elapsed().as_secs_f64(),
+        error: mean.is_none().then(|| match point.kind {
+            Measurement::Repose => format!("none of the {failed} frames could be measured"),
+            Measurement::Discharge => {
+                "no lifter emptied during the measured time: lengthen measure_s".into()
+            }
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn holdup_discharge_takes_the_emptying_step_over_the_top() {
+        let h = vec![
+            (0.0, vec![(80.0, 3), (200.0, 0)]),
+            (0.1, vec![(90.0, 1), (210.0, 0)]),
+            (0.2, vec![(100.0, 0), (220.0, 0)]),
+            (0.3, vec![(110.0, 0), (230.0, 0)]),
+        ];
+        assert_eq!(discharge_from_holdups(&h), vec![95.0]);
+        // Emptying below the horizon (tip beyond 180 deg) is not a discharge.
+        let h = vec![(0.0, vec![(175.0, 1)]), (0.1, vec![(185.0, 0)])];
+        assert!(discharge_from_holdups(&h).is_empty());
+    }
+}

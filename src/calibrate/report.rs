@@ -1,0 +1,502 @@
+//! The outputs of a calibration in `results/NAME/`: `calibration.json`, the fitted material
+//! TOML, MAE tables (Markdown + CSV) per operating point and per plot, PNG plots of measured vs
+//! simulated angles over speed and of the objective over evaluations, and the sensitivity note.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use serde::Serialize;
+
+use super::config::Calibration;
+use super::objective::{Evaluation, Phase};
+use super::solve::Outcome;
+use super::space::Space;
+
+/// The angle changes of one parameter moved across a step around the optimum.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SensitivityRow {
+    /// Parameter name.
+    pub parameter: String,
+    /// Lower value probed.
+    pub low: f64,
+    /// Upper value probed.
+    pub high: f64,
+    /// Simulated angle at `high` minus at `low`, per operating point, degrees.
+    pub angle_change_deg: Vec<Option<f64>>,
+}
+
+/// The sensitivity note.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Sensitivity {
+    /// One row per fitted parameter.
+    pub rows: Vec<SensitivityRow>,
+    /// Noise of each point's simulated mean angle at the optimum (its standard error), deg.
+    pub noise_deg: Vec<f64>,
+    /// Whether each parameter moves some angle by more than that point's threshold.
+    pub determined: Vec<bool>,
+    /// One line per undetermined parameter.
+    pub warnings: Vec<String>,
+}
+
+/// Smallest angle change taken as a real effect, degrees.
+pub const MIN_EFFECT_DEG: f64 = 0.2;
+
+/// Builds the note: a parameter is determined when it moves at least one angle by more than
+/// max(0.2 deg, 2 x that point's noise).
+pub fn sensitivity_from(
+    rows: Vec<SensitivityRow>,
+    noise: &[f64],
+    cal: &Calibration,
+) -> Sensitivity {
+    let mut determined = Vec::new();
+    let mut warnings = Vec::new();
+    for r in &rows {
+        let mut max = 0.0f64;
+        let ok = r
+            .angle_change_deg
+            .iter()
+            .zip(noise)
+            .any(|(c, &n)| c.is_some_and(|c| c.abs() > (2.0 * n).max(MIN_EFFECT_DEG)));
+        for c in r.angle_change_deg.iter().flatten() {
+            max = max.max(c.abs());
+        }
+        if !ok {
+            warnings.push(format!(
+                "{}: moving it from {} to {} changes no simulated angle by more than its noise \
+                 (largest change {max:.2} deg over {} points): the data do not determine it; \
+                 fix it from a direct measurement or add operating points that respond to it",
+                r.parameter,
+                r.low,
+                r.high,
+                cal.points.len()
+            ));
+        }
+        determined.push(ok);
+    }
+    Sensitivity {
+        rows,
+        noise_deg: noise.to_vec(),
+        determined,
+        warnings,
+    }
+}
+
+#[derive(Serialize)]
+struct CalibrationJson<'a> {
+    parameters: &'a BTreeMap<String, f64>,
+    mae_deg: f64,
+    mae_by_plot: BTreeMap<String, f64>,
+    evaluations: usize,
+    evaluations_computed: usize,
+    evaluations_reused: usize,
+    wall_s: f64,
+}
+
+/// MAE per plot of an evaluation (points that failed are left out).
+pub fn mae_by_plot(cal: &Calibration, e: &Evaluation) -> BTreeMap<String, f64> {
+    let mut groups: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+    for (p, a) in cal.points.iter().zip(&e.angles) {
+        if let Some(a) = a {
+            let g = groups.entry(p.plot.clone()).or_default();
+            g.0 += (a - p.measured_mean_deg).abs();
+            g.1 += 1;
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(k, (s, n))| (k, s / n as f64))
+        .collect()
+}
+
+fn opt(x: Option<f64>, digits: usize) -> String {
+    x.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// The MAE tables as Markdown.
+pub fn mae_markdown(cal: &Calibration, best: &Evaluation) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# Calibration {}: measured vs simulated angles\n",
+        cal.name
+    );
+    let _ = writeln!(
+        s,
+        "Best evaluation {} of the run; parameters:\n",
+        best.index
+    );
+    let _ = writeln!(s, "| parameter | value |\n|---|---|");
+    for (k, v) in &best.parameters {
+        let _ = writeln!(s, "| {k} | {v} |");
+    }
+    let _ = writeln!(
+        s,
+        "\n## Per operating point\n\n| point | plot | rpm | measured (deg) | simulated (deg) | \
+         abs. error (deg) |\n|---|---|---|---|---|---|"
+    );
+    for (p, (a, sd)) in cal.points.iter().zip(best.angles.iter().zip(&best.stds)) {
+        let meas = match p.measured_std_deg {
+            Some(sd) => format!("{:.2} ± {sd:.2}", p.measured_mean_deg),
+            None => format!("{:.2}", p.measured_mean_deg),
+        };
+        let sim = match (a, sd) {
+            (Some(a), Some(sd)) => format!("{a:.2} ± {sd:.2}"),
+            (Some(a), None) => format!("{a:.2}"),
+            _ => "failed".into(),
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {meas} | {sim} | {} |",
+            p.name,
+            p.plot,
+            p.rpm,
+            opt(a.map(|a| (a - p.measured_mean_deg).abs()), 2)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Per plot\n\n| plot | points | MAE (deg) |\n|---|---|---|"
+    );
+    let by_plot = mae_by_plot(cal, best);
+    for (k, v) in &by_plot {
+        let n = cal.points.iter().filter(|p| &p.plot == k).count();
+        let _ = writeln!(s, "| {k} | {n} | {v:.2} |");
+    }
+    let _ = writeln!(
+        s,
+        "\nOverall MAE: {} deg over {} points.",
+        opt(best.mae_deg, 2),
+        cal.points.len()
+    );
+    s
+}
+
+fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(path)?;
+    w.write_record([
+        "point",
+        "plot",
+        "kind",
+        "geometry",
+        "fill_percent",
+        "moisture_percent",
+        "rpm",
+        "measured_mean_deg",
+        "measured_std_deg",
+        "simulated_deg",
+        "simulated_std_deg",
+        "abs_error_deg",
+    ])?;
+    for (p, (a, sd)) in cal.points.iter().zip(best.angles.iter().zip(&best.stds)) {
+        let f = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
+        w.write_record([
+            p.name.clone(),
+            p.plot.clone(),
+            format!("{:?}", p.kind).to_lowercase(),
+            p.geometry.name.clone(),
+            f(p.fill_percent),
+            p.moisture_percent.to_string(),
+            p.rpm.to_string(),
+            p.measured_mean_deg.to_string(),
+            f(p.measured_std_deg),
+            f(*a),
+            f(*sd),
+            f(a.map(|a| (a - p.measured_mean_deg).abs())),
+        ])?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+fn evaluations_csv(cal: &Calibration, evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(path)?;
+    let mut head = vec!["index".to_string(), "phase".into()];
+    head.extend(cal.parameters.iter().map(|p| p.name.clone()));
+    head.extend([
+        "score_deg".into(),
+        "mae_deg".into(),
+        "reused".into(),
+        "wall_s".into(),
+    ]);
+    head.extend(cal.points.iter().map(|p| format!("angle:{}", p.name)));
+    w.write_record(&head)?;
+    for e in evals {
+        let mut row = vec![e.index.to_string(), format!("{:?}", e.phase).to_lowercase()];
+        row.extend(
+            cal.parameters
+                .iter()
+                .map(|p| e.parameters[&p.name].to_string()),
+        );
+        row.extend([
+            e.score_deg.to_string(),
+            e.mae_deg.map_or(String::new(), |v| v.to_string()),
+            e.reused.to_string(),
+            format!("{:.3}", e.wall_s),
+        ]);
+        row.extend(
+            e.angles
+                .iter()
+                .map(|a| a.map_or(String::new(), |v| v.to_string())),
+        );
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// The sensitivity note as Markdown.
+pub fn sensitivity_markdown(cal: &Calibration, s: &Sensitivity) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# Sensitivity near the optimum ({})\n\nEach parameter is moved by ± {} of its search \
+         range (log range for rolling friction) around the best point, the others held; the \
+         table gives simulated angle at the upper value minus at the lower one, degrees. A \
+         parameter is determined when it moves some angle by more than max({MIN_EFFECT_DEG} \
+         deg, 2 x the standard error of that point's simulated mean).\n",
+        cal.name, cal.solver.sensitivity_step
+    );
+    let _ = write!(out, "| parameter | low | high |");
+    for p in &cal.points {
+        let _ = write!(out, " {} |", p.name);
+    }
+    let _ = writeln!(out, " determined |");
+    let _ = writeln!(out, "|---|---|---|{}---|", "---|".repeat(cal.points.len()));
+    for (r, d) in s.rows.iter().zip(&s.determined) {
+        let _ = write!(out, "| {} | {} | {} |", r.parameter, r.low, r.high);
+        for c in &r.angle_change_deg {
+            let _ = write!(out, " {} |", opt(*c, 2));
+        }
+        let _ = writeln!(out, " {} |", if *d { "yes" } else { "**no**" });
+    }
+    let _ = write!(out, "| noise (std. error) | | |");
+    for n in &s.noise_deg {
+        let _ = write!(out, " {n:.2} |");
+    }
+    let _ = writeln!(out, " |");
+    if s.warnings.is_empty() {
+        let _ = writeln!(out, "\nEvery fitted parameter is determined by the data.");
+    } else {
+        let _ = writeln!(out, "\n## Warnings\n");
+        for w in &s.warnings {
+            let _ = writeln!(out, "- {w}");
+        }
+    }
+    out
+}
+
+type DrawResult<'a> = Result<(), Box<dyn std::error::Error + 'a>>;
+
+/// Measured angle (with error bars) and simulated angle over rpm, one panel per plot group.
+pub fn plot_angles(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow::Result<()> {
+    let mut groups: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for (i, p) in cal.points.iter().enumerate() {
+        groups.entry(&p.plot).or_default().push(i);
+    }
+    let cols = groups.len().min(3);
+    let rows = groups.len().div_ceil(cols);
+    let (w, h) = (460 * cols as u32, 380 * rows as u32);
+    crate::plot::png(path, w, h, |root| -> DrawResult {
+        let panels = root.split_evenly((rows, cols));
+        for (panel, (name, idx)) in panels.iter().zip(&groups) {
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::NEG_INFINITY;
+            let (mut rmin, mut rmax) = (f64::INFINITY, f64::NEG_INFINITY);
+            for &i in idx {
+                let p = &cal.points[i];
+                let sd = p.measured_std_deg.unwrap_or(0.0);
+                lo = lo.min(p.measured_mean_deg - sd);
+                hi = hi.max(p.measured_mean_deg + sd);
+                if let Some(a) = best.angles[i] {
+                    lo = lo.min(a);
+                    hi = hi.max(a);
+                }
+                rmin = rmin.min(p.rpm);
+                rmax = rmax.max(p.rpm);
+            }
+            let pad = ((hi - lo) * 0.15).max(1.0);
+            let rpad = ((rmax - rmin) * 0.1).max(1.0);
+            let mut chart = ChartBuilder::on(panel)
+                .caption(*name, ("sans-serif", 18))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(50)
+                .build_cartesian_2d((rmin - rpad)..(rmax + rpad), (lo - pad)..(hi + pad))?;
+            chart
+                .configure_mesh()
+                .x_desc("drum speed (rpm)")
+                .y_desc("angle (deg)")
+                .label_style(("sans-serif", 13))
+                .draw()?;
+            let mut pts: Vec<(f64, f64, f64)> = idx
+                .iter()
+                .map(|&i| {
+                    let p = &cal.points[i];
+                    (
+                        p.rpm,
+                        p.measured_mean_deg,
+                        p.measured_std_deg.unwrap_or(0.0),
+                    )
+                })
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            chart
+                .draw_series(pts.iter().map(|&(x, m, s)| {
+                    ErrorBar::new_vertical(x, m - s, m, m + s, BLACK.filled(), 8)
+                }))?
+                .label("measured (mean ± std)")
+                .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+            let mut sim: Vec<(f64, f64)> = idx
+                .iter()
+                .filter_map(|&i| best.angles[i].map(|a| (cal.points[i].rpm, a)))
+                .collect();
+            sim.sort_by(|a, b| a.0.total_cmp(&b.0));
+            chart
+                .draw_series(LineSeries::new(sim.iter().copied(), RED.stroke_width(2)))?
+                .label("simulated")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+            chart.draw_series(
+                sim.iter()
+                    .map(|&(x, y)| Circle::new((x, y), 4, RED.filled())),
+            )?;
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .position(SeriesLabelPosition::UpperLeft)
+                .draw()?;
+        }
+        Ok(())
+    })?;
+    Ok(())
+}
+
+/// The score of every evaluation and the running best.
+pub fn plot_objective(evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
+    let used: Vec<&Evaluation> = evals
+        .iter()
+        .filter(|e| e.phase != Phase::Sensitivity)
+        .collect();
+    let n = used.len().max(1) as f64;
+    let ymax = used
+        .iter()
+        .map(|e| e.score_deg)
+        .fold(1.0f64, f64::max)
+        .min(used.iter().map(|e| e.score_deg).fold(0.0, f64::max) * 1.1 + 0.5);
+    crate::plot::png(path, 800, 480, |root| -> DrawResult {
+        let mut chart = ChartBuilder::on(&root)
+            .caption("objective over evaluations", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0.0..n + 1.0, 0.0..ymax)?;
+        chart
+            .configure_mesh()
+            .x_desc("evaluation")
+            .y_desc("score: mean absolute error (deg)")
+            .label_style(("sans-serif", 13))
+            .draw()?;
+        let colour = |e: &Evaluation| match e.phase {
+            Phase::Design => BLUE,
+            _ => BLACK,
+        };
+        chart
+            .draw_series(used.iter().enumerate().map(|(i, e)| {
+                Circle::new(
+                    ((i + 1) as f64, e.score_deg.min(ymax)),
+                    4,
+                    colour(e).filled(),
+                )
+            }))?
+            .label("evaluation (blue: initial design)")
+            .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+        let mut best = f64::INFINITY;
+        let running: Vec<(f64, f64)> = used
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                best = best.min(e.score_deg);
+                ((i + 1) as f64, best.min(ymax))
+            })
+            .collect();
+        chart
+            .draw_series(LineSeries::new(running, RED.stroke_width(2)))?
+            .label("best so far")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()?;
+        Ok(())
+    })?;
+    Ok(())
+}
+
+/// Writes every output; returns the files.
+pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    let best = &o.best;
+    let reused = o.evaluations.iter().filter(|e| e.reused).count();
+    let json = CalibrationJson {
+        parameters: &best.parameters,
+        mae_deg: best.mae_deg.unwrap_or(best.score_deg),
+        mae_by_plot: mae_by_plot(cal, best),
+        evaluations: o.evaluations.len(),
+        evaluations_computed: o.evaluations.len() - reused,
+        evaluations_reused: reused,
+        wall_s: o.wall_s,
+    };
+    let p = dir.join("calibration.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")?;
+    files.push(p);
+    let values: Vec<f64> = cal
+        .parameters
+        .iter()
+        .map(|q| best.parameters[&q.name])
+        .collect();
+    let space = Space {
+        parameters: cal.parameters.clone(),
+    };
+    let mut fitted = space.material(&cal.material, &values);
+    fitted.name = format!("{}_calibrated", cal.material.name);
+    let p = dir.join("material.toml");
+    let header = format!(
+        "# {} calibrated by `drumcal calibrate {}`: {}; MAE {} deg.\n",
+        cal.material.name,
+        cal.file.display(),
+        cal.parameters
+            .iter()
+            .map(|q| format!("{} = {}", q.name, best.parameters[&q.name]))
+            .collect::<Vec<_>>()
+            .join(", "),
+        opt(best.mae_deg, 2)
+    );
+    std::fs::write(&p, header + &fitted.to_toml())?;
+    files.push(p);
+    let p = dir.join("mae.md");
+    std::fs::write(&p, mae_markdown(cal, best))?;
+    files.push(p);
+    let p = dir.join("mae.csv");
+    mae_csv(cal, best, &p)?;
+    files.push(p);
+    let p = dir.join("evaluations.csv");
+    evaluations_csv(cal, &o.evaluations, &p)?;
+    files.push(p);
+    let p = dir.join("angles.png");
+    plot_angles(cal, best, &p)?;
+    files.push(p);
+    let p = dir.join("objective.png");
+    plot_objective(&o.evaluations, &p)?;
+    files.push(p);
+    if let Some(s) = &o.sensitivity {
+        let p = dir.join("sensitivity.md");
+        std::fs::write(&p, sensitivity_markdown(cal, s))?;
+        files.push(p);
+    }
+    Ok(files)
+}

@@ -1,0 +1,242 @@
+//! One calibration from start to report: settle the beds, evaluate the initial design, run the
+//! optimizer within the budget, probe the optimum for the sensitivity note, write the outputs.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use argmin::core::{Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use argmin::solver::particleswarm::{Particle, ParticleSwarm};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use rand_xoshiro::rand_core::SeedableRng;
+use rayon::prelude::*;
+
+use super::config::{Calibration, Method};
+use super::objective::{BudgetSpent, Cost, Evaluation, Objective, Phase};
+use super::point;
+use super::report::{self, Sensitivity, SensitivityRow};
+use super::space::{latin_hypercube, random_vector};
+use super::store::Store;
+use crate::drum::fill::bed_key;
+
+/// Where a calibration writes and what it may reuse.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Results folder of this calibration (`OUT/NAME`).
+    pub out: PathBuf,
+    /// Settled-bed cache.
+    pub cache: PathBuf,
+    /// Require stored evaluations to resume from.
+    pub resume: bool,
+    /// Show progress bars.
+    pub progress: bool,
+}
+
+/// The outcome of a calibration (also written as `calibration.json`).
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// The calibration.
+    pub name: String,
+    /// Best evaluation.
+    pub best: Evaluation,
+    /// All evaluations in order.
+    pub evaluations: Vec<Evaluation>,
+    /// Sensitivity near the optimum.
+    pub sensitivity: Option<Sensitivity>,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(len);
+    pb.set_style(ProgressStyle::with_template(template).expect("valid template"));
+    pb
+}
+
+/// Runs `cal`; errors are about the setup (a bed that cannot be filled, an unwritable
+/// folder) — failed evaluations are penalized inside.
+pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome> {
+    let t0 = Instant::now();
+    std::fs::create_dir_all(&opts.out)?;
+    let store = Store::open(&opts.out.join("evaluations"))?;
+    if opts.resume && store.is_empty() {
+        anyhow::bail!(
+            "--resume: no stored evaluations in {}; run without --resume to start",
+            opts.out.join("evaluations").display()
+        );
+    }
+    let stored = store.len();
+    let sim = &cal.simulation;
+    // Settled beds, one per point (identical ones come from the cache after the first).
+    let pb = bar(
+        cal.points.len() as u64,
+        opts.progress,
+        "{spinner} settling beds {pos}/{len} [{elapsed_precise}]",
+    );
+    let beds = cal
+        .points
+        .par_iter()
+        .map(|p| {
+            let b = point::bed(p, &cal.material, sim, Some(&opts.cache));
+            pb.inc(1);
+            b.map(|b| {
+                let k = bed_key(
+                    &p.geometry,
+                    &cal.material,
+                    p.particles,
+                    sim.seed,
+                    point::time_step(p, &cal.material, sim),
+                );
+                (b, k)
+            })
+        })
+        .collect::<Result<Vec<_>, String>>()
+        .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+
+    let budget = cal.solver.evaluations;
+    let pb = bar(
+        budget as u64,
+        opts.progress,
+        "{spinner} [{elapsed_precise}] evaluation {pos}/{len} {wide_bar} {msg} ETA {eta}",
+    );
+    if stored > 0 {
+        pb.println(format!(
+            "{}: {stored} stored point evaluations in {} are reused",
+            cal.name,
+            opts.out.join("evaluations").display()
+        ));
+    }
+    let obj = Objective::new(
+        cal,
+        beds,
+        store,
+        Some(&opts.out.join("evaluations.jsonl")),
+        pb.clone(),
+    )?;
+    let n = obj.space.dim();
+    let k = cal
+        .solver
+        .initial_points
+        .unwrap_or(2 * n + 1)
+        .clamp(n + 1, budget);
+    let design = latin_hypercube(k, n, cal.solver.seed);
+    let costs = obj.evaluate_design(&design);
+    let mut ranked: Vec<(f64, Vec<f64>)> = costs.into_iter().zip(design).collect();
+    ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+
+    let result = match cal.solver.method {
+        Method::NelderMead => {
+            let simplex: Vec<Vec<f64>> = ranked.iter().take(n + 1).map(|r| r.1.clone()).collect();
+            let solver = NelderMead::new(simplex).with_sd_tolerance(cal.solver.tolerance_deg)?;
+            Executor::new(Cost(&obj), solver)
+                .configure(|s| s.max_iters(budget as u64))
+                .ctrlc(false)
+                .run()
+                .map(|r| r.state().get_termination_reason().cloned())
+        }
+        Method::ParticleSwarm => {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(cal.solver.seed ^ 0x5157);
+            let swarm: Vec<Particle<Vec<f64>, f64>> = ranked
+                .iter()
+                .map(|(c, u)| Particle::new(u.clone(), *c, random_vector(&mut rng, n, -0.25, 0.25)))
+                .collect();
+            let solver = ParticleSwarm::new((vec![0.0; n], vec![1.0; n]), k)
+                .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(cal.solver.seed));
+            Executor::new(Cost(&obj), solver)
+                .configure(|s| s.population(swarm).max_iters(budget as u64))
+                .ctrlc(false)
+                .run()
+                .map(|r| r.state().get_termination_reason().cloned())
+        }
+    };
+    match result {
+        Ok(_) => {}
+        Err(e) if e.downcast_ref::<BudgetSpent>().is_some() => {}
+        Err(e) => {
+            pb.println(format!(
+                "optimizer stopped: {e}; reporting the best evaluation so far"
+            ));
+        }
+    }
+    pb.finish_and_clear();
+    let best = obj
+        .best()
+        .ok_or_else(|| anyhow::anyhow!("no evaluation was made"))?;
+    let sensitivity = cal
+        .solver
+        .sensitivity
+        .then(|| sensitivity(&obj, &best, opts.progress));
+    let evaluations = obj.evaluations();
+    let mut outcome = Outcome {
+        name: cal.name.clone(),
+        best,
+        evaluations,
+        sensitivity,
+        wall_s: t0.elapsed().as_secs_f64(),
+        files: Vec::new(),
+    };
+    outcome.files = report::write_all(cal, &outcome, &opts.out)?;
+    Ok(outcome)
+}
+
+/// Central (or one-sided at a bound) differences of every simulated angle with respect to
+/// every fitted parameter, a `sensitivity_step` of its range around the optimum.
+fn sensitivity(obj: &Objective, best: &Evaluation, progress: bool) -> Sensitivity {
+    let cal = obj.cal;
+    let n = obj.space.dim();
+    let h = cal.solver.sensitivity_step;
+    let pb = bar(
+        2 * n as u64,
+        progress,
+        "{spinner} sensitivity {pos}/{len} [{elapsed_precise}] ETA {eta}",
+    );
+    let mut rows = Vec::new();
+    for j in 0..n {
+        let mut lo = best.unit.clone();
+        let mut hi = best.unit.clone();
+        lo[j] = (lo[j] - h).max(0.0);
+        hi[j] = (hi[j] + h).min(1.0);
+        let a = obj.evaluate(&lo, Phase::Sensitivity);
+        pb.inc(1);
+        let b = obj.evaluate(&hi, Phase::Sensitivity);
+        pb.inc(1);
+        let p = &obj.space.parameters[j];
+        let (vlo, vhi) = (a.parameters[&p.name], b.parameters[&p.name]);
+        let changes: Vec<Option<f64>> = a
+            .angles
+            .iter()
+            .zip(&b.angles)
+            .map(|(x, y)| match (x, y) {
+                (Some(x), Some(y)) => Some(y - x),
+                _ => None,
+            })
+            .collect();
+        rows.push(SensitivityRow {
+            parameter: p.name.clone(),
+            low: vlo,
+            high: vhi,
+            angle_change_deg: changes,
+        });
+    }
+    pb.finish_and_clear();
+    // The noise of a simulated mean angle: its standard error over the frames or passes.
+    let noise: Vec<f64> = best
+        .stds
+        .iter()
+        .zip(&best.samples)
+        .map(|(s, &k)| s.map_or(0.0, |s| s / (k.max(1) as f64).sqrt()))
+        .collect();
+    report::sensitivity_from(rows, &noise, cal)
+}
+
+/// The results folder of a calibration in `out`.
+pub fn results_dir(out: &Path, cal: &Calibration) -> PathBuf {
+    out.join(&cal.name)
+}

@@ -1,0 +1,165 @@
+//! The evaluation store: one JSON file per simulated operating point, named by a hash of
+//! everything the simulation depends on (drum, particles, speed, the full trial material,
+//! simulation settings, the settled bed). Files are written to a temporary name and renamed,
+//! so a kill (even `kill -9`) loses at most the points in flight, and a re-run or `--resume`
+//! recomputes nothing already stored.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::config::{OperatingPoint, SimulationSpec};
+use super::point::PointResult;
+use crate::config::material::MaterialFile;
+use crate::drum::fill::stable_hash;
+
+/// Bumped when the simulation or measurement of a point changes meaning.
+const STORE_VERSION: u32 = 1;
+
+/// One stored point evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredPoint {
+    /// The store key.
+    pub key: String,
+    /// Operating point label.
+    pub point: String,
+    /// The fitted parameters of this evaluation.
+    pub parameters: BTreeMap<String, f64>,
+    /// Simulated angle, wall time, error.
+    pub result: PointResult,
+}
+
+#[derive(Serialize)]
+struct KeyInputs<'a> {
+    version: u32,
+    kind: &'a super::config::Measurement,
+    geometry: &'a crate::drum::geometry::DrumGeometry,
+    particles: usize,
+    rpm: u64,
+    warmup: u64,
+    measure: u64,
+    frame_interval: u64,
+    material: &'a MaterialFile,
+    frame_size: u32,
+    seed: u64,
+    dt: Option<u64>,
+    max_impact_speed: Option<u64>,
+    discharge: &'a super::config::DischargeMeasure,
+    bed: &'a str,
+}
+
+/// The folder of stored evaluations.
+#[derive(Clone, Debug)]
+pub struct Store {
+    dir: PathBuf,
+}
+
+impl Store {
+    /// Opens (creates) the store in `dir`.
+    pub fn open(dir: &Path) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        Ok(Store {
+            dir: dir.to_path_buf(),
+        })
+    }
+
+    /// The key of `point` simulated with `trial` from the bed `bed_key`.
+    pub fn key(
+        point: &OperatingPoint,
+        trial: &MaterialFile,
+        sim: &SimulationSpec,
+        bed_key: &str,
+    ) -> String {
+        let k = KeyInputs {
+            version: STORE_VERSION,
+            kind: &point.kind,
+            geometry: &point.geometry,
+            particles: point.particles,
+            rpm: point.rpm.to_bits(),
+            warmup: point.warmup_s.to_bits(),
+            measure: point.measure_s.to_bits(),
+            frame_interval: point.frame_interval_s.to_bits(),
+            material: trial,
+            frame_size: sim.frame_size,
+            seed: sim.seed,
+            dt: sim.dt.map(f64::to_bits),
+            max_impact_speed: sim.max_impact_speed.map(f64::to_bits),
+            discharge: &sim.discharge,
+            bed: bed_key,
+        };
+        let json = serde_json::to_vec(&k).expect("serialisable");
+        format!("{:016x}", stable_hash(&json))
+    }
+
+    fn path(&self, key: &str) -> PathBuf {
+        self.dir.join(format!("{key}.json"))
+    }
+
+    /// The stored evaluation under `key`, if any (unreadable or foreign files count as absent).
+    pub fn get(&self, key: &str) -> Option<StoredPoint> {
+        let text = std::fs::read_to_string(self.path(key)).ok()?;
+        let s: StoredPoint = serde_json::from_str(&text).ok()?;
+        (s.key == key).then_some(s)
+    }
+
+    /// Stores an evaluation atomically.
+    pub fn put(&self, s: &StoredPoint) -> std::io::Result<()> {
+        let path = self.path(&s.key);
+        let tmp = path.with_extension(format!("json.tmp{}", std::process::id()));
+        std::fs::write(
+            &tmp,
+            serde_json::to_vec_pretty(s).map_err(std::io::Error::other)?,
+        )?;
+        std::fs::rename(&tmp, &path)
+    }
+
+    /// Number of stored evaluations.
+    pub fn len(&self) -> usize {
+        std::fs::read_dir(&self.dir)
+            .map(|d| {
+                d.filter_map(Result::ok)
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+                    .count()
+            })
+            .unwrap_or(0)
+    }
+
+    /// Whether the store is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_foreign_files_ignored() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        assert!(store.is_empty());
+        let s = StoredPoint {
+            key: "00ff".into(),
+            point: "p".into(),
+            parameters: BTreeMap::from([("sliding_friction_pp".into(), 0.1 + 0.2)]),
+            result: PointResult {
+                angle_deg: Some(21.123456789012345),
+                std_deg: None,
+                samples: 3,
+                failed_frames: 0,
+                wall_s: 1.0,
+                error: None,
+            },
+        };
+        store.put(&s).unwrap();
+        assert_eq!(store.get("00ff"), Some(s.clone()), "bit-exact round trip");
+        assert_eq!(store.len(), 1);
+        // A file under another key's name is not taken for it.
+        std::fs::copy(dir.path().join("00ff.json"), dir.path().join("abcd.json")).unwrap();
+        assert_eq!(store.get("abcd"), None);
+        std::fs::write(dir.path().join("beef.json"), "{ truncated").unwrap();
+        assert_eq!(store.get("beef"), None);
+    }
+}

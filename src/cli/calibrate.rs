@@ -1,0 +1,211 @@
+//! `drumcal calibrate FILE... [--out DIR] [--resume]`: one calibration per file, then a combined
+//! summary table across them.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::CliError;
+use crate::calibrate::config::Calibration;
+use crate::calibrate::solve::{RunOptions, calibrate, results_dir};
+use crate::calibrate::{Outcome, report};
+
+/// Arguments of `calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Calibration files (TOML), e.g. one per moisture level.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Results folder; each calibration writes OUT/NAME/.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Continue from the stored evaluations (an error if there are none). A plain re-run also
+    /// reuses everything stored.
+    #[arg(long)]
+    pub resume: bool,
+    /// Settled-bed cache folder.
+    #[arg(long, default_value = "results/cache")]
+    pub cache: PathBuf,
+    /// Print `calibration.json` of each file on stdout (one JSON object per line).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the command; `threads` is the global --threads flag.
+pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), CliError> {
+    // Read and validate every file (and measure their photos) before simulating anything.
+    let mut cals = Vec::new();
+    for f in &args.files {
+        cals.push(Calibration::load(f).map_err(|e| CliError::BadInput(e.into()))?);
+    }
+    for (i, c) in cals.iter().enumerate() {
+        if cals[..i].iter().any(|d| d.name == c.name) {
+            return Err(CliError::BadInput(anyhow::anyhow!(
+                "{}: name {:?} is also used by an earlier file; results would overwrite each \
+                 other (set `name = ...` in one of them)",
+                c.file.display(),
+                c.name
+            )));
+        }
+    }
+    let mut outcomes: Vec<(Calibration, Outcome)> = Vec::new();
+    let mut failures = Vec::new();
+    for cal in cals {
+        let opts = RunOptions {
+            out: results_dir(&args.out, &cal),
+            cache: args.cache.clone(),
+            resume: args.resume,
+            progress: true,
+        };
+        eprintln!(
+            "calibrating {} ({} points, {} parameters, budget {}) -> {}",
+            cal.name,
+            cal.points.len(),
+            cal.parameters.len(),
+            cal.solver.evaluations,
+            opts.out.display()
+        );
+        let run = || calibrate(&cal, &opts);
+        let r = match (threads, cal.simulation.threads) {
+            (None, Some(n)) => rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| CliError::Other(e.into()))?
+                .install(run),
+            _ => run(),
+        };
+        match r {
+            Ok(o) => {
+                print_outcome(&cal, &o, args.json);
+                outcomes.push((cal, o));
+            }
+            Err(e) => {
+                eprintln!("{}: calibration failed: {e:#}", cal.name);
+                failures.push(format!("{}: {e:#}", cal.name));
+            }
+        }
+    }
+    if outcomes.len() > 1 {
+        let files = write_summary(&args.out, &outcomes).map_err(CliError::Other)?;
+        eprintln!("combined summary: {}", files.join(", "));
+    }
+    if failures.is_empty() {
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!(
+            "{} of {} calibrations failed: {}",
+            failures.len(),
+            failures.len() + outcomes.len(),
+            failures.join("; ")
+        )))
+    }
+}
+
+fn print_outcome(cal: &Calibration, o: &Outcome, json: bool) {
+    if json {
+        if let Ok(s) = std::fs::read_to_string(results_dir_of(o)) {
+            println!("{}", s.split_whitespace().collect::<Vec<_>>().join(" "));
+        }
+        return;
+    }
+    let reused = o.evaluations.iter().filter(|e| e.reused).count();
+    println!(
+        "{}: MAE {} deg after {} evaluations ({} computed, {} reused) in {:.0} s",
+        cal.name,
+        o.best.mae_deg.map_or("-".into(), |m| format!("{m:.2}")),
+        o.evaluations.len(),
+        o.evaluations.len() - reused,
+        reused,
+        o.wall_s
+    );
+    for (k, v) in &o.best.parameters {
+        println!("  {k} = {v}");
+    }
+    if let Some(s) = &o.sensitivity {
+        for w in &s.warnings {
+            println!("  warning: {w}");
+        }
+    }
+    for f in &o.files {
+        println!("  wrote {}", f.display());
+    }
+}
+
+fn results_dir_of(o: &Outcome) -> PathBuf {
+    o.files
+        .iter()
+        .find(|f| f.ends_with("calibration.json"))
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// `OUT/summary.md` and `OUT/summary.csv`: one row per calibration.
+fn write_summary(
+    out: &std::path::Path,
+    outcomes: &[(Calibration, Outcome)],
+) -> anyhow::Result<Vec<String>> {
+    let mut names: Vec<String> = Vec::new();
+    for (c, _) in outcomes {
+        for p in &c.parameters {
+            if !names.contains(&p.name) {
+                names.push(p.name.clone());
+            }
+        }
+    }
+    let mut md = String::from("# Calibration summary\n\n| calibration | material |");
+    for n in &names {
+        let _ = write!(md, " {n} |");
+    }
+    md.push_str(" MAE (deg) | worst plot (deg) | evaluations | wall (s) |\n|---|---|");
+    md.push_str(&"---|".repeat(names.len() + 4));
+    md.push('\n');
+    let csv_path = out.join("summary.csv");
+    let mut w = csv::Writer::from_path(&csv_path)?;
+    let mut head = vec!["calibration".to_string(), "material".into()];
+    head.extend(names.iter().cloned());
+    head.extend(["mae_deg".into(), "evaluations".into(), "wall_s".into()]);
+    w.write_record(&head)?;
+    for (c, o) in outcomes {
+        let by_plot = report::mae_by_plot(c, &o.best);
+        let worst = by_plot
+            .iter()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map_or("-".into(), |(k, v)| format!("{v:.2} ({k})"));
+        let _ = write!(md, "| {} | {} |", c.name, c.material.name);
+        let mut row = vec![c.name.clone(), c.material.name.clone()];
+        for n in &names {
+            let v = o.best.parameters.get(n).map_or_else(
+                || crate::calibrate::config::get_parameter(&c.material, n),
+                |v| *v,
+            );
+            let fixed = if o.best.parameters.contains_key(n) {
+                ""
+            } else {
+                " (fixed)"
+            };
+            let _ = write!(md, " {v}{fixed} |");
+            row.push(v.to_string());
+        }
+        let mae = o.best.mae_deg.unwrap_or(o.best.score_deg);
+        let _ = writeln!(
+            md,
+            " {mae:.2} | {worst} | {} | {:.0} |",
+            o.evaluations.len(),
+            o.wall_s
+        );
+        row.extend([
+            mae.to_string(),
+            o.evaluations.len().to_string(),
+            format!("{:.1}", o.wall_s),
+        ]);
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    let md_path = out.join("summary.md");
+    std::fs::write(&md_path, md)?;
+    Ok(vec![
+        md_path.display().to_string(),
+        csv_path.display().to_string(),
+    ])
+}

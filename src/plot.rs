@@ -1,0 +1,88 @@
+//! Shared plotting plumbing: the embedded font (plotters draws text with ab_glyph and needs one
+//! registered) and PNG output through an RGB buffer saved with `image`.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+/// DejaVu Sans, shipped in assets/fonts (licence there).
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+/// Registers the embedded font as "sans-serif" (once per process).
+pub fn ensure_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The font is valid (tested); an error here would only mean no text in plots.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// Errors of drawing or saving a plot.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// plotters failed.
+    #[error("plot {file}: drawing failed: {message}")]
+    Draw {
+        /// The plot file.
+        file: String,
+        /// plotters' message.
+        message: String,
+    },
+    /// The PNG could not be written.
+    #[error("plot {file}: cannot write: {source}")]
+    Write {
+        /// The plot file.
+        file: String,
+        /// The image error.
+        #[source]
+        source: image::ImageError,
+    },
+}
+
+/// Draws into a `width` x `height` RGB buffer with `draw` and saves it as PNG at `path`.
+pub fn png<F>(path: &Path, width: u32, height: u32, draw: F) -> Result<(), PlotError>
+where
+    F: FnOnce(
+        DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    ) -> Result<(), Box<dyn std::error::Error + '_>>,
+{
+    ensure_font();
+    let file = path.display().to_string();
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        let r = root
+            .fill(&WHITE)
+            .map_err(|e| e.to_string())
+            .and_then(|_| draw(root.clone()).map_err(|e| e.to_string()))
+            .and_then(|_| root.present().map_err(|e| e.to_string()));
+        r.map_err(|message| PlotError::Draw {
+            file: file.clone(),
+            message,
+        })?;
+    }
+    let img = image::RgbImage::from_raw(width, height, buf).expect("buffer size");
+    img.save(path)
+        .map_err(|source| PlotError::Write { file, source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_text_with_the_embedded_font() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.png");
+        png(&path, 200, 100, |root| {
+            root.draw(&Text::new("angle 12.3°", (10, 40), ("sans-serif", 20)))?;
+            Ok(())
+        })
+        .unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (200, 100));
+        let dark = img.pixels().filter(|p| p.0[0] < 128).count();
+        assert!(dark > 50, "text was drawn: {dark} dark pixels");
+    }
+}

@@ -1,0 +1,208 @@
+//! Calibration end to end on a reduced drum: photos generated from a known material are fitted
+//! back, the outputs have the documented shape, and a re-run recomputes nothing.
+
+use std::process::Command;
+
+use drumcal::calibrate::config::{Calibration, CalibrationFile, set_parameter};
+use drumcal::calibrate::synthetic::render_photos;
+
+/// A small plain drum (150 mm, 40 mm long) and short runs.
+const DRUM: &str = "drum = { configuration = \"0L+0I\", diameter = 0.15, length = 0.04 }";
+const SIM: &str = "[simulation]\nwarmup_s = 0.6\nmeasure_s = 1.0\nframe_interval_s = 0.1\n\
+                   frame_size = 300\nseed = 3\n";
+
+fn drumcal(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_drumcal"))
+        .args(args)
+        .output()
+        .expect("runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rework() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    // The "lab": photos of the drum simulated with sliding friction 0.45 and its own bed seed.
+    let gen_text = format!(
+        "material = \"dry\"\n[[experiment]]\n{DRUM}\nfill = 0.2\nrpm = 12.0\nmeasured = \
+         {{ mean_deg = 0.0 }}\n[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n{SIM}"
+    );
+    let gen_file: CalibrationFile = drumcal::config::parse_toml(&gen_text, "<gen>").unwrap();
+    let gen_cal = gen_file.resolve(&root.join("gen.toml")).unwrap();
+    let mut truth = gen_cal.material.clone();
+    set_parameter(&mut truth, "sliding_friction_pp", 0.45);
+    let lab = root.join("experiments/p1");
+    let manifest = render_photos(
+        &gen_cal.points[0],
+        &truth,
+        &gen_cal.simulation,
+        77,
+        &lab,
+        90,
+        "test",
+    )
+    .unwrap();
+    assert!(manifest.exists());
+    let photos = std::fs::read_dir(lab.join("photos")).unwrap().count();
+    assert_eq!(photos, 11, "1.0 s of frames every 0.1 s, both ends");
+
+    // The calibration reads only the manifest and its photos.
+    let cal_path = root.join("fit.toml");
+    std::fs::write(
+        &cal_path,
+        format!(
+            "name = \"fit\"\nmaterial = \"dry\"\n[[experiment]]\nmanifest = \
+             \"experiments/p1/manifest.toml\"\n{DRUM}\nfill = 0.2\n[parameters]\n\
+             sliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n[solver]\nevaluations = 14\n\
+             initial_points = 4\nsensitivity = false\n{SIM}"
+        ),
+    )
+    .unwrap();
+    let cal = Calibration::load(&cal_path).unwrap();
+    assert_eq!(cal.points[0].photos, 11);
+    assert_eq!(cal.points[0].rpm, 12.0, "speed taken from the manifest");
+    let out = root.join("results");
+    let cache = root.join("cache");
+    let args = [
+        "calibrate",
+        cal_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ];
+    let (code, stdout, stderr) = drumcal(&args);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let res = out.join("fit");
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(res.join("calibration.json")).unwrap())
+            .unwrap();
+    let mut keys: Vec<&str> = j.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    keys.sort();
+    assert_eq!(
+        keys,
+        [
+            "evaluations",
+            "evaluations_computed",
+            "evaluations_reused",
+            "mae_by_plot",
+            "mae_deg",
+            "parameters",
+            "wall_s"
+        ]
+    );
+    let mae = j["mae_deg"].as_f64().unwrap();
+    assert!(mae < 0.5, "MAE {mae} deg");
+    assert_eq!(j["evaluations"].as_u64(), Some(14));
+    assert_eq!(j["evaluations_reused"].as_u64(), Some(0));
+    let fitted = j["parameters"]["sliding_friction_pp"].as_f64().unwrap();
+    for f in [
+        "material.toml",
+        "mae.md",
+        "mae.csv",
+        "evaluations.csv",
+        "angles.png",
+        "objective.png",
+    ] {
+        assert!(res.join(f).exists(), "{f}");
+    }
+    // The fitted material file is a valid material with the fitted value.
+    let m = drumcal::config::material::MaterialFile::load(&res.join("material.toml")).unwrap();
+    assert_eq!(m.particle_particle.sliding_friction, fitted);
+    let png = image::open(res.join("angles.png")).unwrap();
+    assert!(png.width() > 300);
+
+    // A re-run (here with --resume) takes every evaluation from the store: same answer.
+    let mut resume = args.to_vec();
+    resume.push("--resume");
+    let (code, stdout, stderr) = drumcal(&resume);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let k: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(res.join("calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(k["evaluations_computed"].as_u64(), Some(0));
+    assert_eq!(k["evaluations_reused"].as_u64(), Some(14));
+    assert_eq!(k["parameters"], j["parameters"]);
+    assert_eq!(k["mae_deg"], j["mae_deg"]);
+}
+
+#[test]
+fn calibration_file_errors_name_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let base = format!(
+        "material = \"dry\"\n[[experiment]]\n{DRUM}\nfill = 0.2\nrpm = 10.0\nmeasured = \
+         {{ mean_deg = 30.0 }}\n"
+    );
+    let cases = [
+        (
+            format!("{base}[parameters]\nsliding_friction_pw = {{ min = 0.5, max = 0.2 }}\n"),
+            "sliding_friction_pw: min = 0.5, max = 0.2",
+        ),
+        (
+            format!("{base}[parameters]\nstiffness = {{ min = 0.1, max = 0.2 }}\n"),
+            "stiffness cannot be fitted",
+        ),
+        (
+            format!("{base}[parameters]\nrolling_friction_pp = {{ min = 0.0, max = 1e-4 }}\n"),
+            "must be positive for a log-space search",
+        ),
+        (
+            format!(
+                "{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n\
+                 [fixed]\nsliding_friction_pp = 0.3\n"
+            ),
+            "both fitted",
+        ),
+        (
+            format!(
+                "{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n[solver]\nevaluations = 2\n"
+            ),
+            "evaluations = 2 is too small",
+        ),
+        (
+            format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n")
+                .replace("fill = 0.2", "fill = 20"),
+            "fill = 20 must be a fraction",
+        ),
+        (
+            format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n")
+                .replace("measured = { mean_deg = 30.0 }", "manifest = \"nope.toml\""),
+            "nope.toml",
+        ),
+    ];
+    for (i, (text, expect)) in cases.iter().enumerate() {
+        let p = write(&format!("c{i}.toml"), text);
+        let (code, _, stderr) = drumcal(&["calibrate", p.to_str().unwrap()]);
+        assert_eq!(code, 2, "case {i}: {stderr}");
+        assert!(stderr.contains(expect), "case {i}: {stderr}");
+        assert!(
+            stderr.contains(&format!("c{i}.toml")),
+            "names the file: {stderr}"
+        );
+    }
+    // --resume with nothing stored is refused (a typo in --out would otherwise start over).
+    let p = write(
+        "ok.toml",
+        &format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n"),
+    );
+    let out = dir.path().join("empty");
+    let (code, _, stderr) = drumcal(&[
+        "calibrate",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--resume",
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("no stored evaluations"), "{stderr}");
+}

@@ -9,6 +9,8 @@
 pub mod error;
 pub mod plots;
 pub mod porosity;
+pub mod record;
+pub mod run;
 pub mod samples;
 pub mod trajectory;
 pub mod zones;

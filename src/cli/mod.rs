@@ -1,10 +1,12 @@
 //! Command-line interface: argument parsing and the commands, one file each. Commands only
 //! parse, validate and call the library.
 
+pub mod analyze;
 pub mod bench;
 pub mod calibrate;
 pub mod measure;
 pub mod simulate;
+pub mod study;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -67,6 +69,10 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Measure particle-timesteps per second on the standard drums.
     Bench(bench::BenchArgs),
+    /// Analyse a finished simulate run: trajectory, central-zone residence time, porosity.
+    Analyze(analyze::AnalyzeArgs),
+    /// Run a grid of drum studies and write study-level tables and plots.
+    Study(study::StudyArgs),
     /// Fit sliding and rolling friction to measured angles (one calibration per file).
     Calibrate(calibrate::CalibrateArgs),
     /// Measure angles in drum photos (or rendered frames).
@@ -96,5 +102,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Bench(a) => bench::run_command(a),
         Command::Measure { what } => measure::run(what),
         Command::Calibrate(a) => calibrate::run_command(a, cli.threads),
+        Command::Analyze(a) => analyze::run_command(a),
+        Command::Study(a) => study::run_command(a),
     })
 }

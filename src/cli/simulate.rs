@@ -8,6 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use super::CliError;
+use crate::analysis::record::{SampleHeader, SampleWriter, drum_info};
 use crate::config::ConfigError;
 use crate::config::scenario::{Scenario, ScenarioFile};
 use crate::drum::outputs::{Frames, VtkSnapshots};
@@ -110,6 +111,9 @@ pub struct SimulateArgs {
     /// Simulated seconds between checkpoints.
     #[arg(long, default_value_t = 0.5)]
     pub checkpoint_interval: f64,
+    /// Run `analyze` on the finished run (needs particle samples).
+    #[arg(long)]
+    pub analyze: bool,
     /// Scenario overrides.
     #[command(flatten)]
     pub flags: ScenarioFlags,
@@ -268,7 +272,27 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     } else {
         None
     };
+    let sample_interval =
+        s.output
+            .sample_interval
+            .unwrap_or(if s.rpm > 0.0 { 0.6 / s.rpm } else { 0.0 });
+    let mut samples = if sample_interval > 0.0 {
+        let d = (6.0 * s.material.mean_particle_volume() / std::f64::consts::PI).cbrt();
+        let header = SampleHeader {
+            version: 1,
+            geometry: s.geometry.name.clone(),
+            rpm: s.rpm,
+            drum: drum_info(&s.geometry, s.rpm.max(1e-9), d),
+            radii: world.particles.radius.clone(),
+        };
+        Some(SampleWriter::create(&out, sample_interval.max(s.dt), &header).map_err(io)?)
+    } else {
+        None
+    };
     let mut observers: Vec<&mut dyn Observer> = vec![&mut series];
+    if let Some(w) = samples.as_mut() {
+        observers.push(w);
+    }
     if let Some(v) = vtk.as_mut() {
         observers.push(v);
     }
@@ -329,6 +353,14 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         report.particle_steps_per_s,
         out.display()
     );
+    if args.analyze && report.error.is_none() {
+        super::analyze::run_command(super::analyze::AnalyzeArgs {
+            run: out.clone(),
+            json: false,
+            seed: 1,
+            threshold: crate::analysis::ZoneRule::default().threshold,
+        })?;
+    }
     match report.error {
         None => Ok(()),
         Some(e) => Err(CliError::Failed(format!(

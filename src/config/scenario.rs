@@ -109,6 +109,10 @@ pub struct OutputSpec {
     pub timeseries_interval: f64,
     /// Width and height of rendered frames, px.
     pub frame_size: u32,
+    /// Seconds between particle samples for `analyze` (default: 1/100 of a revolution; 0:
+    /// none).
+    #[serde(default)]
+    pub sample_interval: Option<f64>,
 }
 
 impl Default for OutputSpec {
@@ -118,6 +122,7 @@ impl Default for OutputSpec {
             frame_interval: 0.5,
             timeseries_interval: 0.01,
             frame_size: 1000,
+            sample_interval: None,
         }
     }
 }

@@ -1,0 +1,157 @@
+//! Particle samples of a drum run on disk, for the analyses: `samples.json` (particle radii and
+//! the drum) and `samples.bin` (append-only records: time as f64, then x, y, z as f32 per
+//! particle, little-endian). Written by `simulate` at `[output] sample_interval`, read by
+//! `analyze`. A resumed run truncates the file to the records its checkpoint knew of.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::samples::{DrumInfo, Samples};
+use crate::dem::World;
+use crate::drum::geometry::DrumGeometry;
+use crate::drum::run::Observer;
+
+/// Header of a sample file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SampleHeader {
+    /// Format version.
+    pub version: u32,
+    /// Drum configuration name.
+    pub geometry: String,
+    /// Drum speed, rpm.
+    pub rpm: f64,
+    /// The drum as the analyses need it.
+    pub drum: DrumInfo,
+    /// Particle radii, m.
+    pub radii: Vec<f64>,
+}
+
+/// Bytes of one record for `n` particles.
+pub fn record_bytes(n: usize) -> usize {
+    8 + 12 * n
+}
+
+/// The drum description of the analyses for a geometry and speed: the outer annulus is the
+/// lifters' radial leg (50 mm in the study; 50 mm also for the plain drum, so zones compare
+/// across geometries), the period one revolution.
+pub fn drum_info(geometry: &DrumGeometry, rpm: f64, nominal_diameter: f64) -> DrumInfo {
+    DrumInfo {
+        radius: geometry.radius,
+        length: geometry.length,
+        nominal_diameter,
+        outer_annulus: geometry.lifters.first().map_or(0.05, |l| l.radial_leg),
+        period: 60.0 / rpm,
+    }
+}
+
+/// The sample writer (an observer of the run loop).
+pub struct SampleWriter {
+    path: PathBuf,
+    interval: f64,
+    writer: BufWriter<File>,
+    count: u64,
+    n: usize,
+    buf: Vec<u8>,
+}
+
+impl SampleWriter {
+    /// Creates `dir/samples.json` and an empty `dir/samples.bin`.
+    pub fn create(dir: &Path, interval: f64, header: &SampleHeader) -> std::io::Result<Self> {
+        std::fs::write(
+            dir.join("samples.json"),
+            serde_json::to_vec(header).map_err(std::io::Error::other)?,
+        )?;
+        let path = dir.join("samples.bin");
+        let f = File::create(&path)?;
+        Ok(SampleWriter {
+            path,
+            interval,
+            writer: BufWriter::new(f),
+            count: 0,
+            n: header.radii.len(),
+            buf: Vec::with_capacity(record_bytes(header.radii.len())),
+        })
+    }
+}
+
+impl Observer for SampleWriter {
+    fn interval(&self) -> f64 {
+        self.interval
+    }
+
+    fn observe(&mut self, world: &World, _geometry: &DrumGeometry) -> std::io::Result<()> {
+        self.buf.clear();
+        self.buf.extend_from_slice(&world.time.to_le_bytes());
+        for p in &world.particles.position {
+            for c in [p.x, p.y, p.z] {
+                self.buf.extend_from_slice(&(c as f32).to_le_bytes());
+            }
+        }
+        self.writer.write_all(&self.buf)?;
+        self.count += 1;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> std::io::Result<()> {
+        self.writer.flush()
+    }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::json!({ "count": self.count })
+    }
+
+    fn resume(&mut self, state: &serde_json::Value, _time: f64) -> std::io::Result<()> {
+        self.writer.flush()?;
+        self.count = state["count"].as_u64().unwrap_or(0);
+        let f = OpenOptions::new().write(true).open(&self.path)?;
+        f.set_len(self.count * record_bytes(self.n) as u64)?;
+        let mut f = OpenOptions::new().append(true).open(&self.path)?;
+        f.flush()?;
+        self.writer = BufWriter::new(f);
+        Ok(())
+    }
+}
+
+/// Reads the samples of a run folder; errors name the file and what is wrong.
+pub fn read_samples(dir: &Path) -> anyhow::Result<(SampleHeader, Samples)> {
+    let hp = dir.join("samples.json");
+    let text = std::fs::read_to_string(&hp).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: cannot read ({e}); run `drumcal simulate` with [output] sample_interval > 0 \
+             into this folder first",
+            hp.display()
+        )
+    })?;
+    let header: SampleHeader = serde_json::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: not a sample header: {e}", hp.display()))?;
+    let bp = dir.join("samples.bin");
+    let mut bytes = Vec::new();
+    File::open(&bp)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", bp.display()))?;
+    let n = header.radii.len();
+    let rb = record_bytes(n);
+    let records = bytes.len() / rb;
+    if records < 2 {
+        anyhow::bail!(
+            "{}: {records} samples; the analyses need a run with many (at least 100 per \
+             revolution)",
+            bp.display()
+        );
+    }
+    let mut times = Vec::with_capacity(records);
+    let mut positions = Vec::with_capacity(records * n);
+    for r in bytes.chunks_exact(rb) {
+        times.push(f64::from_le_bytes(r[..8].try_into().expect("8 bytes")));
+        for p in r[8..].chunks_exact(12) {
+            let f = |i: usize| f32::from_le_bytes(p[i..i + 4].try_into().expect("4 bytes"));
+            positions.push([f(0), f(4), f(8)]);
+        }
+    }
+    let samples = Samples::new(times, header.radii.clone(), positions)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", bp.display()))?;
+    Ok((header, samples))
+}

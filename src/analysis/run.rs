@@ -1,0 +1,116 @@
+//! `analyze` on a run folder: read the samples, compute porosity, zones and residence times,
+//! draw the trajectory, write CSV, PNG and `analysis.json`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::plots::{plot_distribution, plot_eps_s};
+use super::porosity::porosity_report;
+use super::record::read_samples;
+use super::trajectory::{TrajectoryOptions, plot_trajectory};
+use super::zones::{ZoneRule, analyze_residence};
+
+/// What `analyze --json` prints (and `analysis.json` holds).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AnalysisSummary {
+    /// Mean fraction of time in the central zone.
+    pub tau_n: f64,
+    /// Population standard deviation of the per-particle fractions.
+    pub sigma: f64,
+    /// sigma / tau_n (0 when tau_n is 0).
+    pub sigma_over_tau_n: f64,
+    /// Time-averaged eps_s over the 2nd revolution.
+    pub porosity_mean: f64,
+    /// Temporal porosity distribution over 10 intervals of [0, 1].
+    pub porosity_distribution: Vec<f64>,
+}
+
+/// Options of the analysis.
+#[derive(Clone, Debug)]
+pub struct AnalyzeOptions {
+    /// Seed that picks the trajectory particle.
+    pub seed: u64,
+    /// Zone rule of the dynamic bed.
+    pub zones: ZoneRule,
+}
+
+impl Default for AnalyzeOptions {
+    fn default() -> Self {
+        AnalyzeOptions {
+            seed: 1,
+            zones: ZoneRule::default(),
+        }
+    }
+}
+
+/// Analyses the run in `dir`; writes into `dir/analysis/` and `dir/analysis.json`. Residence
+/// times are evaluated after the first revolution (the bed's start-up) when the run has at
+/// least two, else over the whole run.
+pub fn analyze_run(
+    dir: &Path,
+    opts: &AnalyzeOptions,
+) -> anyhow::Result<(AnalysisSummary, Vec<PathBuf>)> {
+    let (header, samples) = read_samples(dir)?;
+    let drum = &header.drum;
+    let out = dir.join("analysis");
+    std::fs::create_dir_all(&out)?;
+    let mut files = Vec::new();
+    let porosity = porosity_report(&samples, drum)?;
+    let p = out.join("porosity_eps_s.csv");
+    porosity.write_eps_s_csv(&p)?;
+    files.push(p);
+    let p = out.join("porosity_distribution.csv");
+    porosity.write_distribution_csv(&p)?;
+    files.push(p);
+    let p = out.join("porosity_eps_s.png");
+    plot_eps_s(&porosity, &p)?;
+    files.push(p);
+    let p = out.join("porosity_distribution.png");
+    plot_distribution(&porosity.distribution, &p)?;
+    files.push(p);
+    let t0 = samples.times[0];
+    let start = (samples.revolutions(drum.period) >= 2.0).then_some(t0 + drum.period);
+    let (zones, residence) = analyze_residence(&samples, drum, &opts.zones, start)?;
+    let p = out.join("zones.png");
+    zones.write_png(&p)?;
+    files.push(p);
+    let p = out.join("residence.csv");
+    {
+        let mut w = csv::Writer::from_path(&p)?;
+        w.write_record(["particle", "tau_n"])?;
+        for (i, t) in residence.per_particle.iter().enumerate() {
+            w.write_record([i.to_string(), t.to_string()])?;
+        }
+        w.flush()?;
+    }
+    files.push(p);
+    let p = out.join("trajectory.png");
+    let t = plot_trajectory(
+        &samples,
+        drum,
+        &TrajectoryOptions {
+            seed: opts.seed,
+            ..TrajectoryOptions::default()
+        },
+        &p,
+    )?;
+    if t.truncated {
+        eprintln!(
+            "trajectory: the run covers {:.2} revolutions, fewer than 7; all of it is drawn",
+            t.revolutions_drawn
+        );
+    }
+    files.push(p);
+    let summary = AnalysisSummary {
+        tau_n: residence.tau_n,
+        sigma: residence.sigma,
+        sigma_over_tau_n: residence.sigma_over_tau_n,
+        porosity_mean: porosity.mean_rev2,
+        porosity_distribution: porosity.distribution.to_vec(),
+    };
+    let p = dir.join("analysis.json");
+    std::fs::write(&p, serde_json::to_string(&summary)? + "\n")?;
+    files.push(p);
+    Ok((summary, files))
+}

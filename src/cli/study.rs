@@ -1,0 +1,333 @@
+//! `drumcal study STUDY.toml`: a grid of drum runs (SPEC 5.5: 2 moistures x 3 fill levels x 4
+//! speeds x 4 geometries = 96 by default), each simulated and analysed into its own folder,
+//! runs already complete skipped; then study-level tables and plots.
+//!
+//! ```toml
+//! name = "study"                                  # results go to OUT/NAME
+//! moisture = ["dry", "wet"]                       # material names or files
+//! fill = [0.10, 0.15, 0.20]
+//! rpm = [3.0, 5.0, 10.0, 15.0]
+//! geometry = ["0L+0I", "10L+0I", "10L+1I", "10L+4I"]
+//! revolutions = 7.0                               # 7 for the trajectories; >= 2 for porosity
+//! seed = 1
+//! ```
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser};
+use serde::{Deserialize, Serialize};
+
+use super::CliError;
+use crate::analysis::StudyPoint;
+use crate::analysis::run::AnalysisSummary;
+use crate::analysis::study_plots;
+use crate::config::material::MaterialFile;
+use crate::config::read_toml;
+
+fn default_moisture() -> Vec<String> {
+    vec!["dry".into(), "wet".into()]
+}
+fn default_fill() -> Vec<f64> {
+    vec![0.10, 0.15, 0.20]
+}
+fn default_rpm() -> Vec<f64> {
+    vec![3.0, 5.0, 10.0, 15.0]
+}
+fn default_geometry() -> Vec<String> {
+    ["0L+0I", "10L+0I", "10L+1I", "10L+4I"]
+        .map(String::from)
+        .to_vec()
+}
+fn default_revolutions() -> f64 {
+    7.0
+}
+fn default_seed() -> u64 {
+    1
+}
+
+/// The study file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyFile {
+    /// Results folder name (default: the file stem).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Materials (one per moisture level).
+    #[serde(default = "default_moisture")]
+    pub moisture: Vec<String>,
+    /// Fill levels (fractions).
+    #[serde(default = "default_fill")]
+    pub fill: Vec<f64>,
+    /// Drum speeds, rpm.
+    #[serde(default = "default_rpm")]
+    pub rpm: Vec<f64>,
+    /// Drum configurations.
+    #[serde(default = "default_geometry")]
+    pub geometry: Vec<String>,
+    /// Revolutions per run.
+    #[serde(default = "default_revolutions")]
+    pub revolutions: f64,
+    /// Filling seed.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+/// Arguments of `study`.
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// The study file (TOML).
+    pub file: PathBuf,
+    /// Results folder; the study writes OUT/NAME/.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Only these materials (repeatable).
+    #[arg(long)]
+    pub moisture: Vec<String>,
+    /// Only these fill levels (repeatable).
+    #[arg(long)]
+    pub fill: Vec<f64>,
+    /// Only these speeds (repeatable).
+    #[arg(long)]
+    pub rpm: Vec<f64>,
+    /// Only these geometries (repeatable).
+    #[arg(long)]
+    pub geometry: Vec<String>,
+    /// Settled-bed cache folder.
+    #[arg(long, default_value = "results/cache")]
+    pub cache: PathBuf,
+}
+
+struct Run {
+    name: String,
+    material: String,
+    moisture_percent: f64,
+    fill: f64,
+    rpm: f64,
+    geometry: String,
+}
+
+fn keep<T: PartialEq>(only: &[T], v: &T) -> bool {
+    only.is_empty() || only.contains(v)
+}
+
+/// Runs the command.
+pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
+    let bad = |e: anyhow::Error| CliError::BadInput(e);
+    let file: StudyFile = read_toml(&args.file).map_err(|e| bad(e.into()))?;
+    let fname = args.file.display().to_string();
+    if !(file.revolutions >= 2.0 && file.revolutions.is_finite()) {
+        return Err(bad(anyhow::anyhow!(
+            "{fname}: revolutions = {}: the porosity average needs the whole 2nd revolution; \
+             give at least 2 (7 for the trajectories)",
+            file.revolutions
+        )));
+    }
+    let name = file.name.clone().unwrap_or_else(|| {
+        args.file
+            .file_stem()
+            .map_or("study".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let dir = args.out.join(&name);
+    let mut runs = Vec::new();
+    for m in &file.moisture {
+        let mat = MaterialFile::resolve(m)
+            .map_err(|e| bad(anyhow::anyhow!("{fname}: moisture {m:?}: {e}")))?;
+        for &f in &file.fill {
+            for &r in &file.rpm {
+                for g in &file.geometry {
+                    if !(keep(&args.moisture, m)
+                        && keep(&args.fill, &f)
+                        && keep(&args.rpm, &r)
+                        && keep(&args.geometry, g))
+                    {
+                        continue;
+                    }
+                    runs.push(Run {
+                        name: format!("{g}_{}_F{:.0}_{r}rpm", mat.name, f * 100.0),
+                        material: m.clone(),
+                        moisture_percent: mat.moisture_percent,
+                        fill: f,
+                        rpm: r,
+                        geometry: g.clone(),
+                    });
+                }
+            }
+        }
+    }
+    if runs.is_empty() {
+        return Err(bad(anyhow::anyhow!(
+            "{fname}: the selection leaves no run; check --moisture/--fill/--rpm/--geometry"
+        )));
+    }
+    std::fs::create_dir_all(&dir).map_err(|e| CliError::Other(e.into()))?;
+    let t0 = std::time::Instant::now();
+    let mut points = Vec::new();
+    let mut failed = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        let rd = dir.join(&r.name);
+        let done = rd.join("analysis.json");
+        if !done.exists() {
+            eprintln!(
+                "run {}/{}: {} ({:.0} s so far)",
+                k + 1,
+                runs.len(),
+                r.name,
+                t0.elapsed().as_secs_f64()
+            );
+            if let Err(e) = simulate_and_analyze(r, &rd, &file, &args.cache) {
+                eprintln!("run {}: failed: {e}", r.name);
+                failed.push(format!("{}: {e}", r.name));
+                continue;
+            }
+        } else {
+            eprintln!("run {}/{}: {} complete, skipped", k + 1, runs.len(), r.name);
+        }
+        let s: AnalysisSummary = std::fs::read_to_string(&done)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .ok_or_else(|| CliError::Failed(format!("{}: unreadable", done.display())))?;
+        let mut dist = [0.0; 10];
+        for (d, v) in dist.iter_mut().zip(&s.porosity_distribution) {
+            *d = *v;
+        }
+        points.push((
+            r,
+            StudyPoint {
+                geometry: r.geometry.clone(),
+                moisture_percent: r.moisture_percent,
+                fill_percent: r.fill * 100.0,
+                rpm: r.rpm,
+                tau_n: s.tau_n,
+                porosity_mean: s.porosity_mean,
+                distribution: dist,
+            },
+            s,
+        ));
+    }
+    if !points.is_empty() {
+        let sp: Vec<StudyPoint> = points.iter().map(|p| p.1.clone()).collect();
+        let files = study_plots(&sp, &dir).map_err(|e| CliError::Other(e.into()))?;
+        let md = summary_markdown(&name, &points);
+        std::fs::write(dir.join("summary.md"), md).map_err(|e| CliError::Other(e.into()))?;
+        write_csv(&dir.join("summary.csv"), &points).map_err(CliError::Other)?;
+        eprintln!(
+            "study {name}: {} runs in {:.0} s; wrote {}/summary.md, summary.csv and {} plots",
+            points.len(),
+            t0.elapsed().as_secs_f64(),
+            dir.display(),
+            files.len()
+        );
+    }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!(
+            "{} runs failed: {}",
+            failed.len(),
+            failed.join("; ")
+        )))
+    }
+}
+
+fn simulate_and_analyze(
+    r: &Run,
+    rd: &Path,
+    file: &StudyFile,
+    cache: &Path,
+) -> Result<(), CliError> {
+    std::fs::create_dir_all(rd).map_err(|e| CliError::Other(e.into()))?;
+    let scenario = rd.join("scenario.toml");
+    let material = if Path::new(&r.material).exists() {
+        std::fs::canonicalize(&r.material).map_or(r.material.clone(), |p| p.display().to_string())
+    } else {
+        r.material.clone()
+    };
+    let text = format!(
+        "[drum]\nconfiguration = \"{}\"\n\n[material]\nname = {:?}\n\n[operating]\nfill = {}\n\
+         rpm = {}\n\n[run]\nrevolutions = {}\nseed = {}\n\n[output]\nsnapshot_interval = 0.0\n\
+         frame_interval = 0.0\ntimeseries_interval = 0.05\nframe_size = 800\n",
+        r.geometry, material, r.fill, r.rpm, file.revolutions, file.seed
+    );
+    std::fs::write(&scenario, text).map_err(|e| CliError::Other(e.into()))?;
+    let mut argv: Vec<String> = [
+        "drumcal",
+        "simulate",
+        &scenario.display().to_string(),
+        "--out",
+        &rd.display().to_string(),
+        "--cache",
+        &cache.display().to_string(),
+        "--analyze",
+    ]
+    .map(String::from)
+    .to_vec();
+    if rd.join("checkpoint.json").exists() {
+        argv.push("--resume".into());
+    }
+    let cli = super::Cli::try_parse_from(&argv).map_err(|e| CliError::Other(e.into()))?;
+    match cli.command {
+        super::Command::Simulate(a) => super::simulate::run_command(a),
+        _ => unreachable!("parsed a simulate command"),
+    }
+}
+
+fn summary_markdown(name: &str, points: &[(&Run, StudyPoint, AnalysisSummary)]) -> String {
+    let mut s = format!(
+        "# Study {name}\n\n| geometry | material | fill (%) | rpm | tau_N | sigma | sigma/tau_N | \
+         porosity (2nd rev.) |\n|---|---|---|---|---|---|---|---|\n"
+    );
+    for (r, p, a) in points {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.0} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            r.geometry,
+            r.material,
+            p.fill_percent,
+            r.rpm,
+            a.tau_n,
+            a.sigma,
+            a.sigma_over_tau_n,
+            a.porosity_mean
+        );
+    }
+    s
+}
+
+fn write_csv(path: &Path, points: &[(&Run, StudyPoint, AnalysisSummary)]) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(path)?;
+    let mut head: Vec<String> = [
+        "geometry",
+        "material",
+        "moisture_percent",
+        "fill_percent",
+        "rpm",
+        "tau_n",
+        "sigma",
+        "sigma_over_tau_n",
+        "porosity_mean",
+    ]
+    .map(String::from)
+    .to_vec();
+    head.extend(
+        (0..10).map(|i| format!("dist_{:.1}_{:.1}", i as f64 / 10.0, (i + 1) as f64 / 10.0)),
+    );
+    w.write_record(&head)?;
+    for (r, p, a) in points {
+        let mut row = vec![
+            r.geometry.clone(),
+            r.material.clone(),
+            p.moisture_percent.to_string(),
+            p.fill_percent.to_string(),
+            r.rpm.to_string(),
+            a.tau_n.to_string(),
+            a.sigma.to_string(),
+            a.sigma_over_tau_n.to_string(),
+            a.porosity_mean.to_string(),
+        ];
+        row.extend(a.porosity_distribution.iter().map(|v| v.to_string()));
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(())
+}

@@ -205,11 +205,8 @@ mod tests {
 
     fn drum() -> DrumInfo {
         DrumInfo {
-            radius: 0.25,
-            length: 0.2,
-            nominal_diameter: 0.01,
-            outer_annulus: 0.05,
             period: 2.0,
+            ..super::super::porosity::tests::drum()
         }
     }
 

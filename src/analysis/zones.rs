@@ -436,15 +436,7 @@ mod tests {
     use super::super::plots::tests::{assert_png, temp_dir};
     use super::*;
 
-    fn drum() -> DrumInfo {
-        DrumInfo {
-            radius: 0.25,
-            length: 0.2,
-            nominal_diameter: 0.01,
-            outer_annulus: 0.05,
-            period: 1.0,
-        }
-    }
+    use super::super::porosity::tests::drum;
 
     /// Lattice (spacing 10 mm) filling the segment y < -0.15 m of the drum.
     fn bed_particles(d: &DrumInfo) -> Vec<[f32; 3]> {

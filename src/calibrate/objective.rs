@@ -60,6 +60,15 @@ pub struct Evaluation {
     pub errors: Vec<String>,
 }
 
+/// Prints a line above the progress bar, or on stderr when the bar is hidden (not a terminal).
+pub fn say(pb: &ProgressBar, msg: String) {
+    if pb.is_hidden() {
+        eprintln!("{msg}");
+    } else {
+        pb.println(msg);
+    }
+}
+
 /// The error that ends a solver run when the budget is spent.
 #[derive(Debug, thiserror::Error)]
 #[error("evaluation budget of {0} spent")]
@@ -195,8 +204,10 @@ impl<'a> Objective<'a> {
                     result: r.clone(),
                 };
                 if let Err(e) = self.store.put(&stored) {
-                    self.progress
-                        .println(format!("warning: could not store an evaluation: {e}"));
+                    say(
+                        &self.progress,
+                        format!("warning: could not store an evaluation: {e}"),
+                    );
                 }
                 (r, false)
             })
@@ -230,8 +241,10 @@ impl<'a> Objective<'a> {
             errors,
         };
         for err in &e.errors {
-            self.progress
-                .println(format!("evaluation {} penalized: {err}", e.index));
+            say(
+                &self.progress,
+                format!("evaluation {} penalized: {err}", e.index),
+            );
         }
         if let Some(f) = self.log_file.lock().expect("log file lock").as_mut() {
             let _ = writeln!(f, "{}", serde_json::to_string(&e).expect("serialisable"));

@@ -13,7 +13,7 @@ use rand_xoshiro::rand_core::SeedableRng;
 use rayon::prelude::*;
 
 use super::config::{Calibration, Method};
-use super::objective::{BudgetSpent, Cost, Evaluation, Objective, Phase};
+use super::objective::{BudgetSpent, Cost, Evaluation, Objective, Phase, say};
 use super::point;
 use super::report::{self, Sensitivity, SensitivityRow};
 use super::space::{latin_hypercube, random_vector};
@@ -107,11 +107,14 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         "{spinner} [{elapsed_precise}] evaluation {pos}/{len} {wide_bar} {msg} ETA {eta}",
     );
     if stored > 0 {
-        pb.println(format!(
-            "{}: {stored} stored point evaluations in {} are reused",
-            cal.name,
-            opts.out.join("evaluations").display()
-        ));
+        say(
+            &pb,
+            format!(
+                "{}: {stored} stored point evaluations in {} are reused",
+                cal.name,
+                opts.out.join("evaluations").display()
+            ),
+        );
     }
     let obj = Objective::new(
         cal,
@@ -160,9 +163,10 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         Ok(_) => {}
         Err(e) if e.downcast_ref::<BudgetSpent>().is_some() => {}
         Err(e) => {
-            pb.println(format!(
-                "optimizer stopped: {e}; reporting the best evaluation so far"
-            ));
+            say(
+                &pb,
+                format!("optimizer stopped: {e}; reporting the best evaluation so far"),
+            );
         }
     }
     pb.finish_and_clear();

@@ -104,8 +104,11 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
 
 fn print_outcome(cal: &Calibration, o: &Outcome, json: bool) {
     if json {
-        if let Ok(s) = std::fs::read_to_string(results_dir_of(o)) {
-            println!("{}", s.split_whitespace().collect::<Vec<_>>().join(" "));
+        if let Ok(v) = std::fs::read_to_string(results_dir_of(o))
+            .map_err(anyhow::Error::from)
+            .and_then(|s| Ok(serde_json::from_str::<serde_json::Value>(&s)?))
+        {
+            println!("{v}");
         }
         return;
     }

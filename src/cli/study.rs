@@ -164,17 +164,31 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     let t0 = std::time::Instant::now();
     let mut points = Vec::new();
     let mut failed = Vec::new();
+    let mut simulated = 0usize;
     for (k, r) in runs.iter().enumerate() {
         let rd = dir.join(&r.name);
         let done = rd.join("analysis.json");
         if !done.exists() {
+            let elapsed = t0.elapsed().as_secs_f64();
+            let todo = runs[k..]
+                .iter()
+                .filter(|q| !dir.join(&q.name).join("analysis.json").exists())
+                .count();
+            let eta = if simulated > 0 {
+                format!(
+                    ", ETA {:.0} min",
+                    elapsed / simulated as f64 * todo as f64 / 60.0
+                )
+            } else {
+                String::new()
+            };
             eprintln!(
-                "run {}/{}: {} ({:.0} s so far)",
+                "run {}/{}: {} ({elapsed:.0} s so far{eta})",
                 k + 1,
                 runs.len(),
                 r.name,
-                t0.elapsed().as_secs_f64()
             );
+            simulated += 1;
             if let Err(e) = simulate_and_analyze(r, &rd, &file, &args.cache) {
                 eprintln!("run {}: failed: {e}", r.name);
                 failed.push(format!("{}: {e}", r.name));

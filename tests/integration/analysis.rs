@@ -1,18 +1,6 @@
 //! simulate writes particle samples; analyze turns them into the SPEC 5 figures.
 
-use std::process::Command;
-
-fn drumcal(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_drumcal"))
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use super::drumcal;
 
 #[test]
 fn simulate_then_analyze_gives_the_documented_json_and_files() {

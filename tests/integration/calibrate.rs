@@ -1,7 +1,7 @@
 //! Calibration end to end on a reduced drum: photos generated from a known material are fitted
 //! back, the outputs have the documented shape, and a re-run recomputes nothing.
 
-use std::process::Command;
+use super::drumcal;
 
 use drumcal::calibrate::config::{Calibration, CalibrationFile, set_parameter};
 use drumcal::calibrate::synthetic::render_photos;
@@ -10,18 +10,6 @@ use drumcal::calibrate::synthetic::render_photos;
 const DRUM: &str = "drum = { configuration = \"0L+0I\", diameter = 0.15, length = 0.04 }";
 const SIM: &str = "[simulation]\nwarmup_s = 0.6\nmeasure_s = 1.0\nframe_interval_s = 0.1\n\
                    frame_size = 300\nseed = 3\n";
-
-fn drumcal(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_drumcal"))
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rework() {
@@ -205,4 +193,108 @@ fn calibration_file_errors_name_the_field() {
     ]);
     assert_eq!(code, 1, "{stderr}");
     assert!(stderr.contains("no stored evaluations"), "{stderr}");
+}
+
+#[test]
+fn batch_writes_one_result_per_file_and_a_combined_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    // The wet file uses the particle swarm (3 particles, one iteration after the design).
+    let files: Vec<String> = [("dry", 28.0, "nelder-mead", 3), ("wet", 33.0, "particle-swarm", 6)]
+        .iter()
+        .map(|(m, angle, method, evals)| {
+            let p = dir.path().join(format!("{m}.toml"));
+            std::fs::write(
+                &p,
+                format!(
+                    "material = \"{m}\"\n[[experiment]]\n{DRUM}\nfill = 0.2\nrpm = 12.0\n\
+                     measured = {{ mean_deg = {angle}, std_deg = 1.0 }}\n[parameters]\n\
+                     sliding_friction_pp = {{ min = 0.2, max = 0.7 }}\n[solver]\nmethod = \"{method}\"\n\
+                     evaluations = {evals}\n\
+                     sensitivity = false\n[simulation]\nwarmup_s = 0.2\nmeasure_s = 0.2\n\
+                     frame_size = 200\n"
+                ),
+            )
+            .unwrap();
+            p.display().to_string()
+        })
+        .collect();
+    let out = dir.path().join("results");
+    let cache = dir.path().join("cache");
+    let (code, stdout, stderr) = drumcal(&[
+        "calibrate",
+        &files[0],
+        &files[1],
+        "--out",
+        out.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    for (m, evals) in [("dry", 3), ("wet", 6)] {
+        let j: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(m).join("calibration.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(j["evaluations"].as_u64(), Some(evals), "{m}: {j}");
+    }
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        md.contains("| dry | beech_dry |") && md.contains("| wet | beech_wet |"),
+        "{md}"
+    );
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(
+        csv.starts_with("calibration,material,sliding_friction_pp,mae_deg"),
+        "{csv}"
+    );
+}
+
+#[test]
+fn a_point_that_cannot_be_measured_is_penalized_and_logged_not_fatal() {
+    let dir = tempfile::tempdir().unwrap();
+    // 0.1 s of a flighted drum: no lifter empties, so no discharge angle can be taken.
+    let p = dir.path().join("pen.toml");
+    std::fs::write(
+        &p,
+        "name = \"pen\"\nmaterial = \"dry\"\n[[experiment]]\nkind = \"discharge\"\ndrum = { \
+         configuration = \"4L+0I\", diameter = 0.15, length = 0.04 }\nparticles = 60\nrpm = \
+         12.0\nmeasured = { mean_deg = 120.0 }\nwarmup_s = 0.05\nmeasure_s = 0.1\n\
+         frame_interval_s = 0.05\n[parameters]\nsliding_friction_pw = { min = 0.2, max = 0.7 }\n\
+         [solver]\nevaluations = 3\nsensitivity = false\npenalty_deg = 90.0\n[simulation]\n\
+         frame_size = 200\n",
+    )
+    .unwrap();
+    let out = dir.path().join("results");
+    let cache = dir.path().join("cache");
+    let (code, stdout, stderr) = drumcal(&[
+        "calibrate",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains("penalized") && stderr.contains("no lifter emptied"),
+        "{stderr}"
+    );
+    let log = std::fs::read_to_string(out.join("pen").join("evaluations.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 3);
+    for line in log.lines() {
+        let e: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert_eq!(e["score_deg"].as_f64(), Some(90.0), "{e}");
+        assert!(
+            e["errors"][0]
+                .as_str()
+                .unwrap()
+                .contains("no lifter emptied")
+        );
+    }
+    let j: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("pen").join("calibration.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(j["mae_deg"].as_f64(), Some(90.0));
 }

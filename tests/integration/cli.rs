@@ -1,20 +1,8 @@
 //! The binary end to end: exit codes, JSON shapes, errors that name the input.
 
-use std::process::Command;
+use super::drumcal;
 
 use drumcal::vision::synthetic::{BedSurface, DrumScene, Effects, bed_photo};
-
-fn drumcal(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_drumcal"))
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn verify_json_has_exactly_the_documented_keys() {

@@ -18,6 +18,25 @@ pub fn ensure_font() {
     });
 }
 
+/// Draws the series legend of `chart` at `position` in the house style: 13 px labels in a
+/// translucent white box with a black border.
+pub fn legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend + 'a,
+    CT: plotters::coord::CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font(("sans-serif", 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+}
+
 /// Errors of drawing or saving a plot.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {

@@ -354,13 +354,7 @@ impl ZoneMap {
                         Rectangle::new([(x, y - 6), (x + 16, y + 6)], c.filled())
                     });
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK)
-                .draw()?;
+            crate::plot::legend(&mut chart, SeriesLabelPosition::UpperRight)?;
             Ok(())
         })
     }

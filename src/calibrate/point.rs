@@ -98,13 +98,15 @@ impl Observer for Grabber<'_> {
         }
         let direct =
             self.kind == Measurement::Discharge && self.discharge == DischargeMeasure::Holdup;
-        if direct && self.write_dir.is_none() {
+        if direct {
             let h = lifter_holdup(&world.particles.position, geometry, drum_angle(world));
             self.holdups.push((
                 world.time,
                 h.iter().map(|l| (l.tip_deg, l.particles)).collect(),
             ));
-            return Ok(());
+            if self.write_dir.is_none() {
+                return Ok(());
+            }
         }
         let (rgb, meta) = render_frame(
             &scene(world, geometry),
@@ -134,18 +136,11 @@ impl Observer for Grabber<'_> {
                     Err(_) => self.failed += 1,
                 }
             }
-            Measurement::Discharge => {
-                if direct {
-                    let h = lifter_holdup(&world.particles.position, geometry, drum_angle(world));
-                    self.holdups.push((
-                        world.time,
-                        h.iter().map(|l| (l.tip_deg, l.particles)).collect(),
-                    ));
-                } else {
-                    self.frames
-                        .push((format!("t={:.4}s", world.time), world.time, grey));
-                }
+            Measurement::Discharge if !direct => {
+                self.frames
+                    .push((format!("t={:.4}s", world.time), world.time, grey));
             }
+            Measurement::Discharge => {}
         }
         Ok(())
     }
@@ -185,7 +180,7 @@ fn discharge_options(
         },
         speed_rpm: point.rpm,
         phase_deg: l.angle_deg,
-        particle_diameter_m: (6.0 * base.mean_particle_volume() / std::f64::consts::PI).cbrt(),
+        particle_diameter_m: base.mean_diameter(),
         ..Default::default()
     };
     o.photo.drum = Some(circle);

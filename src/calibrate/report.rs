@@ -361,13 +361,7 @@ pub fn plot_angles(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow:
                 sim.iter()
                     .map(|&(x, y)| Circle::new((x, y), 4, RED.filled())),
             )?;
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::UpperLeft)
-                .draw()?;
+            crate::plot::legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         }
         Ok(())
     })?;
@@ -426,12 +420,7 @@ pub fn plot_objective(evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
             .draw_series(LineSeries::new(running, RED.stroke_width(2)))?
             .label("best so far")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()?;
+        crate::plot::legend(&mut chart, SeriesLabelPosition::MiddleRight)?;
         Ok(())
     })?;
     Ok(())

@@ -277,7 +277,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
             .sample_interval
             .unwrap_or(if s.rpm > 0.0 { 0.6 / s.rpm } else { 0.0 });
     let mut samples = if sample_interval > 0.0 {
-        let d = (6.0 * s.material.mean_particle_volume() / std::f64::consts::PI).cbrt();
+        let d = s.material.mean_diameter();
         let header = SampleHeader {
             version: 1,
             geometry: s.geometry.name.clone(),

@@ -195,6 +195,11 @@ impl MaterialFile {
             .sum()
     }
 
+    /// Diameter of the mean particle volume, m (the nominal diameter of the analyses).
+    pub fn mean_diameter(&self) -> f64 {
+        (6.0 * self.mean_particle_volume() / std::f64::consts::PI).cbrt()
+    }
+
     /// Largest and smallest diameter, m.
     pub fn diameter_range(&self) -> (f64, f64) {
         let d = self.size_distribution();

@@ -135,6 +135,42 @@ impl Store {
 mod tests {
     use super::*;
 
+    fn calibration(measured: f64) -> crate::calibrate::Calibration {
+        let text = format!(
+            "material = \"dry\"\n[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter = \
+             0.2, length = 0.05 }}\nfill = 0.15\nrpm = 10.0\nmeasured = {{ mean_deg = {measured} \
+             }}\n[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n"
+        );
+        let f: crate::calibrate::config::CalibrationFile =
+            crate::config::parse_toml(&text, "<test>").unwrap();
+        f.resolve(Path::new("t.toml")).unwrap()
+    }
+
+    #[test]
+    fn key_depends_on_what_the_simulation_depends_on_only() {
+        let a = calibration(30.0);
+        let b = calibration(35.0);
+        let key = |c: &crate::calibrate::Calibration, mu: f64| {
+            let mut m = c.material.clone();
+            crate::calibrate::config::set_parameter(&mut m, "sliding_friction_pp", mu);
+            Store::key(&c.points[0], &m, &c.simulation, "bed")
+        };
+        assert_eq!(key(&a, 0.4), key(&a, 0.4));
+        assert_ne!(key(&a, 0.4), key(&a, 0.400001), "the parameters");
+        assert_eq!(key(&a, 0.4), key(&b, 0.4), "not the measured angle");
+        let mut c = calibration(30.0);
+        c.simulation.threads = Some(7);
+        assert_eq!(key(&a, 0.4), key(&c, 0.4), "not the thread count");
+        c.simulation.frame_size += 1;
+        assert_ne!(key(&a, 0.4), key(&c, 0.4), "the rendering");
+        let m = a.material.clone();
+        assert_ne!(
+            Store::key(&a.points[0], &m, &a.simulation, "bed"),
+            Store::key(&a.points[0], &m, &a.simulation, "other bed"),
+            "the settled bed"
+        );
+    }
+
     #[test]
     fn round_trip_and_foreign_files_ignored() {
         let dir = tempfile::tempdir().unwrap();

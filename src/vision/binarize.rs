@@ -381,6 +381,17 @@ mod tests {
         assert!(sep > 0.99);
     }
 
+    /// Otsu, automatic polarity, no illumination correction, full resolution.
+    fn otsu_auto() -> BinarizeSettings {
+        BinarizeSettings {
+            rim_exclusion: 0.03,
+            threshold: ThresholdMethod::Otsu,
+            illumination: Illumination::None,
+            polarity: Polarity::Auto,
+            max_analysis_diameter_px: None,
+        }
+    }
+
     #[test]
     fn auto_polarity_picks_the_lower_class_as_bed() {
         let circle = DrumCircle {
@@ -388,13 +399,7 @@ mod tests {
             cy: 50.0,
             radius: 45.0,
         };
-        let settings = BinarizeSettings {
-            rim_exclusion: 0.03,
-            threshold: ThresholdMethod::Otsu,
-            illumination: Illumination::None,
-            polarity: Polarity::Auto,
-            max_analysis_diameter_px: None,
-        };
+        let settings = otsu_auto();
         for (top, bottom, light) in [(30u8, 220u8, true), (220, 30, false)] {
             let img = two_tone(101, 101, 60, top, bottom);
             let b = binarize(&img, &circle, &settings).unwrap();
@@ -473,13 +478,7 @@ mod tests {
             cy: 40.0,
             radius: 35.0,
         };
-        let settings = BinarizeSettings {
-            rim_exclusion: 0.03,
-            threshold: ThresholdMethod::Otsu,
-            illumination: Illumination::None,
-            polarity: Polarity::Auto,
-            max_analysis_diameter_px: None,
-        };
+        let settings = otsu_auto();
         assert!(matches!(
             binarize(&noisy, &circle, &settings),
             Err(PhotoProblem::EmptyDrum(_))

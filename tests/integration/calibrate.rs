@@ -1,10 +1,28 @@
 //! Calibration end to end on a reduced drum: photos generated from a known material are fitted
 //! back, the outputs have the documented shape, and a re-run recomputes nothing.
 
-use super::drumcal;
+use std::path::Path;
 
 use drumcal::calibrate::config::{Calibration, CalibrationFile, set_parameter};
 use drumcal::calibrate::synthetic::render_photos;
+
+use super::drumcal;
+
+/// `drumcal calibrate FILES... --out ROOT/results --cache ROOT/cache EXTRA...`.
+fn calibrate(root: &Path, files: &[&str], extra: &[&str]) -> (i32, String, String) {
+    let out = root.join("results");
+    let cache = root.join("cache");
+    let mut args = vec!["calibrate"];
+    args.extend_from_slice(files);
+    args.extend_from_slice(&[
+        "--out",
+        out.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ]);
+    args.extend_from_slice(extra);
+    drumcal(&args)
+}
 
 /// A small plain drum (150 mm, 40 mm long) and short runs.
 const DRUM: &str = "drum = { configuration = \"0L+0I\", diameter = 0.15, length = 0.04 }";
@@ -55,16 +73,7 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
     assert_eq!(cal.points[0].photos, 11);
     assert_eq!(cal.points[0].rpm, 12.0, "speed taken from the manifest");
     let out = root.join("results");
-    let cache = root.join("cache");
-    let args = [
-        "calibrate",
-        cal_path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-    ];
-    let (code, stdout, stderr) = drumcal(&args);
+    let (code, stdout, stderr) = calibrate(root, &[cal_path.to_str().unwrap()], &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     let res = out.join("fit");
     let j: serde_json::Value =
@@ -106,9 +115,7 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
     assert!(png.width() > 300);
 
     // A re-run (here with --resume) takes every evaluation from the store: same answer.
-    let mut resume = args.to_vec();
-    resume.push("--resume");
-    let (code, stdout, stderr) = drumcal(&resume);
+    let (code, stdout, stderr) = calibrate(root, &[cal_path.to_str().unwrap()], &["--resume"]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     let k: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("calibration.json")).unwrap())
@@ -219,16 +226,7 @@ fn batch_writes_one_result_per_file_and_a_combined_summary() {
         })
         .collect();
     let out = dir.path().join("results");
-    let cache = dir.path().join("cache");
-    let (code, stdout, stderr) = drumcal(&[
-        "calibrate",
-        &files[0],
-        &files[1],
-        "--out",
-        out.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-    ]);
+    let (code, stdout, stderr) = calibrate(dir.path(), &[&files[0], &files[1]], &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     for (m, evals) in [("dry", 3), ("wet", 6)] {
         let j: serde_json::Value = serde_json::from_str(
@@ -266,15 +264,7 @@ fn a_point_that_cannot_be_measured_is_penalized_and_logged_not_fatal() {
     )
     .unwrap();
     let out = dir.path().join("results");
-    let cache = dir.path().join("cache");
-    let (code, stdout, stderr) = drumcal(&[
-        "calibrate",
-        p.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-    ]);
+    let (code, stdout, stderr) = calibrate(dir.path(), &[p.to_str().unwrap()], &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(
         stderr.contains("penalized") && stderr.contains("no lifter emptied"),

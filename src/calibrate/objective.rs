@@ -292,6 +292,14 @@ impl CostFunction for Cost<'_, '_> {
         o.memo.lock().expect("memo lock").insert(key, s);
         Ok(s + outside)
     }
+
+    /// A population (the particle swarm) is evaluated in order, one vector after the other:
+    /// the budget check, the memo of repeated vectors and the log order then do not depend on
+    /// which thread finishes first, so a calibration is reproducible. Each evaluation still
+    /// runs its operating points in parallel.
+    fn parallelize(&self) -> bool {
+        false
+    }
 }
 
 impl Objective<'_> {

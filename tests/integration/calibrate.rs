@@ -205,7 +205,9 @@ fn calibration_file_errors_name_the_field() {
 #[test]
 fn batch_writes_one_result_per_file_and_a_combined_summary() {
     let dir = tempfile::tempdir().unwrap();
-    // The wet file uses the particle swarm (3 particles, one iteration after the design).
+    // The wet file uses the particle swarm (3 particles, budget 6: the design and at most one
+    // more swarm's worth; a particle pushed onto a bound that was already simulated is not
+    // simulated again).
     let files: Vec<String> = [("dry", 28.0, "nelder-mead", 3), ("wet", 33.0, "particle-swarm", 6)]
         .iter()
         .map(|(m, angle, method, evals)| {
@@ -228,13 +230,33 @@ fn batch_writes_one_result_per_file_and_a_combined_summary() {
     let out = dir.path().join("results");
     let (code, stdout, stderr) = calibrate(dir.path(), &[&files[0], &files[1]], &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
-    for (m, evals) in [("dry", 3), ("wet", 6)] {
+    for (m, evals) in [("dry", 3..=3), ("wet", 4..=6)] {
         let j: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(out.join(m).join("calibration.json")).unwrap(),
         )
         .unwrap();
-        assert_eq!(j["evaluations"].as_u64(), Some(evals), "{m}: {j}");
+        let n = j["evaluations"].as_u64().unwrap();
+        assert!(evals.contains(&n), "{m}: {j}");
     }
+    // The swarm is reproducible: a second run from scratch evaluates the same vectors in the
+    // same order with the same scores (only the wall time may differ).
+    let again = dir.path().join("again");
+    std::fs::create_dir(&again).unwrap();
+    let (code, stdout, stderr) = calibrate(&again, &[&files[1]], &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let without_wall_time = |root: &Path| -> Vec<String> {
+        let csv = std::fs::read_to_string(root.join("results/wet/evaluations.csv")).unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let wall = header.iter().position(|h| *h == "wall_s").unwrap();
+        csv.lines()
+            .map(|l| {
+                let mut f: Vec<&str> = l.split(',').collect();
+                f.remove(wall);
+                f.join(",")
+            })
+            .collect()
+    };
+    assert_eq!(without_wall_time(dir.path()), without_wall_time(&again));
     let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(
         md.contains("| dry | beech_dry |") && md.contains("| wet | beech_wet |"),

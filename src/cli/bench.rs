@@ -107,9 +107,15 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         particle_steps_per_s: world.particles.len() as f64 * steps as f64 / wall,
     };
     let pct = |a: f64, b: f64| 100.0 * (a - b) / wall;
+    let (touching, wall_contacts) = world.contact_count();
+    let per = |k: usize| k as f64 / world.particles.len().max(1) as f64;
     let detail = format!(
-        "stages: pairs {:.0} %, gather+walls {:.0} %, kick/drift {:.0} %, neighbour rebuilds {:.0} %; \
-         peak memory {:.0} MB",
+        "per particle at the end: {:.2} candidate pairs, {:.2} touching pairs, {:.2} wall \
+         contacts; stages: pairs {:.0} %, gather+walls {:.0} %, kick/drift {:.0} %, neighbour \
+         rebuilds {:.0} %; peak memory {:.0} MB",
+        per(world.candidate_pairs()),
+        per(touching),
+        per(wall_contacts),
         pct(t1.pairs, t0.pairs),
         pct(t1.gather_walls, t0.gather_walls),
         pct(t1.kick_drift, t0.kick_drift),

@@ -16,6 +16,7 @@ use rayon::prelude::*;
 use super::contact::{ContactPoint, resolve};
 use super::material::PairTable;
 use super::neighbours::{Neighbours, PairStatic};
+use super::pair_kernel::{LANES, touching_pairs};
 use super::particles::Particles;
 use super::walls::{MAX_WALL_CONTACTS, Wall};
 
@@ -134,62 +135,97 @@ pub fn pair_forces(
         .zip(nb.slot_of.par_chunks(ch))
         .zip(nb.springs.par_chunks_mut(ch))
         .for_each(|(((pairs, statics), slot_of), springs)| {
-            for (((&[i, j], st), to), spring) in pairs.iter().zip(statics).zip(slot_of).zip(springs)
-            {
-                let (a, b) = pair_contact(p, table, i as usize, j as usize, st, spring, dt);
-                out.write(to[0], a);
-                out.write(to[1], b);
+            let chunk = PairChunk {
+                p,
+                table,
+                pairs,
+                statics,
+                slot_of,
+                dt,
+                out,
+            };
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe { chunk.run_avx2(springs) };
+                return;
             }
+            chunk.run(springs);
         });
 }
 
-#[inline(always)]
-fn pair_contact(
-    p: &Particles,
-    table: &PairTable,
-    i: usize,
-    j: usize,
-    st: &PairStatic,
-    spring: &mut Vector3<f64>,
+/// One rayon task's share of the candidate pairs.
+struct PairChunk<'a> {
+    p: &'a Particles,
+    table: &'a PairTable,
+    pairs: &'a [[u32; 2]],
+    statics: &'a [PairStatic],
+    slot_of: &'a [[u32; 2]],
     dt: f64,
-) -> (PairSlot, PairSlot) {
-    let d = p.position[i] - p.position[j];
-    let (ri, rj) = (p.radius[i], p.radius[j]);
-    let sum = ri + rj;
-    let dist2 = d.norm_squared();
-    if dist2 >= sum * sum {
-        *spring = Vector3::zeros();
-        return (PairSlot::default(), PairSlot::default());
-    }
-    let dist = dist2.sqrt();
-    let n = d * (1.0 / dist);
-    let (wi, wj) = (p.angular_velocity[i], p.angular_velocity[j]);
-    let c = ContactPoint {
-        normal: n,
-        overlap: sum - dist,
-        r_eff: st.r_eff,
-        m_eff: st.m_eff,
-        inv_inertia_sum: st.inv_inertia_sum,
-        v_rel: p.velocity[i] - p.velocity[j] - (wi * ri + wj * rj).cross(&n),
-        w_rel: wi - wj,
-    };
-    let params = table.get(p.material[i] as usize, p.material[j] as usize);
-    let f = resolve(params, &c, spring, dt);
-    let lever = n.cross(&f.tangential);
-    let overlap_ratio = c.overlap / ri.min(rj);
-    (
-        PairSlot {
-            force: f.force,
-            torque: f.rolling - lever * ri,
-            overlap_ratio,
-        },
-        PairSlot {
-            force: -f.force,
-            torque: -f.rolling - lever * rj,
-            overlap_ratio,
-        },
-    )
+    out: &'a SlotWriter,
 }
+
+impl PairChunk<'_> {
+    /// `run` compiled for AVX2: the lane kernel's arithmetic 4 wide instead of SSE2's 2 wide.
+    /// Both compile the same operations (Rust never fuses a multiply and an add), so the
+    /// results are bit-identical to `run` on any CPU.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&self, springs: &mut [Vector3<f64>]) {
+        self.run(springs)
+    }
+
+    /// Sorts each block of candidates into touching and apart without branching, then runs
+    /// the contact law over the touching ones only, `LANES` at a time (`pair_kernel`): no
+    /// mispredicted "touching?" branch, and the lanes' chains of roots and divisions overlap.
+    #[inline(always)]
+    fn run(&self, springs: &mut [Vector3<f64>]) {
+        let (p, pairs, slot_of, out) = (self.p, self.pairs, self.slot_of, self.out);
+        let mut touching = [0u16; PAIR_BLOCK];
+        let mut apart = [0u16; PAIR_BLOCK];
+        for base in (0..pairs.len()).step_by(PAIR_BLOCK) {
+            let end = (base + PAIR_BLOCK).min(pairs.len());
+            let (mut nt, mut na) = (0usize, 0usize);
+            for (k, &[i, j]) in pairs[base..end].iter().enumerate() {
+                let (i, j) = (i as usize, j as usize);
+                let sum = p.radius[i] + p.radius[j];
+                let t = (p.position[i] - p.position[j]).norm_squared() < sum * sum;
+                touching[nt] = k as u16;
+                apart[na] = k as u16;
+                nt += t as usize;
+                na += !t as usize;
+            }
+            for &k in &apart[..na] {
+                let k = base + k as usize;
+                springs[k] = Vector3::zeros();
+                out.write(slot_of[k][0], PairSlot::default());
+                out.write(slot_of[k][1], PairSlot::default());
+            }
+            for group in touching[..nt].chunks(LANES) {
+                let ks: [usize; LANES] =
+                    std::array::from_fn(|l| base + group[l.min(group.len() - 1)] as usize);
+                touching_pairs(
+                    p,
+                    self.table,
+                    pairs,
+                    self.statics,
+                    springs,
+                    &ks,
+                    group.len(),
+                    self.dt,
+                    |k, a, b| {
+                        out.write(slot_of[k][0], a);
+                        out.write(slot_of[k][1], b);
+                    },
+                );
+            }
+        }
+    }
+}
+
+/// Candidate pairs sorted into touching and apart at a time (fits the stack, and the block's
+/// particles stay in cache between the two passes).
+const PAIR_BLOCK: usize = 256;
 
 /// What stage 2 needs besides the particles.
 pub struct GatherInput<'a> {

@@ -6,6 +6,7 @@ pub mod damping;
 pub mod forces;
 pub mod material;
 pub mod neighbours;
+pub mod pair_kernel;
 pub mod particles;
 pub mod timestep;
 pub mod walls;

@@ -22,6 +22,19 @@ pub struct PairStatic {
     pub inv_inertia_sum: f64,
 }
 
+impl PairStatic {
+    /// The constants of the pair (i, j).
+    pub fn new(particles: &Particles, i: usize, j: usize) -> Self {
+        let (ri, rj) = (particles.radius[i], particles.radius[j]);
+        let (mi, mj) = (particles.mass[i], particles.mass[j]);
+        PairStatic {
+            r_eff: ri * rj / (ri + rj),
+            m_eff: mi * mj / (mi + mj),
+            inv_inertia_sum: particles.inv_inertia[i] + particles.inv_inertia[j],
+        }
+    }
+}
+
 /// Verlet lists and the per-particle gather index.
 #[derive(Clone, Debug, Default)]
 pub struct Neighbours {
@@ -194,16 +207,11 @@ impl Neighbours {
         std::mem::swap(&mut self.pairs, &mut self.new_pairs);
         std::mem::swap(&mut self.springs, &mut self.new_springs);
         self.statics.clear();
-        self.statics.extend(self.pairs.iter().map(|&[i, j]| {
-            let (i, j) = (i as usize, j as usize);
-            let (ri, rj) = (rad[i], rad[j]);
-            let (mi, mj) = (particles.mass[i], particles.mass[j]);
-            PairStatic {
-                r_eff: ri * rj / (ri + rj),
-                m_eff: mi * mj / (mi + mj),
-                inv_inertia_sum: particles.inv_inertia[i] + particles.inv_inertia[j],
-            }
-        }));
+        self.statics.extend(
+            self.pairs
+                .iter()
+                .map(|&[i, j]| PairStatic::new(particles, i as usize, j as usize)),
+        );
         // Gather index: each particle's pairs in pair order.
         self.gather_start.clear();
         self.gather_start.resize(n + 1, 0);

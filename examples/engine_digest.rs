@@ -1,0 +1,65 @@
+//! Runs the `bench --case plain` drum (0L+0I, dry beech, F 10 %, 5 rpm, from the settled bed)
+//! for a fixed number of steps and prints a digest of the bits of every position, velocity and
+//! angular velocity. An optimisation of the engine that must not change results (reordering
+//! memory, splitting loops) must leave the digest unchanged.
+//!
+//! `cargo run --release --example engine_digest -- [STEPS] [--threads N]` (default 2000 steps;
+//! the settled bed comes from results/cache like `bench`).
+
+use std::path::Path;
+use std::time::Instant;
+
+use drumcal::cli::simulate::{ScenarioFlags, scenario, settled};
+use drumcal::drum::drum_world;
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+fn main() -> Result<(), Error> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let steps: u64 = args
+        .iter()
+        .find(|a| !a.starts_with("--") && a.parse::<u64>().is_ok())
+        .map_or(Ok(2000), |a| a.parse())?;
+    let threads: usize = match args.iter().position(|a| a == "--threads") {
+        Some(k) => args.get(k + 1).ok_or("--threads needs a value")?.parse()?,
+        None => 0,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    pool.install(|| -> Result<(), Error> {
+        let flags = ScenarioFlags {
+            drum: Some("0L+0I".into()),
+            material: Some("dry".into()),
+            fill: Some(0.10),
+            rpm: Some(5.0),
+            revolutions: Some(1.0),
+            ..Default::default()
+        };
+        let s = scenario(None, &flags)?;
+        let bed = settled(&s, Path::new("results/cache")).map_err(|e| e.to_string())?;
+        let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)?;
+        let t0 = Instant::now();
+        world.run(steps)?;
+        let wall = t0.elapsed().as_secs_f64();
+        // FNV-1a over the bits, particle by particle.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let p = &world.particles;
+        for i in 0..p.len() {
+            for v in [p.position[i], p.velocity[i], p.angular_velocity[i]] {
+                for x in v.iter() {
+                    for b in x.to_bits().to_le_bytes() {
+                        h = (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
+                    }
+                }
+            }
+        }
+        println!(
+            "{} particles, {} threads, {steps} steps in {wall:.2} s ({:.3e} particle-steps/s): digest {h:016x}",
+            p.len(),
+            rayon::current_num_threads(),
+            p.len() as f64 * steps as f64 / wall
+        );
+        Ok(())
+    })
+}

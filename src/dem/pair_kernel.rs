@@ -1,0 +1,416 @@
+//! The particle–particle contact law over `LANES` touching pairs at once.
+//!
+//! The law of `contact::resolve` is one long chain of square roots and divisions (distance,
+//! normal, sqrt(R* delta), the damping sqrt(m* k_n), the Coulomb and rolling normalisations);
+//! one contact at a time the core waits on that chain. Here every quantity is an array of
+//! `LANES` contacts and every operation runs lane by lane, so the compiler issues the lanes'
+//! roots and divisions together (as SIMD where the target has it) and the chains overlap.
+//!
+//! The operations, their order and their operands are exactly those of `forces::pair_contact`
+//! through `contact::resolve`; a branch there is a select of both computed sides here. The
+//! results are therefore bit-identical to the one-contact law (tested below on random
+//! contacts, and by `examples/engine_digest.rs` on the whole drum).
+
+use nalgebra::Vector3;
+
+use super::forces::PairSlot;
+use super::material::PairTable;
+use super::neighbours::PairStatic;
+use super::particles::Particles;
+
+/// Contacts per kernel call.
+pub const LANES: usize = 4;
+
+type L = [f64; LANES];
+
+#[inline(always)]
+fn lanes(f: impl FnMut(usize) -> f64) -> L {
+    std::array::from_fn(f)
+}
+
+#[inline(always)]
+fn zip(a: &L, b: &L, f: impl Fn(f64, f64) -> f64) -> L {
+    lanes(|l| f(a[l], b[l]))
+}
+
+#[inline(always)]
+fn mul(a: &L, b: &L) -> L {
+    zip(a, b, |x, y| x * y)
+}
+
+#[inline(always)]
+fn sqrt(a: &L) -> L {
+    lanes(|l| a[l].sqrt())
+}
+
+/// `LANES` 3-vectors, component arrays.
+#[derive(Clone, Copy)]
+struct V {
+    x: L,
+    y: L,
+    z: L,
+}
+
+impl V {
+    #[inline(always)]
+    fn load(f: impl Fn(usize) -> Vector3<f64>) -> V {
+        let v: [Vector3<f64>; LANES] = std::array::from_fn(f);
+        V {
+            x: lanes(|l| v[l].x),
+            y: lanes(|l| v[l].y),
+            z: lanes(|l| v[l].z),
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, l: usize) -> Vector3<f64> {
+        Vector3::new(self.x[l], self.y[l], self.z[l])
+    }
+
+    #[inline(always)]
+    fn map(&self, f: impl Fn(f64, usize) -> f64) -> V {
+        V {
+            x: lanes(|l| f(self.x[l], l)),
+            y: lanes(|l| f(self.y[l], l)),
+            z: lanes(|l| f(self.z[l], l)),
+        }
+    }
+
+    #[inline(always)]
+    fn zip(&self, o: &V, f: impl Fn(f64, f64, usize) -> f64) -> V {
+        V {
+            x: lanes(|l| f(self.x[l], o.x[l], l)),
+            y: lanes(|l| f(self.y[l], o.y[l], l)),
+            z: lanes(|l| f(self.z[l], o.z[l], l)),
+        }
+    }
+
+    #[inline(always)]
+    fn add(&self, o: &V) -> V {
+        self.zip(o, |a, b, _| a + b)
+    }
+
+    #[inline(always)]
+    fn sub(&self, o: &V) -> V {
+        self.zip(o, |a, b, _| a - b)
+    }
+
+    /// Component times a per-lane scalar (nalgebra's `v * s`).
+    #[inline(always)]
+    fn scale(&self, s: &L) -> V {
+        self.map(|a, l| a * s[l])
+    }
+
+    /// nalgebra's 3-vector dot: (x x' + y y') + z z'.
+    #[inline(always)]
+    fn dot(&self, o: &V) -> L {
+        lanes(|l| self.x[l] * o.x[l] + self.y[l] * o.y[l] + self.z[l] * o.z[l])
+    }
+
+    #[inline(always)]
+    fn cross(&self, b: &V) -> V {
+        V {
+            x: lanes(|l| self.y[l] * b.z[l] - self.z[l] * b.y[l]),
+            y: lanes(|l| self.z[l] * b.x[l] - self.x[l] * b.z[l]),
+            z: lanes(|l| self.x[l] * b.y[l] - self.y[l] * b.x[l]),
+        }
+    }
+
+    /// Per lane: `a` where `m`, else `b`.
+    #[inline(always)]
+    fn select(m: &[bool; LANES], a: &V, b: &V) -> V {
+        a.zip(b, |x, y, l| if m[l] { x } else { y })
+    }
+}
+
+/// Runs the contact law for the touching candidate pairs `ks[..count]` (indices into `pairs`,
+/// `statics` and `springs`; `count <= LANES`, the lanes past it repeat lane 0 and are dropped),
+/// updates their springs and hands each pair's two slots to `write(k, slot_i, slot_j)`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn touching_pairs(
+    p: &Particles,
+    table: &PairTable,
+    pairs: &[[u32; 2]],
+    statics: &[PairStatic],
+    springs: &mut [Vector3<f64>],
+    ks: &[usize; LANES],
+    count: usize,
+    dt: f64,
+    mut write: impl FnMut(usize, PairSlot, PairSlot),
+) {
+    debug_assert!((1..=LANES).contains(&count));
+    let ij: [[usize; 2]; LANES] = std::array::from_fn(|l| {
+        let [i, j] = pairs[ks[l]];
+        [i as usize, j as usize]
+    });
+    let (i, j) = (|l: usize| ij[l][0], |l: usize| ij[l][1]);
+    let d = V::load(|l| p.position[i(l)]).sub(&V::load(|l| p.position[j(l)]));
+    let ri = lanes(|l| p.radius[i(l)]);
+    let rj = lanes(|l| p.radius[j(l)]);
+    let dist = sqrt(&d.dot(&d));
+    let n = d.scale(&lanes(|l| 1.0 / dist[l]));
+    let wi = V::load(|l| p.angular_velocity[i(l)]);
+    let wj = V::load(|l| p.angular_velocity[j(l)]);
+    let surface = wi.scale(&ri).add(&wj.scale(&rj));
+    let v_rel = V::load(|l| p.velocity[i(l)])
+        .sub(&V::load(|l| p.velocity[j(l)]))
+        .sub(&surface.cross(&n));
+    let w_rel = wi.sub(&wj);
+    let overlap = zip(&ri, &rj, |a, b| a + b);
+    let overlap = zip(&overlap, &dist, |s, d| s - d);
+    let st: [&PairStatic; LANES] = std::array::from_fn(|l| &statics[ks[l]]);
+    let r_eff = lanes(|l| st[l].r_eff);
+    let m_eff = lanes(|l| st[l].m_eff);
+    let inv_inertia_sum = lanes(|l| st[l].inv_inertia_sum);
+    let pp: [_; LANES] =
+        std::array::from_fn(|l| table.get(p.material[i(l)] as usize, p.material[j(l)] as usize));
+
+    // contact::resolve
+    let v_n = v_rel.dot(&n);
+    let v_t = v_rel.sub(&n.scale(&v_n));
+
+    // normal::hertz_normal
+    let sqrt_r_delta = sqrt(&mul(&r_eff, &overlap));
+    let k_n = lanes(|l| (4.0 / 3.0) * pp[l].e_star * sqrt_r_delta[l]);
+    let elastic = mul(&k_n, &overlap);
+    let damping = lanes(|l| {
+        let a = pp[l].alpha_n;
+        let on = a * (m_eff[l] * k_n[l]).sqrt() * v_n[l];
+        if a > 0.0 { on } else { 0.0 }
+    });
+    let normal_force = zip(&elastic, &damping, |e, d| (e - d).max(0.0));
+
+    // tangential::spring_coulomb
+    let spring = V::load(|l| springs[ks[l]]);
+    let s_n = spring.dot(&n);
+    let plen2 = zip(&spring.dot(&spring), &s_n, |s2, sn| s2 - sn * sn);
+    let scale = lanes(|l| {
+        let c = s_n[l] * s_n[l] / plen2[l];
+        let series = 1.0 + c * (0.5 - 0.125 * c);
+        let root = (1.0 + c).sqrt();
+        if c < 1e-5 { series } else { root }
+    });
+    let rotated = spring.sub(&n.scale(&s_n)).scale(&scale);
+    let rotated = rotated.map(|x, l| if plen2[l] > 0.0 { x } else { 0.0 });
+    let spring = V::select(&std::array::from_fn(|l| s_n[l] != 0.0), &rotated, &spring);
+    let spring = spring.add(&v_t.scale(&[dt; LANES]));
+    let k_t = lanes(|l| 8.0 * pp[l].g_star * sqrt_r_delta[l]);
+    let eta_t = lanes(|l| {
+        let g = pp[l].tangential_damping;
+        let on = g * (m_eff[l] * k_t[l]).sqrt();
+        if g > 0.0 { on } else { 0.0 }
+    });
+    let elastic_t = spring.scale(&lanes(|l| -k_t[l]));
+    let force = elastic_t.sub(&v_t.scale(&eta_t));
+    let limit = lanes(|l| pp[l].sliding_friction * normal_force[l]);
+    let f2 = force.dot(&force);
+    let slide: [bool; LANES] = std::array::from_fn(|l| f2[l] > limit[l] * limit[l]);
+    let cut = lanes(|l| limit[l] / f2[l].sqrt());
+    let limited = force.map(|x, l| if f2[l] > 0.0 { x * cut[l] } else { x });
+    let slipped = limited.add(&v_t.scale(&eta_t)).map(|x, l| -x / k_t[l]);
+    let tangential = V::select(&slide, &limited, &force);
+    let spring = V::select(&slide, &slipped, &spring);
+
+    // rolling::constant_torque
+    let arm = lanes(|l| pp[l].rolling_arm(r_eff[l]));
+    let w = sqrt(&w_rel.dot(&w_rel));
+    let coef = lanes(|l| {
+        let full = arm[l] * normal_force[l];
+        let stop = if inv_inertia_sum[l] > 0.0 {
+            w[l] / (dt * inv_inertia_sum[l])
+        } else {
+            f64::INFINITY
+        };
+        -(full.min(stop) / w[l])
+    });
+    let rolls: [bool; LANES] = std::array::from_fn(|l| arm[l] != 0.0 && w[l] != 0.0);
+    let rolling = w_rel.map(|x, l| if rolls[l] { x * coef[l] } else { 0.0 });
+
+    // forces::pair_contact
+    let force = n.scale(&normal_force).add(&tangential);
+    let lever = n.cross(&tangential);
+    let overlap_ratio = lanes(|l| overlap[l] / ri[l].min(rj[l]));
+    let torque_i = rolling.sub(&lever.scale(&ri));
+    let torque_j = rolling.map(|x, _| -x).sub(&lever.scale(&rj));
+    for l in 0..count {
+        springs[ks[l]] = spring.get(l);
+        let f = force.get(l);
+        write(
+            ks[l],
+            PairSlot {
+                force: f,
+                torque: torque_i.get(l),
+                overlap_ratio: overlap_ratio[l],
+            },
+            PairSlot {
+                force: -f,
+                torque: torque_j.get(l),
+                overlap_ratio: overlap_ratio[l],
+            },
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::contact::{ContactPoint, resolve};
+    use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+    use rand_xoshiro::rand_core::{RngCore, SeedableRng};
+
+    /// Uniform in [0, 1).
+    fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
+        (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in [-0.5, 0.5)^3.
+    fn centred(rng: &mut Xoshiro256PlusPlus) -> Vector3<f64> {
+        Vector3::new(uniform(rng), uniform(rng), uniform(rng)) - Vector3::repeat(0.5)
+    }
+
+    /// The one-contact law, as the engine ran it before the lane kernel.
+    fn one_contact(
+        p: &Particles,
+        table: &PairTable,
+        i: usize,
+        j: usize,
+        st: &PairStatic,
+        spring: &mut Vector3<f64>,
+        dt: f64,
+    ) -> (PairSlot, PairSlot) {
+        let d = p.position[i] - p.position[j];
+        let (ri, rj) = (p.radius[i], p.radius[j]);
+        let dist = d.norm_squared().sqrt();
+        let n = d * (1.0 / dist);
+        let (wi, wj) = (p.angular_velocity[i], p.angular_velocity[j]);
+        let c = ContactPoint {
+            normal: n,
+            overlap: ri + rj - dist,
+            r_eff: st.r_eff,
+            m_eff: st.m_eff,
+            inv_inertia_sum: st.inv_inertia_sum,
+            v_rel: p.velocity[i] - p.velocity[j] - (wi * ri + wj * rj).cross(&n),
+            w_rel: wi - wj,
+        };
+        let params = table.get(p.material[i] as usize, p.material[j] as usize);
+        let f = resolve(params, &c, spring, dt);
+        let lever = n.cross(&f.tangential);
+        let ratio = c.overlap / ri.min(rj);
+        (
+            PairSlot {
+                force: f.force,
+                torque: f.rolling - lever * ri,
+                overlap_ratio: ratio,
+            },
+            PairSlot {
+                force: -f.force,
+                torque: -f.rolling - lever * rj,
+                overlap_ratio: ratio,
+            },
+        )
+    }
+
+    fn bits(s: &PairSlot) -> Vec<u64> {
+        s.force
+            .iter()
+            .chain(s.torque.iter())
+            .chain([s.overlap_ratio].iter())
+            .map(|x| x.to_bits())
+            .collect()
+    }
+
+    fn table(mu: f64, rolling: f64, damping: f64) -> PairTable {
+        let m = Material {
+            name: "m".into(),
+            density: 700.0,
+            youngs_modulus: 1e7,
+            poisson_ratio: 0.3,
+        };
+        let i = Interaction {
+            restitution: 0.5,
+            sliding_friction: mu,
+            rolling: Rolling {
+                coefficient: rolling,
+                unit: RollingUnit::Metres,
+            },
+            tangential_damping: damping,
+        };
+        PairTable::new(vec![m], &[(0, 0, i)]).expect("valid table")
+    }
+
+    #[test]
+    fn lanes_reproduce_the_one_contact_law_bit_for_bit() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        // Sticking and sliding springs, rolling on and off, damping on and off, a spring
+        // exactly in the tangent plane and a zero spring.
+        for (case, tab) in [
+            table(0.4, 5e-5, 0.0),
+            table(0.05, 0.0, 0.0),
+            table(0.6, 2e-4, 0.3),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let mut p = Particles::default();
+            for _ in 0..2 * LANES {
+                let x = centred(&mut rng) * 0.004;
+                let r = 0.004 + 0.001 * uniform(&mut rng);
+                p.push(tab, 0, r, x);
+            }
+            for i in 0..p.len() {
+                p.velocity[i] = centred(&mut rng);
+                if i % 3 != 0 {
+                    p.angular_velocity[i] = centred(&mut rng) * 40.0;
+                }
+            }
+            let pairs: Vec<[u32; 2]> = (0..LANES as u32).map(|l| [2 * l, 2 * l + 1]).collect();
+            let statics: Vec<PairStatic> = pairs
+                .iter()
+                .map(|&[i, j]| PairStatic::new(&p, i as usize, j as usize))
+                .collect();
+            let springs: Vec<Vector3<f64>> = (0..LANES)
+                .map(|l| match l {
+                    0 => Vector3::zeros(),
+                    1 => {
+                        // In the tangent plane already: no rotation.
+                        let n = (p.position[2] - p.position[3]).normalize();
+                        let s = centred(&mut rng);
+                        (s - n * s.dot(&n)) * 1e-4
+                    }
+                    _ => centred(&mut rng) * 1e-4,
+                })
+                .collect();
+            for count in 1..=LANES {
+                let mut lane_springs = springs.clone();
+                let mut got = vec![None; LANES];
+                let ks: [usize; LANES] = std::array::from_fn(|l| if l < count { l } else { 0 });
+                touching_pairs(
+                    &p,
+                    tab,
+                    &pairs,
+                    &statics,
+                    &mut lane_springs,
+                    &ks,
+                    count,
+                    2e-5,
+                    |k, a, b| got[k] = Some((a, b)),
+                );
+                for l in 0..LANES {
+                    let mut s = springs[l];
+                    let (a, b) = one_contact(&p, tab, 2 * l, 2 * l + 1, &statics[l], &mut s, 2e-5);
+                    if l < count {
+                        let (ga, gb) = got[l].expect("written");
+                        assert_eq!(bits(&ga), bits(&a), "case {case} lane {l} side i");
+                        assert_eq!(bits(&gb), bits(&b), "case {case} lane {l} side j");
+                        assert_eq!(lane_springs[l].map(f64::to_bits), s.map(f64::to_bits));
+                    } else {
+                        assert!(got[l].is_none());
+                        assert_eq!(lane_springs[l], springs[l], "padding lanes write nothing");
+                    }
+                }
+            }
+        }
+    }
+}

@@ -390,6 +390,7 @@ pub fn plot_objective(evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
         chart
             .configure_mesh()
             .x_desc("evaluation")
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc("score: mean absolute error (deg)")
             .label_style(("sans-serif", 13))
             .draw()?;

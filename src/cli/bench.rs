@@ -58,6 +58,14 @@ fn peak_memory_mb() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// Jiffies (1/100 s) the hypervisor has taken from this VM's CPUs so far (`steal` of the `cpu`
+/// line of /proc/stat), where the system reports it.
+fn steal_jiffies() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = s.lines().find(|l| l.starts_with("cpu "))?;
+    line.split_whitespace().nth(8)?.parse().ok()
+}
+
 /// Runs the benchmark.
 pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
@@ -89,6 +97,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         world.run(50).map_err(fail)?;
     }
     let t0 = world.stage_times();
+    let steal0 = steal_jiffies();
     let start = Instant::now();
     let mut steps = 0u64;
     while start.elapsed().as_secs_f64() < args.seconds {
@@ -97,6 +106,10 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     }
     let wall = start.elapsed().as_secs_f64();
     let t1 = world.stage_times();
+    // Cores the host took back meanwhile: on a shared VM a figure taken under steal is disturbed.
+    let steal = steal0
+        .zip(steal_jiffies())
+        .map(|(a, b)| (b.saturating_sub(a)) as f64 / 100.0 / wall);
     let report = BenchReport {
         case: args.case,
         particles: world.particles.len(),
@@ -112,7 +125,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     let detail = format!(
         "per particle at the end: {:.2} candidate pairs, {:.2} touching pairs, {:.2} wall \
          contacts; stages: pairs {:.0} %, gather+walls {:.0} %, kick/drift {:.0} %, neighbour \
-         rebuilds {:.0} %; peak memory {:.0} MB",
+         rebuilds {:.0} %; peak memory {:.0} MB; hypervisor steal {} cores",
         per(world.candidate_pairs()),
         per(touching),
         per(wall_contacts),
@@ -120,7 +133,8 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         pct(t1.gather_walls, t0.gather_walls),
         pct(t1.kick_drift, t0.kick_drift),
         pct(t1.neighbours, t0.neighbours),
-        peak_memory_mb().unwrap_or(f64::NAN)
+        peak_memory_mb().unwrap_or(f64::NAN),
+        steal.map_or("unknown".to_string(), |c| format!("{c:.2}"))
     );
     if args.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));

@@ -406,3 +406,112 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64
         .reduce(|| 0.0, f64::max)
         .sqrt()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
+
+    /// A jittered cubic packing, closer than touching, moving and spinning.
+    fn packed() -> (Particles, PairTable) {
+        let m = Material {
+            name: "m".into(),
+            density: 700.0,
+            youngs_modulus: 1e7,
+            poisson_ratio: 0.3,
+        };
+        let i = Interaction {
+            restitution: 0.6,
+            sliding_friction: 0.3,
+            rolling: Rolling {
+                coefficient: 3e-5,
+                unit: RollingUnit::Metres,
+            },
+            tangential_damping: 0.0,
+        };
+        let table = PairTable::new(vec![m], &[(0, 0, i)]).expect("table");
+        let mut p = Particles::default();
+        let mut s: u64 = 99;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for k in 0..512 {
+            let (x, y, z) = ((k % 8) as f64, ((k / 8) % 8) as f64, (k / 64) as f64);
+            let c = Vector3::new(x, y, z) * 0.0098 + Vector3::new(rnd(), rnd(), rnd()) * 0.0008;
+            let id = p.push(&table, 0, 0.005 + 0.0002 * rnd(), c);
+            p.velocity[id] = Vector3::new(rnd(), rnd(), rnd()) * 0.2;
+            p.angular_velocity[id] = Vector3::new(rnd(), rnd(), rnd()) * 20.0;
+        }
+        (p, table)
+    }
+
+    /// Runs `PairChunk` over all pairs with `avx2` or the baseline build; returns slots and
+    /// springs as bits, and the number of touching pairs.
+    fn pair_stage(
+        p: &Particles,
+        table: &PairTable,
+        nb: &Neighbours,
+        avx2: bool,
+    ) -> (Vec<u64>, usize) {
+        let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
+        let mut springs = nb.springs.clone();
+        let out = SlotWriter(slots.as_mut_ptr(), slots.len());
+        let chunk = PairChunk {
+            p,
+            table,
+            pairs: &nb.pairs,
+            statics: &nb.statics,
+            slot_of: &nb.slot_of,
+            dt: 2e-5,
+            out: &out,
+        };
+        if avx2 {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: only called when the CPU has AVX2.
+            unsafe {
+                chunk.run_avx2(&mut springs)
+            };
+        } else {
+            chunk.run(&mut springs);
+        }
+        let touching = slots.iter().filter(|s| s.overlap_ratio > 0.0).count() / 2;
+        let bits = slots
+            .iter()
+            .flat_map(|s| {
+                s.force
+                    .iter()
+                    .chain(s.torque.iter())
+                    .copied()
+                    .chain([s.overlap_ratio])
+            })
+            .chain(springs.iter().flat_map(|s| s.iter().copied()))
+            .map(f64::to_bits)
+            .collect();
+        (bits, touching)
+    }
+
+    #[test]
+    fn the_avx2_and_the_baseline_pair_stage_agree_bit_for_bit() {
+        let (p, table) = packed();
+        let mut nb = Neighbours::new(0.0015);
+        nb.build(&p, &[]);
+        // Springs of earlier steps, so the rotation and the Coulomb limit both act.
+        for (k, s) in nb.springs.iter_mut().enumerate() {
+            *s = Vector3::new(1.0, -2.0, 0.5) * (1e-6 * (k % 7) as f64);
+        }
+        let (base, touching) = pair_stage(&p, &table, &nb, false);
+        assert!(
+            touching > 100 && touching < nb.pairs.len(),
+            "{touching} of {} pairs touch: the packing must mix both",
+            nb.pairs.len()
+        );
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            assert_eq!(base, pair_stage(&p, &table, &nb, true).0);
+        }
+        assert_eq!(base, pair_stage(&p, &table, &nb, false).0, "deterministic");
+    }
+}

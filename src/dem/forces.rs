@@ -410,26 +410,10 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
 
     /// A jittered cubic packing, closer than touching, moving and spinning.
     fn packed() -> (Particles, PairTable) {
-        let m = Material {
-            name: "m".into(),
-            density: 700.0,
-            youngs_modulus: 1e7,
-            poisson_ratio: 0.3,
-        };
-        let i = Interaction {
-            restitution: 0.6,
-            sliding_friction: 0.3,
-            rolling: Rolling {
-                coefficient: 3e-5,
-                unit: RollingUnit::Metres,
-            },
-            tangential_damping: 0.0,
-        };
-        let table = PairTable::new(vec![m], &[(0, 0, i)]).expect("table");
+        let table = crate::dem::pair_kernel::tests::table(0.3, 3e-5, 0.0);
         let mut p = Particles::default();
         let mut s: u64 = 99;
         let mut rnd = || {

@@ -253,7 +253,7 @@ pub fn touching_pairs(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::dem::contact::{ContactPoint, resolve};
     use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
@@ -321,7 +321,8 @@ mod tests {
             .collect()
     }
 
-    fn table(mu: f64, rolling: f64, damping: f64) -> PairTable {
+    /// One material (700 kg/m^3, 1e7 Pa) with the given pair coefficients (rolling in m).
+    pub(crate) fn table(mu: f64, rolling: f64, damping: f64) -> PairTable {
         let m = Material {
             name: "m".into(),
             density: 700.0,

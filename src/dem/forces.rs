@@ -410,24 +410,21 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dem::pair_kernel::tests::{centred, uniform};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+    use rand_xoshiro::rand_core::SeedableRng;
 
     /// A jittered cubic packing, closer than touching, moving and spinning.
     fn packed() -> (Particles, PairTable) {
         let table = crate::dem::pair_kernel::tests::table(0.3, 3e-5, 0.0);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(99);
         let mut p = Particles::default();
-        let mut s: u64 = 99;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
         for k in 0..512 {
             let (x, y, z) = ((k % 8) as f64, ((k / 8) % 8) as f64, (k / 64) as f64);
-            let c = Vector3::new(x, y, z) * 0.0098 + Vector3::new(rnd(), rnd(), rnd()) * 0.0008;
-            let id = p.push(&table, 0, 0.005 + 0.0002 * rnd(), c);
-            p.velocity[id] = Vector3::new(rnd(), rnd(), rnd()) * 0.2;
-            p.angular_velocity[id] = Vector3::new(rnd(), rnd(), rnd()) * 20.0;
+            let c = Vector3::new(x, y, z) * 0.0098 + centred(&mut rng) * 0.0008;
+            let id = p.push(&table, 0, 0.005 + 0.0002 * (uniform(&mut rng) - 0.5), c);
+            p.velocity[id] = centred(&mut rng) * 0.2;
+            p.angular_velocity[id] = centred(&mut rng) * 20.0;
         }
         (p, table)
     }

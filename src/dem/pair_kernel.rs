@@ -261,12 +261,12 @@ pub(crate) mod tests {
     use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 
     /// Uniform in [0, 1).
-    fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    pub(crate) fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
         (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
 
     /// Uniform in [-0.5, 0.5)^3.
-    fn centred(rng: &mut Xoshiro256PlusPlus) -> Vector3<f64> {
+    pub(crate) fn centred(rng: &mut Xoshiro256PlusPlus) -> Vector3<f64> {
         Vector3::new(uniform(rng), uniform(rng), uniform(rng)) - Vector3::repeat(0.5)
     }
 

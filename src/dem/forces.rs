@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use super::contact::{ContactPoint, resolve};
 use super::material::PairTable;
 use super::neighbours::{Neighbours, PairStatic};
-use super::pair_kernel::{LANES, touching_pairs};
+use super::pair_kernel::{LANES, ParamSource, param_source, touching_pairs};
 use super::particles::Particles;
 use super::walls::{MAX_WALL_CONTACTS, Wall};
 
@@ -129,35 +129,32 @@ pub fn pair_forces(
     let out = SlotWriter(slots.as_mut_ptr(), slots.len());
     let out = &out;
     let ch = chunk(nb.pairs.len());
+    let params = param_source(p, table);
     nb.pairs
         .par_chunks(ch)
         .zip(nb.statics.par_chunks(ch))
         .zip(nb.slot_of.par_chunks(ch))
         .zip(nb.springs.par_chunks_mut(ch))
-        .for_each(|(((pairs, statics), slot_of), springs)| {
+        .zip(nb.live.par_chunks_mut(ch))
+        .for_each(|((((pairs, statics), slot_of), springs), live)| {
             let chunk = PairChunk {
                 p,
-                table,
                 pairs,
                 statics,
                 slot_of,
                 dt,
                 out,
             };
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2 (checked just above).
-                unsafe { chunk.run_avx2(springs) };
-                return;
+            match params {
+                Ok(uniform) => chunk.dispatch(uniform, springs, live),
+                Err(table) => chunk.dispatch(table, springs, live),
             }
-            chunk.run(springs);
         });
 }
 
 /// One rayon task's share of the candidate pairs.
 struct PairChunk<'a> {
     p: &'a Particles,
-    table: &'a PairTable,
     pairs: &'a [[u32; 2]],
     statics: &'a [PairStatic],
     slot_of: &'a [[u32; 2]],
@@ -171,15 +168,33 @@ impl PairChunk<'_> {
     /// results are bit-identical to `run` on any CPU.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn run_avx2(&self, springs: &mut [Vector3<f64>]) {
-        self.run(springs)
+    unsafe fn run_avx2(
+        &self,
+        params: impl ParamSource,
+        springs: &mut [Vector3<f64>],
+        live: &mut [bool],
+    ) {
+        self.run(params, springs, live)
+    }
+
+    /// `run_avx2` where the CPU has AVX2, else `run`.
+    fn dispatch(&self, params: impl ParamSource, springs: &mut [Vector3<f64>], live: &mut [bool]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { self.run_avx2(params, springs, live) };
+            return;
+        }
+        self.run(params, springs, live);
     }
 
     /// Sorts each block of candidates into touching and apart without branching, then runs
     /// the contact law over the touching ones only, `LANES` at a time (`pair_kernel`): no
     /// mispredicted "touching?" branch, and the lanes' chains of roots and divisions overlap.
+    /// An apart pair writes its zero slots and spring only when it separates (`live`): most
+    /// candidates stay apart for many steps, and their slots already hold zeros.
     #[inline(always)]
-    fn run(&self, springs: &mut [Vector3<f64>]) {
+    fn run(&self, params: impl ParamSource, springs: &mut [Vector3<f64>], live: &mut [bool]) {
         let (p, pairs, slot_of, out) = (self.p, self.pairs, self.slot_of, self.out);
         let mut touching = [0u16; PAIR_BLOCK];
         let mut apart = [0u16; PAIR_BLOCK];
@@ -197,16 +212,22 @@ impl PairChunk<'_> {
             }
             for &k in &apart[..na] {
                 let k = base + k as usize;
-                springs[k] = Vector3::zeros();
-                out.write(slot_of[k][0], PairSlot::default());
-                out.write(slot_of[k][1], PairSlot::default());
+                if live[k] {
+                    live[k] = false;
+                    springs[k] = Vector3::zeros();
+                    out.write(slot_of[k][0], PairSlot::default());
+                    out.write(slot_of[k][1], PairSlot::default());
+                }
+            }
+            for &k in &touching[..nt] {
+                live[base + k as usize] = true;
             }
             for group in touching[..nt].chunks(LANES) {
                 let ks: [usize; LANES] =
                     std::array::from_fn(|l| base + group[l.min(group.len() - 1)] as usize);
                 touching_pairs(
                     p,
-                    self.table,
+                    params,
                     pairs,
                     self.statics,
                     springs,
@@ -410,6 +431,7 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dem::pair_kernel::Uniform;
     use crate::dem::pair_kernel::tests::{centred, uniform};
     use rand_xoshiro::Xoshiro256PlusPlus;
     use rand_xoshiro::rand_core::SeedableRng;
@@ -429,8 +451,8 @@ mod tests {
         (p, table)
     }
 
-    /// Runs `PairChunk` over all pairs with `avx2` or the baseline build; returns slots and
-    /// springs as bits, and the number of touching pairs.
+    /// Runs `PairChunk` over all pairs with `avx2` or the baseline build, from fresh lists;
+    /// returns slots and springs as bits, and the number of touching pairs.
     fn pair_stage(
         p: &Particles,
         table: &PairTable,
@@ -439,24 +461,56 @@ mod tests {
     ) -> (Vec<u64>, usize) {
         let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
         let mut springs = nb.springs.clone();
+        let mut live = nb.live.clone();
+        pass(p, table, nb, avx2, &mut slots, &mut springs, &mut live)
+    }
+
+    /// How `pass` runs the chunk: instruction set, and where the parameters come from.
+    #[derive(Clone, Copy)]
+    struct Build {
+        avx2: bool,
+        uniform: bool,
+    }
+
+    impl From<bool> for Build {
+        fn from(avx2: bool) -> Build {
+            Build {
+                avx2,
+                uniform: false,
+            }
+        }
+    }
+
+    /// One pass of `PairChunk` over all pairs on the given state.
+    fn pass(
+        p: &Particles,
+        table: &PairTable,
+        nb: &Neighbours,
+        build: impl Into<Build>,
+        slots: &mut [PairSlot],
+        springs: &mut [Vector3<f64>],
+        live: &mut [bool],
+    ) -> (Vec<u64>, usize) {
         let out = SlotWriter(slots.as_mut_ptr(), slots.len());
         let chunk = PairChunk {
             p,
-            table,
             pairs: &nb.pairs,
             statics: &nb.statics,
             slot_of: &nb.slot_of,
             dt: 2e-5,
             out: &out,
         };
-        if avx2 {
+        let build = build.into();
+        let uniform = Uniform(table.get(0, 0));
+        match (build.avx2, build.uniform) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: only called when the CPU has AVX2.
-            unsafe {
-                chunk.run_avx2(&mut springs)
-            };
-        } else {
-            chunk.run(&mut springs);
+            (true, false) => unsafe { chunk.run_avx2(table, springs, live) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            (true, true) => unsafe { chunk.run_avx2(uniform, springs, live) },
+            (_, false) => chunk.run(table, springs, live),
+            (_, true) => chunk.run(uniform, springs, live),
         }
         let touching = slots.iter().filter(|s| s.overlap_ratio > 0.0).count() / 2;
         let bits = slots
@@ -494,5 +548,63 @@ mod tests {
             assert_eq!(base, pair_stage(&p, &table, &nb, true).0);
         }
         assert_eq!(base, pair_stage(&p, &table, &nb, false).0, "deterministic");
+        // One material: the uniform source must give the table's bits, in both builds.
+        assert!(param_source(&p, &table).is_ok());
+        for avx2 in [false, true] {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 && !std::arch::is_x86_feature_detected!("avx2") {
+                continue;
+            }
+            let build = Build {
+                avx2,
+                uniform: true,
+            };
+            let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
+            let (mut springs, mut live) = (nb.springs.clone(), nb.live.clone());
+            let got = pass(&p, &table, &nb, build, &mut slots, &mut springs, &mut live).0;
+            assert_eq!(base, got, "uniform parameters, avx2 = {avx2}");
+        }
+    }
+
+    #[test]
+    fn pairs_that_separate_or_stay_apart_leave_zero_slots_without_rewriting_every_step() {
+        let (p, table) = packed();
+        let mut nb = Neighbours::new(0.0015);
+        nb.build(&p, &[]);
+        for (k, s) in nb.springs.iter_mut().enumerate() {
+            *s = Vector3::new(1.0, -2.0, 0.5) * (1e-6 * (k % 7) as f64);
+        }
+        let mut expanded = p.clone();
+        for x in &mut expanded.position {
+            *x *= 1.015;
+        }
+        // Step 1 from the build, then step 2 on an expanded packing (some pairs separate, some
+        // stay apart, some stay in contact), once with the flags carried over and once with
+        // every flag set again, which rewrites every slot and spring as a fresh build does.
+        let two_steps = |reset: bool| {
+            let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
+            let (mut springs, mut live) = (nb.springs.clone(), nb.live.clone());
+            let (_, before) = pass(&p, &table, &nb, false, &mut slots, &mut springs, &mut live);
+            if reset {
+                live.iter_mut().for_each(|l| *l = true);
+            }
+            let (bits, after) = pass(
+                &expanded,
+                &table,
+                &nb,
+                false,
+                &mut slots,
+                &mut springs,
+                &mut live,
+            );
+            assert_eq!(live.iter().filter(|&&l| l).count(), after);
+            (bits, before, after)
+        };
+        let (carried, before, after) = two_steps(false);
+        assert!(
+            after > 50 && after + 50 < before,
+            "{before} then {after} touching pairs: the test needs both kinds of change"
+        );
+        assert_eq!(carried, two_steps(true).0);
     }
 }

@@ -52,6 +52,10 @@ pub struct Neighbours {
     /// For pair k, the slots its contributions to i and to j go to: a permutation of
     /// 0..2 * pairs, so every slot is written by exactly one pair.
     pub slot_of: Vec<[u32; 2]>,
+    /// Per pair: its two slots and its spring may hold a contact's values (true), or are known
+    /// to be zero (false), so an apart pair writes its zeros once, when it separates, instead
+    /// of every step. All true after a build: the first pass then writes every slot.
+    pub live: Vec<bool>,
     /// For particle p, `walls[wall_start[p]..wall_start[p + 1]]` are the walls it may touch.
     pub wall_start: Vec<u32>,
     /// See `wall_start`.
@@ -206,6 +210,8 @@ impl Neighbours {
         }
         std::mem::swap(&mut self.pairs, &mut self.new_pairs);
         std::mem::swap(&mut self.springs, &mut self.new_springs);
+        self.live.clear();
+        self.live.resize(self.pairs.len(), true);
         self.statics.clear();
         self.statics.extend(
             self.pairs

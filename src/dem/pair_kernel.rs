@@ -14,7 +14,7 @@
 use nalgebra::Vector3;
 
 use super::forces::PairSlot;
-use super::material::PairTable;
+use super::material::{PairParams, PairTable};
 use super::neighbours::PairStatic;
 use super::particles::Particles;
 
@@ -123,6 +123,42 @@ impl V {
     }
 }
 
+/// Where a contact's pair parameters come from.
+pub trait ParamSource: Copy {
+    /// Parameters of the pair of particles (i, j).
+    fn get(&self, p: &Particles, i: usize, j: usize) -> &PairParams;
+}
+
+/// Looked up per pair from the particles' materials.
+impl ParamSource for &PairTable {
+    #[inline(always)]
+    fn get(&self, p: &Particles, i: usize, j: usize) -> &PairParams {
+        PairTable::get(self, p.material[i] as usize, p.material[j] as usize)
+    }
+}
+
+/// The same for every pair: all particles are of one material (the usual drum). The kernel
+/// then loads each coefficient once for all lanes instead of once per lane.
+#[derive(Clone, Copy)]
+pub struct Uniform<'a>(pub &'a PairParams);
+
+impl ParamSource for Uniform<'_> {
+    #[inline(always)]
+    fn get(&self, _: &Particles, _: usize, _: usize) -> &PairParams {
+        self.0
+    }
+}
+
+/// The source for the particles `p`: `Uniform` when they share one material, else the table.
+pub fn param_source<'a>(p: &Particles, table: &'a PairTable) -> Result<Uniform<'a>, &'a PairTable> {
+    match p.material.split_first() {
+        Some((&m, rest)) if rest.iter().all(|&x| x == m) => {
+            Ok(Uniform(table.get(m as usize, m as usize)))
+        }
+        _ => Err(table),
+    }
+}
+
 /// Runs the contact law for the touching candidate pairs `ks[..count]` (indices into `pairs`,
 /// `statics` and `springs`; `count <= LANES`, the lanes past it repeat lane 0 and are dropped),
 /// updates their springs and hands each pair's two slots to `write(k, slot_i, slot_j)`.
@@ -130,7 +166,7 @@ impl V {
 #[allow(clippy::too_many_arguments)]
 pub fn touching_pairs(
     p: &Particles,
-    table: &PairTable,
+    params: impl ParamSource,
     pairs: &[[u32; 2]],
     statics: &[PairStatic],
     springs: &mut [Vector3<f64>],
@@ -163,8 +199,7 @@ pub fn touching_pairs(
     let r_eff = lanes(|l| st[l].r_eff);
     let m_eff = lanes(|l| st[l].m_eff);
     let inv_inertia_sum = lanes(|l| st[l].inv_inertia_sum);
-    let pp: [_; LANES] =
-        std::array::from_fn(|l| table.get(p.material[i(l)] as usize, p.material[j(l)] as usize));
+    let pp: [_; LANES] = std::array::from_fn(|l| params.get(p, i(l), j(l)));
 
     // contact::resolve
     let v_n = v_rel.dot(&n);

@@ -11,7 +11,8 @@
 //!     cargo run --release --example budget_study -- --report results/budget_4param
 //!
 //! runs the fit (60 evaluations) and prints the best MAE so far by evaluation and the distance
-//! of the fit from the truth.
+//! of the fit from the truth; `-- --truth` prints the objective at the truth itself (the MAE
+//! floor of the check: the fit's beds differ from the "lab" beds).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -117,6 +118,39 @@ fn generate(root: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The objective at the truth: the calibration's own beds (starting material, its seed) run
+/// with the true coefficients. Its MAE is the floor a perfect search could reach with these
+/// beds, because the "lab" angles come from other beds (drum noise).
+fn truth_floor(root: &Path) -> anyhow::Result<()> {
+    let path = root.join("calibration/checks/budget_4param.toml");
+    let cal = drumcal::calibrate::config::Calibration::load(&path)?;
+    let mut truth = cal.material.clone();
+    for (k, v) in TRUTH {
+        set_parameter(&mut truth, k, v);
+    }
+    let cache = root.join("results/cache");
+    let mut errors = Vec::new();
+    for p in &cal.points {
+        let bed = point::bed(p, &cal.material, &cal.simulation, Some(&cache))
+            .map_err(anyhow::Error::msg)?;
+        let r = point::simulate(p, &cal.material, &truth, &bed, &cal.simulation, None);
+        let Some(a) = r.angle_deg else {
+            anyhow::bail!("{}: no angle at the truth: {:?}", p.name, r.error);
+        };
+        let e = (a - p.measured_mean_deg).abs();
+        println!(
+            "{}: measured {:.2} deg, simulated at the truth {a:.2} deg, error {e:.2} deg",
+            p.name, p.measured_mean_deg
+        );
+        errors.push(e);
+    }
+    println!(
+        "MAE at the truth (the floor of this check): {:.3} deg",
+        errors.iter().sum::<f64>() / errors.len() as f64
+    );
+    Ok(())
+}
+
 /// Best MAE so far by evaluation (design and solver, in order), from evaluations.csv.
 fn report(root: &Path, dir: &Path) -> anyhow::Result<()> {
     let csv = std::fs::read_to_string(dir.join("evaluations.csv"))?;
@@ -170,6 +204,9 @@ fn report(root: &Path, dir: &Path) -> anyhow::Result<()> {
 fn main() -> anyhow::Result<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--truth") {
+        return truth_floor(root);
+    }
     match args.iter().position(|a| a == "--report") {
         Some(k) => {
             let dir = args

@@ -34,8 +34,32 @@ pub struct PairSlot {
     pub force: Vector3<f64>,
     /// Torque on the particle, N m.
     pub torque: Vector3<f64>,
-    /// Overlap over the smaller radius (0 when apart).
-    pub overlap_ratio: f64,
+}
+
+/// Overlap of particles i and j over the smaller radius, 0 when they do not touch: the very
+/// operations of the pair stage, so the blow-up guard's slow path sees the stage's values.
+pub fn pair_overlap_ratio(p: &Particles, i: usize, j: usize) -> f64 {
+    let d = p.position[i] - p.position[j];
+    let (ri, rj) = (p.radius[i], p.radius[j]);
+    let sum = ri + rj;
+    let d2 = d.norm_squared();
+    if d2 < sum * sum {
+        (sum - d2.sqrt()) / ri.min(rj)
+    } else {
+        0.0
+    }
+}
+
+/// Per particle, the largest overlap ratio of its pairs (the guard's slow path, run only
+/// when the pair stage reported a ratio above the limit).
+fn pair_overlap_ratios(p: &Particles, nb: &Neighbours) -> Vec<f64> {
+    let mut worst = vec![0.0_f64; p.len()];
+    for &[i, j] in &nb.pairs {
+        let r = pair_overlap_ratio(p, i as usize, j as usize);
+        worst[i as usize] = worst[i as usize].max(r);
+        worst[j as usize] = worst[j as usize].max(r);
+    }
+    worst
 }
 
 /// The gather-ordered slot array shared by the parallel pair tasks for writing.
@@ -124,7 +148,7 @@ pub fn pair_forces(
     nb: &mut Neighbours,
     slots: &mut Vec<PairSlot>,
     dt: f64,
-) {
+) -> f64 {
     slots.resize(2 * nb.pairs.len(), PairSlot::default());
     let out = SlotWriter(slots.as_mut_ptr(), slots.len());
     let out = &out;
@@ -136,7 +160,7 @@ pub fn pair_forces(
         .zip(nb.slot_of.par_chunks(ch))
         .zip(nb.springs.par_chunks_mut(ch))
         .zip(nb.live.par_chunks_mut(ch))
-        .for_each(|((((pairs, statics), slot_of), springs), live)| {
+        .map(|((((pairs, statics), slot_of), springs), live)| {
             let chunk = PairChunk {
                 p,
                 pairs,
@@ -149,7 +173,8 @@ pub fn pair_forces(
                 Ok(uniform) => chunk.dispatch(uniform, springs, live),
                 Err(table) => chunk.dispatch(table, springs, live),
             }
-        });
+        })
+        .reduce(|| 0.0, f64::max)
 }
 
 /// One rayon task's share of the candidate pairs.
@@ -173,29 +198,40 @@ impl PairChunk<'_> {
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
         live: &mut [bool],
-    ) {
+    ) -> f64 {
         self.run(params, springs, live)
     }
 
     /// `run_avx2` where the CPU has AVX2, else `run`.
-    fn dispatch(&self, params: impl ParamSource, springs: &mut [Vector3<f64>], live: &mut [bool]) {
+    fn dispatch(
+        &self,
+        params: impl ParamSource,
+        springs: &mut [Vector3<f64>],
+        live: &mut [bool],
+    ) -> f64 {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked just above).
-            unsafe { self.run_avx2(params, springs, live) };
-            return;
+            return unsafe { self.run_avx2(params, springs, live) };
         }
-        self.run(params, springs, live);
+        self.run(params, springs, live)
     }
 
     /// Sorts each block of candidates into touching and apart without branching, then runs
     /// the contact law over the touching ones only, `LANES` at a time (`pair_kernel`): no
     /// mispredicted "touching?" branch, and the lanes' chains of roots and divisions overlap.
     /// An apart pair writes its zero slots and spring only when it separates (`live`): most
-    /// candidates stay apart for many steps, and their slots already hold zeros.
+    /// candidates stay apart for many steps, and their slots already hold zeros. Returns the
+    /// largest overlap over the smaller radius (for the blow-up guard).
     #[inline(always)]
-    fn run(&self, params: impl ParamSource, springs: &mut [Vector3<f64>], live: &mut [bool]) {
+    fn run(
+        &self,
+        params: impl ParamSource,
+        springs: &mut [Vector3<f64>],
+        live: &mut [bool],
+    ) -> f64 {
         let (p, pairs, slot_of, out) = (self.p, self.pairs, self.slot_of, self.out);
+        let mut worst = 0.0_f64;
         let mut touching = [0u16; PAIR_BLOCK];
         let mut apart = [0u16; PAIR_BLOCK];
         for base in (0..pairs.len()).step_by(PAIR_BLOCK) {
@@ -234,13 +270,15 @@ impl PairChunk<'_> {
                     &ks,
                     group.len(),
                     self.dt,
-                    |k, a, b| {
+                    |k, a, b, ratio| {
                         out.write(slot_of[k][0], a);
                         out.write(slot_of[k][1], b);
+                        worst = if ratio > worst { ratio } else { worst };
                     },
                 );
             }
         }
+        worst
     }
 }
 
@@ -266,6 +304,8 @@ pub struct GatherInput<'a> {
     pub half_kick: f64,
     /// Overlap over radius above which the step fails.
     pub max_overlap_ratio: f64,
+    /// The largest pair overlap ratio stage 1 found (its return value).
+    pub pair_worst: f64,
 }
 
 /// Stage 2: sums, wall contacts, gravity and the closing half kick, per particle.
@@ -274,6 +314,10 @@ pub fn gather_walls_kick(
     history: &mut [WallHistory],
     inp: &GatherInput,
 ) -> Option<Fault> {
+    // Pair overlaps per particle only when some pair is past the limit: the slots do not
+    // carry them, so the common step reads 48 bytes per slot instead of 56.
+    let pair_ratios =
+        (inp.pair_worst > inp.max_overlap_ratio).then(|| pair_overlap_ratios(p, inp.nb));
     let Particles {
         position,
         velocity,
@@ -307,13 +351,12 @@ pub fn gather_walls_kick(
             for k in 0..vel.len() {
                 let i = c * ch + k;
                 let (mut f, mut t) = (mass[i] * inp.gravity, Vector3::zeros());
-                let mut worst = 0.0_f64;
+                let mut worst = pair_ratios.as_ref().map_or(0.0, |w| w[i]);
                 let g0 = inp.nb.gather_start[i] as usize;
                 let g1 = inp.nb.gather_start[i + 1] as usize;
                 for s in &inp.slots[g0..g1] {
                     f += s.force;
                     t += s.torque;
-                    worst = worst.max(s.overlap_ratio);
                 }
                 // Wall contacts, with their histories keyed by (wall, feature).
                 let (x, r, v, w) = (position[i], radius[i], vel[k], omg[k]);
@@ -502,7 +545,7 @@ mod tests {
         };
         let build = build.into();
         let uniform = Uniform(table.get(0, 0));
-        match (build.avx2, build.uniform) {
+        let worst = match (build.avx2, build.uniform) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: only called when the CPU has AVX2.
             (true, false) => unsafe { chunk.run_avx2(table, springs, live) },
@@ -511,18 +554,13 @@ mod tests {
             (true, true) => unsafe { chunk.run_avx2(uniform, springs, live) },
             (_, false) => chunk.run(table, springs, live),
             (_, true) => chunk.run(uniform, springs, live),
-        }
-        let touching = slots.iter().filter(|s| s.overlap_ratio > 0.0).count() / 2;
+        };
+        let touching = live.iter().filter(|&&l| l).count();
         let bits = slots
             .iter()
-            .flat_map(|s| {
-                s.force
-                    .iter()
-                    .chain(s.torque.iter())
-                    .copied()
-                    .chain([s.overlap_ratio])
-            })
+            .flat_map(|s| s.force.iter().chain(s.torque.iter()).copied())
             .chain(springs.iter().flat_map(|s| s.iter().copied()))
+            .chain([worst])
             .map(f64::to_bits)
             .collect();
         (bits, touching)
@@ -606,5 +644,35 @@ mod tests {
             "{before} then {after} touching pairs: the test needs both kinds of change"
         );
         assert_eq!(carried, two_steps(true).0);
+    }
+
+    #[test]
+    fn a_pair_past_the_overlap_limit_fails_the_step_naming_its_smaller_particle_and_overlap() {
+        use crate::dem::world::{SimError, World, WorldSettings};
+        let table = crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0);
+        let mut p = Particles::default();
+        let r = 0.005;
+        // 0-1 touch a little (5 %), 2 stands alone, 3-4 overlap by 40 % of the radius.
+        for x in [0.0, 1.95 * r, 10.0 * r, 20.0 * r, 21.6 * r] {
+            p.push(&table, 0, r, Vector3::new(x, 0.0, 0.0));
+        }
+        let world = World::new(
+            p,
+            Vec::new(),
+            table,
+            Vector3::zeros(),
+            1e-6,
+            WorldSettings::default(),
+        );
+        match world {
+            Err(SimError::BlowUp {
+                particle, reason, ..
+            }) => {
+                assert_eq!(particle, 3, "{reason}");
+                assert!(reason.contains("by 40.0 %"), "{reason}");
+            }
+            Err(e) => panic!("unexpected error {e}"),
+            Ok(_) => panic!("a 40 % overlap must fail the step"),
+        }
     }
 }

@@ -161,7 +161,8 @@ pub fn param_source<'a>(p: &Particles, table: &'a PairTable) -> Result<Uniform<'
 
 /// Runs the contact law for the touching candidate pairs `ks[..count]` (indices into `pairs`,
 /// `statics` and `springs`; `count <= LANES`, the lanes past it repeat lane 0 and are dropped),
-/// updates their springs and hands each pair's two slots to `write(k, slot_i, slot_j)`.
+/// updates their springs and hands each pair's two slots and its overlap over the smaller
+/// radius to `write(k, slot_i, slot_j, overlap_ratio)`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn touching_pairs(
@@ -173,7 +174,7 @@ pub fn touching_pairs(
     ks: &[usize; LANES],
     count: usize,
     dt: f64,
-    mut write: impl FnMut(usize, PairSlot, PairSlot),
+    mut write: impl FnMut(usize, PairSlot, PairSlot, f64),
 ) {
     debug_assert!((1..=LANES).contains(&count));
     let ij: [[usize; 2]; LANES] = std::array::from_fn(|l| {
@@ -276,13 +277,12 @@ pub fn touching_pairs(
             PairSlot {
                 force: f,
                 torque: torque_i.get(l),
-                overlap_ratio: overlap_ratio[l],
             },
             PairSlot {
                 force: -f,
                 torque: torque_j.get(l),
-                overlap_ratio: overlap_ratio[l],
             },
+            overlap_ratio[l],
         );
     }
 }
@@ -291,6 +291,7 @@ pub fn touching_pairs(
 pub(crate) mod tests {
     use super::*;
     use crate::dem::contact::{ContactPoint, resolve};
+    use crate::dem::forces::pair_overlap_ratio;
     use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
     use rand_xoshiro::Xoshiro256PlusPlus;
     use rand_xoshiro::rand_core::{RngCore, SeedableRng};
@@ -314,7 +315,7 @@ pub(crate) mod tests {
         st: &PairStatic,
         spring: &mut Vector3<f64>,
         dt: f64,
-    ) -> (PairSlot, PairSlot) {
+    ) -> (PairSlot, PairSlot, f64) {
         let d = p.position[i] - p.position[j];
         let (ri, rj) = (p.radius[i], p.radius[j]);
         let dist = d.norm_squared().sqrt();
@@ -332,18 +333,16 @@ pub(crate) mod tests {
         let params = table.get(p.material[i] as usize, p.material[j] as usize);
         let f = resolve(params, &c, spring, dt);
         let lever = n.cross(&f.tangential);
-        let ratio = c.overlap / ri.min(rj);
         (
             PairSlot {
                 force: f.force,
                 torque: f.rolling - lever * ri,
-                overlap_ratio: ratio,
             },
             PairSlot {
                 force: -f.force,
                 torque: -f.rolling - lever * rj,
-                overlap_ratio: ratio,
             },
+            pair_overlap_ratio(p, i, j),
         )
     }
 
@@ -351,7 +350,6 @@ pub(crate) mod tests {
         s.force
             .iter()
             .chain(s.torque.iter())
-            .chain([s.overlap_ratio].iter())
             .map(|x| x.to_bits())
             .collect()
     }
@@ -431,13 +429,16 @@ pub(crate) mod tests {
                     &ks,
                     count,
                     2e-5,
-                    |k, a, b| got[k] = Some((a, b)),
+                    |k, a, b, ratio| got[k] = Some((a, b, ratio)),
                 );
                 for l in 0..LANES {
                     let mut s = springs[l];
-                    let (a, b) = one_contact(&p, tab, 2 * l, 2 * l + 1, &statics[l], &mut s, 2e-5);
+                    let (a, b, ratio) =
+                        one_contact(&p, tab, 2 * l, 2 * l + 1, &statics[l], &mut s, 2e-5);
                     if l < count {
-                        let (ga, gb) = got[l].expect("written");
+                        let (ga, gb, got_ratio) = got[l].expect("written");
+                        assert!(ratio > 0.0, "case {case} lane {l} touches");
+                        assert_eq!(got_ratio.to_bits(), ratio.to_bits(), "overlap ratio");
                         assert_eq!(bits(&ga), bits(&a), "case {case} lane {l} side i");
                         assert_eq!(bits(&gb), bits(&b), "case {case} lane {l} side j");
                         assert_eq!(lane_springs[l].map(f64::to_bits), s.map(f64::to_bits));

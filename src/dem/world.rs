@@ -252,7 +252,7 @@ impl World {
     fn forces(&mut self, dt: f64, half_kick: f64) -> Result<(), SimError> {
         let t0 = Instant::now();
         // Pairs: geometry + law, one independent slot each.
-        forces::pair_forces(
+        let pair_worst = forces::pair_forces(
             &self.particles,
             &self.table,
             &mut self.neighbours,
@@ -271,6 +271,7 @@ impl World {
             dt,
             half_kick,
             max_overlap_ratio: self.settings.max_overlap_ratio,
+            pair_worst,
         };
         let fault = forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input);
         self.times.gather_walls += t1.elapsed().as_secs_f64();

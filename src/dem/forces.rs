@@ -358,48 +358,57 @@ pub fn gather_walls_kick(
                     f += s.force;
                     t += s.torque;
                 }
-                // Wall contacts, with their histories keyed by (wall, feature).
+                // Wall contacts, with their histories keyed by (wall, feature). Most particles
+                // have no wall within the skin: they skip this, and their history (232 bytes) is
+                // neither read nor written. Such a history is empty: a contact of the last step
+                // leaves its wall within the skin, so the wall is a candidate after any rebuild.
                 let (x, r, v, w) = (position[i], radius[i], vel[k], omg[k]);
-                let old = &hist[k];
-                let mut keys = [0u32; MAX_WALL_CONTACTS];
-                let mut springs = [Vector3::zeros(); MAX_WALL_CONTACTS];
-                let mut count = 0usize;
-                let mut overflow = false;
                 let w0 = inp.nb.wall_start[i] as usize;
                 let w1 = inp.nb.wall_start[i + 1] as usize;
-                for &wi in &inp.nb.walls[w0..w1] {
-                    let wall = &inp.walls[wi as usize];
-                    let params = inp.table.get(material[i] as usize, wall.material);
-                    wall.contacts(&x, r, |hit| {
-                        let key = ((wi as u32) << 16) | hit.feature;
-                        let mut spring = old.find(key);
-                        let n = hit.normal;
-                        let cp = ContactPoint {
-                            normal: n,
-                            overlap: hit.overlap,
-                            r_eff: r,
-                            m_eff: mass[i],
-                            inv_inertia_sum: inv_inertia[i],
-                            v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
-                            w_rel: w - wall.motion.omega(),
-                        };
-                        let cf = resolve(params, &cp, &mut spring, inp.dt);
-                        f += cf.force;
-                        t += cf.rolling - n.cross(&cf.tangential) * r;
-                        worst = worst.max(hit.overlap / r);
-                        if count < MAX_WALL_CONTACTS {
-                            keys[count] = key;
-                            springs[count] = spring;
-                            count += 1;
-                        } else {
-                            overflow = true;
-                        }
-                    });
+                let mut overflow = false;
+                debug_assert!(
+                    w0 < w1 || hist[k].is_empty(),
+                    "particle {i}: stale wall history"
+                );
+                if w0 < w1 {
+                    let old = &hist[k];
+                    let mut keys = [0u32; MAX_WALL_CONTACTS];
+                    let mut springs = [Vector3::zeros(); MAX_WALL_CONTACTS];
+                    let mut count = 0usize;
+                    for &wi in &inp.nb.walls[w0..w1] {
+                        let wall = &inp.walls[wi as usize];
+                        let params = inp.table.get(material[i] as usize, wall.material);
+                        wall.contacts(&x, r, |hit| {
+                            let key = ((wi as u32) << 16) | hit.feature;
+                            let mut spring = old.find(key);
+                            let n = hit.normal;
+                            let cp = ContactPoint {
+                                normal: n,
+                                overlap: hit.overlap,
+                                r_eff: r,
+                                m_eff: mass[i],
+                                inv_inertia_sum: inv_inertia[i],
+                                v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
+                                w_rel: w - wall.motion.omega(),
+                            };
+                            let cf = resolve(params, &cp, &mut spring, inp.dt);
+                            f += cf.force;
+                            t += cf.rolling - n.cross(&cf.tangential) * r;
+                            worst = worst.max(hit.overlap / r);
+                            if count < MAX_WALL_CONTACTS {
+                                keys[count] = key;
+                                springs[count] = spring;
+                                count += 1;
+                            } else {
+                                overflow = true;
+                            }
+                        });
+                    }
+                    let h = &mut hist[k];
+                    h.len = count as u8;
+                    h.keys[..count].copy_from_slice(&keys[..count]);
+                    h.springs[..count].copy_from_slice(&springs[..count]);
                 }
-                let h = &mut hist[k];
-                h.len = count as u8;
-                h.keys[..count].copy_from_slice(&keys[..count]);
-                h.springs[..count].copy_from_slice(&springs[..count]);
                 let vn = v + f * (inv_mass[i] * inp.half_kick);
                 let wn = w + t * (inv_inertia[i] * inp.half_kick);
                 vel[k] = vn;

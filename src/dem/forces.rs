@@ -503,18 +503,30 @@ mod tests {
         (p, table)
     }
 
-    /// Runs `PairChunk` over all pairs with `avx2` or the baseline build, from fresh lists;
-    /// returns slots and springs as bits, and the number of touching pairs.
+    /// Runs `PairChunk` over all pairs in the given build, from fresh lists; returns slots
+    /// and springs as bits, and the number of touching pairs.
     fn pair_stage(
         p: &Particles,
         table: &PairTable,
         nb: &Neighbours,
-        avx2: bool,
+        build: impl Into<Build>,
     ) -> (Vec<u64>, usize) {
         let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
         let mut springs = nb.springs.clone();
         let mut live = nb.live.clone();
-        pass(p, table, nb, avx2, &mut slots, &mut springs, &mut live)
+        pass(p, table, nb, build, &mut slots, &mut springs, &mut live)
+    }
+
+    /// The packed bed, its lists, and springs of earlier steps (so that the spring rotation
+    /// and the Coulomb limit both act).
+    fn packed_lists() -> (Particles, PairTable, Neighbours) {
+        let (p, table) = packed();
+        let mut nb = Neighbours::new(0.0015);
+        nb.build(&p, &[]);
+        for (k, s) in nb.springs.iter_mut().enumerate() {
+            *s = Vector3::new(1.0, -2.0, 0.5) * (1e-6 * (k % 7) as f64);
+        }
+        (p, table, nb)
     }
 
     /// How `pass` runs the chunk: instruction set, and where the parameters come from.
@@ -577,13 +589,7 @@ mod tests {
 
     #[test]
     fn the_avx2_and_the_baseline_pair_stage_agree_bit_for_bit() {
-        let (p, table) = packed();
-        let mut nb = Neighbours::new(0.0015);
-        nb.build(&p, &[]);
-        // Springs of earlier steps, so the rotation and the Coulomb limit both act.
-        for (k, s) in nb.springs.iter_mut().enumerate() {
-            *s = Vector3::new(1.0, -2.0, 0.5) * (1e-6 * (k % 7) as f64);
-        }
+        let (p, table, nb) = packed_lists();
         let (base, touching) = pair_stage(&p, &table, &nb, false);
         assert!(
             touching > 100 && touching < nb.pairs.len(),
@@ -606,21 +612,14 @@ mod tests {
                 avx2,
                 uniform: true,
             };
-            let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
-            let (mut springs, mut live) = (nb.springs.clone(), nb.live.clone());
-            let got = pass(&p, &table, &nb, build, &mut slots, &mut springs, &mut live).0;
+            let got = pair_stage(&p, &table, &nb, build).0;
             assert_eq!(base, got, "uniform parameters, avx2 = {avx2}");
         }
     }
 
     #[test]
     fn pairs_that_separate_or_stay_apart_leave_zero_slots_without_rewriting_every_step() {
-        let (p, table) = packed();
-        let mut nb = Neighbours::new(0.0015);
-        nb.build(&p, &[]);
-        for (k, s) in nb.springs.iter_mut().enumerate() {
-            *s = Vector3::new(1.0, -2.0, 0.5) * (1e-6 * (k % 7) as f64);
-        }
+        let (p, table, nb) = packed_lists();
         let mut expanded = p.clone();
         for x in &mut expanded.position {
             *x *= 1.015;

@@ -273,22 +273,12 @@ fn grid_dims(lo: &Vector3<f64>, hi: &Vector3<f64>, cell: f64) -> [usize; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dem::material::{Interaction, Material, PairTable, Rolling};
+    use crate::dem::material::PairTable;
 
+    /// One material, sliding friction 0.3, no rolling resistance (the lists do not depend on
+    /// the coefficients).
     fn table() -> PairTable {
-        let m = Material {
-            name: "m".into(),
-            density: 1000.0,
-            youngs_modulus: 1e7,
-            poisson_ratio: 0.3,
-        };
-        let i = Interaction {
-            restitution: 0.5,
-            sliding_friction: 0.3,
-            rolling: Rolling::NONE,
-            tangential_damping: 0.0,
-        };
-        PairTable::new(vec![m], &[(0, 0, i)]).unwrap()
+        crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0)
     }
 
     #[test]

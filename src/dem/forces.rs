@@ -153,7 +153,7 @@ pub fn pair_forces(
     let out = SlotWriter(slots.as_mut_ptr(), slots.len());
     let out = &out;
     let ch = chunk(nb.pairs.len());
-    let params = param_source(p, table);
+    let params = param_source(nb.single_material, table);
     nb.pairs
         .par_chunks(ch)
         .zip(nb.statics.par_chunks(ch))
@@ -602,7 +602,7 @@ mod tests {
         }
         assert_eq!(base, pair_stage(&p, &table, &nb, false).0, "deterministic");
         // One material: the uniform source must give the table's bits, in both builds.
-        assert!(param_source(&p, &table).is_ok());
+        assert!(param_source(nb.single_material, &table).is_ok());
         for avx2 in [false, true] {
             #[cfg(target_arch = "x86_64")]
             if avx2 && !std::arch::is_x86_feature_detected!("avx2") {

@@ -56,6 +56,9 @@ pub struct Neighbours {
     /// to be zero (false), so an apart pair writes its zeros once, when it separates, instead
     /// of every step. All true after a build: the first pass then writes every slot.
     pub live: Vec<bool>,
+    /// The one material every particle has, if they share one (found at the build, like the
+    /// pair constants: materials do not change between builds).
+    pub single_material: Option<u16>,
     /// For particle p, `walls[wall_start[p]..wall_start[p + 1]]` are the walls it may touch.
     pub wall_start: Vec<u32>,
     /// See `wall_start`.
@@ -110,6 +113,7 @@ impl Neighbours {
     pub fn build(&mut self, particles: &Particles, walls: &[Wall]) {
         self.build_pairs(particles);
         self.build_walls(particles, walls);
+        self.single_material = super::pair_kernel::single_material(particles);
         self.reference.clear();
         self.reference.extend_from_slice(&particles.position);
         self.wall_angles.clear();

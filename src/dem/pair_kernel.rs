@@ -149,13 +149,20 @@ impl ParamSource for Uniform<'_> {
     }
 }
 
-/// The source for the particles `p`: `Uniform` when they share one material, else the table.
-pub fn param_source<'a>(p: &Particles, table: &'a PairTable) -> Result<Uniform<'a>, &'a PairTable> {
+/// The one material all particles share, if they do.
+pub fn single_material(p: &Particles) -> Option<u16> {
     match p.material.split_first() {
-        Some((&m, rest)) if rest.iter().all(|&x| x == m) => {
-            Ok(Uniform(table.get(m as usize, m as usize)))
-        }
-        _ => Err(table),
+        Some((&m, rest)) if rest.iter().all(|&x| x == m) => Some(m),
+        _ => None,
+    }
+}
+
+/// The source for particles whose shared material is `single` (`single_material`): `Uniform`
+/// when there is one, else the table.
+pub fn param_source(single: Option<u16>, table: &PairTable) -> Result<Uniform<'_>, &PairTable> {
+    match single {
+        Some(m) => Ok(Uniform(table.get(m as usize, m as usize))),
+        None => Err(table),
     }
 }
 

@@ -230,7 +230,18 @@ impl PairChunk<'_> {
         springs: &mut [Vector3<f64>],
         live: &mut [bool],
     ) -> f64 {
-        let (p, pairs, slot_of, out) = (self.p, self.pairs, self.slot_of, self.out);
+        let (p, out) = (self.p, self.out);
+        // Arrays cut to common lengths and indices checked once, so that the loops below
+        // carry no per-access bounds checks.
+        let m = self.pairs.len();
+        let (pairs, slot_of, springs, live) = (
+            self.pairs,
+            &self.slot_of[..m],
+            &mut springs[..m],
+            &mut live[..m],
+        );
+        let n = p.len();
+        let (position, radius) = (&p.position[..n], &p.radius[..n]);
         let mut worst = 0.0_f64;
         let mut touching = [0u16; PAIR_BLOCK];
         let mut apart = [0u16; PAIR_BLOCK];
@@ -239,8 +250,9 @@ impl PairChunk<'_> {
             let (mut nt, mut na) = (0usize, 0usize);
             for (k, &[i, j]) in pairs[base..end].iter().enumerate() {
                 let (i, j) = (i as usize, j as usize);
-                let sum = p.radius[i] + p.radius[j];
-                let t = (p.position[i] - p.position[j]).norm_squared() < sum * sum;
+                assert!(i < n && j < n, "particle index out of range");
+                let sum = radius[i] + radius[j];
+                let t = (position[i] - position[j]).norm_squared() < sum * sum;
                 touching[nt] = k as u16;
                 apart[na] = k as u16;
                 nt += t as usize;

@@ -320,6 +320,12 @@ pub struct GatherInput<'a> {
     pub pair_worst: f64,
 }
 
+/// `a[lo..lo + len]`: one task's share of a per-particle array.
+#[inline(always)]
+fn part<T>(a: &[T], lo: usize, len: usize) -> &[T] {
+    &a[lo..lo + len]
+}
+
 /// Stage 2: sums, wall contacts, gravity and the closing half kick, per particle.
 pub fn gather_walls_kick(
     p: &mut Particles,
@@ -360,12 +366,25 @@ pub fn gather_walls_kick(
         .enumerate()
         .map(|(c, ((((vel, omg), frc), trq), hist))| {
             let mut fault = None;
-            for k in 0..vel.len() {
-                let i = c * ch + k;
-                let (mut f, mut t) = (mass[i] * inp.gravity, Vector3::zeros());
+            // This task's particles in every per-particle array, cut once (no per-access
+            // bounds checks in the loop).
+            let (lo, len) = (c * ch, vel.len());
+            let (position, radius, mass, inv_mass, inv_inertia, material) = (
+                part(position, lo, len),
+                part(radius, lo, len),
+                part(mass, lo, len),
+                part(inv_mass, lo, len),
+                part(inv_inertia, lo, len),
+                part(material, lo, len),
+            );
+            let gather_start = part(&inp.nb.gather_start, lo, len + 1);
+            let wall_start = part(&inp.nb.wall_start, lo, len + 1);
+            for k in 0..len {
+                let i = lo + k;
+                let (mut f, mut t) = (mass[k] * inp.gravity, Vector3::zeros());
                 let mut worst = pair_ratios.as_ref().map_or(0.0, |w| w[i]);
-                let g0 = inp.nb.gather_start[i] as usize;
-                let g1 = inp.nb.gather_start[i + 1] as usize;
+                let g0 = gather_start[k] as usize;
+                let g1 = gather_start[k + 1] as usize;
                 for s in &inp.slots[g0..g1] {
                     f += s.force;
                     t += s.torque;
@@ -374,9 +393,9 @@ pub fn gather_walls_kick(
                 // have no wall within the skin: they skip this, and their history (232 bytes) is
                 // neither read nor written. Such a history is empty: a contact of the last step
                 // leaves its wall within the skin, so the wall is a candidate after any rebuild.
-                let (x, r, v, w) = (position[i], radius[i], vel[k], omg[k]);
-                let w0 = inp.nb.wall_start[i] as usize;
-                let w1 = inp.nb.wall_start[i + 1] as usize;
+                let (x, r, v, w) = (position[k], radius[k], vel[k], omg[k]);
+                let w0 = wall_start[k] as usize;
+                let w1 = wall_start[k + 1] as usize;
                 let mut overflow = false;
                 debug_assert!(
                     w0 < w1 || hist[k].is_empty(),
@@ -389,7 +408,7 @@ pub fn gather_walls_kick(
                     let mut count = 0usize;
                     for &wi in &inp.nb.walls[w0..w1] {
                         let wall = &inp.walls[wi as usize];
-                        let params = inp.table.get(material[i] as usize, wall.material);
+                        let params = inp.table.get(material[k] as usize, wall.material);
                         wall.contacts(&x, r, |hit| {
                             let key = ((wi as u32) << 16) | hit.feature;
                             let mut spring = old.find(key);
@@ -398,8 +417,8 @@ pub fn gather_walls_kick(
                                 normal: n,
                                 overlap: hit.overlap,
                                 r_eff: r,
-                                m_eff: mass[i],
-                                inv_inertia_sum: inv_inertia[i],
+                                m_eff: mass[k],
+                                inv_inertia_sum: inv_inertia[k],
                                 v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
                                 w_rel: w - wall.motion.omega(),
                             };
@@ -421,8 +440,8 @@ pub fn gather_walls_kick(
                     h.keys[..count].copy_from_slice(&keys[..count]);
                     h.springs[..count].copy_from_slice(&springs[..count]);
                 }
-                let vn = v + f * (inv_mass[i] * inp.half_kick);
-                let wn = w + t * (inv_inertia[i] * inp.half_kick);
+                let vn = v + f * (inv_mass[k] * inp.half_kick);
+                let wn = w + t * (inv_inertia[k] * inp.half_kick);
                 vel[k] = vn;
                 omg[k] = wn;
                 frc[k] = f;
@@ -479,12 +498,19 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64
         .enumerate()
         .map(|(c, ((pos, vel), omg))| {
             let mut worst = 0.0_f64;
-            for k in 0..pos.len() {
-                let i = c * ch + k;
-                vel[k] += force[i] * (inv_mass[i] * h);
-                omg[k] += torque[i] * (inv_inertia[i] * h);
+            let (lo, len) = (c * ch, pos.len());
+            let (force, torque, inv_mass, inv_inertia, reference) = (
+                part(force, lo, len),
+                part(torque, lo, len),
+                part(inv_mass, lo, len),
+                part(inv_inertia, lo, len),
+                part(reference, lo, len),
+            );
+            for k in 0..len {
+                vel[k] += force[k] * (inv_mass[k] * h);
+                omg[k] += torque[k] * (inv_inertia[k] * h);
                 pos[k] += vel[k] * dt;
-                worst = worst.max((pos[k] - reference[i]).norm_squared());
+                worst = worst.max((pos[k] - reference[k]).norm_squared());
             }
             worst
         })

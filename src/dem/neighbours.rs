@@ -7,6 +7,7 @@
 //! lists, and with them the simulation, do not depend on the thread count.
 
 use nalgebra::Vector3;
+use rayon::prelude::*;
 
 use super::particles::Particles;
 use super::walls::Wall;
@@ -75,6 +76,8 @@ pub struct Neighbours {
     new_pairs: Vec<[u32; 2]>,
     new_springs: Vec<Vector3<f64>>,
     row: Vec<u32>,
+    task_pairs: Vec<Vec<[u32; 2]>>,
+    task_walls: Vec<(Vec<u16>, Vec<u32>)>,
 }
 
 impl Neighbours {
@@ -170,32 +173,43 @@ impl Neighbours {
                 self.order[fill[c as usize] as usize] = i as u32;
                 fill[c as usize] += 1;
             }
-            for i in 0..n {
-                let [cx, cy, cz] = coord(&pos[i]);
-                self.row.clear();
-                for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
-                    for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
-                        let base = nx * (y + ny * z);
-                        let c0 = base + cx.saturating_sub(1);
-                        let c1 = base + (cx + 1).min(nx - 1);
-                        let (a, b) = (
-                            self.cell_start[c0] as usize,
-                            self.cell_start[c1 + 1] as usize,
-                        );
-                        for &j in &self.order[a..b] {
-                            let ju = j as usize;
-                            if ju > i {
-                                let reach = rad[i] + rad[ju] + self.skin;
-                                if (pos[i] - pos[ju]).norm_squared() < reach * reach {
-                                    self.row.push(j);
+            // Rows of particles in parallel, a fixed block of particles per task; the blocks'
+            // lists are joined in particle order, so the list does not depend on the threads.
+            let tasks = n.div_ceil(BUILD_BLOCK);
+            if self.task_pairs.len() < tasks {
+                self.task_pairs.resize_with(tasks, Vec::new);
+            }
+            let (cell_start, order, skin) = (&self.cell_start, &self.order, self.skin);
+            self.task_pairs[..tasks]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(t, out)| {
+                    out.clear();
+                    for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {
+                        let [cx, cy, cz] = coord(&pos[i]);
+                        let row = out.len();
+                        for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
+                            for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                                let base = nx * (y + ny * z);
+                                let c0 = base + cx.saturating_sub(1);
+                                let c1 = base + (cx + 1).min(nx - 1);
+                                let (a, b) = (cell_start[c0] as usize, cell_start[c1 + 1] as usize);
+                                for &j in &order[a..b] {
+                                    let ju = j as usize;
+                                    if ju > i {
+                                        let reach = rad[i] + rad[ju] + skin;
+                                        if (pos[i] - pos[ju]).norm_squared() < reach * reach {
+                                            out.push([i as u32, j]);
+                                        }
+                                    }
                                 }
                             }
                         }
+                        out[row..].sort_unstable();
                     }
-                }
-                self.row.sort_unstable();
-                self.new_pairs
-                    .extend(self.row.iter().map(|&j| [i as u32, j]));
+                });
+            for block in &self.task_pairs[..tasks] {
+                self.new_pairs.extend_from_slice(block);
             }
         }
         // Carry spring history over: both lists are sorted, so a merge finds the survivors.
@@ -217,9 +231,9 @@ impl Neighbours {
         self.live.clear();
         self.live.resize(self.pairs.len(), true);
         self.statics.clear();
-        self.statics.extend(
+        self.statics.par_extend(
             self.pairs
-                .iter()
+                .par_iter()
                 .map(|&[i, j]| PairStatic::new(particles, i as usize, j as usize)),
         );
         // Gather index: each particle's pairs in pair order.
@@ -245,19 +259,46 @@ impl Neighbours {
     }
 
     fn build_walls(&mut self, particles: &Particles, walls: &[Wall]) {
+        // Per block of particles in parallel: each particle's candidate walls and their count;
+        // joined in particle order.
+        let n = particles.len();
+        let tasks = n.div_ceil(BUILD_BLOCK);
+        if self.task_walls.len() < tasks {
+            self.task_walls.resize_with(tasks, Default::default);
+        }
+        let skin = self.skin;
+        self.task_walls[..tasks]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(t, (list, counts))| {
+                list.clear();
+                counts.clear();
+                for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {
+                    let (p, r) = (&particles.position[i], particles.radius[i]);
+                    let before = list.len();
+                    for (w, wall) in walls.iter().enumerate() {
+                        if wall.gap(p, r) < skin {
+                            list.push(w as u16);
+                        }
+                    }
+                    counts.push((list.len() - before) as u32);
+                }
+            });
         self.wall_start.clear();
         self.walls.clear();
         self.wall_start.push(0);
-        for (p, r) in particles.position.iter().zip(&particles.radius) {
-            for (w, wall) in walls.iter().enumerate() {
-                if wall.gap(p, *r) < self.skin {
-                    self.walls.push(w as u16);
-                }
+        for (list, counts) in &self.task_walls[..tasks] {
+            self.walls.extend_from_slice(list);
+            for &c in counts {
+                let last = *self.wall_start.last().expect("starts with 0");
+                self.wall_start.push(last + c);
             }
-            self.wall_start.push(self.walls.len() as u32);
         }
     }
 }
+
+/// Particles per task of a list build.
+const BUILD_BLOCK: usize = 512;
 
 fn bounds(pos: &[Vector3<f64>]) -> (Vector3<f64>, Vector3<f64>) {
     let mut lo = Vector3::repeat(f64::INFINITY);

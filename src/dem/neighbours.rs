@@ -327,7 +327,7 @@ mod tests {
     }
 
     #[test]
-    fn grid_finds_exactly_the_brute_force_pairs() {
+    fn grid_finds_exactly_the_brute_force_pairs_and_walls_at_any_thread_count() {
         let t = table();
         let mut p = Particles::default();
         let mut s: u64 = 12345;
@@ -337,12 +337,50 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
-        for _ in 0..400 {
+        // More particles than one build block, so the blocks' lists are joined.
+        for _ in 0..3 * BUILD_BLOCK - 100 {
             let x = Vector3::new(rnd() * 0.1, rnd() * 0.1, rnd() * 0.05);
             p.push(&t, 0, 0.002 + 0.002 * rnd(), x);
         }
-        let mut nb = Neighbours::new(0.001);
-        nb.build(&p, &[]);
+        let plane = |name: &str, point: Vector3<f64>, normal: Vector3<f64>| Wall {
+            name: name.into(),
+            shape: crate::dem::walls::Shape::Plane { point, normal },
+            material: 0,
+            motion: crate::dem::walls::Motion::FIXED,
+        };
+        let walls = [
+            plane("floor", Vector3::zeros(), Vector3::z()),
+            plane("side", Vector3::new(0.1, 0.0, 0.0), -Vector3::x()),
+        ];
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut nb = Neighbours::new(0.001);
+                nb.build(&p, &walls);
+                nb
+            })
+        };
+        let nb = on(1);
+        let two = on(2);
+        assert_eq!(two.pairs, nb.pairs);
+        assert_eq!(two.slot_of, nb.slot_of);
+        assert_eq!((&two.wall_start, &two.walls), (&nb.wall_start, &nb.walls));
+        // Wall candidates: exactly the walls within the skin, per particle in wall order.
+        let mut start = vec![0u32];
+        let mut list = Vec::new();
+        for i in 0..p.len() {
+            for (w, wall) in walls.iter().enumerate() {
+                if wall.gap(&p.position[i], p.radius[i]) < 0.001 {
+                    list.push(w as u16);
+                }
+            }
+            start.push(list.len() as u32);
+        }
+        assert!(list.len() > 20, "{} wall candidates", list.len());
+        assert_eq!((&nb.wall_start, &nb.walls), (&start, &list));
         let mut brute = Vec::new();
         for i in 0..p.len() {
             for j in i + 1..p.len() {

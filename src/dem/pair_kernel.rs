@@ -257,21 +257,35 @@ pub fn touching_pairs(
     let spring = V::select(|l| s_n[l] != 0.0, &rotated, &spring);
     let spring = spring.add(&v_t.scale(&[dt; LANES]));
     let k_t = lanes(|l| 8.0 * pp[l].g_star * sqrt_r_delta[l]);
-    let eta_t = lanes(|l| {
-        let g = pp[l].tangential_damping;
-        let on = g * (m_eff[l] * k_t[l]).sqrt();
-        if g > 0.0 { on } else { 0.0 }
-    });
+    // Without tangential damping (the usual case) every lane's eta_t is 0 and its root is
+    // not needed: a branch, not a select, skips it (the same values either way).
+    let eta_t = if pp.iter().any(|q| q.tangential_damping > 0.0) {
+        lanes(|l| {
+            let g = pp[l].tangential_damping;
+            let on = g * (m_eff[l] * k_t[l]).sqrt();
+            if g > 0.0 { on } else { 0.0 }
+        })
+    } else {
+        [0.0; LANES]
+    };
     let elastic_t = spring.scale(&lanes(|l| -k_t[l]));
     let force = elastic_t.sub(&v_t.scale(&eta_t));
     let limit = lanes(|l| pp[l].sliding_friction * normal_force[l]);
     let f2 = force.dot(&force);
     let slide = |l: usize| f2[l] > limit[l] * limit[l];
-    let cut = lanes(|l| limit[l] / f2[l].sqrt());
-    let limited = force.map(|x, l| if f2[l] > 0.0 { x * cut[l] } else { x });
-    let slipped = limited.add(&v_t.scale(&eta_t)).map(|x, l| -x / k_t[l]);
-    let tangential = V::select(slide, &limited, &force);
-    let spring = V::select(slide, &slipped, &spring);
+    // The Coulomb cut (a root and four divisions) only when some lane slides; otherwise both
+    // selects below would take the elastic side in every lane anyway.
+    let (tangential, spring) = if (0..LANES).any(slide) {
+        let cut = lanes(|l| limit[l] / f2[l].sqrt());
+        let limited = force.map(|x, l| if f2[l] > 0.0 { x * cut[l] } else { x });
+        let slipped = limited.add(&v_t.scale(&eta_t)).map(|x, l| -x / k_t[l]);
+        (
+            V::select(slide, &limited, &force),
+            V::select(slide, &slipped, &spring),
+        )
+    } else {
+        (force, spring)
+    };
 
     // rolling::constant_torque
     let arm = lanes(|l| pp[l].rolling_arm(r_eff[l]));
@@ -403,11 +417,13 @@ pub(crate) mod tests {
     fn lanes_reproduce_the_one_contact_law_bit_for_bit() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         // Sticking and sliding springs, rolling on and off, damping on and off, a spring
-        // exactly in the tangent plane and a zero spring.
+        // exactly in the tangent plane and a zero spring; the last table's friction is so
+        // high that no lane slides (the kernel then skips the Coulomb cut).
         for (case, tab) in [
             table(0.4, 5e-5, 0.0),
             table(0.05, 0.0, 0.0),
             table(0.6, 2e-4, 0.3),
+            table(1e3, 5e-5, 0.0),
         ]
         .iter()
         .enumerate()

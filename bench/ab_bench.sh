@@ -1,0 +1,25 @@
+#!/bin/bash
+# Paired A/B timing of two drumcal binaries on `drumcal bench`, alternated so that both see the
+# same machine (the shared VM's speed drifts by up to a third within minutes). Use it for the
+# flighted case, which engine_digest (plain only) does not cover, and for before/after tables.
+#
+#   git checkout OLD -- src && cargo build --release && cp target/release/drumcal /tmp/drumcal_old
+#   git checkout HEAD -- src && cargo build --release
+#   bench/ab_bench.sh /tmp/drumcal_old target/release/drumcal [CASE] [THREADS] [REPS] [SECONDS]
+#
+# CASE plain|flighted (default plain), THREADS (1), REPS pairs (5), SECONDS per bench run (4).
+# Prints the median throughput of each and the median (min, max) of the paired ratios B/A.
+set -euo pipefail
+A=$1; B=$2; C=${3:-plain}; T=${4:-1}; R=${5:-5}; S=${6:-4}
+rate() {
+  "$1" --threads "$T" bench --case "$C" --seconds "$S" --json 2>/dev/null |
+    python3 -c "import json, sys; print(json.load(sys.stdin)['particle_steps_per_s'])"
+}
+for _ in $(seq "$R"); do
+  echo "$(rate "$A") $(rate "$B")"
+done | python3 -c "
+import sys, statistics as st
+r = [tuple(map(float, l.split())) for l in sys.stdin]
+a = [x for x, _ in r]; b = [y for _, y in r]; q = [y / x for x, y in r]
+print('$C, $T thread(s): A median %.3e  B median %.3e  paired B/A median %.3f (min %.3f, max %.3f) over %d pairs'
+      % (st.median(a), st.median(b), st.median(q), min(q), max(q), len(q)))"

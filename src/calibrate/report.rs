@@ -110,12 +110,62 @@ pub fn mae_by_plot(cal: &Calibration, e: &Evaluation) -> BTreeMap<String, f64> {
         .collect()
 }
 
+/// Half-width (unit-cube coordinates, in every parameter) of the neighbourhood of the best
+/// point whose evaluations estimate the objective's noise there: 1 % of each search range.
+pub const NOISE_RADIUS: f64 = 0.01;
+
+/// The MAE of the search's evaluations near the best point: what the objective's noise does
+/// there. A chaotic drum answers a change of 1e-5 in a coefficient with a different angle, so a
+/// long search finds ever lower draws of this noise; the best MAE is the lowest of them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NoiseNearBest {
+    /// Evaluations (design and solver, the best included) within `NOISE_RADIUS` of the best.
+    pub count: usize,
+    /// Their mean MAE, degrees.
+    pub mean_deg: f64,
+    /// Their sample standard deviation, degrees.
+    pub std_deg: f64,
+    /// Smallest and largest MAE among them, degrees.
+    pub range_deg: (f64, f64),
+}
+
+/// The noise estimate near `best`, or `None` with fewer than 3 such evaluations.
+pub fn noise_near_best(evals: &[Evaluation], best: &Evaluation) -> Option<NoiseNearBest> {
+    let near: Vec<f64> = evals
+        .iter()
+        .filter(|e| e.phase != Phase::Sensitivity)
+        .filter(|e| {
+            e.unit.len() == best.unit.len()
+                && e.unit
+                    .iter()
+                    .zip(&best.unit)
+                    .all(|(a, b)| (a - b).abs() <= NOISE_RADIUS)
+        })
+        .filter_map(|e| e.mae_deg)
+        .collect();
+    if near.len() < 3 {
+        return None;
+    }
+    let n = near.len() as f64;
+    let mean = near.iter().sum::<f64>() / n;
+    let var = near.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let lo = near.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = near.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    Some(NoiseNearBest {
+        count: near.len(),
+        mean_deg: mean,
+        std_deg: var.sqrt(),
+        range_deg: (lo, hi),
+    })
+}
+
 fn opt(x: Option<f64>, digits: usize) -> String {
     x.map_or("-".into(), |v| format!("{v:.digits$}"))
 }
 
-/// The MAE tables as Markdown.
-pub fn mae_markdown(cal: &Calibration, best: &Evaluation) -> String {
+/// The MAE tables as Markdown, with the noise of the objective near the best point when the
+/// search sampled it (`noise_near_best`).
+pub fn mae_markdown(cal: &Calibration, best: &Evaluation, evals: &[Evaluation]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -170,6 +220,30 @@ pub fn mae_markdown(cal: &Calibration, best: &Evaluation) -> String {
         opt(best.mae_deg, 2),
         cal.points.len()
     );
+    let _ = writeln!(s, "\n## Noise of the objective near the best point\n");
+    match noise_near_best(evals, best) {
+        Some(nz) => {
+            let _ = writeln!(
+                s,
+                "{} evaluations of the search lie within {NOISE_RADIUS} of the best point in \
+                 every coordinate of the unit search cube (1 % of each range, log range for \
+                 rolling friction). Their MAE is {:.2} ± {:.2} deg (from {:.2} to {:.2}): \
+                 nearly the same coefficients score that differently because the drum is \
+                 chaotic. The best MAE is the lowest such draw; a rerun from another bed, or a \
+                 longer search, should expect about {:.2} deg at these coefficients. A lower \
+                 noise needs longer measurement per point (`measure_s`) or more points, not \
+                 more evaluations.",
+                nz.count, nz.mean_deg, nz.std_deg, nz.range_deg.0, nz.range_deg.1, nz.mean_deg
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "Fewer than 3 evaluations lie within {NOISE_RADIUS} of the best point in every \
+                 coordinate of the unit search cube: the search did not sample the noise there."
+            );
+        }
+    }
     s
 }
 
@@ -469,7 +543,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
     std::fs::write(&p, header + &fitted.to_toml())?;
     files.push(p);
     let p = dir.join("mae.md");
-    std::fs::write(&p, mae_markdown(cal, best))?;
+    std::fs::write(&p, mae_markdown(cal, best, &o.evaluations))?;
     files.push(p);
     let p = dir.join("mae.csv");
     mae_csv(cal, best, &p)?;
@@ -489,4 +563,48 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
         files.push(p);
     }
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn eval(index: usize, phase: Phase, unit: [f64; 2], mae: f64) -> Evaluation {
+        Evaluation {
+            index,
+            phase,
+            unit: unit.to_vec(),
+            parameters: BTreeMap::new(),
+            angles: vec![],
+            stds: vec![],
+            samples: vec![],
+            score_deg: mae,
+            mae_deg: Some(mae),
+            reused: false,
+            wall_s: 0.0,
+            errors: vec![],
+        }
+    }
+
+    #[test]
+    fn noise_near_best_takes_the_search_evaluations_within_the_radius_only() {
+        let best = eval(4, Phase::Solver, [0.5, 0.5], 1.0);
+        let evals = vec![
+            eval(1, Phase::Design, [0.9, 0.1], 0.1),     // far: excluded
+            eval(2, Phase::Solver, [0.505, 0.495], 2.0), // near
+            eval(3, Phase::Solver, [0.5, 0.52], 0.2),    // 0.02 off in one coordinate
+            best.clone(),
+            eval(5, Phase::Solver, [0.495, 0.509], 3.0), // near
+            eval(6, Phase::Sensitivity, [0.5, 0.5], 0.0), // not part of the search
+        ];
+        let nz = noise_near_best(&evals, &best).expect("three near evaluations");
+        assert_eq!(nz.count, 3);
+        assert!((nz.mean_deg - 2.0).abs() < 1e-12);
+        assert!((nz.std_deg - 1.0).abs() < 1e-12, "sample std of 1, 2, 3");
+        assert_eq!(nz.range_deg, (1.0, 3.0));
+        assert!(
+            noise_near_best(&evals[..4], &best).is_none(),
+            "only two near"
+        );
+    }
 }

@@ -318,6 +318,9 @@ pub struct GatherInput<'a> {
     pub max_overlap_ratio: f64,
     /// The largest pair overlap ratio stage 1 found (its return value).
     pub pair_worst: f64,
+    /// Also apply the next step's opening half kick and drift (the arithmetic of
+    /// [`kick_drift`], fused into this pass), leaving velocities at the half step.
+    pub fuse_next: bool,
 }
 
 /// `a[lo..lo + len]`: one task's share of a per-particle array.
@@ -326,12 +329,14 @@ fn part<T>(a: &[T], lo: usize, len: usize) -> &[T] {
     &a[lo..lo + len]
 }
 
-/// Stage 2: sums, wall contacts, gravity and the closing half kick, per particle.
+/// Stage 2: sums, wall contacts, gravity and the closing half kick, per particle; with
+/// `fuse_next` also the next step's opening half kick and drift. Returns the first fault and
+/// (when fused) the largest displacement from the neighbour build's positions, m.
 pub fn gather_walls_kick(
     p: &mut Particles,
     history: &mut [WallHistory],
     inp: &GatherInput,
-) -> Option<Fault> {
+) -> (Option<Fault>, f64) {
     // Pair overlaps per particle only when some pair is past the limit: the slots do not
     // carry them, so the common step reads 48 bytes per slot instead of 56.
     let pair_ratios =
@@ -348,29 +353,36 @@ pub fn gather_walls_kick(
         inv_inertia,
         material,
     } = p;
-    let (position, radius, mass, inv_mass, inv_inertia, material) = (
-        &*position,
-        &*radius,
-        &*mass,
-        &*inv_mass,
-        &*inv_inertia,
-        &*material,
+    let (radius, mass, inv_mass, inv_inertia, material) =
+        (&*radius, &*mass, &*inv_mass, &*inv_inertia, &*material);
+    let reference = inp.nb.reference();
+    let dt = inp.dt;
+    assert!(
+        !inp.fuse_next || inp.half_kick == 0.5 * dt,
+        "a fused step kicks by half a step"
     );
     let ch = chunk(velocity.len());
-    velocity
+    let (fault, moved) = velocity
         .par_chunks_mut(ch)
         .zip(angular_velocity.par_chunks_mut(ch))
         .zip(force.par_chunks_mut(ch))
         .zip(torque.par_chunks_mut(ch))
         .zip(history.par_chunks_mut(ch))
+        .zip(position.par_chunks_mut(ch))
         .enumerate()
-        .map(|(c, ((((vel, omg), frc), trq), hist))| {
+        .map(|(c, (((((vel, omg), frc), trq), hist), position))| {
             let mut fault = None;
+            let mut moved = 0.0_f64;
             // This task's particles in every per-particle array, cut once (no per-access
             // bounds checks in the loop).
             let (lo, len) = (c * ch, vel.len());
-            let (position, radius, mass, inv_mass, inv_inertia, material) = (
-                part(position, lo, len),
+            let position = &mut position[..len];
+            let reference = if inp.fuse_next {
+                part(reference, lo, len)
+            } else {
+                &[]
+            };
+            let (radius, mass, inv_mass, inv_inertia, material) = (
                 part(radius, lo, len),
                 part(mass, lo, len),
                 part(inv_mass, lo, len),
@@ -440,10 +452,25 @@ pub fn gather_walls_kick(
                     h.keys[..count].copy_from_slice(&keys[..count]);
                     h.springs[..count].copy_from_slice(&springs[..count]);
                 }
-                let vn = v + f * (inv_mass[k] * inp.half_kick);
-                let wn = w + t * (inv_inertia[k] * inp.half_kick);
-                vel[k] = vn;
-                omg[k] = wn;
+                let dv = f * (inv_mass[k] * inp.half_kick);
+                let dw = t * (inv_inertia[k] * inp.half_kick);
+                let (vn, wn) = (v + dv, w + dw);
+                if inp.fuse_next {
+                    // The next step's opening half kick and drift, as `kick_drift` does them
+                    // (its half kick is this one's: `half_kick` = dt / 2 when fused).
+                    let vh = vn + dv;
+                    vel[k] = vh;
+                    omg[k] = wn + dw;
+                    let xn = x + vh * dt;
+                    // A blown-up particle keeps its last finite position (the step fails).
+                    if (xn.x + xn.y + xn.z).is_finite() {
+                        position[k] = xn;
+                    }
+                    moved = moved.max((xn - reference[k]).norm_squared());
+                } else {
+                    vel[k] = vn;
+                    omg[k] = wn;
+                }
                 frc[k] = f;
                 trq[k] = t;
                 if fault.is_none() {
@@ -470,9 +497,10 @@ pub fn gather_walls_kick(
                     });
                 }
             }
-            fault
+            (fault, moved)
         })
-        .reduce(|| None, first)
+        .reduce(|| (None, 0.0), |a, b| (first(a.0, b.0), a.1.max(b.1)));
+    (fault, moved.sqrt())
 }
 
 /// Opening half kick and drift of velocity Verlet; returns the largest displacement (m) from

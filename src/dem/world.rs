@@ -214,22 +214,45 @@ impl World {
         };
         world.neighbours.build(&world.particles, &world.walls);
         // Forces at t = 0 for the first half kick (no velocity change, no history).
-        world.forces(0.0, 0.0)?;
+        world.forces(0.0, 0.0, false)?;
         Ok(world)
     }
 
     /// Advances one step of velocity Verlet.
     pub fn step(&mut self) -> Result<(), SimError> {
-        let dt = self.dt;
+        self.run(1)
+    }
+
+    /// Runs `steps` steps of velocity Verlet, stopping at the first error. Between two steps
+    /// of one call the closing half kick of the one and the opening half kick and drift of the
+    /// next share one pass over the particles (the same arithmetic as separate steps, so the
+    /// results are bit-identical to `steps` calls of [`World::step`]); the state is
+    /// synchronised (positions and velocities at one time) when it returns without error.
+    pub fn run(&mut self, steps: u64) -> Result<(), SimError> {
+        if steps == 0 {
+            return Ok(());
+        }
         let t0 = Instant::now();
         // Half kick with the last forces, then drift; tells how far particles moved.
-        let moved = forces::kick_drift(&mut self.particles, self.neighbours.reference(), dt);
+        let mut moved =
+            forces::kick_drift(&mut self.particles, self.neighbours.reference(), self.dt);
+        self.times.kick_drift += t0.elapsed().as_secs_f64();
+        for s in 0..steps {
+            moved = self.finish_step(moved, s + 1 < steps)?;
+        }
+        Ok(())
+    }
+
+    /// The rest of a step after the drift by up to `moved` since the last neighbour build:
+    /// wall motion, neighbour lists, forces and the closing half kick (with `fuse_next`, also
+    /// the next step's opening kick and drift, returning its `moved`).
+    fn finish_step(&mut self, moved: f64, fuse_next: bool) -> Result<f64, SimError> {
+        let dt = self.dt;
+        let t1 = Instant::now();
         // Prescribed wall motion to the end of the step.
         for w in &mut self.walls {
             w.motion.advance(dt);
         }
-        let t1 = Instant::now();
-        self.times.kick_drift += (t1 - t0).as_secs_f64();
         // Verlet lists: rebuild only past half the skin; springs carried over.
         if self.neighbours.needs_rebuild(moved, &self.walls) {
             self.neighbours.build(&self.particles, &self.walls);
@@ -238,18 +261,10 @@ impl World {
         self.time += dt;
         self.step_index += 1;
         // Contact forces at the new positions, then the closing half kick.
-        self.forces(dt, 0.5 * dt)
+        self.forces(dt, 0.5 * dt, fuse_next)
     }
 
-    /// Runs `steps` steps, stopping at the first error.
-    pub fn run(&mut self, steps: u64) -> Result<(), SimError> {
-        for _ in 0..steps {
-            self.step()?;
-        }
-        Ok(())
-    }
-
-    fn forces(&mut self, dt: f64, half_kick: f64) -> Result<(), SimError> {
+    fn forces(&mut self, dt: f64, half_kick: f64, fuse_next: bool) -> Result<f64, SimError> {
         let t0 = Instant::now();
         // Pairs: geometry + law, one independent slot each.
         let pair_worst = forces::pair_forces(
@@ -272,11 +287,13 @@ impl World {
             half_kick,
             max_overlap_ratio: self.settings.max_overlap_ratio,
             pair_worst,
+            fuse_next,
         };
-        let fault = forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input);
+        let (fault, moved) =
+            forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input);
         self.times.gather_walls += t1.elapsed().as_secs_f64();
         match fault {
-            None => Ok(()),
+            None => Ok(moved),
             Some(f) => Err(SimError::BlowUp {
                 step: self.step_index,
                 time: self.time,

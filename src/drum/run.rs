@@ -142,6 +142,9 @@ impl From<StageTimes> for StageReport {
     }
 }
 
+/// Most steps run in one call of the engine between two looks at outputs and progress.
+const BATCH: u64 = 64;
+
 /// Runs `world` for `duration` s of simulated time. Observers are called at t = start (or at
 /// `next_outputs` when resuming) and then every `interval`; with `checkpointing` the run writes
 /// a `RunCheckpoint` at its interval; `progress(simulated time done, steps done)` about every
@@ -173,11 +176,25 @@ pub fn run(
                 *n += o.interval();
             }
         }
-        if let Err(e) = world.step() {
+        // Steps up to the next output or checkpoint (at most BATCH), run in one call so that
+        // the engine fuses the kicks between them; the same steps as one at a time.
+        let (dt, limit) = (world.dt, (steps_total - done).min(BATCH));
+        let (mut t, mut k) = (world.time, 0);
+        while k < limit {
+            t += dt;
+            k += 1;
+            if t + 0.5 * dt >= next_checkpoint || next.iter().any(|n| t + 0.5 * dt >= *n) {
+                break;
+            }
+        }
+        let before = world.step_index;
+        let r = world.run(k);
+        // A failed step is counted by the world but not here.
+        done += world.step_index - before - u64::from(r.is_err());
+        if let Err(e) = r {
             error = Some(e);
             break;
         }
-        done += 1;
         if let Some(c) = checkpointing
             && world.time + 0.5 * world.dt >= next_checkpoint
         {

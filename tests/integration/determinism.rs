@@ -156,6 +156,37 @@ fn bit_identical_on_one_and_two_threads() {
 }
 
 #[test]
+fn steps_in_one_call_equal_single_steps_bit_for_bit() {
+    // `World::run` fuses the closing kick of a step with the opening kick and drift of the
+    // next; `World::step` does not. Same arithmetic, so the same bits, whatever the batches.
+    let mut a = drum_world(1e7, 2e-5);
+    a.run(3000).unwrap();
+    let mut b = drum_world(1e7, 2e-5);
+    for _ in 0..3000 {
+        b.step().unwrap();
+    }
+    let mut c = drum_world(1e7, 2e-5);
+    let mut done = 0;
+    for k in (1..).map(|i| 1 + (i * 37) % 97) {
+        let k = k.min(3000 - done);
+        c.run(k).unwrap();
+        done += k;
+        if done == 3000 {
+            break;
+        }
+    }
+    assert!(a.neighbour_builds() > 1, "the run must rebuild its lists");
+    for w in [&b, &c] {
+        assert_eq!(w.step_index, 3000);
+        assert_eq!(w.time.to_bits(), a.time.to_bits());
+        assert!(bits(&a.particles.position) == bits(&w.particles.position));
+        assert!(bits(&a.particles.velocity) == bits(&w.particles.velocity));
+        assert!(bits(&a.particles.angular_velocity) == bits(&w.particles.angular_velocity));
+        assert!(bits(&a.particles.force) == bits(&w.particles.force));
+    }
+}
+
+#[test]
 fn too_large_a_step_is_an_error_naming_step_and_particle() {
     let mut w = drum_world(1e7, 2e-3);
     let err = w.run(20_000).unwrap_err();

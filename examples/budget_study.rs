@@ -74,7 +74,8 @@ fn file_text(measured: &[(f64, f64)]) -> String {
          sliding_friction_pw = {{ min = 0.1, max = 0.8 }}\n\
          rolling_friction_pp = {{ min = 1e-6, max = 2e-4 }}\n\
          rolling_friction_pw = {{ min = 1e-6, max = 2e-4 }}\n\n\
-         [solver]\nmethod = \"nelder-mead\"\nevaluations = 60\ntolerance_deg = 0.02\n\n\
+         [solver]\nmethod = \"nelder-mead\"\nevaluations = 60\ntolerance_deg = 0.02\n\
+         confirm_candidates = 3\nconfirm_beds = 3\n\n\
          [simulation]\nwarmup_s = 1.0\nmeasure_s = 1.5\nframe_interval_s = 0.1\nframe_size = 400\n\
          discharge = \"holdup\"\n",
         experiments(measured)
@@ -120,7 +121,9 @@ fn generate(root: &Path) -> anyhow::Result<()> {
 
 /// The objective at the truth: the calibration's own beds (starting material, its seed) run
 /// with the true coefficients. Its MAE is the floor a perfect search could reach with these
-/// beds, because the "lab" angles come from other beds (drum noise).
+/// beds, because the "lab" angles come from other beds (drum noise). The same on the
+/// confirmation's beds (seeds + 1, ...), and the MAE of the angles averaged over all of them:
+/// the floor of the confirmed MAE.
 fn truth_floor(root: &Path) -> anyhow::Result<()> {
     let path = root.join("calibration/checks/budget_4param.toml");
     let cal = drumcal::calibrate::config::Calibration::load(&path)?;
@@ -129,25 +132,54 @@ fn truth_floor(root: &Path) -> anyhow::Result<()> {
         set_parameter(&mut truth, k, v);
     }
     let cache = root.join("results/cache");
-    let mut errors = Vec::new();
-    for p in &cal.points {
-        let bed = point::bed(p, &cal.material, &cal.simulation, Some(&cache))
-            .map_err(anyhow::Error::msg)?;
-        let r = point::simulate(p, &cal.material, &truth, &bed, &cal.simulation, None);
-        let Some(a) = r.angle_deg else {
-            anyhow::bail!("{}: no angle at the truth: {:?}", p.name, r.error);
+    let mut sums = vec![0.0; cal.points.len()];
+    let beds = 1 + cal.solver.confirm_beds * usize::from(cal.solver.confirm_candidates > 0);
+    for k in 0..beds as u64 {
+        let sim = drumcal::calibrate::config::SimulationSpec {
+            seed: cal.simulation.seed + k,
+            ..cal.simulation.clone()
         };
-        let e = (a - p.measured_mean_deg).abs();
+        let mut errors = Vec::new();
+        for (i, p) in cal.points.iter().enumerate() {
+            let bed =
+                point::bed(p, &cal.material, &sim, Some(&cache)).map_err(anyhow::Error::msg)?;
+            let r = point::simulate(p, &cal.material, &truth, &bed, &sim, None);
+            let Some(a) = r.angle_deg else {
+                anyhow::bail!("{}: no angle at the truth: {:?}", p.name, r.error);
+            };
+            let e = (a - p.measured_mean_deg).abs();
+            println!(
+                "bed seed {}: {}: measured {:.2} deg, simulated at the truth {a:.2} deg, error \
+                 {e:.2} deg",
+                sim.seed, p.name, p.measured_mean_deg
+            );
+            errors.push(e);
+            sums[i] += a;
+        }
         println!(
-            "{}: measured {:.2} deg, simulated at the truth {a:.2} deg, error {e:.2} deg",
-            p.name, p.measured_mean_deg
+            "MAE at the truth on the beds of seed {}: {:.3} deg{}",
+            sim.seed,
+            errors.iter().sum::<f64>() / errors.len() as f64,
+            if k == 0 {
+                " (the floor of the search's best)"
+            } else {
+                ""
+            }
         );
-        errors.push(e);
     }
-    println!(
-        "MAE at the truth (the floor of this check): {:.3} deg",
-        errors.iter().sum::<f64>() / errors.len() as f64
-    );
+    if beds > 1 {
+        let mae = cal
+            .points
+            .iter()
+            .zip(&sums)
+            .map(|(p, s)| (s / beds as f64 - p.measured_mean_deg).abs())
+            .sum::<f64>()
+            / cal.points.len() as f64;
+        println!(
+            "MAE at the truth of the angles averaged over the {beds} beds (the floor of the \
+             confirmed MAE): {mae:.3} deg"
+        );
+    }
     Ok(())
 }
 
@@ -167,7 +199,7 @@ fn report(root: &Path, dir: &Path) -> anyhow::Result<()> {
     let mut curve = Vec::new();
     for l in lines {
         let f: Vec<&str> = l.split(',').collect();
-        if f[phase] == "sensitivity" {
+        if f[phase] != "design" && f[phase] != "solver" {
             continue;
         }
         best = best.min(f[mae].parse().unwrap_or(f64::INFINITY));

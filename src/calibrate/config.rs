@@ -28,6 +28,8 @@
 //! [solver]
 //! method = "nelder-mead"                      # or "particle-swarm"
 //! evaluations = 60
+//! confirm_candidates = 3                      # best 3 again on more beds (default 0: off)
+//! confirm_beds = 3                            # fill seeds seed + 1 ... seed + 3
 //!
 //! [simulation]
 //! warmup_s = 1.0
@@ -214,6 +216,15 @@ pub struct SolverSpec {
     /// (in log space for log parameters).
     #[serde(default = "default_sens_step")]
     pub sensitivity_step: f64,
+    /// After the search, evaluate this many of its best distinct points again on
+    /// `confirm_beds` more settled beds (filled with seeds `[simulation] seed + 1, + 2, ...`)
+    /// and report the one whose angles, averaged over all the beds, score best (0: off, the
+    /// search's best is reported). Outside the budget, like the sensitivity probes.
+    #[serde(default)]
+    pub confirm_candidates: usize,
+    /// More beds for the confirmation (default 2).
+    #[serde(default = "default_confirm_beds")]
+    pub confirm_beds: usize,
 }
 
 fn default_evaluations() -> usize {
@@ -234,6 +245,9 @@ fn default_true() -> bool {
 fn default_sens_step() -> f64 {
     0.1
 }
+fn default_confirm_beds() -> usize {
+    2
+}
 
 impl Default for SolverSpec {
     fn default() -> Self {
@@ -247,6 +261,8 @@ impl Default for SolverSpec {
             tolerance_deg: default_tolerance(),
             sensitivity: true,
             sensitivity_step: default_sens_step(),
+            confirm_candidates: 0,
+            confirm_beds: default_confirm_beds(),
         }
     }
 }
@@ -541,6 +557,15 @@ impl CalibrationFile {
                  (0, 0.5]"
                     .into(),
             ));
+        }
+        if s.confirm_candidates > s.evaluations || (s.confirm_candidates > 0 && s.confirm_beds == 0)
+        {
+            return Err(err(format!(
+                "[solver] confirm_candidates = {} and confirm_beds = {}: give at most the budget \
+                 ({}) of candidates and at least 1 bed, or confirm_candidates = 0 to skip the \
+                 confirmation",
+                s.confirm_candidates, s.confirm_beds, s.evaluations
+            )));
         }
         let sim = &self.simulation;
         if !(finite_positive(sim.measure_s)

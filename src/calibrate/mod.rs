@@ -8,9 +8,12 @@
 //! - [`store`]: every point evaluation on disk under a hash of its inputs (resume, no rework).
 //! - [`objective`]: the argmin `CostFunction` (MAE in degrees, penalties, budget).
 //! - [`space`]: the unit cube, log space for rolling friction, the Latin-hypercube design.
-//! - [`solve`]: design -> Nelder–Mead or particle swarm -> sensitivity -> [`report`].
+//! - [`confirm`]: the search's best candidates again on more beds; the best on average wins.
+//! - [`solve`]: design -> Nelder–Mead or particle swarm -> confirmation -> sensitivity ->
+//!   [`report`].
 
 pub mod config;
+pub mod confirm;
 pub mod objective;
 pub mod point;
 pub mod report;

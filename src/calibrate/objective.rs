@@ -29,6 +29,15 @@ pub enum Phase {
     Solver,
     /// Around the optimum, for the sensitivity note (outside the budget).
     Sensitivity,
+    /// A best candidate of the search on another settled bed (outside the budget).
+    Confirm,
+}
+
+impl Phase {
+    /// Part of the search: counts against the budget and may be its best.
+    pub fn in_search(self) -> bool {
+        matches!(self, Phase::Design | Phase::Solver)
+    }
 }
 
 /// One evaluation of the objective.
@@ -58,6 +67,10 @@ pub struct Evaluation {
     pub wall_s: f64,
     /// Errors of failed points, `point: message`.
     pub errors: Vec<String>,
+    /// Fill seed of the beds when they are not the search's (`[simulation] seed`): the
+    /// confirmation's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bed_seed: Option<u64>,
 }
 
 /// Prints a line above the progress bar, or on stderr when the bar is hidden (not a terminal).
@@ -74,13 +87,17 @@ pub fn say(pb: &ProgressBar, msg: String) {
 #[error("evaluation budget of {0} spent")]
 pub struct BudgetSpent(pub usize);
 
+/// Settled beds, one per operating point, each with its cache key.
+pub type Beds = Vec<(SettledBed, String)>;
+
 /// The objective; shared by reference with argmin.
 pub struct Objective<'a> {
     /// The calibration.
     pub cal: &'a Calibration,
     /// Search space.
     pub space: Space,
-    beds: Vec<(SettledBed, String)>,
+    /// Bed sets: the search's first, then the confirmation's, with their fill seeds.
+    beds: Vec<(Option<u64>, Beds)>,
     store: Store,
     log: Mutex<Vec<Evaluation>>,
     memo: Mutex<HashMap<Vec<u64>, f64>>,
@@ -117,7 +134,7 @@ impl<'a> Objective<'a> {
     /// `store`, appending every evaluation to `log_path` (JSON lines).
     pub fn new(
         cal: &'a Calibration,
-        beds: Vec<(SettledBed, String)>,
+        beds: Beds,
         store: Store,
         log_path: Option<&std::path::Path>,
         progress: ProgressBar,
@@ -131,7 +148,7 @@ impl<'a> Objective<'a> {
             space: Space {
                 parameters: cal.parameters.clone(),
             },
-            beds,
+            beds: vec![(None, beds)],
             store,
             log: Mutex::new(Vec::new()),
             memo: Mutex::new(HashMap::new()),
@@ -151,7 +168,7 @@ impl<'a> Objective<'a> {
             .lock()
             .expect("log lock")
             .iter()
-            .filter(|e| e.phase != Phase::Sensitivity)
+            .filter(|e| e.phase.in_search())
             .count()
     }
 
@@ -161,14 +178,29 @@ impl<'a> Objective<'a> {
             .lock()
             .expect("log lock")
             .iter()
-            .filter(|e| e.phase != Phase::Sensitivity)
+            .filter(|e| e.phase.in_search())
             .min_by(|a, b| a.score_deg.total_cmp(&b.score_deg))
             .cloned()
     }
 
-    /// Evaluates unit-cube point `u` (clamped into the cube): every operating point from the
-    /// store or simulated now. Distinct parameter vectors are evaluated once per run.
+    /// Adds a set of beds (one per point, with its cache key) filled with `seed`; returns the
+    /// index to evaluate on.
+    pub fn add_beds(&mut self, seed: u64, beds: Beds) -> usize {
+        assert_eq!(beds.len(), self.cal.points.len(), "one bed per point");
+        self.beds.push((Some(seed), beds));
+        self.beds.len() - 1
+    }
+
+    /// Evaluates unit-cube point `u` (clamped into the cube) on the search's beds: every
+    /// operating point from the store or simulated now. Distinct parameter vectors are
+    /// evaluated once per run.
     pub fn evaluate(&self, u: &[f64], phase: Phase) -> Evaluation {
+        self.evaluate_on(u, phase, 0)
+    }
+
+    /// [`Objective::evaluate`] on bed set `set` (0: the search's; see [`Objective::add_beds`]).
+    pub fn evaluate_on(&self, u: &[f64], phase: Phase, set: usize) -> Evaluation {
+        let (bed_seed, beds) = &self.beds[set];
         let values = self.space.values(u);
         let trial = self.space.material(&self.cal.material, &values);
         let parameters: BTreeMap<String, f64> = self
@@ -183,7 +215,7 @@ impl<'a> Objective<'a> {
             .cal
             .points
             .par_iter()
-            .zip(&self.beds)
+            .zip(beds)
             .map(|(p, (bed, bed_key))| {
                 let key = Store::key(p, &trial, &self.cal.simulation, bed_key);
                 if let Some(s) = self.store.get(&key) {
@@ -239,6 +271,7 @@ impl<'a> Objective<'a> {
                 t0.elapsed().as_secs_f64()
             },
             errors,
+            bed_seed: *bed_seed,
         };
         for err in &e.errors {
             say(
@@ -251,7 +284,7 @@ impl<'a> Objective<'a> {
         }
         log.push(e.clone());
         drop(log);
-        if phase != Phase::Sensitivity {
+        if phase.in_search() {
             self.progress.set_position(self.budget_used() as u64);
             if let Some(b) = self.best() {
                 self.progress.set_message(format!(

@@ -10,6 +10,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::config::Calibration;
+use super::confirm::Confirmation;
 use super::objective::{Evaluation, Phase};
 use super::solve::Outcome;
 use super::space::Space;
@@ -92,6 +93,8 @@ struct CalibrationJson<'a> {
     evaluations_computed: usize,
     evaluations_reused: usize,
     wall_s: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    confirmation: Option<&'a Confirmation>,
 }
 
 /// MAE per plot of an evaluation (points that failed are left out).
@@ -133,7 +136,7 @@ pub struct NoiseNearBest {
 pub fn noise_near_best(evals: &[Evaluation], best: &Evaluation) -> Option<NoiseNearBest> {
     let near: Vec<f64> = evals
         .iter()
-        .filter(|e| e.phase != Phase::Sensitivity)
+        .filter(|e| e.phase.in_search())
         .filter(|e| {
             e.unit.len() == best.unit.len()
                 && e.unit
@@ -164,19 +167,39 @@ fn opt(x: Option<f64>, digits: usize) -> String {
 }
 
 /// The MAE tables as Markdown, with the noise of the objective near the best point when the
-/// search sampled it (`noise_near_best`).
-pub fn mae_markdown(cal: &Calibration, best: &Evaluation, evals: &[Evaluation]) -> String {
+/// search sampled it (`noise_near_best`) and the confirmation on more beds when there was one.
+pub fn mae_markdown(
+    cal: &Calibration,
+    best: &Evaluation,
+    evals: &[Evaluation],
+    confirmation: Option<&Confirmation>,
+) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
         "# Calibration {}: measured vs simulated angles\n",
         cal.name
     );
-    let _ = writeln!(
-        s,
-        "Best evaluation {} of the run; parameters:\n",
-        best.index
-    );
+    match confirmation {
+        None => {
+            let _ = writeln!(
+                s,
+                "Best evaluation {} of the run; parameters:\n",
+                best.index
+            );
+        }
+        Some(c) => {
+            let _ = writeln!(
+                s,
+                "Evaluation {} of the search, chosen by the confirmation (below) as the best of \
+                 {} candidates on average over {} settled beds; the simulated angles are its \
+                 means over the beds ± their standard deviation over the beds. Parameters:\n",
+                best.index,
+                c.candidates.len(),
+                c.seeds.len()
+            );
+        }
+    }
     let _ = writeln!(s, "| parameter | value |\n|---|---|");
     for (k, v) in &best.parameters {
         let _ = writeln!(s, "| {k} | {v} |");
@@ -220,6 +243,9 @@ pub fn mae_markdown(cal: &Calibration, best: &Evaluation, evals: &[Evaluation]) 
         opt(best.mae_deg, 2),
         cal.points.len()
     );
+    if let Some(c) = confirmation {
+        confirmation_markdown(&mut s, c);
+    }
     let _ = writeln!(s, "\n## Noise of the objective near the best point\n");
     match noise_near_best(evals, best) {
         Some(nz) => {
@@ -245,6 +271,69 @@ pub fn mae_markdown(cal: &Calibration, best: &Evaluation, evals: &[Evaluation]) 
         }
     }
     s
+}
+
+fn confirmation_markdown(s: &mut String, c: &Confirmation) {
+    let seeds: Vec<String> = c.seeds.iter().map(|x| x.to_string()).collect();
+    let _ = writeln!(
+        s,
+        "\n## Confirmation on more beds\n\nThe {} best distinct points of the search, simulated \
+         again from beds filled with seeds {} (the search's first). The choice is the lowest MAE \
+         of the angles averaged over the beds (a failure on any bed is penalized).\n",
+        c.candidates.len(),
+        seeds.join(", ")
+    );
+    let _ = write!(s, "| evaluation | parameters |");
+    for x in &seeds {
+        let _ = write!(s, " MAE bed {x} (deg) |");
+    }
+    let _ = writeln!(
+        s,
+        " mean ± std (deg) | MAE of the mean angles (deg) |\n|---|---|{}---|---|",
+        "---|".repeat(seeds.len())
+    );
+    for (i, k) in c.candidates.iter().enumerate() {
+        let params: Vec<String> = k
+            .parameters
+            .iter()
+            .map(|(n, v)| format!("{n} = {v:.4e}"))
+            .collect();
+        let mark = if i == c.chosen { " **chosen**" } else { "" };
+        let _ = write!(s, "| {}{mark} | {} |", k.evaluation, params.join(", "));
+        for m in &k.mae_deg_by_bed {
+            let _ = write!(s, " {} |", opt(*m, 2));
+        }
+        let _ = writeln!(
+            s,
+            " {} | {} |",
+            mean_std(&k.mae_deg_by_bed),
+            opt(k.mae_deg, 2)
+        );
+    }
+    let first = &c.candidates[0];
+    let _ = writeln!(
+        s,
+        "\nThe search's best, evaluation {}, scored {} deg on its bed and {} on average over \
+         the beds: the bed-by-bed spread is the noise that one simulation carries.",
+        first.evaluation,
+        opt(first.mae_deg_by_bed[0], 2),
+        mean_std(&first.mae_deg_by_bed)
+    );
+}
+
+/// `mean ± std` of the values present (std only with two or more), or `-`.
+fn mean_std(x: &[Option<f64>]) -> String {
+    let v: Vec<f64> = x.iter().flatten().copied().collect();
+    if v.is_empty() {
+        return "-".into();
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return format!("{m:.2}");
+    }
+    let sd = (v.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    format!("{m:.2} ± {sd:.2}")
 }
 
 fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow::Result<()> {
@@ -293,6 +382,7 @@ fn evaluations_csv(cal: &Calibration, evals: &[Evaluation], path: &Path) -> anyh
         "mae_deg".into(),
         "reused".into(),
         "wall_s".into(),
+        "bed_seed".into(),
     ]);
     head.extend(cal.points.iter().map(|p| format!("angle:{}", p.name)));
     w.write_record(&head)?;
@@ -308,6 +398,7 @@ fn evaluations_csv(cal: &Calibration, evals: &[Evaluation], path: &Path) -> anyh
             e.mae_deg.map_or(String::new(), |v| v.to_string()),
             e.reused.to_string(),
             format!("{:.3}", e.wall_s),
+            e.bed_seed.map_or(String::new(), |v| v.to_string()),
         ]);
         row.extend(
             e.angles
@@ -444,10 +535,7 @@ pub fn plot_angles(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow:
 
 /// The score of every evaluation and the running best.
 pub fn plot_objective(evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
-    let used: Vec<&Evaluation> = evals
-        .iter()
-        .filter(|e| e.phase != Phase::Sensitivity)
-        .collect();
+    let used: Vec<&Evaluation> = evals.iter().filter(|e| e.phase.in_search()).collect();
     let n = used.len().max(1) as f64;
     let ymax = used
         .iter()
@@ -514,6 +602,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
         evaluations_computed: o.evaluations.len() - reused,
         evaluations_reused: reused,
         wall_s: o.wall_s,
+        confirmation: o.confirmation.as_ref(),
     };
     let p = dir.join("calibration.json");
     std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")?;
@@ -543,7 +632,10 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
     std::fs::write(&p, header + &fitted.to_toml())?;
     files.push(p);
     let p = dir.join("mae.md");
-    std::fs::write(&p, mae_markdown(cal, best, &o.evaluations))?;
+    std::fs::write(
+        &p,
+        mae_markdown(cal, best, &o.evaluations, o.confirmation.as_ref()),
+    )?;
     files.push(p);
     let p = dir.join("mae.csv");
     mae_csv(cal, best, &p)?;
@@ -583,6 +675,7 @@ mod tests {
             reused: false,
             wall_s: 0.0,
             errors: vec![],
+            bed_seed: None,
         }
     }
 

@@ -12,8 +12,9 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::SeedableRng;
 use rayon::prelude::*;
 
-use super::config::{Calibration, Method};
-use super::objective::{BudgetSpent, Cost, Evaluation, Objective, Phase, say};
+use super::config::{Calibration, Method, SimulationSpec};
+use super::confirm::{self, Confirmation};
+use super::objective::{Beds, BudgetSpent, Cost, Evaluation, Objective, Phase, say};
 use super::point;
 use super::report::{self, Sensitivity, SensitivityRow};
 use super::space::{latin_hypercube, random_vector};
@@ -44,6 +45,9 @@ pub struct Outcome {
     pub evaluations: Vec<Evaluation>,
     /// Sensitivity near the optimum.
     pub sensitivity: Option<Sensitivity>,
+    /// The confirmation on more beds (`[solver] confirm_candidates > 0`); `best` is then its
+    /// chosen candidate with the angles averaged over the beds.
+    pub confirmation: Option<Confirmation>,
     /// Wall time, s.
     pub wall_s: f64,
     /// Files written.
@@ -72,33 +76,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         );
     }
     let stored = store.len();
-    let sim = &cal.simulation;
-    // Settled beds, one per point (identical ones come from the cache after the first).
-    let pb = bar(
-        cal.points.len() as u64,
-        opts.progress,
-        "{spinner} settling beds {pos}/{len} [{elapsed_precise}]",
-    );
-    let beds = cal
-        .points
-        .par_iter()
-        .map(|p| {
-            let b = point::bed(p, &cal.material, sim, Some(&opts.cache));
-            pb.inc(1);
-            b.map(|b| {
-                let k = bed_key(
-                    &p.geometry,
-                    &cal.material,
-                    p.particles,
-                    sim.seed,
-                    point::time_step(p, &cal.material, sim),
-                );
-                (b, k)
-            })
-        })
-        .collect::<Result<Vec<_>, String>>()
-        .map_err(anyhow::Error::msg)?;
-    pb.finish_and_clear();
+    let beds = settle_beds(cal, &cal.simulation, opts)?;
 
     let budget = cal.solver.evaluations;
     let pb = bar(
@@ -116,7 +94,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
             ),
         );
     }
-    let obj = Objective::new(
+    let mut obj = Objective::new(
         cal,
         beds,
         store,
@@ -170,24 +148,119 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         }
     }
     pb.finish_and_clear();
-    let best = obj
+    let search_best = obj
         .best()
         .ok_or_else(|| anyhow::anyhow!("no evaluation was made"))?;
+    let (best, confirmation) = if cal.solver.confirm_candidates > 0 {
+        let c = confirmation(&mut obj, opts)?;
+        let chosen = obj
+            .evaluations()
+            .into_iter()
+            .find(|e| e.index == c.chosen().evaluation)
+            .expect("the chosen candidate is a logged evaluation");
+        (chosen, Some(c))
+    } else {
+        (search_best, None)
+    };
     let sensitivity = cal
         .solver
         .sensitivity
         .then(|| sensitivity(&obj, &best, opts.progress));
     let evaluations = obj.evaluations();
+    let best = match &confirmation {
+        Some(c) => c.reported(&best),
+        None => best,
+    };
     let mut outcome = Outcome {
         name: cal.name.clone(),
         best,
         evaluations,
         sensitivity,
+        confirmation,
         wall_s: t0.elapsed().as_secs_f64(),
         files: Vec::new(),
     };
     outcome.files = report::write_all(cal, &outcome, &opts.out)?;
     Ok(outcome)
+}
+
+/// Settled beds of every point filled with `sim.seed`, with their cache keys (identical ones
+/// come from the cache after the first).
+fn settle_beds(cal: &Calibration, sim: &SimulationSpec, opts: &RunOptions) -> anyhow::Result<Beds> {
+    let pb = bar(
+        cal.points.len() as u64,
+        opts.progress,
+        &format!(
+            "{{spinner}} settling beds (seed {}) {{pos}}/{{len}} [{{elapsed_precise}}]",
+            sim.seed
+        ),
+    );
+    let beds = cal
+        .points
+        .par_iter()
+        .map(|p| {
+            let b = point::bed(p, &cal.material, sim, Some(&opts.cache));
+            pb.inc(1);
+            b.map(|b| {
+                let k = bed_key(
+                    &p.geometry,
+                    &cal.material,
+                    p.particles,
+                    sim.seed,
+                    point::time_step(p, &cal.material, sim),
+                );
+                (b, k)
+            })
+        })
+        .collect::<Result<Vec<_>, String>>()
+        .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    Ok(beds)
+}
+
+/// Evaluates the best `confirm_candidates` of the search on `confirm_beds` more bed sets
+/// (fill seeds `seed + 1, ...`) and chooses the best on average ([`confirm`]).
+fn confirmation(obj: &mut Objective, opts: &RunOptions) -> anyhow::Result<Confirmation> {
+    let cal = obj.cal;
+    let cands = confirm::candidates(&obj.evaluations(), cal.solver.confirm_candidates);
+    let mut seeds = vec![cal.simulation.seed];
+    let mut sets = Vec::new();
+    for k in 1..=cal.solver.confirm_beds as u64 {
+        let sim = SimulationSpec {
+            seed: cal.simulation.seed.wrapping_add(k),
+            ..cal.simulation.clone()
+        };
+        let beds = settle_beds(cal, &sim, opts)?;
+        sets.push(obj.add_beds(sim.seed, beds));
+        seeds.push(sim.seed);
+    }
+    let pb = bar(
+        (cands.len() * sets.len()) as u64,
+        opts.progress,
+        "{spinner} [{elapsed_precise}] confirmation {pos}/{len} {wide_bar} {msg} ETA {eta}",
+    );
+    let mut combined = Vec::new();
+    for c in &cands {
+        let others: Vec<Evaluation> = sets
+            .iter()
+            .map(|&set| {
+                let e = obj.evaluate_on(&c.unit, Phase::Confirm, set);
+                pb.inc(1);
+                e
+            })
+            .collect();
+        let m = confirm::combine(cal, c, &others);
+        pb.set_message(format!(
+            "evaluation {}: MAE {:.2} on its bed, {:.2} averaged over {} beds",
+            c.index,
+            c.mae_deg.unwrap_or(c.score_deg),
+            m.mae_deg.unwrap_or(m.score_deg),
+            seeds.len()
+        ));
+        combined.push(m);
+    }
+    pb.finish_and_clear();
+    Ok(confirm::choose(seeds, combined))
 }
 
 /// Central (or one-sided at a bound) differences of every simulated angle with respect to

@@ -165,6 +165,13 @@ fn calibration_file_errors_name_the_field() {
             "evaluations = 2 is too small",
         ),
         (
+            format!(
+                "{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n[solver]\n\
+                 confirm_candidates = 2\nconfirm_beds = 0\n"
+            ),
+            "confirm_candidates = 2 and confirm_beds = 0",
+        ),
+        (
             format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n")
                 .replace("fill = 0.2", "fill = 20"),
             "fill = 20 must be a fraction",
@@ -207,10 +214,15 @@ fn batch_writes_one_result_per_file_and_a_combined_summary() {
     let dir = tempfile::tempdir().unwrap();
     // The wet file uses the particle swarm (3 particles, budget 6: the design and at most one
     // more swarm's worth; a particle pushed onto a bound that was already simulated is not
-    // simulated again).
+    // simulated again). The dry file confirms its 2 best points on 1 more bed.
     let files: Vec<String> = [("dry", 28.0, "nelder-mead", 3), ("wet", 33.0, "particle-swarm", 6)]
         .iter()
         .map(|(m, angle, method, evals)| {
+            let confirm = if *m == "dry" {
+                "confirm_candidates = 2\nconfirm_beds = 1\n"
+            } else {
+                ""
+            };
             let p = dir.path().join(format!("{m}.toml"));
             std::fs::write(
                 &p,
@@ -218,7 +230,7 @@ fn batch_writes_one_result_per_file_and_a_combined_summary() {
                     "material = \"{m}\"\n[[experiment]]\n{DRUM}\nfill = 0.2\nrpm = 12.0\n\
                      measured = {{ mean_deg = {angle}, std_deg = 1.0 }}\n[parameters]\n\
                      sliding_friction_pp = {{ min = 0.2, max = 0.7 }}\n[solver]\nmethod = \"{method}\"\n\
-                     evaluations = {evals}\n\
+                     evaluations = {evals}\n{confirm}\
                      sensitivity = false\n[simulation]\nwarmup_s = 0.2\nmeasure_s = 0.2\n\
                      frame_size = 200\n"
                 ),
@@ -230,14 +242,60 @@ fn batch_writes_one_result_per_file_and_a_combined_summary() {
     let out = dir.path().join("results");
     let (code, stdout, stderr) = calibrate(dir.path(), &[&files[0], &files[1]], &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
-    for (m, evals) in [("dry", 3..=3), ("wet", 4..=6)] {
+    // The dry run: 3 in the budget and 2 confirmations.
+    for (m, evals) in [("dry", 5..=5), ("wet", 4..=6)] {
         let j: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(out.join(m).join("calibration.json")).unwrap(),
         )
         .unwrap();
         let n = j["evaluations"].as_u64().unwrap();
         assert!(evals.contains(&n), "{m}: {j}");
+        assert_eq!(j.get("confirmation").is_some(), m == "dry", "{m}: {j}");
     }
+    // The confirmation: 2 candidates on the search bed (seed 1) and on a bed of seed 2; the
+    // reported parameters and MAE are the chosen candidate's, its angles averaged over both.
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("dry/calibration.json")).unwrap())
+            .unwrap();
+    let c = &j["confirmation"];
+    assert_eq!(c["seeds"], serde_json::json!([1, 2]), "{c}");
+    let cands = c["candidates"].as_array().unwrap();
+    assert_eq!(cands.len(), 2, "{c}");
+    let chosen = &cands[c["chosen"].as_u64().unwrap() as usize];
+    assert_eq!(chosen["parameters"], j["parameters"], "{j}");
+    assert_eq!(chosen["mae_deg"], j["mae_deg"], "{j}");
+    for k in cands {
+        assert_eq!(k["mae_deg_by_bed"].as_array().unwrap().len(), 2, "{k}");
+        assert!(k["score_deg"].as_f64().unwrap() >= chosen["score_deg"].as_f64().unwrap());
+    }
+    let by_bed: Vec<f64> = chosen["mae_deg_by_bed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let angle = chosen["angles_deg"][0].as_f64().unwrap();
+    // One point: the MAE of the mean angle lies between the per-bed errors' extremes.
+    let mae = j["mae_deg"].as_f64().unwrap();
+    assert!(((angle - 28.0).abs() - mae).abs() < 1e-9, "{j}");
+    assert!(mae <= by_bed[0].max(by_bed[1]) + 1e-9, "{j}");
+    let md = std::fs::read_to_string(out.join("dry/mae.md")).unwrap();
+    assert!(md.contains("## Confirmation on more beds"), "{md}");
+    assert!(md.contains("**chosen**"), "{md}");
+    let csv = std::fs::read_to_string(out.join("dry/evaluations.csv")).unwrap();
+    assert_eq!(
+        csv.lines().filter(|l| l.contains(",confirm,")).count(),
+        2,
+        "{csv}"
+    );
+    // A re-run of the dry file computes nothing, confirmation included.
+    let (code, stdout, stderr) = calibrate(dir.path(), &[&files[0]], &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let k: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("dry/calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(k["evaluations_computed"].as_u64(), Some(0), "{k}");
+    assert_eq!(k["confirmation"], j["confirmation"]);
     // The swarm is reproducible: a second run from scratch evaluates the same vectors in the
     // same order with the same scores (only the wall time may differ).
     let again = dir.path().join("again");

@@ -323,6 +323,93 @@ pub struct GatherInput<'a> {
     pub fuse_next: bool,
 }
 
+/// `gravity` plus the forces of `slots`, and the sum of their torques, each component summed in
+/// slot order (as `f += s.force` would): six independent sums the compiler packs two or four
+/// wide, where `Vector3` additions stay scalar.
+#[inline(always)]
+fn sum_slots(gravity: Vector3<f64>, slots: &[PairSlot]) -> (Vector3<f64>, Vector3<f64>) {
+    let mut acc = [gravity.x, gravity.y, gravity.z, 0.0, 0.0, 0.0];
+    for s in slots {
+        let v = [
+            s.force.x, s.force.y, s.force.z, s.torque.x, s.torque.y, s.torque.z,
+        ];
+        for c in 0..6 {
+            acc[c] += v[c];
+        }
+    }
+    (
+        Vector3::new(acc[0], acc[1], acc[2]),
+        Vector3::new(acc[3], acc[4], acc[5]),
+    )
+}
+
+/// What the wall contacts of one particle need of it.
+struct WallParticle {
+    x: Vector3<f64>,
+    r: f64,
+    v: Vector3<f64>,
+    w: Vector3<f64>,
+    mass: f64,
+    inv_inertia: f64,
+    material: u16,
+}
+
+/// The contacts of particle `me` with its candidate walls `cands`, in order: adds each one's
+/// force and torque to `f` and `t`, its overlap ratio to `worst`, and replaces the particle's
+/// wall history `hist` (springs keyed by wall and feature). Returns whether it touched more
+/// than `MAX_WALL_CONTACTS` features. Out of line: most particles have no wall candidate, and
+/// the gather loop keeps its registers for them.
+#[inline(never)]
+fn wall_contacts(
+    inp: &GatherInput,
+    cands: &[u16],
+    me: &WallParticle,
+    hist: &mut WallHistory,
+    f: &mut Vector3<f64>,
+    t: &mut Vector3<f64>,
+    worst: &mut f64,
+) -> bool {
+    let (x, r, v, w) = (me.x, me.r, me.v, me.w);
+    let mut keys = [0u32; MAX_WALL_CONTACTS];
+    let mut springs = [Vector3::zeros(); MAX_WALL_CONTACTS];
+    let mut count = 0usize;
+    let mut overflow = false;
+    let old = &*hist;
+    for &wi in cands {
+        let wall = &inp.walls[wi as usize];
+        let params = inp.table.get(me.material as usize, wall.material);
+        wall.contacts(&x, r, |hit| {
+            let key = ((wi as u32) << 16) | hit.feature;
+            let mut spring = old.find(key);
+            let n = hit.normal;
+            let cp = ContactPoint {
+                normal: n,
+                overlap: hit.overlap,
+                r_eff: r,
+                m_eff: me.mass,
+                inv_inertia_sum: me.inv_inertia,
+                v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
+                w_rel: w - wall.motion.omega(),
+            };
+            let cf = resolve(params, &cp, &mut spring, inp.dt);
+            *f += cf.force;
+            *t += cf.rolling - n.cross(&cf.tangential) * r;
+            *worst = worst.max(hit.overlap / r);
+            if count < MAX_WALL_CONTACTS {
+                keys[count] = key;
+                springs[count] = spring;
+                count += 1;
+            } else {
+                overflow = true;
+            }
+        });
+    }
+    hist.len = count as u8;
+    hist.keys[..count].copy_from_slice(&keys[..count]);
+    hist.springs[..count].copy_from_slice(&springs[..count]);
+    overflow
+}
+
 /// `a[lo..lo + len]`: one task's share of a per-particle array.
 #[inline(always)]
 fn part<T>(a: &[T], lo: usize, len: usize) -> &[T] {
@@ -393,14 +480,10 @@ pub fn gather_walls_kick(
             let wall_start = part(&inp.nb.wall_start, lo, len + 1);
             for k in 0..len {
                 let i = lo + k;
-                let (mut f, mut t) = (mass[k] * inp.gravity, Vector3::zeros());
                 let mut worst = pair_ratios.as_ref().map_or(0.0, |w| w[i]);
                 let g0 = gather_start[k] as usize;
                 let g1 = gather_start[k + 1] as usize;
-                for s in &inp.slots[g0..g1] {
-                    f += s.force;
-                    t += s.torque;
-                }
+                let (mut f, mut t) = sum_slots(mass[k] * inp.gravity, &inp.slots[g0..g1]);
                 // Wall contacts, with their histories keyed by (wall, feature). Most particles
                 // have no wall within the skin: they skip this, and their history (232 bytes) is
                 // neither read nor written. Such a history is empty: a contact of the last step
@@ -414,43 +497,24 @@ pub fn gather_walls_kick(
                     "particle {i}: stale wall history"
                 );
                 if w0 < w1 {
-                    let old = &hist[k];
-                    let mut keys = [0u32; MAX_WALL_CONTACTS];
-                    let mut springs = [Vector3::zeros(); MAX_WALL_CONTACTS];
-                    let mut count = 0usize;
-                    for &wi in &inp.nb.walls[w0..w1] {
-                        let wall = &inp.walls[wi as usize];
-                        let params = inp.table.get(material[k] as usize, wall.material);
-                        wall.contacts(&x, r, |hit| {
-                            let key = ((wi as u32) << 16) | hit.feature;
-                            let mut spring = old.find(key);
-                            let n = hit.normal;
-                            let cp = ContactPoint {
-                                normal: n,
-                                overlap: hit.overlap,
-                                r_eff: r,
-                                m_eff: mass[k],
-                                inv_inertia_sum: inv_inertia[k],
-                                v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
-                                w_rel: w - wall.motion.omega(),
-                            };
-                            let cf = resolve(params, &cp, &mut spring, inp.dt);
-                            f += cf.force;
-                            t += cf.rolling - n.cross(&cf.tangential) * r;
-                            worst = worst.max(hit.overlap / r);
-                            if count < MAX_WALL_CONTACTS {
-                                keys[count] = key;
-                                springs[count] = spring;
-                                count += 1;
-                            } else {
-                                overflow = true;
-                            }
-                        });
-                    }
-                    let h = &mut hist[k];
-                    h.len = count as u8;
-                    h.keys[..count].copy_from_slice(&keys[..count]);
-                    h.springs[..count].copy_from_slice(&springs[..count]);
+                    let me = WallParticle {
+                        x,
+                        r,
+                        v,
+                        w,
+                        mass: mass[k],
+                        inv_inertia: inv_inertia[k],
+                        material: material[k],
+                    };
+                    overflow = wall_contacts(
+                        inp,
+                        &inp.nb.walls[w0..w1],
+                        &me,
+                        &mut hist[k],
+                        &mut f,
+                        &mut t,
+                        &mut worst,
+                    );
                 }
                 let dv = f * (inv_mass[k] * inp.half_kick);
                 let dw = t * (inv_inertia[k] * inp.half_kick);

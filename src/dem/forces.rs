@@ -10,6 +10,8 @@
 //! This gather form needs no atomics and no per-thread buffers, and every sum runs in the same
 //! order at any thread count: results are bit-identical for any rayon pool size.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -19,6 +21,22 @@ use super::neighbours::{Neighbours, PairStatic};
 use super::pair_kernel::{LANES, ParamSource, param_source, touching_pairs};
 use super::particles::Particles;
 use super::walls::{MAX_WALL_CONTACTS, Wall};
+
+/// Whether the AVX2 builds of the pair and gather stages may run (see [`allow_avx2`]).
+static AVX2_ALLOWED: AtomicBool = AtomicBool::new(true);
+
+/// Allows (the default) or forbids the AVX2 builds of the two force stages. Both builds give
+/// the same bits; forbidding them is for tests and A/B timings of that claim.
+pub fn allow_avx2(allowed: bool) {
+    AVX2_ALLOWED.store(allowed, Ordering::Relaxed);
+}
+
+/// The AVX2 builds run: allowed and the CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn avx2() -> bool {
+    AVX2_ALLOWED.load(Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2")
+}
 
 /// Work items per rayon task for `n` items: about eight tasks per thread, so the threads end
 /// together, and never so small that scheduling dominates. Every item is independent, so the
@@ -210,7 +228,7 @@ impl PairChunk<'_> {
         live: &mut [bool],
     ) -> f64 {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if avx2() {
             // SAFETY: the CPU has AVX2 (checked just above).
             return unsafe { self.run_avx2(params, springs, live) };
         }
@@ -410,6 +428,176 @@ fn wall_contacts(
     overflow
 }
 
+/// What every gather task reads.
+struct GatherShared<'a> {
+    inp: &'a GatherInput<'a>,
+    pair_ratios: Option<&'a [f64]>,
+    reference: &'a [Vector3<f64>],
+    radius: &'a [f64],
+    mass: &'a [f64],
+    inv_mass: &'a [f64],
+    inv_inertia: &'a [f64],
+    material: &'a [u16],
+    ch: usize,
+}
+
+/// One gather task's share of the per-particle arrays it writes.
+struct GatherShare<'s> {
+    vel: &'s mut [Vector3<f64>],
+    omg: &'s mut [Vector3<f64>],
+    frc: &'s mut [Vector3<f64>],
+    trq: &'s mut [Vector3<f64>],
+    hist: &'s mut [WallHistory],
+    position: &'s mut [Vector3<f64>],
+}
+
+impl GatherShared<'_> {
+    /// `run` compiled for AVX2 (the slot sums four wide); the same operations, so the same
+    /// bits as `run` on any CPU.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&self, c: usize, share: GatherShare) -> (Option<Fault>, f64) {
+        self.run(c, share)
+    }
+
+    /// `run_avx2` where the CPU has AVX2, else `run`.
+    fn dispatch(&self, c: usize, share: GatherShare) -> (Option<Fault>, f64) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.run_avx2(c, share) };
+        }
+        self.run(c, share)
+    }
+
+    /// Task `c` (particles from `c * ch`): the first fault and the largest squared
+    /// displacement of the fused drift.
+    #[inline(always)]
+    fn run(&self, c: usize, share: GatherShare) -> (Option<Fault>, f64) {
+        let GatherShare {
+            vel,
+            omg,
+            frc,
+            trq,
+            hist,
+            position,
+        } = share;
+        let (inp, ch, dt) = (self.inp, self.ch, self.inp.dt);
+        let (reference, radius, mass, inv_mass, inv_inertia, material) = (
+            self.reference,
+            self.radius,
+            self.mass,
+            self.inv_mass,
+            self.inv_inertia,
+            self.material,
+        );
+        let mut fault = None;
+        let mut moved = 0.0_f64;
+        // This task's particles in every per-particle array, cut once (no per-access
+        // bounds checks in the loop).
+        let (lo, len) = (c * ch, vel.len());
+        let position = &mut position[..len];
+        let reference = if inp.fuse_next {
+            part(reference, lo, len)
+        } else {
+            &[]
+        };
+        let (radius, mass, inv_mass, inv_inertia, material) = (
+            part(radius, lo, len),
+            part(mass, lo, len),
+            part(inv_mass, lo, len),
+            part(inv_inertia, lo, len),
+            part(material, lo, len),
+        );
+        let gather_start = part(&inp.nb.gather_start, lo, len + 1);
+        let wall_start = part(&inp.nb.wall_start, lo, len + 1);
+        for k in 0..len {
+            let i = lo + k;
+            let mut worst = self.pair_ratios.map_or(0.0, |w| w[i]);
+            let g0 = gather_start[k] as usize;
+            let g1 = gather_start[k + 1] as usize;
+            let (mut f, mut t) = sum_slots(mass[k] * inp.gravity, &inp.slots[g0..g1]);
+            // Wall contacts, with their histories keyed by (wall, feature). Most particles
+            // have no wall within the skin: they skip this, and their history (232 bytes) is
+            // neither read nor written. Such a history is empty: a contact of the last step
+            // leaves its wall within the skin, so the wall is a candidate after any rebuild.
+            let (x, r, v, w) = (position[k], radius[k], vel[k], omg[k]);
+            let w0 = wall_start[k] as usize;
+            let w1 = wall_start[k + 1] as usize;
+            let mut overflow = false;
+            debug_assert!(
+                w0 < w1 || hist[k].is_empty(),
+                "particle {i}: stale wall history"
+            );
+            if w0 < w1 {
+                let me = WallParticle {
+                    x,
+                    r,
+                    v,
+                    w,
+                    mass: mass[k],
+                    inv_inertia: inv_inertia[k],
+                    material: material[k],
+                };
+                overflow = wall_contacts(
+                    inp,
+                    &inp.nb.walls[w0..w1],
+                    &me,
+                    &mut hist[k],
+                    &mut f,
+                    &mut t,
+                    &mut worst,
+                );
+            }
+            let dv = f * (inv_mass[k] * inp.half_kick);
+            let dw = t * (inv_inertia[k] * inp.half_kick);
+            let (vn, wn) = (v + dv, w + dw);
+            if inp.fuse_next {
+                // The next step's opening half kick and drift, as `kick_drift` does them
+                // (its half kick is this one's: `half_kick` = dt / 2 when fused).
+                let vh = vn + dv;
+                vel[k] = vh;
+                omg[k] = wn + dw;
+                let xn = x + vh * dt;
+                // A blown-up particle keeps its last finite position (the step fails).
+                if (xn.x + xn.y + xn.z).is_finite() {
+                    position[k] = xn;
+                }
+                moved = moved.max((xn - reference[k]).norm_squared());
+            } else {
+                vel[k] = vn;
+                omg[k] = wn;
+            }
+            frc[k] = f;
+            trq[k] = t;
+            if fault.is_none() {
+                // A sum is finite only when every term is.
+                let sum = vn.x + vn.y + vn.z + wn.x + wn.y + wn.z + x.x + x.y + x.z;
+                let reason = if !sum.is_finite() {
+                    Some("has a non-finite position or velocity".to_string())
+                } else if worst > inp.max_overlap_ratio {
+                    Some(format!(
+                        "overlaps a neighbour or wall by {:.1} % of its radius (limit {:.1} %)",
+                        100.0 * worst,
+                        100.0 * inp.max_overlap_ratio
+                    ))
+                } else if overflow {
+                    Some(format!(
+                        "touches more than {MAX_WALL_CONTACTS} wall features at once"
+                    ))
+                } else {
+                    None
+                };
+                fault = reason.map(|reason| Fault {
+                    particle: i,
+                    reason,
+                });
+            }
+        }
+        (fault, moved)
+    }
+}
+
 /// `a[lo..lo + len]`: one task's share of a per-particle array.
 #[inline(always)]
 fn part<T>(a: &[T], lo: usize, len: usize) -> &[T] {
@@ -449,6 +637,17 @@ pub fn gather_walls_kick(
         "a fused step kicks by half a step"
     );
     let ch = chunk(velocity.len());
+    let shared = GatherShared {
+        inp,
+        pair_ratios: pair_ratios.as_deref(),
+        reference,
+        radius,
+        mass,
+        inv_mass,
+        inv_inertia,
+        material,
+        ch,
+    };
     let (fault, moved) = velocity
         .par_chunks_mut(ch)
         .zip(angular_velocity.par_chunks_mut(ch))
@@ -458,110 +657,17 @@ pub fn gather_walls_kick(
         .zip(position.par_chunks_mut(ch))
         .enumerate()
         .map(|(c, (((((vel, omg), frc), trq), hist), position))| {
-            let mut fault = None;
-            let mut moved = 0.0_f64;
-            // This task's particles in every per-particle array, cut once (no per-access
-            // bounds checks in the loop).
-            let (lo, len) = (c * ch, vel.len());
-            let position = &mut position[..len];
-            let reference = if inp.fuse_next {
-                part(reference, lo, len)
-            } else {
-                &[]
-            };
-            let (radius, mass, inv_mass, inv_inertia, material) = (
-                part(radius, lo, len),
-                part(mass, lo, len),
-                part(inv_mass, lo, len),
-                part(inv_inertia, lo, len),
-                part(material, lo, len),
-            );
-            let gather_start = part(&inp.nb.gather_start, lo, len + 1);
-            let wall_start = part(&inp.nb.wall_start, lo, len + 1);
-            for k in 0..len {
-                let i = lo + k;
-                let mut worst = pair_ratios.as_ref().map_or(0.0, |w| w[i]);
-                let g0 = gather_start[k] as usize;
-                let g1 = gather_start[k + 1] as usize;
-                let (mut f, mut t) = sum_slots(mass[k] * inp.gravity, &inp.slots[g0..g1]);
-                // Wall contacts, with their histories keyed by (wall, feature). Most particles
-                // have no wall within the skin: they skip this, and their history (232 bytes) is
-                // neither read nor written. Such a history is empty: a contact of the last step
-                // leaves its wall within the skin, so the wall is a candidate after any rebuild.
-                let (x, r, v, w) = (position[k], radius[k], vel[k], omg[k]);
-                let w0 = wall_start[k] as usize;
-                let w1 = wall_start[k + 1] as usize;
-                let mut overflow = false;
-                debug_assert!(
-                    w0 < w1 || hist[k].is_empty(),
-                    "particle {i}: stale wall history"
-                );
-                if w0 < w1 {
-                    let me = WallParticle {
-                        x,
-                        r,
-                        v,
-                        w,
-                        mass: mass[k],
-                        inv_inertia: inv_inertia[k],
-                        material: material[k],
-                    };
-                    overflow = wall_contacts(
-                        inp,
-                        &inp.nb.walls[w0..w1],
-                        &me,
-                        &mut hist[k],
-                        &mut f,
-                        &mut t,
-                        &mut worst,
-                    );
-                }
-                let dv = f * (inv_mass[k] * inp.half_kick);
-                let dw = t * (inv_inertia[k] * inp.half_kick);
-                let (vn, wn) = (v + dv, w + dw);
-                if inp.fuse_next {
-                    // The next step's opening half kick and drift, as `kick_drift` does them
-                    // (its half kick is this one's: `half_kick` = dt / 2 when fused).
-                    let vh = vn + dv;
-                    vel[k] = vh;
-                    omg[k] = wn + dw;
-                    let xn = x + vh * dt;
-                    // A blown-up particle keeps its last finite position (the step fails).
-                    if (xn.x + xn.y + xn.z).is_finite() {
-                        position[k] = xn;
-                    }
-                    moved = moved.max((xn - reference[k]).norm_squared());
-                } else {
-                    vel[k] = vn;
-                    omg[k] = wn;
-                }
-                frc[k] = f;
-                trq[k] = t;
-                if fault.is_none() {
-                    // A sum is finite only when every term is.
-                    let sum = vn.x + vn.y + vn.z + wn.x + wn.y + wn.z + x.x + x.y + x.z;
-                    let reason = if !sum.is_finite() {
-                        Some("has a non-finite position or velocity".to_string())
-                    } else if worst > inp.max_overlap_ratio {
-                        Some(format!(
-                            "overlaps a neighbour or wall by {:.1} % of its radius (limit {:.1} %)",
-                            100.0 * worst,
-                            100.0 * inp.max_overlap_ratio
-                        ))
-                    } else if overflow {
-                        Some(format!(
-                            "touches more than {MAX_WALL_CONTACTS} wall features at once"
-                        ))
-                    } else {
-                        None
-                    };
-                    fault = reason.map(|reason| Fault {
-                        particle: i,
-                        reason,
-                    });
-                }
-            }
-            (fault, moved)
+            shared.dispatch(
+                c,
+                GatherShare {
+                    vel,
+                    omg,
+                    frc,
+                    trq,
+                    hist,
+                    position,
+                },
+            )
         })
         .reduce(|| (None, 0.0), |a, b| (first(a.0, b.0), a.1.max(b.1)));
     (fault, moved.sqrt())

@@ -187,6 +187,26 @@ fn steps_in_one_call_equal_single_steps_bit_for_bit() {
 }
 
 #[test]
+fn the_avx2_and_the_baseline_force_stages_agree_bit_for_bit() {
+    // Pair and gather stages (walls, lifters and fused kicks included) with and without their
+    // AVX2 builds. On a CPU without AVX2 both runs take the baseline and agree trivially.
+    let run = |avx2: bool| {
+        drumcal::dem::forces::allow_avx2(avx2);
+        let mut w = drum_world(1e7, 2e-5);
+        w.run(10_000).unwrap();
+        drumcal::dem::forces::allow_avx2(true);
+        w
+    };
+    let (a, b) = (run(true), run(false));
+    let (pairs, walls) = a.contact_count();
+    assert!(pairs > 500 && walls > 20, "{pairs} pair and {walls} wall contacts");
+    assert!(bits(&a.particles.position) == bits(&b.particles.position));
+    assert!(bits(&a.particles.velocity) == bits(&b.particles.velocity));
+    assert!(bits(&a.particles.angular_velocity) == bits(&b.particles.angular_velocity));
+    assert!(bits(&a.particles.torque) == bits(&b.particles.torque));
+}
+
+#[test]
 fn too_large_a_step_is_an_error_naming_step_and_particle() {
     let mut w = drum_world(1e7, 2e-3);
     let err = w.run(20_000).unwrap_err();

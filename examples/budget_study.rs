@@ -122,8 +122,8 @@ fn generate(root: &Path) -> anyhow::Result<()> {
 /// The objective at the truth: the calibration's own beds (starting material, its seed) run
 /// with the true coefficients. Its MAE is the floor a perfect search could reach with these
 /// beds, because the "lab" angles come from other beds (drum noise). The same on the
-/// confirmation's beds (seeds + 1, ...), and the MAE of the angles averaged over all of them:
-/// the floor of the confirmed MAE.
+/// confirmation's beds (seeds + 1, ...), and the MAE of the angles averaged over all of them
+/// (the confirmation's measure at the truth).
 fn truth_floor(root: &Path) -> anyhow::Result<()> {
     let path = root.join("calibration/checks/budget_4param.toml");
     let cal = drumcal::calibrate::config::Calibration::load(&path)?;
@@ -176,8 +176,9 @@ fn truth_floor(root: &Path) -> anyhow::Result<()> {
             .sum::<f64>()
             / cal.points.len() as f64;
         println!(
-            "MAE at the truth of the angles averaged over the {beds} beds (the floor of the \
-             confirmed MAE): {mae:.3} deg"
+            "MAE at the truth of the angles averaged over the {beds} beds (the confirmation's \
+             measure; the \"lab\" angles come from one bed and carry its noise, so a fit can \
+             score below it): {mae:.3} deg"
         );
     }
     Ok(())

@@ -124,7 +124,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     let per = |k: usize| k as f64 / world.particles.len().max(1) as f64;
     let detail = format!(
         "per particle at the end: {:.2} candidate pairs, {:.2} touching pairs, {:.2} wall \
-         contacts; stages: pairs {:.0} %, gather+walls {:.0} %, kick/drift {:.0} %, neighbour \
+         contacts; stages: pairs {:.0} %, gather+walls+kicks {:.0} %, first kick/drift {:.0} %, neighbour \
          rebuilds {:.0} %; peak memory {:.0} MB; hypervisor steal {} cores",
         per(world.candidate_pairs()),
         per(touching),

@@ -79,13 +79,14 @@ impl Energy {
 /// Wall-clock time spent in each stage of the step, s (for benchmarks and profiles).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
-    /// Opening half kick and drift.
+    /// Opening half kick and drift (of the first step of each `run`; the others are fused
+    /// into the gather).
     pub kick_drift: f64,
     /// Neighbour-list rebuilds.
     pub neighbours: f64,
     /// Pair contacts.
     pub pairs: f64,
-    /// Gather, wall contacts, closing half kick.
+    /// Gather, wall contacts, closing half kick (and the fused opening kick and drift).
     pub gather_walls: f64,
 }
 

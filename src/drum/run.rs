@@ -121,13 +121,14 @@ impl From<Energy> for EnergyReport {
 /// Stage times in the report, s.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct StageReport {
-    /// Opening half kick and drift.
+    /// Opening half kick and drift of the first step of each engine call (the others are
+    /// fused into the gather stage).
     pub kick_drift: f64,
     /// Neighbour rebuilds.
     pub neighbours: f64,
     /// Pair contacts.
     pub pairs: f64,
-    /// Gather, walls and closing kick.
+    /// Gather, walls, closing kick and (fused) the next step's opening kick and drift.
     pub gather_walls: f64,
 }
 

@@ -199,7 +199,10 @@ fn the_avx2_and_the_baseline_force_stages_agree_bit_for_bit() {
     };
     let (a, b) = (run(true), run(false));
     let (pairs, walls) = a.contact_count();
-    assert!(pairs > 500 && walls > 20, "{pairs} pair and {walls} wall contacts");
+    assert!(
+        pairs > 500 && walls > 20,
+        "{pairs} pair and {walls} wall contacts"
+    );
     assert!(bits(&a.particles.position) == bits(&b.particles.position));
     assert!(bits(&a.particles.velocity) == bits(&b.particles.velocity));
     assert!(bits(&a.particles.angular_velocity) == bits(&b.particles.angular_velocity));

@@ -151,16 +151,31 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
     let search_best = obj
         .best()
         .ok_or_else(|| anyhow::anyhow!("no evaluation was made"))?;
-    let (best, confirmation) = if cal.solver.confirm_candidates > 0 {
-        let c = confirmation(&mut obj, opts)?;
-        let chosen = obj
-            .evaluations()
-            .into_iter()
-            .find(|e| e.index == c.chosen().evaluation)
-            .expect("the chosen candidate is a logged evaluation");
-        (chosen, Some(c))
-    } else {
-        (search_best, None)
+    // A confirmation that cannot start (a bed that cannot be filled) is reported, and the
+    // search's best is written as without one: the search is not lost.
+    let confirmed = match cal.solver.confirm_candidates {
+        0 => None,
+        _ => match confirmation(&mut obj, opts) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                eprintln!(
+                    "{}: confirmation skipped, reporting the search's best: {e:#}",
+                    cal.name
+                );
+                None
+            }
+        },
+    };
+    let (best, confirmation) = match confirmed {
+        Some(c) => {
+            let chosen = obj
+                .evaluations()
+                .into_iter()
+                .find(|e| e.index == c.chosen().evaluation)
+                .expect("the chosen candidate is a logged evaluation");
+            (chosen, Some(c))
+        }
+        None => (search_best, None),
     };
     let sensitivity = cal
         .solver

@@ -125,6 +125,21 @@ fn print_outcome(cal: &Calibration, o: &Outcome, json: bool) {
     for (k, v) in &o.best.parameters {
         println!("  {k} = {v}");
     }
+    if let Some(c) = &o.confirmation {
+        let first = &c.candidates[0];
+        let fmt = |m: Option<f64>| m.map_or("-".into(), |m| format!("{m:.2}"));
+        println!(
+            "  confirmed on {} beds: evaluation {} chosen of {} candidates (MAE of its \
+             bed-averaged angles above); the search's best, evaluation {}, scored {} deg on its \
+             bed and {} averaged",
+            c.seeds.len(),
+            c.chosen().evaluation,
+            c.candidates.len(),
+            first.evaluation,
+            fmt(first.mae_deg_by_bed[0]),
+            fmt(first.mae_deg)
+        );
+    }
     if let Some(s) = &o.sensitivity {
         for w in &s.warnings {
             println!("  warning: {w}");

@@ -291,6 +291,10 @@ fn batch_writes_one_result_per_file_and_a_combined_summary() {
     // A re-run of the dry file computes nothing, confirmation included.
     let (code, stdout, stderr) = calibrate(dir.path(), &[&files[0]], &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("confirmed on 2 beds: evaluation"),
+        "{stdout}"
+    );
     let k: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("dry/calibration.json")).unwrap())
             .unwrap();

@@ -1,15 +1,18 @@
-//! The two force stages of a step.
+//! The two force stages of a step, each run in chunks on the threads of a [`Team`].
 //!
-//! 1. `pair_forces`: every candidate pair computed independently (parallel over pairs):
-//!    contact geometry, then the contact law; the pair writes its force and torque on each of
-//!    its two particles into the slot that particle reads (slots are stored in gather order).
-//! 2. `gather_walls_kick`: per particle (parallel over particles) the sum of its own contiguous
-//!    slots in pair order, its wall contacts and gravity, then the closing half kick of
-//!    velocity Verlet and the blow-up guard.
+//! 1. `pair_forces`: every candidate pair computed independently: contact geometry, then the
+//!    contact law; the pair writes its force and torque on each of its two particles into the
+//!    slot that particle reads (slots are stored in gather order).
+//! 2. `gather_walls_kick`: per particle the sum of its own contiguous slots in pair order, its
+//!    wall contacts and gravity, then the closing half kick of velocity Verlet and the blow-up
+//!    guard.
 //!
 //! This gather form needs no atomics and no per-thread buffers, and every sum runs in the same
-//! order at any thread count: results are bit-identical for any rayon pool size.
+//! order at any thread count: results are bit-identical for any rayon pool size. Chunk c of
+//! both stages covers the same particles (c's pairs (i, j) are those of its particles i), so a
+//! thread that keeps its share of chunks keeps its particles' data in its own cache.
 
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::Vector3;
@@ -20,6 +23,7 @@ use super::material::PairTable;
 use super::neighbours::{Neighbours, PairStatic};
 use super::pair_kernel::{LANES, ParamSource, param_source, touching_pairs};
 use super::particles::Particles;
+use super::team::{MaxF64, Parts, Team};
 use super::walls::{MAX_WALL_CONTACTS, Wall};
 
 /// Whether the AVX2 builds of the pair and gather stages may run (see [`allow_avx2`]).
@@ -80,11 +84,11 @@ fn pair_overlap_ratios(p: &Particles, nb: &Neighbours) -> Vec<f64> {
     worst
 }
 
-/// The gather-ordered slot array shared by the parallel pair tasks for writing.
+/// The gather-ordered slot array shared by the pair stage's chunks for writing.
 struct SlotWriter(*mut PairSlot, usize);
 
-// SAFETY: tasks write disjoint slots only (`Neighbours::slot_of` is a permutation), and nothing
-// reads the array until all pair tasks have finished.
+// SAFETY: chunks write disjoint slots only (`Neighbours::slot_of` is a permutation), and
+// nothing reads the array until the whole stage has finished.
 unsafe impl Sync for SlotWriter {}
 
 impl SlotWriter {
@@ -166,36 +170,48 @@ pub fn pair_forces(
     nb: &mut Neighbours,
     slots: &mut Vec<PairSlot>,
     dt: f64,
+    team: &Team,
 ) -> f64 {
     slots.resize(2 * nb.pairs.len(), PairSlot::default());
     let out = SlotWriter(slots.as_mut_ptr(), slots.len());
-    let out = &out;
-    let ch = chunk(nb.pairs.len());
     let params = param_source(nb.single_material, table);
-    nb.pairs
-        .par_chunks(ch)
-        .zip(nb.statics.par_chunks(ch))
-        .zip(nb.slot_of.par_chunks(ch))
-        .zip(nb.springs.par_chunks_mut(ch))
-        .zip(nb.live.par_chunks_mut(ch))
-        .map(|((((pairs, statics), slot_of), springs), live)| {
-            let chunk = PairChunk {
-                p,
-                pairs,
-                statics,
-                slot_of,
-                dt,
-                out,
-            };
-            match params {
-                Ok(uniform) => chunk.dispatch(uniform, springs, live),
-                Err(table) => chunk.dispatch(table, springs, live),
-            }
-        })
-        .reduce(|| 0.0, f64::max)
+    let m = nb.pairs.len();
+    let (pairs, statics, slot_of) = (&nb.pairs[..], &nb.statics[..m], &nb.slot_of[..m]);
+    let springs = Parts::new(&mut nb.springs[..m]);
+    let live = Parts::new(&mut nb.live[..m]);
+    let worst = MaxF64::new();
+    // Chunk c: the pairs (i, j) of the particles i of gather chunk c, so that a thread of a
+    // team computes the pairs of the particles it gathers (the pairs are sorted by i).
+    let first_pair = |i: usize| pairs.partition_point(|&[a, _]| (a as usize) < i);
+    team.for_each(p.len().div_ceil(GATHER_CHUNK), &|c| {
+        let (lo, hi) = (
+            first_pair(c * GATHER_CHUNK),
+            first_pair((c + 1) * GATHER_CHUNK),
+        );
+        let chunk = PairChunk {
+            p,
+            pairs: &pairs[lo..hi],
+            statics: &statics[lo..hi],
+            slot_of: &slot_of[lo..hi],
+            dt,
+            out: &out,
+        };
+        // SAFETY: chunk c alone takes items lo..hi of these arrays.
+        let (springs, live) = unsafe { (springs.range(lo, hi - lo), live.range(lo, hi - lo)) };
+        worst.put(match params {
+            Ok(uniform) => chunk.dispatch(uniform, springs, live),
+            Err(table) => chunk.dispatch(table, springs, live),
+        });
+    });
+    worst.get()
 }
 
-/// One rayon task's share of the candidate pairs.
+/// Particles per chunk of the gather stage (and whose pairs make a chunk of the pair stage):
+/// small enough that the threads of a team end together, large enough that taking a chunk
+/// costs nothing.
+const GATHER_CHUNK: usize = 64;
+
+/// One chunk of the candidate pairs.
 struct PairChunk<'a> {
     p: &'a Particles,
     pairs: &'a [[u32; 2]],
@@ -428,7 +444,7 @@ fn wall_contacts(
     overflow
 }
 
-/// What every gather task reads.
+/// What every gather chunk reads.
 struct GatherShared<'a> {
     inp: &'a GatherInput<'a>,
     pair_ratios: Option<&'a [f64]>,
@@ -441,7 +457,7 @@ struct GatherShared<'a> {
     ch: usize,
 }
 
-/// One gather task's share of the per-particle arrays it writes.
+/// One gather chunk's share of the per-particle arrays it writes.
 struct GatherShare<'s> {
     vel: &'s mut [Vector3<f64>],
     omg: &'s mut [Vector3<f64>],
@@ -470,7 +486,7 @@ impl GatherShared<'_> {
         self.run(c, share)
     }
 
-    /// Task `c` (particles from `c * ch`): the first fault and the largest squared
+    /// Chunk `c` (particles from `c * ch`): the first fault and the largest squared
     /// displacement of the fused drift.
     #[inline(always)]
     fn run(&self, c: usize, share: GatherShare) -> (Option<Fault>, f64) {
@@ -493,7 +509,7 @@ impl GatherShared<'_> {
         );
         let mut fault = None;
         let mut moved = 0.0_f64;
-        // This task's particles in every per-particle array, cut once (no per-access
+        // This chunk's particles in every per-particle array, cut once (no per-access
         // bounds checks in the loop).
         let (lo, len) = (c * ch, vel.len());
         let position = &mut position[..len];
@@ -598,7 +614,7 @@ impl GatherShared<'_> {
     }
 }
 
-/// `a[lo..lo + len]`: one task's share of a per-particle array.
+/// `a[lo..lo + len]`: one chunk's share of a per-particle array.
 #[inline(always)]
 fn part<T>(a: &[T], lo: usize, len: usize) -> &[T] {
     &a[lo..lo + len]
@@ -611,6 +627,7 @@ pub fn gather_walls_kick(
     p: &mut Particles,
     history: &mut [WallHistory],
     inp: &GatherInput,
+    team: &Team,
 ) -> (Option<Fault>, f64) {
     // Pair overlaps per particle only when some pair is past the limit: the slots do not
     // carry them, so the common step reads 48 bytes per slot instead of 56.
@@ -636,7 +653,7 @@ pub fn gather_walls_kick(
         !inp.fuse_next || inp.half_kick == 0.5 * dt,
         "a fused step kicks by half a step"
     );
-    let ch = chunk(velocity.len());
+    let ch = GATHER_CHUNK;
     let shared = GatherShared {
         inp,
         pair_ratios: pair_ratios.as_deref(),
@@ -648,29 +665,39 @@ pub fn gather_walls_kick(
         material,
         ch,
     };
-    let (fault, moved) = velocity
-        .par_chunks_mut(ch)
-        .zip(angular_velocity.par_chunks_mut(ch))
-        .zip(force.par_chunks_mut(ch))
-        .zip(torque.par_chunks_mut(ch))
-        .zip(history.par_chunks_mut(ch))
-        .zip(position.par_chunks_mut(ch))
-        .enumerate()
-        .map(|(c, (((((vel, omg), frc), trq), hist), position))| {
-            shared.dispatch(
-                c,
-                GatherShare {
-                    vel,
-                    omg,
-                    frc,
-                    trq,
-                    hist,
-                    position,
-                },
-            )
-        })
-        .reduce(|| (None, 0.0), |a, b| (first(a.0, b.0), a.1.max(b.1)));
-    (fault, moved.sqrt())
+    let n = velocity.len();
+    let (vel, omg, frc, trq, hist, pos) = (
+        Parts::new(&mut velocity[..n]),
+        Parts::new(&mut angular_velocity[..n]),
+        Parts::new(&mut force[..n]),
+        Parts::new(&mut torque[..n]),
+        Parts::new(&mut history[..n]),
+        Parts::new(&mut position[..n]),
+    );
+    let fault = Mutex::new(None);
+    let moved = MaxF64::new();
+    team.for_each(n.div_ceil(ch), &|c| {
+        let lo = c * ch;
+        // SAFETY: chunk c alone takes particles lo..lo + ch of these arrays.
+        let share = unsafe {
+            GatherShare {
+                vel: vel.range(lo, ch),
+                omg: omg.range(lo, ch),
+                frc: frc.range(lo, ch),
+                trq: trq.range(lo, ch),
+                hist: hist.range(lo, ch),
+                position: pos.range(lo, ch),
+            }
+        };
+        let (f, m) = shared.dispatch(c, share);
+        moved.put(m);
+        if f.is_some() {
+            let mut first_fault = fault.lock().unwrap_or_else(|e| e.into_inner());
+            *first_fault = first(first_fault.take(), f);
+        }
+    });
+    let fault = fault.into_inner().unwrap_or_else(|e| e.into_inner());
+    (fault, moved.get().sqrt())
 }
 
 /// Opening half kick and drift of velocity Verlet; returns the largest displacement (m) from

@@ -8,6 +8,7 @@ pub mod material;
 pub mod neighbours;
 pub mod pair_kernel;
 pub mod particles;
+pub mod team;
 pub mod timestep;
 pub mod walls;
 pub mod world;

@@ -10,6 +10,7 @@ use super::forces::{self, GatherInput, PairSlot, WallHistory};
 use super::material::PairTable;
 use super::neighbours::Neighbours;
 use super::particles::Particles;
+use super::team::Team;
 use super::walls::Wall;
 
 /// Errors of building or stepping a world.
@@ -215,7 +216,7 @@ impl World {
         };
         world.neighbours.build(&world.particles, &world.walls);
         // Forces at t = 0 for the first half kick (no velocity change, no history).
-        world.forces(0.0, 0.0, false)?;
+        world.forces(0.0, 0.0, false, &Team::solo())?;
         Ok(world)
     }
 
@@ -238,16 +239,19 @@ impl World {
         let mut moved =
             forces::kick_drift(&mut self.particles, self.neighbours.reference(), self.dt);
         self.times.kick_drift += t0.elapsed().as_secs_f64();
-        for s in 0..steps {
-            moved = self.finish_step(moved, s + 1 < steps)?;
-        }
-        Ok(())
+        // The pool's threads stay together over the steps of this call (see `team`).
+        Team::with(|team| {
+            for s in 0..steps {
+                moved = self.finish_step(moved, s + 1 < steps, team)?;
+            }
+            Ok(())
+        })
     }
 
     /// The rest of a step after the drift by up to `moved` since the last neighbour build:
     /// wall motion, neighbour lists, forces and the closing half kick (with `fuse_next`, also
     /// the next step's opening kick and drift, returning its `moved`).
-    fn finish_step(&mut self, moved: f64, fuse_next: bool) -> Result<f64, SimError> {
+    fn finish_step(&mut self, moved: f64, fuse_next: bool, team: &Team) -> Result<f64, SimError> {
         let dt = self.dt;
         let t1 = Instant::now();
         // Prescribed wall motion to the end of the step.
@@ -262,10 +266,16 @@ impl World {
         self.time += dt;
         self.step_index += 1;
         // Contact forces at the new positions, then the closing half kick.
-        self.forces(dt, 0.5 * dt, fuse_next)
+        self.forces(dt, 0.5 * dt, fuse_next, team)
     }
 
-    fn forces(&mut self, dt: f64, half_kick: f64, fuse_next: bool) -> Result<f64, SimError> {
+    fn forces(
+        &mut self,
+        dt: f64,
+        half_kick: f64,
+        fuse_next: bool,
+        team: &Team,
+    ) -> Result<f64, SimError> {
         let t0 = Instant::now();
         // Pairs: geometry + law, one independent slot each.
         let pair_worst = forces::pair_forces(
@@ -274,6 +284,7 @@ impl World {
             &mut self.neighbours,
             &mut self.slots,
             dt,
+            team,
         );
         let t1 = Instant::now();
         self.times.pairs += (t1 - t0).as_secs_f64();
@@ -291,7 +302,7 @@ impl World {
             fuse_next,
         };
         let (fault, moved) =
-            forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input);
+            forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input, team);
         self.times.gather_walls += t1.elapsed().as_secs_f64();
         match fault {
             None => Ok(moved),

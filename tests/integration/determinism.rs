@@ -140,16 +140,26 @@ fn bits(v: &[Vector3<f64>]) -> Vec<[u64; 3]> {
 }
 
 #[test]
-fn bit_identical_on_one_and_two_threads() {
+fn bit_identical_on_one_two_and_three_threads() {
+    // Three threads share the stages' chunks unevenly (and a third thread on two cores is
+    // often late to a stage, so the others take its chunks).
     let a = run_on(1, 10_000);
-    let b = run_on(2, 10_000);
     assert_eq!(a.len(), 1200);
-    assert!(bits(&a.position) == bits(&b.position), "positions differ");
-    assert!(bits(&a.velocity) == bits(&b.velocity), "velocities differ");
-    assert!(
-        bits(&a.angular_velocity) == bits(&b.angular_velocity),
-        "angular velocities differ"
-    );
+    for threads in [2, 3] {
+        let b = run_on(threads, 10_000);
+        assert!(
+            bits(&a.position) == bits(&b.position),
+            "{threads}: positions differ"
+        );
+        assert!(
+            bits(&a.velocity) == bits(&b.velocity),
+            "{threads}: velocities differ"
+        );
+        assert!(
+            bits(&a.angular_velocity) == bits(&b.angular_velocity),
+            "{threads}: angular velocities differ"
+        );
+    }
     // The particles did move (the test is not trivially satisfied by a frozen system).
     let moved = a.velocity.iter().filter(|v| v.norm() > 1e-3).count();
     assert!(moved > 100, "only {moved} particles move");

@@ -7,9 +7,9 @@
 //! lists, and with them the simulation, do not depend on the thread count.
 
 use nalgebra::Vector3;
-use rayon::prelude::*;
 
 use super::particles::Particles;
+use super::team::{Parts, Team};
 use super::walls::Wall;
 
 /// Constants of one candidate pair: they depend only on the two particles.
@@ -112,10 +112,16 @@ impl Neighbours {
         max_disp + wall_disp > 0.5 * self.skin
     }
 
-    /// Rebuilds all lists from the current positions and wall angles.
+    /// Rebuilds all lists from the current positions and wall angles, on the threads of the
+    /// current rayon pool.
     pub fn build(&mut self, particles: &Particles, walls: &[Wall]) {
-        self.build_pairs(particles);
-        self.build_walls(particles, walls);
+        Team::with(|team| self.build_on(team, particles, walls));
+    }
+
+    /// [`Neighbours::build`] on the threads of `team`.
+    pub fn build_on(&mut self, team: &Team, particles: &Particles, walls: &[Wall]) {
+        self.build_pairs(team, particles);
+        self.build_walls(team, particles, walls);
         self.single_material = super::pair_kernel::single_material(particles);
         self.reference.clear();
         self.reference.extend_from_slice(&particles.position);
@@ -125,7 +131,7 @@ impl Neighbours {
         self.builds += 1;
     }
 
-    fn build_pairs(&mut self, particles: &Particles) {
+    fn build_pairs(&mut self, team: &Team, particles: &Particles) {
         let pos = &particles.position;
         let rad = &particles.radius;
         let n = pos.len();
@@ -180,34 +186,34 @@ impl Neighbours {
                 self.task_pairs.resize_with(tasks, Vec::new);
             }
             let (cell_start, order, skin) = (&self.cell_start, &self.order, self.skin);
-            self.task_pairs[..tasks]
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(t, out)| {
-                    out.clear();
-                    for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {
-                        let [cx, cy, cz] = coord(&pos[i]);
-                        let row = out.len();
-                        for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
-                            for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
-                                let base = nx * (y + ny * z);
-                                let c0 = base + cx.saturating_sub(1);
-                                let c1 = base + (cx + 1).min(nx - 1);
-                                let (a, b) = (cell_start[c0] as usize, cell_start[c1 + 1] as usize);
-                                for &j in &order[a..b] {
-                                    let ju = j as usize;
-                                    if ju > i {
-                                        let reach = rad[i] + rad[ju] + skin;
-                                        if (pos[i] - pos[ju]).norm_squared() < reach * reach {
-                                            out.push([i as u32, j]);
-                                        }
+            let task_pairs = Parts::new(&mut self.task_pairs[..tasks]);
+            team.for_each(tasks, &|t| {
+                // SAFETY: task t alone takes list t.
+                let out = &mut unsafe { task_pairs.range(t, 1) }[0];
+                out.clear();
+                for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {
+                    let [cx, cy, cz] = coord(&pos[i]);
+                    let row = out.len();
+                    for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
+                        for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                            let base = nx * (y + ny * z);
+                            let c0 = base + cx.saturating_sub(1);
+                            let c1 = base + (cx + 1).min(nx - 1);
+                            let (a, b) = (cell_start[c0] as usize, cell_start[c1 + 1] as usize);
+                            for &j in &order[a..b] {
+                                let ju = j as usize;
+                                if ju > i {
+                                    let reach = rad[i] + rad[ju] + skin;
+                                    if (pos[i] - pos[ju]).norm_squared() < reach * reach {
+                                        out.push([i as u32, j]);
                                     }
                                 }
                             }
                         }
-                        out[row..].sort_unstable();
                     }
-                });
+                    out[row..].sort_unstable();
+                }
+            });
             for block in &self.task_pairs[..tasks] {
                 self.new_pairs.extend_from_slice(block);
             }
@@ -230,12 +236,18 @@ impl Neighbours {
         std::mem::swap(&mut self.springs, &mut self.new_springs);
         self.live.clear();
         self.live.resize(self.pairs.len(), true);
+        let m = self.pairs.len();
         self.statics.clear();
-        self.statics.par_extend(
-            self.pairs
-                .par_iter()
-                .map(|&[i, j]| PairStatic::new(particles, i as usize, j as usize)),
-        );
+        self.statics.resize(m, PairStatic::default());
+        let (pairs, statics) = (&self.pairs, Parts::new(&mut self.statics));
+        team.for_each(m.div_ceil(STATICS_BLOCK), &|c| {
+            let lo = c * STATICS_BLOCK;
+            // SAFETY: chunk c alone takes pairs lo..lo + STATICS_BLOCK.
+            let out = unsafe { statics.range(lo, STATICS_BLOCK) };
+            for (s, &[i, j]) in out.iter_mut().zip(&pairs[lo..]) {
+                *s = PairStatic::new(particles, i as usize, j as usize);
+            }
+        });
         // Gather index: each particle's pairs in pair order.
         self.gather_start.clear();
         self.gather_start.resize(n + 1, 0);
@@ -258,7 +270,7 @@ impl Neighbours {
         }
     }
 
-    fn build_walls(&mut self, particles: &Particles, walls: &[Wall]) {
+    fn build_walls(&mut self, team: &Team, particles: &Particles, walls: &[Wall]) {
         // Per block of particles in parallel: each particle's candidate walls and their count;
         // joined in particle order.
         let n = particles.len();
@@ -267,23 +279,23 @@ impl Neighbours {
             self.task_walls.resize_with(tasks, Default::default);
         }
         let skin = self.skin;
-        self.task_walls[..tasks]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(t, (list, counts))| {
-                list.clear();
-                counts.clear();
-                for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {
-                    let (p, r) = (&particles.position[i], particles.radius[i]);
-                    let before = list.len();
-                    for (w, wall) in walls.iter().enumerate() {
-                        if wall.gap(p, r) < skin {
-                            list.push(w as u16);
-                        }
+        let task_walls = Parts::new(&mut self.task_walls[..tasks]);
+        team.for_each(tasks, &|t| {
+            // SAFETY: task t alone takes lists t.
+            let (list, counts) = &mut unsafe { task_walls.range(t, 1) }[0];
+            list.clear();
+            counts.clear();
+            for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {
+                let (p, r) = (&particles.position[i], particles.radius[i]);
+                let before = list.len();
+                for (w, wall) in walls.iter().enumerate() {
+                    if wall.gap(p, r) < skin {
+                        list.push(w as u16);
                     }
-                    counts.push((list.len() - before) as u32);
                 }
-            });
+                counts.push((list.len() - before) as u32);
+            }
+        });
         self.wall_start.clear();
         self.walls.clear();
         self.wall_start.push(0);
@@ -298,7 +310,10 @@ impl Neighbours {
 }
 
 /// Particles per task of a list build.
-const BUILD_BLOCK: usize = 512;
+const BUILD_BLOCK: usize = 256;
+
+/// Pairs per task of the pair constants.
+const STATICS_BLOCK: usize = 1024;
 
 fn bounds(pos: &[Vector3<f64>]) -> (Vector3<f64>, Vector3<f64>) {
     let mut lo = Vector3::repeat(f64::INFINITY);

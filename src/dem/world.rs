@@ -260,7 +260,7 @@ impl World {
         }
         // Verlet lists: rebuild only past half the skin; springs carried over.
         if self.neighbours.needs_rebuild(moved, &self.walls) {
-            self.neighbours.build(&self.particles, &self.walls);
+            self.neighbours.build_on(team, &self.particles, &self.walls);
             self.times.neighbours += t1.elapsed().as_secs_f64();
         }
         self.time += dt;

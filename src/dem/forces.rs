@@ -281,17 +281,13 @@ impl PairChunk<'_> {
         let mut apart = [0u16; PAIR_BLOCK];
         for base in (0..pairs.len()).step_by(PAIR_BLOCK) {
             let end = (base + PAIR_BLOCK).min(pairs.len());
-            let (mut nt, mut na) = (0usize, 0usize);
-            for (k, &[i, j]) in pairs[base..end].iter().enumerate() {
-                let (i, j) = (i as usize, j as usize);
-                assert!(i < n && j < n, "particle index out of range");
-                let sum = radius[i] + radius[j];
-                let t = (position[i] - position[j]).norm_squared() < sum * sum;
-                touching[nt] = k as u16;
-                apart[na] = k as u16;
-                nt += t as usize;
-                na += !t as usize;
-            }
+            let (nt, na) = sort_block(
+                &pairs[base..end],
+                position,
+                radius,
+                &mut touching,
+                &mut apart,
+            );
             for &k in &apart[..na] {
                 let k = base + k as usize;
                 if live[k] {
@@ -328,9 +324,42 @@ impl PairChunk<'_> {
     }
 }
 
+/// Sorts the candidate pairs of one block (at most `PAIR_BLOCK`) into touching and apart,
+/// without branching: their indices in the block go to `touching[..nt]` and `apart[..na]`.
+/// Out of line, so that its few registers are not spilled around the contact law's many.
+#[inline(never)]
+fn sort_block(
+    pairs: &[[u32; 2]],
+    position: &[Vector3<f64>],
+    radius: &[f64],
+    touching: &mut [u16; PAIR_BLOCK],
+    apart: &mut [u16; PAIR_BLOCK],
+) -> (usize, usize) {
+    assert!(
+        pairs.len() <= PAIR_BLOCK,
+        "a block is at most PAIR_BLOCK pairs"
+    );
+    let n = position.len();
+    let radius = &radius[..n];
+    let (mut nt, mut na) = (0usize, 0usize);
+    for (k, &[i, j]) in pairs.iter().enumerate() {
+        let (i, j) = (i as usize, j as usize);
+        assert!(i < n && j < n, "particle index out of range");
+        let sum = radius[i] + radius[j];
+        let t = (position[i] - position[j]).norm_squared() < sum * sum;
+        // nt, na <= k < PAIR_BLOCK (a power of two): the masks only drop the bounds checks.
+        touching[nt & (PAIR_BLOCK - 1)] = k as u16;
+        apart[na & (PAIR_BLOCK - 1)] = k as u16;
+        nt += t as usize;
+        na += !t as usize;
+    }
+    (nt, na)
+}
+
 /// Candidate pairs sorted into touching and apart at a time (fits the stack, and the block's
 /// particles stay in cache between the two passes).
 const PAIR_BLOCK: usize = 256;
+const _: () = assert!(PAIR_BLOCK.is_power_of_two());
 
 /// What stage 2 needs besides the particles.
 pub struct GatherInput<'a> {

@@ -297,9 +297,6 @@ impl PairChunk<'_> {
                     out.write(slot_of[k][1], PairSlot::default());
                 }
             }
-            for &k in &touching[..nt] {
-                live[base + k as usize] = true;
-            }
             for group in touching[..nt].chunks(LANES) {
                 let ks: [usize; LANES] =
                     std::array::from_fn(|l| base + group[l.min(group.len() - 1)] as usize);
@@ -313,6 +310,7 @@ impl PairChunk<'_> {
                     group.len(),
                     self.dt,
                     |k, a, b, ratio| {
+                        live[k] = true;
                         out.write(slot_of[k][0], a);
                         out.write(slot_of[k][1], b);
                         worst = if ratio > worst { ratio } else { worst };

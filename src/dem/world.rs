@@ -120,6 +120,9 @@ pub struct Checkpoint {
     pub wall_springs: Vec<(u32, u32, [f64; 3])>,
 }
 
+/// Fewest particles for which `World::run` shares its steps with the pool's other threads.
+const TEAM_MIN_PARTICLES: usize = 256;
+
 /// Particles, walls, pair parameters and the state of the contacts.
 #[derive(Clone, Debug)]
 pub struct World {
@@ -239,13 +242,20 @@ impl World {
         let mut moved =
             forces::kick_drift(&mut self.particles, self.neighbours.reference(), self.dt);
         self.times.kick_drift += t0.elapsed().as_secs_f64();
-        // The pool's threads stay together over the steps of this call (see `team`).
-        Team::with(|team| {
+        // The pool's threads stay together over the steps of this call (see `team`); a world
+        // of a few chunks of particles (a verification case, say) has nothing to share.
+        let small = self.particles.len() < TEAM_MIN_PARTICLES;
+        let mut steps_on = |team: &Team| {
             for s in 0..steps {
                 moved = self.finish_step(moved, s + 1 < steps, team)?;
             }
             Ok(())
-        })
+        };
+        if small {
+            steps_on(&Team::solo())
+        } else {
+            Team::with(steps_on)
+        }
     }
 
     /// The rest of a step after the drift by up to `moved` since the last neighbour build:

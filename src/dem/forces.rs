@@ -16,7 +16,6 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::Vector3;
-use rayon::prelude::*;
 
 use super::contact::{ContactPoint, resolve};
 use super::material::PairTable;
@@ -40,13 +39,6 @@ pub fn allow_avx2(allowed: bool) {
 #[inline]
 fn avx2() -> bool {
     AVX2_ALLOWED.load(Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2")
-}
-
-/// Work items per rayon task for `n` items: about eight tasks per thread, so the threads end
-/// together, and never so small that scheduling dominates. Every item is independent, so the
-/// split does not change any result.
-fn chunk(n: usize) -> usize {
-    (n / (8 * rayon::current_num_threads())).max(256)
 }
 
 /// One side of one pair's result for one step, stored where its particle reads it.
@@ -729,7 +721,7 @@ pub fn gather_walls_kick(
 
 /// Opening half kick and drift of velocity Verlet; returns the largest displacement (m) from
 /// `reference` (the positions at the last neighbour build).
-pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64 {
+pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64, team: &Team) -> f64 {
     let h = 0.5 * dt;
     let Particles {
         position,
@@ -742,32 +734,37 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64) -> f64
         ..
     } = p;
     let (force, torque, inv_mass, inv_inertia) = (&*force, &*torque, &*inv_mass, &*inv_inertia);
-    let ch = chunk(position.len());
-    position
-        .par_chunks_mut(ch)
-        .zip(velocity.par_chunks_mut(ch))
-        .zip(angular_velocity.par_chunks_mut(ch))
-        .enumerate()
-        .map(|(c, ((pos, vel), omg))| {
-            let mut worst = 0.0_f64;
-            let (lo, len) = (c * ch, pos.len());
-            let (force, torque, inv_mass, inv_inertia, reference) = (
-                part(force, lo, len),
-                part(torque, lo, len),
-                part(inv_mass, lo, len),
-                part(inv_inertia, lo, len),
-                part(reference, lo, len),
-            );
-            for k in 0..len {
-                vel[k] += force[k] * (inv_mass[k] * h);
-                omg[k] += torque[k] * (inv_inertia[k] * h);
-                pos[k] += vel[k] * dt;
-                worst = worst.max((pos[k] - reference[k]).norm_squared());
-            }
-            worst
-        })
-        .reduce(|| 0.0, f64::max)
-        .sqrt()
+    let n = position.len();
+    let (pos, vel, omg) = (
+        Parts::new(&mut position[..n]),
+        Parts::new(&mut velocity[..n]),
+        Parts::new(&mut angular_velocity[..n]),
+    );
+    let worst = MaxF64::new();
+    let ch = GATHER_CHUNK;
+    team.for_each(n.div_ceil(ch), &|c| {
+        let lo = c * ch;
+        // SAFETY: chunk c alone takes particles lo..lo + ch of these arrays.
+        let (pos, vel, omg) = unsafe { (pos.range(lo, ch), vel.range(lo, ch), omg.range(lo, ch)) };
+        let len = pos.len();
+        let (vel, omg) = (&mut vel[..len], &mut omg[..len]);
+        let (force, torque, inv_mass, inv_inertia, reference) = (
+            part(force, lo, len),
+            part(torque, lo, len),
+            part(inv_mass, lo, len),
+            part(inv_inertia, lo, len),
+            part(reference, lo, len),
+        );
+        let mut w = 0.0_f64;
+        for k in 0..len {
+            vel[k] += force[k] * (inv_mass[k] * h);
+            omg[k] += torque[k] * (inv_inertia[k] * h);
+            pos[k] += vel[k] * dt;
+            w = w.max((pos[k] - reference[k]).norm_squared());
+        }
+        worst.put(w);
+    });
+    worst.get().sqrt()
 }
 
 #[cfg(test)]

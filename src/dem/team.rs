@@ -45,41 +45,26 @@ const MAX_MEMBERS: usize = 64;
 struct Range(AtomicU64);
 
 impl Range {
-    /// The next chunk from the front (the range's owner).
+    /// Takes the first chunk (the range's owner) or, with `last`, the last one (a member that
+    /// has run out of its own).
     #[inline]
-    fn take_front(&self) -> Option<usize> {
+    fn take(&self, last: bool) -> Option<usize> {
         let mut w = self.0.load(Ordering::Relaxed);
         loop {
             let (front, back) = (w & 0xffff_ffff, w >> 32);
             if front >= back {
                 return None;
             }
+            let (rest, k) = if last {
+                (w - (1 << 32), back - 1)
+            } else {
+                (w + 1, front)
+            };
             match self
                 .0
-                .compare_exchange_weak(w, w + 1, Ordering::Relaxed, Ordering::Relaxed)
+                .compare_exchange_weak(w, rest, Ordering::Relaxed, Ordering::Relaxed)
             {
-                Ok(_) => return Some(front as usize),
-                Err(now) => w = now,
-            }
-        }
-    }
-
-    /// The last chunk (a member that has run out of its own).
-    #[inline]
-    fn take_back(&self) -> Option<usize> {
-        let mut w = self.0.load(Ordering::Relaxed);
-        loop {
-            let (front, back) = (w & 0xffff_ffff, w >> 32);
-            if front >= back {
-                return None;
-            }
-            match self.0.compare_exchange_weak(
-                w,
-                w - (1 << 32),
-                Ordering::Relaxed,
-                Ordering::Relaxed,
-            ) {
-                Ok(_) => return Some(back as usize - 1),
+                Ok(_) => return Some(k as usize),
                 Err(now) => w = now,
             }
         }
@@ -104,8 +89,8 @@ impl Stage<'_> {
         let m = self.members;
         loop {
             let k = self.ranges[me]
-                .take_front()
-                .or_else(|| (1..m).find_map(|d| self.ranges[(me + d) % m].take_back()));
+                .take(false)
+                .or_else(|| (1..m).find_map(|d| self.ranges[(me + d) % m].take(true)));
             let Some(k) = k else { return };
             if catch_unwind(AssertUnwindSafe(|| (self.f)(k))).is_err() {
                 self.panicked.store(true, Ordering::Relaxed);

@@ -237,15 +237,15 @@ impl World {
         if steps == 0 {
             return Ok(());
         }
-        let t0 = Instant::now();
-        // Half kick with the last forces, then drift; tells how far particles moved.
-        let mut moved =
-            forces::kick_drift(&mut self.particles, self.neighbours.reference(), self.dt);
-        self.times.kick_drift += t0.elapsed().as_secs_f64();
         // The pool's threads stay together over the steps of this call (see `team`); a world
         // of a few chunks of particles (a verification case, say) has nothing to share.
         let small = self.particles.len() < TEAM_MIN_PARTICLES;
         let mut steps_on = |team: &Team| {
+            let t0 = Instant::now();
+            // Half kick with the last forces, then drift; tells how far particles moved.
+            let reference = self.neighbours.reference();
+            let mut moved = forces::kick_drift(&mut self.particles, reference, self.dt, team);
+            self.times.kick_drift += t0.elapsed().as_secs_f64();
             for s in 0..steps {
                 moved = self.finish_step(moved, s + 1 < steps, team)?;
             }

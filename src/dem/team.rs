@@ -162,6 +162,7 @@ impl Team {
         if n == 0 {
             return;
         }
+        assert!(n < 1 << 32, "too many chunks");
         let members = self.helpers + 1;
         let stage = Stage {
             f,
@@ -177,7 +178,6 @@ impl Team {
             done: Range(AtomicU64::new(0)),
             panicked: AtomicBool::new(false),
         };
-        assert!(n < 1 << 32, "too many chunks");
         // The pointer is valid until the stage is withdrawn below, after which no helper
         // dereferences it (`busy`); its lifetime is erased only for the atomic's type.
         let p = &stage as *const Stage<'_> as *mut Stage<'static>;

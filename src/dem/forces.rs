@@ -473,7 +473,6 @@ struct GatherShared<'a> {
     inv_mass: &'a [f64],
     inv_inertia: &'a [f64],
     material: &'a [u16],
-    ch: usize,
 }
 
 /// One gather chunk's share of the per-particle arrays it writes.
@@ -491,24 +490,24 @@ impl GatherShared<'_> {
     /// bits as `run` on any CPU.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn run_avx2(&self, c: usize, share: GatherShare) -> (Option<Fault>, f64) {
-        self.run(c, share)
+    unsafe fn run_avx2(&self, lo: usize, share: GatherShare) -> (Option<Fault>, f64) {
+        self.run(lo, share)
     }
 
     /// `run_avx2` where the CPU has AVX2, else `run`.
-    fn dispatch(&self, c: usize, share: GatherShare) -> (Option<Fault>, f64) {
+    fn dispatch(&self, lo: usize, share: GatherShare) -> (Option<Fault>, f64) {
         #[cfg(target_arch = "x86_64")]
         if avx2() {
             // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.run_avx2(c, share) };
+            return unsafe { self.run_avx2(lo, share) };
         }
-        self.run(c, share)
+        self.run(lo, share)
     }
 
-    /// Chunk `c` (particles from `c * ch`): the first fault and the largest squared
+    /// The chunk of particles from `lo`: the first fault and the largest squared
     /// displacement of the fused drift.
     #[inline(always)]
-    fn run(&self, c: usize, share: GatherShare) -> (Option<Fault>, f64) {
+    fn run(&self, lo: usize, share: GatherShare) -> (Option<Fault>, f64) {
         let GatherShare {
             vel,
             omg,
@@ -517,7 +516,7 @@ impl GatherShared<'_> {
             hist,
             position,
         } = share;
-        let (inp, ch, dt) = (self.inp, self.ch, self.inp.dt);
+        let (inp, dt) = (self.inp, self.inp.dt);
         let (reference, radius, mass, inv_mass, inv_inertia, material) = (
             self.reference,
             self.radius,
@@ -530,7 +529,7 @@ impl GatherShared<'_> {
         let mut moved = 0.0_f64;
         // This chunk's particles in every per-particle array, cut once (no per-access
         // bounds checks in the loop).
-        let (lo, len) = (c * ch, vel.len());
+        let len = vel.len();
         let position = &mut position[..len];
         let reference = if inp.fuse_next {
             part(reference, lo, len)
@@ -682,7 +681,6 @@ pub fn gather_walls_kick(
         inv_mass,
         inv_inertia,
         material,
-        ch,
     };
     let n = velocity.len();
     let (vel, omg, frc, trq, hist, pos) = (
@@ -708,7 +706,7 @@ pub fn gather_walls_kick(
                 position: pos.range(lo, ch),
             }
         };
-        let (f, m) = shared.dispatch(c, share);
+        let (f, m) = shared.dispatch(lo, share);
         moved.put(m);
         if f.is_some() {
             let mut first_fault = fault.lock().unwrap_or_else(|e| e.into_inner());

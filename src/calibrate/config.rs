@@ -28,6 +28,7 @@
 //! [solver]
 //! method = "nelder-mead"                      # or "particle-swarm"
 //! evaluations = 60
+//! x_tolerance = 0.01                          # stop when the search has closed in (0: off)
 //! confirm_candidates = 3                      # best 3 again on more beds (default 0: off)
 //! confirm_beds = 3                            # fill seeds seed + 1 ... seed + 3
 //!
@@ -209,6 +210,13 @@ pub struct SolverSpec {
     /// Nelder–Mead stops when the standard deviation of the simplex costs falls below this, deg.
     #[serde(default = "default_tolerance")]
     pub tolerance_deg: f64,
+    /// The search also stops when its last evaluations (n + 1 for Nelder–Mead in n
+    /// parameters, the swarm's size for the particle swarm) all lie within this of its best
+    /// point in every unit-cube coordinate: a fraction of each parameter's search range (in
+    /// log space for log parameters). Finer than that the objective is the noise of one
+    /// simulated bed, not the parameters. 0 turns the test off (default 0.01).
+    #[serde(default = "default_x_tolerance")]
+    pub x_tolerance: f64,
     /// Compute the sensitivity note (2 extra evaluations per parameter around the optimum).
     #[serde(default = "default_true")]
     pub sensitivity: bool,
@@ -239,6 +247,9 @@ fn default_penalty() -> f64 {
 fn default_tolerance() -> f64 {
     0.02
 }
+fn default_x_tolerance() -> f64 {
+    0.01
+}
 fn default_true() -> bool {
     true
 }
@@ -259,6 +270,7 @@ impl Default for SolverSpec {
             weight_by_std: false,
             penalty_deg: default_penalty(),
             tolerance_deg: default_tolerance(),
+            x_tolerance: default_x_tolerance(),
             sensitivity: true,
             sensitivity_step: default_sens_step(),
             confirm_candidates: 0,
@@ -557,6 +569,13 @@ impl CalibrationFile {
                  (0, 0.5]"
                     .into(),
             ));
+        }
+        if !(s.x_tolerance.is_finite() && (0.0..0.5).contains(&s.x_tolerance)) {
+            return Err(err(format!(
+                "[solver] x_tolerance = {} must lie in [0, 0.5): a fraction of each \
+                 parameter's search range (0 turns the test off)",
+                s.x_tolerance
+            )));
         }
         if s.confirm_candidates > s.evaluations || (s.confirm_candidates > 0 && s.confirm_beds == 0)
         {

@@ -87,6 +87,39 @@ pub fn say(pb: &ProgressBar, msg: String) {
 #[error("evaluation budget of {0} spent")]
 pub struct BudgetSpent(pub usize);
 
+/// The error that ends a solver run when the search has closed in on a point (see
+/// `[solver] x_tolerance`).
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "converged: the last {window} evaluations lie within {tolerance} of the best point in \
+     every unit-cube coordinate"
+)]
+pub struct Converged {
+    /// Evaluations looked at.
+    pub window: usize,
+    /// The tolerance, unit-cube coordinates.
+    pub tolerance: f64,
+}
+
+/// Whether the last `window` of the evaluations `search` (in order) all lie within `tol` of
+/// the best of them (the first of equal scores) in every unit-cube coordinate; false while
+/// fewer than `window` were made, and with `tol` or `window` 0.
+pub fn closed_in(search: &[&Evaluation], window: usize, tol: f64) -> bool {
+    if tol <= 0.0 || window == 0 || search.len() < window {
+        return false;
+    }
+    let best = search
+        .iter()
+        .min_by(|a, b| a.score_deg.total_cmp(&b.score_deg))
+        .expect("not empty");
+    search[search.len() - window..].iter().all(|e| {
+        e.unit
+            .iter()
+            .zip(&best.unit)
+            .all(|(a, b)| (a - b).abs() <= tol)
+    })
+}
+
 /// Settled beds, one per operating point, each with its cache key.
 pub type Beds = Vec<(SettledBed, String)>;
 
@@ -181,6 +214,15 @@ impl<'a> Objective<'a> {
             .filter(|e| e.phase.in_search())
             .min_by(|a, b| a.score_deg.total_cmp(&b.score_deg))
             .cloned()
+    }
+
+    /// Whether the last `window` search evaluations all lie within `[solver] x_tolerance`
+    /// of the best search evaluation in every unit-cube coordinate (false while fewer were
+    /// made, or with the tolerance 0).
+    pub fn converged(&self, window: usize) -> bool {
+        let log = self.log.lock().expect("log lock");
+        let search: Vec<&Evaluation> = log.iter().filter(|e| e.phase.in_search()).collect();
+        closed_in(&search, window, self.cal.solver.x_tolerance)
     }
 
     /// Adds a set of beds (one per point, with its cache key) filled with `seed`; returns the
@@ -302,8 +344,9 @@ impl<'a> Objective<'a> {
 }
 
 /// The objective by reference, as argmin takes it (the executor consumes its problem, and the
-/// log must outlive a run that ends by spending the budget).
-pub struct Cost<'o, 'a>(pub &'o Objective<'a>);
+/// log must outlive a run that ends by spending the budget), with the number of evaluations
+/// the convergence test looks at (`Objective::converged`).
+pub struct Cost<'o, 'a>(pub &'o Objective<'a>, pub usize);
 
 impl CostFunction for Cost<'_, '_> {
     type Param = Vec<f64>;
@@ -320,6 +363,13 @@ impl CostFunction for Cost<'_, '_> {
         }
         if o.budget_used() >= o.cal.solver.evaluations {
             return Err(BudgetSpent(o.cal.solver.evaluations).into());
+        }
+        if o.converged(self.1) {
+            return Err(Converged {
+                window: self.1,
+                tolerance: o.cal.solver.x_tolerance,
+            }
+            .into());
         }
         let s = o.evaluate(u, Phase::Solver).score_deg;
         o.memo.lock().expect("memo lock").insert(key, s);
@@ -350,5 +400,51 @@ impl Objective<'_> {
                 s
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn eval(unit: [f64; 2], score_deg: f64) -> Evaluation {
+        Evaluation {
+            index: 0,
+            phase: Phase::Solver,
+            unit: unit.to_vec(),
+            parameters: BTreeMap::new(),
+            angles: Vec::new(),
+            stds: Vec::new(),
+            samples: Vec::new(),
+            score_deg,
+            mae_deg: Some(score_deg),
+            reused: false,
+            wall_s: 0.0,
+            errors: Vec::new(),
+            bed_seed: None,
+        }
+    }
+
+    #[test]
+    fn the_search_has_closed_in_when_its_last_points_sit_at_its_best() {
+        let far = eval([0.9, 0.1], 3.0);
+        let best = eval([0.5, 0.5], 1.0);
+        let near = |dx: f64, s: f64| eval([0.5 + dx, 0.5 - dx], s);
+        let (a, b, c) = (near(0.004, 1.2), near(-0.008, 1.1), near(0.0095, 1.3));
+        // The best inside the window and every other point of it within 0.01.
+        assert!(closed_in(&[&far, &best, &a, &b, &c], 4, 0.01));
+        // One coordinate 0.012 off.
+        let off = near(0.012, 1.4);
+        assert!(!closed_in(&[&far, &best, &a, &b, &off], 4, 0.01));
+        // A window reaching back to the far point.
+        assert!(!closed_in(&[&far, &best, &a, &b, &c], 5, 0.01));
+        // Fewer evaluations than the window, the test off, an empty window.
+        assert!(!closed_in(&[&best, &a], 3, 0.01));
+        assert!(!closed_in(&[&far, &best, &a, &b, &c], 4, 0.0));
+        assert!(!closed_in(&[&far, &best, &a, &b, &c], 0, 0.01));
+        // The best may lie before the window: the window must sit around it.
+        assert!(closed_in(&[&far, &best, &a, &b, &c], 3, 0.01));
+        let lower_far = eval([0.1, 0.9], 0.5);
+        assert!(!closed_in(&[&lower_far, &best, &a, &b, &c], 4, 0.01));
     }
 }

@@ -92,6 +92,9 @@ struct CalibrationJson<'a> {
     evaluations: usize,
     evaluations_computed: usize,
     evaluations_reused: usize,
+    /// How the search ended (`Outcome::stopped`) when it ended before spending its budget.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    search_stopped: Option<&'a str>,
     wall_s: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     confirmation: Option<&'a Confirmation>,
@@ -173,6 +176,7 @@ pub fn mae_markdown(
     best: &Evaluation,
     evals: &[Evaluation],
     confirmation: Option<&Confirmation>,
+    stopped: &str,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(
@@ -204,6 +208,21 @@ pub fn mae_markdown(
     for (k, v) in &best.parameters {
         let _ = writeln!(s, "| {k} | {v} |");
     }
+    let searched = evals.iter().filter(|e| e.phase.in_search()).count();
+    let why = match stopped {
+        "budget" => "its budget was spent".to_string(),
+        "converged" => format!(
+            "its last evaluations lay within {} of its best point in every unit-cube \
+             coordinate (`[solver] x_tolerance`)",
+            cal.solver.x_tolerance
+        ),
+        "tolerance" => "the optimizer's own test ended it (Nelder–Mead: the simplex costs \
+                        agreed within `tolerance_deg`)"
+            .to_string(),
+        "iterations" => "the optimizer ran its most iterations".to_string(),
+        other => other.to_string(),
+    };
+    let _ = writeln!(s, "\nThe search ended after {searched} evaluations: {why}.");
     let _ = writeln!(
         s,
         "\n## Per operating point\n\n| point | plot | rpm | measured (deg) | simulated (deg) | \
@@ -601,6 +620,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
         evaluations: o.evaluations.len(),
         evaluations_computed: o.evaluations.len() - reused,
         evaluations_reused: reused,
+        search_stopped: (o.stopped != "budget").then_some(o.stopped.as_str()),
         wall_s: o.wall_s,
         confirmation: o.confirmation.as_ref(),
     };
@@ -634,7 +654,13 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
     let p = dir.join("mae.md");
     std::fs::write(
         &p,
-        mae_markdown(cal, best, &o.evaluations, o.confirmation.as_ref()),
+        mae_markdown(
+            cal,
+            best,
+            &o.evaluations,
+            o.confirmation.as_ref(),
+            &o.stopped,
+        ),
     )?;
     files.push(p);
     let p = dir.join("mae.csv");

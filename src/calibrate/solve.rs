@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use argmin::core::{Executor, State};
+use argmin::core::{Executor, State, TerminationReason};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::{Particle, ParticleSwarm};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::config::{Calibration, Method, SimulationSpec};
 use super::confirm::{self, Confirmation};
-use super::objective::{Beds, BudgetSpent, Cost, Evaluation, Objective, Phase, say};
+use super::objective::{Beds, BudgetSpent, Converged, Cost, Evaluation, Objective, Phase, say};
 use super::point;
 use super::report::{self, Sensitivity, SensitivityRow};
 use super::space::{latin_hypercube, random_vector};
@@ -48,6 +48,11 @@ pub struct Outcome {
     /// The confirmation on more beds (`[solver] confirm_candidates > 0`); `best` is then its
     /// chosen candidate with the angles averaged over the beds.
     pub confirmation: Option<Confirmation>,
+    /// How the search ended: `budget` (the evaluations were spent), `converged` (its last
+    /// evaluations closed in on its best point, `[solver] x_tolerance`), `tolerance` (the
+    /// simplex costs agreed within `tolerance_deg`), `iterations` (the optimizer's most
+    /// iterations), or the optimizer's error.
+    pub stopped: String,
     /// Wall time, s.
     pub wall_s: f64,
     /// Files written.
@@ -116,7 +121,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         Method::NelderMead => {
             let simplex: Vec<Vec<f64>> = ranked.iter().take(n + 1).map(|r| r.1.clone()).collect();
             let solver = NelderMead::new(simplex).with_sd_tolerance(cal.solver.tolerance_deg)?;
-            Executor::new(Cost(&obj), solver)
+            Executor::new(Cost(&obj, n + 1), solver)
                 .configure(|s| s.max_iters(budget as u64))
                 .ctrlc(false)
                 .run()
@@ -130,23 +135,33 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
                 .collect();
             let solver = ParticleSwarm::new((vec![0.0; n], vec![1.0; n]), k)
                 .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(cal.solver.seed));
-            Executor::new(Cost(&obj), solver)
+            Executor::new(Cost(&obj, k), solver)
                 .configure(|s| s.population(swarm).max_iters(budget as u64))
                 .ctrlc(false)
                 .run()
                 .map(|r| r.state().get_termination_reason().cloned())
         }
     };
-    match result {
-        Ok(_) => {}
-        Err(e) if e.downcast_ref::<BudgetSpent>().is_some() => {}
+    let stopped = match result {
+        Ok(Some(TerminationReason::SolverConverged)) => "tolerance".to_string(),
+        Ok(Some(TerminationReason::MaxItersReached)) => "iterations".to_string(),
+        Ok(other) => format!("{other:?}"),
+        Err(e) if e.downcast_ref::<BudgetSpent>().is_some() => "budget".to_string(),
+        Err(e) if e.downcast_ref::<Converged>().is_some() => {
+            say(
+                &pb,
+                format!("{}: {e} after {} evaluations", cal.name, obj.budget_used()),
+            );
+            "converged".to_string()
+        }
         Err(e) => {
             say(
                 &pb,
                 format!("optimizer stopped: {e}; reporting the best evaluation so far"),
             );
+            format!("optimizer error: {e}")
         }
-    }
+    };
     pb.finish_and_clear();
     let search_best = obj
         .best()
@@ -192,6 +207,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         evaluations,
         sensitivity,
         confirmation,
+        stopped,
         wall_s: t0.elapsed().as_secs_f64(),
         files: Vec::new(),
     };

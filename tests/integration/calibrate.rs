@@ -372,3 +372,45 @@ fn a_point_that_cannot_be_measured_is_penalized_and_logged_not_fatal() {
     .unwrap();
     assert_eq!(j["mae_deg"].as_f64(), Some(90.0));
 }
+
+#[test]
+fn a_search_that_has_closed_in_on_its_best_stops_before_its_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    // A tolerance of 0.45 of the range: the simplex of one parameter (two points) is that
+    // close to its best after a few steps, long before the budget of 12 (the cost tolerance
+    // is set out of reach, so that only the new test can end the search early).
+    let p = dir.path().join("close.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "material = \"dry\"\n[[experiment]]\n{DRUM}\nfill = 0.2\nrpm = 12.0\n\
+             measured = {{ mean_deg = 18.5, std_deg = 1.0 }}\n[parameters]\n\
+             sliding_friction_pp = {{ min = 0.2, max = 0.7 }}\n[solver]\nevaluations = 12\n\
+             initial_points = 3\nx_tolerance = 0.45\ntolerance_deg = 1e-6\n\
+             sensitivity = false\n[simulation]\n\
+             warmup_s = 0.2\nmeasure_s = 0.2\nframe_size = 200\n"
+        ),
+    )
+    .unwrap();
+    let (code, stdout, stderr) = calibrate(dir.path(), &[p.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("converged: the last 2 evaluations")
+            || stderr.contains("converged: the last 2 evaluations"),
+        "{stdout}\n{stderr}"
+    );
+    let j: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("results/close/calibration.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(j["search_stopped"], "converged", "{j}");
+    let n = j["evaluations"].as_u64().unwrap();
+    assert!((4..12).contains(&n), "{j}");
+
+    // An impossible tolerance is refused, naming the key.
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, text.replace("x_tolerance = 0.45", "x_tolerance = 0.7")).unwrap();
+    let (code, stdout, stderr) = calibrate(dir.path(), &[p.to_str().unwrap()], &[]);
+    assert_ne!(code, 0, "{stdout}");
+    assert!(stderr.contains("x_tolerance = 0.7"), "{stderr}");
+}

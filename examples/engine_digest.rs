@@ -3,7 +3,9 @@
 //! angular velocity. An optimisation of the engine that must not change results (reordering
 //! memory, splitting loops) must leave the digest unchanged.
 //!
-//! `cargo run --release --example engine_digest -- [STEPS] [--threads N]` (default 2000 steps;
+//! `cargo run --release --example engine_digest -- [STEPS] [--threads N] [--batch B]` (default
+//! 2000 steps, in one `World::run` call or in calls of B steps as `bench` makes them; `--warm W`
+//! runs W untimed steps first;
 //! the settled bed comes from results/cache like `bench`).
 
 use std::path::Path;
@@ -18,11 +20,22 @@ fn main() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let steps: u64 = args
         .iter()
-        .find(|a| !a.starts_with("--") && a.parse::<u64>().is_ok())
+        .enumerate()
+        .find(|(k, a)| {
+            !a.starts_with("--")
+                && a.parse::<u64>().is_ok()
+                && (*k == 0 || !["--threads", "--batch", "--warm"].contains(&args[k - 1].as_str()))
+        })
+        .map(|(_, a)| a)
         .map_or(Ok(2000), |a| a.parse())?;
     let threads: usize = match args.iter().position(|a| a == "--threads") {
         Some(k) => args.get(k + 1).ok_or("--threads needs a value")?.parse()?,
         None => 0,
+    };
+    // Steps per `World::run` call (default all at once; `bench` runs calls of 50).
+    let batch: u64 = match args.iter().position(|a| a == "--batch") {
+        Some(k) => args.get(k + 1).ok_or("--batch needs a value")?.parse()?,
+        None => steps.max(1),
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -39,8 +52,18 @@ fn main() -> Result<(), Error> {
         let s = scenario(None, &flags)?;
         let bed = settled(&s, Path::new("results/cache")).map_err(|e| e.to_string())?;
         let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)?;
+        // Untimed steps first (`--warm W`), e.g. to time a rolling bed as `bench` does.
+        if let Some(k) = args.iter().position(|a| a == "--warm") {
+            let w: u64 = args.get(k + 1).ok_or("--warm needs a value")?.parse()?;
+            world.run(w)?;
+        }
         let t0 = Instant::now();
-        world.run(steps)?;
+        let mut done = 0;
+        while done < steps {
+            let n = batch.min(steps - done);
+            world.run(n)?;
+            done += n;
+        }
         let wall = t0.elapsed().as_secs_f64();
         // FNV-1a over the bits, particle by particle.
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;

@@ -12,7 +12,7 @@ use serde::Serialize;
 use super::config::Calibration;
 use super::confirm::Confirmation;
 use super::objective::{Evaluation, Phase};
-use super::solve::Outcome;
+use super::solve::{Outcome, SearchEnd};
 use super::space::Space;
 
 /// The angle changes of one parameter moved across a step around the optimum.
@@ -176,7 +176,7 @@ pub fn mae_markdown(
     best: &Evaluation,
     evals: &[Evaluation],
     confirmation: Option<&Confirmation>,
-    stopped: &str,
+    stopped: &SearchEnd,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(
@@ -210,17 +210,17 @@ pub fn mae_markdown(
     }
     let searched = evals.iter().filter(|e| e.phase.in_search()).count();
     let why = match stopped {
-        "budget" => "its budget was spent".to_string(),
-        "converged" => format!(
+        SearchEnd::Budget => "its budget was spent".to_string(),
+        SearchEnd::Converged => format!(
             "its last evaluations lay within {} of its best point in every unit-cube \
              coordinate (`[solver] x_tolerance`)",
             cal.solver.x_tolerance
         ),
-        "tolerance" => "the optimizer's own test ended it (Nelder–Mead: the simplex costs \
-                        agreed within `tolerance_deg`)"
+        SearchEnd::Tolerance => "the optimizer's own test ended it (Nelder–Mead: the simplex \
+                                 costs agreed within `tolerance_deg`)"
             .to_string(),
-        "iterations" => "the optimizer ran its most iterations".to_string(),
-        other => other.to_string(),
+        SearchEnd::Iterations => "the optimizer ran its most iterations".to_string(),
+        SearchEnd::Other(why) => why.clone(),
     };
     let _ = writeln!(s, "\nThe search ended after {searched} evaluations: {why}.");
     let _ = writeln!(
@@ -620,7 +620,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
         evaluations: o.evaluations.len(),
         evaluations_computed: o.evaluations.len() - reused,
         evaluations_reused: reused,
-        search_stopped: (o.stopped != "budget").then_some(o.stopped.as_str()),
+        search_stopped: (o.stopped != SearchEnd::Budget).then_some(o.stopped.name()),
         wall_s: o.wall_s,
         confirmation: o.confirmation.as_ref(),
     };

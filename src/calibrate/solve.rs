@@ -48,15 +48,41 @@ pub struct Outcome {
     /// The confirmation on more beds (`[solver] confirm_candidates > 0`); `best` is then its
     /// chosen candidate with the angles averaged over the beds.
     pub confirmation: Option<Confirmation>,
-    /// How the search ended: `budget` (the evaluations were spent), `converged` (its last
-    /// evaluations closed in on its best point, `[solver] x_tolerance`), `tolerance` (the
-    /// simplex costs agreed within `tolerance_deg`), `iterations` (the optimizer's most
-    /// iterations), or the optimizer's error.
-    pub stopped: String,
+    /// How the search ended.
+    pub stopped: SearchEnd,
     /// Wall time, s.
     pub wall_s: f64,
     /// Files written.
     pub files: Vec<PathBuf>,
+}
+
+/// How a search ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SearchEnd {
+    /// The evaluations were spent.
+    Budget,
+    /// Its last evaluations closed in on its best point (`[solver] x_tolerance`).
+    Converged,
+    /// The optimizer's own test (Nelder–Mead: the simplex costs agreed within
+    /// `tolerance_deg`).
+    Tolerance,
+    /// The optimizer ran its most iterations.
+    Iterations,
+    /// The optimizer stopped with this error or reason.
+    Other(String),
+}
+
+impl SearchEnd {
+    /// The name `calibration.json` gives it (`search_stopped`).
+    pub fn name(&self) -> &str {
+        match self {
+            SearchEnd::Budget => "budget",
+            SearchEnd::Converged => "converged",
+            SearchEnd::Tolerance => "tolerance",
+            SearchEnd::Iterations => "iterations",
+            SearchEnd::Other(why) => why,
+        }
+    }
 }
 
 fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
@@ -143,23 +169,23 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         }
     };
     let stopped = match result {
-        Ok(Some(TerminationReason::SolverConverged)) => "tolerance".to_string(),
-        Ok(Some(TerminationReason::MaxItersReached)) => "iterations".to_string(),
-        Ok(other) => format!("{other:?}"),
-        Err(e) if e.downcast_ref::<BudgetSpent>().is_some() => "budget".to_string(),
+        Ok(Some(TerminationReason::SolverConverged)) => SearchEnd::Tolerance,
+        Ok(Some(TerminationReason::MaxItersReached)) => SearchEnd::Iterations,
+        Ok(other) => SearchEnd::Other(format!("{other:?}")),
+        Err(e) if e.downcast_ref::<BudgetSpent>().is_some() => SearchEnd::Budget,
         Err(e) if e.downcast_ref::<Converged>().is_some() => {
             say(
                 &pb,
                 format!("{}: {e} after {} evaluations", cal.name, obj.budget_used()),
             );
-            "converged".to_string()
+            SearchEnd::Converged
         }
         Err(e) => {
             say(
                 &pb,
                 format!("optimizer stopped: {e}; reporting the best evaluation so far"),
             );
-            format!("optimizer error: {e}")
+            SearchEnd::Other(format!("optimizer error: {e}"))
         }
     };
     pb.finish_and_clear();

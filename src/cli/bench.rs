@@ -1,6 +1,7 @@
-//! `drumcal bench [--case plain|flighted] [--seconds S] [--dt DT] [--json]`
+//! `drumcal bench [--case plain|flighted] [--seconds S] [--dt DT] [--json] [--scaling]`
 
 use std::path::PathBuf;
+use std::sync::Barrier;
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
@@ -8,7 +9,11 @@ use serde::Serialize;
 
 use super::CliError;
 use super::simulate::{ScenarioFlags, scenario, settled};
+use crate::dem::World;
 use crate::drum::drum_world;
+
+/// Wall seconds each run steps before it is timed.
+const WARM_UP_S: f64 = 1.0;
 
 /// The benchmark cases.
 #[derive(Debug, Clone, Copy, ValueEnum, Serialize, PartialEq, Eq)]
@@ -38,6 +43,14 @@ pub struct BenchArgs {
     /// Folder of the settled-bed cache.
     #[arg(long, default_value = "results/cache")]
     pub cache: PathBuf,
+    /// Measure how the run scales on this machine instead: one thread alone, then as many
+    /// independent one-thread copies at once as `--threads` (what the machine gives that many
+    /// separate jobs), then one run on `--threads` threads; `--seconds` each, `--rounds` times.
+    #[arg(long)]
+    pub scaling: bool,
+    /// Rounds of the three `--scaling` runs (the medians are reported).
+    #[arg(long, default_value_t = 3, requires = "scaling")]
+    pub rounds: usize,
 }
 
 #[derive(Serialize)]
@@ -66,14 +79,19 @@ fn steal_jiffies() -> Option<u64> {
     line.split_whitespace().nth(8)?.parse().ok()
 }
 
-/// Runs the benchmark.
-pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
-    if !(args.seconds.is_finite() && args.seconds > 0.0) {
-        return Err(CliError::BadInput(anyhow::anyhow!(
-            "--seconds {} must be positive",
-            args.seconds
-        )));
+/// Runs the drum in calls of 50 steps until `seconds` of wall time have passed.
+fn run_for(world: &mut World, seconds: f64) -> Result<(u64, f64), CliError> {
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        world.run(50).map_err(|e| CliError::Failed(e.to_string()))?;
+        steps += 50;
     }
+    Ok((steps, start.elapsed().as_secs_f64()))
+}
+
+/// The case's drum world from its settled bed (filled and cached on the first run).
+fn case_world(args: &BenchArgs) -> Result<impl Fn() -> Result<World, CliError>, CliError> {
     let (drum, fill) = match args.case {
         Case::Plain => ("0L+0I", 0.10),
         Case::Flighted => ("10L+4I", 0.20),
@@ -89,22 +107,34 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     };
     let s = scenario(None, &flags).map_err(|e| CliError::BadInput(e.into()))?;
     let bed = settled(&s, &args.cache)?;
-    let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
-        .map_err(|e| CliError::Failed(e.to_string()))?;
-    let fail = |e: crate::dem::SimError| CliError::Failed(e.to_string());
-    let warm = Instant::now();
-    while warm.elapsed().as_secs_f64() < 1.0 {
-        world.run(50).map_err(fail)?;
+    Ok(move || {
+        drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
+            .map_err(|e| CliError::Failed(e.to_string()))
+    })
+}
+
+/// Runs the benchmark.
+pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--seconds {} must be positive",
+            args.seconds
+        )));
     }
+    if args.rounds == 0 {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--rounds 0: give at least 1 round"
+        )));
+    }
+    let make = case_world(&args)?;
+    if args.scaling {
+        return scaling(&args, &make);
+    }
+    let mut world = make()?;
+    run_for(&mut world, WARM_UP_S)?;
     let t0 = world.stage_times();
     let steal0 = steal_jiffies();
-    let start = Instant::now();
-    let mut steps = 0u64;
-    while start.elapsed().as_secs_f64() < args.seconds {
-        world.run(50).map_err(fail)?;
-        steps += 50;
-    }
-    let wall = start.elapsed().as_secs_f64();
+    let (steps, wall) = run_for(&mut world, args.seconds)?;
     let t1 = world.stage_times();
     // Cores the host took back meanwhile: on a shared VM a figure taken under steal is disturbed.
     let steal = steal0
@@ -154,5 +184,229 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         );
         println!("{detail}");
     }
+    Ok(())
+}
+
+/// What `bench --scaling` reports: medians over the rounds.
+#[derive(Serialize)]
+struct ScalingReport {
+    case: Case,
+    particles: usize,
+    threads: usize,
+    dt: f64,
+    rounds: usize,
+    seconds: f64,
+    /// Particle-timesteps per second of one thread alone.
+    one_thread: f64,
+    /// The summed rate of `threads` independent one-thread copies run at once.
+    copies: f64,
+    /// The rate of one run on `threads` threads.
+    parallel: f64,
+    /// copies / one_thread, per round: what the machine gives `threads` separate jobs.
+    copies_speedup: f64,
+    /// parallel / one_thread, per round.
+    parallel_speedup: f64,
+    /// parallel / copies, per round: how much of that the one parallel run reaches.
+    parallel_of_copies: f64,
+    /// Time inside the stages' chunks per step, summed over threads, s: one thread alone, a
+    /// copy (mean of the copies), the parallel run.
+    work_one_thread: f64,
+    work_copy: f64,
+    work_parallel: f64,
+    /// Wall time per step of the parallel run beyond work_parallel / threads, s: waiting at
+    /// the ends of stages and the serial parts of a step.
+    overhead_parallel: f64,
+    /// Cores the hypervisor took back during the copies and during the parallel run.
+    steal_copies: Option<f64>,
+    steal_parallel: Option<f64>,
+}
+
+/// The median (of a non-empty list).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Cores the hypervisor took back while `f` ran, with `f`'s result.
+fn with_steal<T>(f: impl FnOnce() -> T) -> (T, Option<f64>) {
+    let (s0, t0) = (steal_jiffies(), Instant::now());
+    let out = f();
+    let wall = t0.elapsed().as_secs_f64();
+    let steal = s0
+        .zip(steal_jiffies())
+        .map(|(a, b)| b.saturating_sub(a) as f64 / 100.0 / wall);
+    (out, steal)
+}
+
+/// `f` inside a pool of one thread.
+fn on_one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> Result<T, CliError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| CliError::Other(e.into()))?;
+    Ok(pool.install(f))
+}
+
+/// One timed run: particle-timesteps per second, and work and wall time per step, s.
+#[derive(Clone, Copy)]
+struct Timed {
+    rate: f64,
+    work: f64,
+    wall: f64,
+}
+
+/// A world of the case, warmed up, counting its chunk times from now on.
+fn warmed(make: &impl Fn() -> Result<World, CliError>) -> Result<World, CliError> {
+    let mut w = make()?;
+    run_for(&mut w, WARM_UP_S)?;
+    w.time_work(true);
+    Ok(w)
+}
+
+/// Times `world` for `seconds`.
+fn timed(world: &mut World, seconds: f64) -> Result<Timed, CliError> {
+    let (steps, wall) = run_for(world, seconds)?;
+    let steps_f = steps.max(1) as f64;
+    Ok(Timed {
+        rate: world.particles.len() as f64 * steps as f64 / wall,
+        work: world.stage_times().work / steps_f,
+        wall: wall / steps_f,
+    })
+}
+
+/// `bench --scaling`: one thread alone, then `threads` one-thread copies at once, then one
+/// run on `threads` threads (the command's pool), `rounds` times.
+fn scaling(
+    args: &BenchArgs,
+    make: &(impl Fn() -> Result<World, CliError> + Sync),
+) -> Result<(), CliError> {
+    let threads = rayon::current_num_threads();
+    if threads < 2 {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "bench --scaling compares 1 thread with more: give --threads 2 or more (the pool \
+             has {threads})"
+        )));
+    }
+    let secs = args.seconds;
+    let (mut one, mut copies, mut parallel) = (vec![], vec![], vec![]);
+    let (mut steal_copies, mut steal_parallel) = (vec![], vec![]);
+    let (mut particles, mut dt) = (0, 0.0);
+    for round in 1..=args.rounds {
+        one.push(on_one_thread(|| {
+            let mut w = warmed(make)?;
+            (particles, dt) = (w.particles.len(), w.dt);
+            timed(&mut w, secs)
+        })??);
+        // The copies step together: each warms up, then all start timing at once.
+        let barrier = Barrier::new(threads);
+        let (runs, steal) = with_steal(|| {
+            std::thread::scope(|sc| {
+                let copies: Vec<_> = (0..threads)
+                    .map(|_| {
+                        sc.spawn(|| {
+                            on_one_thread(|| {
+                                let w = warmed(make);
+                                barrier.wait();
+                                timed(&mut w?, secs)
+                            })?
+                        })
+                    })
+                    .collect();
+                copies
+                    .into_iter()
+                    .map(|c| c.join().expect("a benchmark copy panicked"))
+                    .collect::<Result<Vec<Timed>, CliError>>()
+            })
+        });
+        let runs = runs?;
+        copies.push(Timed {
+            rate: runs.iter().map(|r| r.rate).sum(),
+            work: runs.iter().map(|r| r.work).sum::<f64>() / threads as f64,
+            wall: runs.iter().map(|r| r.wall).sum::<f64>() / threads as f64,
+        });
+        steal_copies.extend(steal);
+        let mut w = warmed(make)?;
+        let (r, steal) = with_steal(|| timed(&mut w, secs));
+        parallel.push(r?);
+        steal_parallel.extend(steal);
+        if !args.json {
+            eprintln!(
+                "round {round}/{}: 1 thread {:.3e}, {threads} copies {:.3e}, {threads} threads \
+                 {:.3e} particle-timesteps/s",
+                args.rounds,
+                one[round - 1].rate,
+                copies[round - 1].rate,
+                parallel[round - 1].rate
+            );
+        }
+    }
+    let ratio =
+        |a: &[Timed], b: &[Timed]| median(a.iter().zip(b).map(|(x, y)| x.rate / y.rate).collect());
+    let med = |v: &[Timed], f: fn(&Timed) -> f64| median(v.iter().map(f).collect());
+    let opt_median = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
+    let report = ScalingReport {
+        case: args.case,
+        particles,
+        threads,
+        dt,
+        rounds: args.rounds,
+        seconds: secs,
+        one_thread: med(&one, |t| t.rate),
+        copies: med(&copies, |t| t.rate),
+        parallel: med(&parallel, |t| t.rate),
+        copies_speedup: ratio(&copies, &one),
+        parallel_speedup: ratio(&parallel, &one),
+        parallel_of_copies: ratio(&parallel, &copies),
+        work_one_thread: med(&one, |t| t.work),
+        work_copy: med(&copies, |t| t.work),
+        work_parallel: med(&parallel, |t| t.work),
+        overhead_parallel: median(
+            parallel
+                .iter()
+                .map(|t| t.wall - t.work / threads as f64)
+                .collect(),
+        ),
+        steal_copies: opt_median(steal_copies),
+        steal_parallel: opt_median(steal_parallel),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report).expect("serialisable"));
+        return Ok(());
+    }
+    let cores = |s: Option<f64>| s.map_or("unknown".to_string(), |c| format!("{c:.2}"));
+    let us = |s: f64| format!("{:.0} us", s * 1e6);
+    println!(
+        "case {:?}: {} particles, dt {:.3e} s; medians of {} rounds of {} s runs; work = time \
+         inside the stages' chunks per step, summed over threads",
+        report.case, report.particles, report.dt, report.rounds, report.seconds
+    );
+    println!(
+        "  1 thread alone:               {:.3e} particle-timesteps/s, work {}",
+        report.one_thread,
+        us(report.work_one_thread)
+    );
+    println!(
+        "  {threads} one-thread copies at once: {:.3e} in all, {:.2}x one thread, work {} per \
+         copy (hypervisor steal {} cores)",
+        report.copies,
+        report.copies_speedup,
+        us(report.work_copy),
+        cores(report.steal_copies)
+    );
+    println!(
+        "  1 run on {threads} threads:           {:.3e}, {:.2}x one thread, {:.2} of the copies; \
+         work {}, waiting and serial parts {} per step (steal {} cores)",
+        report.parallel,
+        report.parallel_speedup,
+        report.parallel_of_copies,
+        us(report.work_parallel),
+        us(report.overhead_parallel),
+        cores(report.steal_parallel)
+    );
     Ok(())
 }

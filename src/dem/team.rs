@@ -18,6 +18,7 @@
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::ptr;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
+use std::time::Instant;
 
 /// Spins before a waiting thread starts yielding its core (about 50-100 us).
 const SPINS_BEFORE_YIELD: u32 = 1 << 14;
@@ -81,6 +82,7 @@ struct Stage<'f> {
     ranges: [Range; MAX_MEMBERS],
     done: Range,
     panicked: AtomicBool,
+    work: Option<&'f WorkClock>,
 }
 
 impl Stage<'_> {
@@ -92,17 +94,48 @@ impl Stage<'_> {
                 .take(false)
                 .or_else(|| (1..m).find_map(|d| self.ranges[(me + d) % m].take(true)));
             let Some(k) = k else { return };
+            let t0 = self.work.map(|_| Instant::now());
             if catch_unwind(AssertUnwindSafe(|| (self.f)(k))).is_err() {
                 self.panicked.store(true, Ordering::Relaxed);
+            }
+            if let (Some(work), Some(t0)) = (self.work, t0) {
+                work.add(t0);
             }
             self.done.0.fetch_add(1, Ordering::Release);
         }
     }
 }
 
+/// Time spent inside chunks, summed over the threads that ran them (ns). With the wall time
+/// of the stages it separates the work from the waiting: on T threads the stages take at least
+/// work / T, and a slower work rate than on one thread is the machine's (caches, shared cores).
+#[derive(Debug, Default)]
+pub struct WorkClock(AtomicU64);
+
+impl Clone for WorkClock {
+    fn clone(&self) -> Self {
+        WorkClock(AtomicU64::new(self.0.load(Ordering::Relaxed)))
+    }
+}
+
+impl WorkClock {
+    #[inline]
+    fn add(&self, since: Instant) {
+        self.0
+            .fetch_add(since.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+
+    /// Seconds counted so far.
+    pub fn seconds(&self) -> f64 {
+        self.0.load(Ordering::Relaxed) as f64 * 1e-9
+    }
+}
+
 /// The leader and the helpers of one [`Team::with`] call.
-pub struct Team {
+pub struct Team<'w> {
     helpers: usize,
+    /// Where chunk times are counted, if they are.
+    work: Option<&'w WorkClock>,
     /// The stage being run, or null between stages.
     current: AtomicPtr<Stage<'static>>,
     /// Counts stages published, so a helper sees each new one.
@@ -114,10 +147,11 @@ pub struct Team {
     stop: AtomicBool,
 }
 
-impl Team {
-    fn new(helpers: usize) -> Team {
+impl<'w> Team<'w> {
+    fn new(helpers: usize, work: Option<&'w WorkClock>) -> Team<'w> {
         Team {
             helpers,
+            work,
             current: AtomicPtr::new(ptr::null_mut()),
             generation: AtomicU64::new(0),
             busy: AtomicUsize::new(0),
@@ -127,18 +161,32 @@ impl Team {
     }
 
     /// A team of the calling thread alone: every stage runs its chunks in order.
-    pub fn solo() -> Team {
-        Team::new(0)
+    pub fn solo() -> Team<'static> {
+        Team::new(0, None)
+    }
+
+    /// The same, counting the time of its chunks in `work`.
+    pub fn solo_timed(work: Option<&'w WorkClock>) -> Team<'w> {
+        Team::new(0, work)
     }
 
     /// Runs `body` with a team of the current rayon pool: the pool's other threads help with
     /// the team's stages until `body` returns. A pool of one gives [`Team::solo`].
     pub fn with<R: Send>(body: impl FnOnce(&Team) -> R + Send) -> R {
+        Team::with_timed(None, body)
+    }
+
+    /// [`Team::with`], counting the time of every chunk in `work` (two clock reads per chunk,
+    /// for benchmarks).
+    pub fn with_timed<R: Send>(
+        work: Option<&'w WorkClock>,
+        body: impl FnOnce(&Team<'w>) -> R + Send,
+    ) -> R {
         let helpers = rayon::current_num_threads().clamp(1, MAX_MEMBERS) - 1;
         if helpers == 0 {
-            return body(&Team::solo());
+            return body(&Team::solo_timed(work));
         }
-        let team = Team::new(helpers);
+        let team = Team::new(helpers, work);
         rayon::scope(|s| {
             for _ in 0..helpers {
                 s.spawn(|_| team.help());
@@ -156,7 +204,14 @@ impl Team {
     /// have finished (a panic in any of them is raised here once all have finished).
     pub fn for_each(&self, n: usize, f: &(dyn Fn(usize) + Sync)) {
         if self.helpers == 0 {
-            (0..n).for_each(f);
+            match self.work {
+                None => (0..n).for_each(f),
+                Some(work) => (0..n).for_each(|k| {
+                    let t0 = Instant::now();
+                    f(k);
+                    work.add(t0);
+                }),
+            }
             return;
         }
         if n == 0 {
@@ -177,6 +232,7 @@ impl Team {
             }),
             done: Range(AtomicU64::new(0)),
             panicked: AtomicBool::new(false),
+            work: self.work,
         };
         // The pointer is valid until the stage is withdrawn below, after which no helper
         // dereferences it (`busy`); its lifetime is erased only for the atomic's type.

@@ -10,7 +10,7 @@ use super::forces::{self, GatherInput, PairSlot, WallHistory};
 use super::material::PairTable;
 use super::neighbours::Neighbours;
 use super::particles::Particles;
-use super::team::Team;
+use super::team::{Team, WorkClock};
 use super::walls::Wall;
 
 /// Errors of building or stepping a world.
@@ -89,6 +89,9 @@ pub struct StageTimes {
     pub pairs: f64,
     /// Gather, wall contacts, closing half kick (and the fused opening kick and drift).
     pub gather_walls: f64,
+    /// Time inside the parallel stages' chunks, summed over threads (0 unless
+    /// [`World::time_work`] is on): on T threads the stages cannot take less than work / T.
+    pub work: f64,
 }
 
 /// The dynamic state of a world (see `World::checkpoint`).
@@ -145,6 +148,8 @@ pub struct World {
     slots: Vec<PairSlot>,
     wall_history: Vec<WallHistory>,
     times: StageTimes,
+    /// Counts chunk times when on (`time_work`).
+    work: Option<WorkClock>,
 }
 
 impl World {
@@ -216,6 +221,7 @@ impl World {
             slots: Vec::new(),
             wall_history: vec![WallHistory::default(); n],
             times: StageTimes::default(),
+            work: None,
         };
         world.neighbours.build(&world.particles, &world.walls);
         // Forces at t = 0 for the first half kick (no velocity change, no history).
@@ -240,6 +246,7 @@ impl World {
         // The pool's threads stay together over the steps of this call (see `team`); a world
         // of a few chunks of particles (a verification case, say) has nothing to share.
         let small = self.particles.len() < TEAM_MIN_PARTICLES;
+        let work = self.work.take();
         let mut steps_on = |team: &Team| {
             let t0 = Instant::now();
             // Half kick with the last forces, then drift; tells how far particles moved.
@@ -251,11 +258,23 @@ impl World {
             }
             Ok(())
         };
-        if small {
-            steps_on(&Team::solo())
+        let out = if small {
+            steps_on(&Team::solo_timed(work.as_ref()))
         } else {
-            Team::with(steps_on)
+            Team::with_timed(work.as_ref(), steps_on)
+        };
+        if let Some(w) = work {
+            self.times.work = w.seconds();
+            self.work = Some(w);
         }
+        out
+    }
+
+    /// Counts from now on the time spent inside the chunks of the parallel stages, summed over
+    /// the threads (`StageTimes::work`; two clock reads per chunk of 64 particles), or stops.
+    pub fn time_work(&mut self, on: bool) {
+        self.work = on.then(WorkClock::default);
+        self.times.work = 0.0;
     }
 
     /// The rest of a step after the drift by up to `moved` since the last neighbour build:

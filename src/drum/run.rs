@@ -232,6 +232,7 @@ pub fn run(
             neighbours: t.neighbours - times0.neighbours,
             pairs: t.pairs - times0.pairs,
             gather_walls: t.gather_walls - times0.gather_walls,
+            work: t.work - times0.work,
         }
         .into(),
         error: error.map(|e| e.to_string()),

@@ -140,3 +140,102 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("other inputs"), "{stderr}");
 }
+
+#[test]
+fn bench_json_and_its_scaling_mode() {
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let cache = cache.to_str().unwrap();
+    // The exact shape, in its order.
+    let (code, stdout, stderr) = drumcal(&[
+        "--threads",
+        "2",
+        "bench",
+        "--seconds",
+        "0.3",
+        "--json",
+        "--cache",
+        cache,
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let keys = [
+        "case",
+        "particles",
+        "threads",
+        "dt",
+        "steps",
+        "wall_s",
+        "particle_steps_per_s",
+    ];
+    assert_eq!(v.as_object().unwrap().len(), keys.len(), "{stdout}");
+    let at: Vec<usize> = keys
+        .iter()
+        .map(|k| stdout.find(&format!("\"{k}\":")).expect(k))
+        .collect();
+    assert!(at.is_sorted(), "keys out of order: {stdout}");
+    assert_eq!(v["case"], "plain");
+    assert_eq!(v["threads"], 2);
+    let particles = v["particles"].as_f64().unwrap();
+    assert!((3300.0..3700.0).contains(&particles), "{particles}");
+    let steps = v["steps"].as_f64().unwrap();
+    let rate = v["particle_steps_per_s"].as_f64().unwrap();
+    let wall = v["wall_s"].as_f64().unwrap();
+    assert!(steps > 0.0 && wall >= 0.3, "{stdout}");
+    assert!(
+        (rate - particles * steps / wall).abs() < 1e-6 * rate,
+        "{stdout}"
+    );
+
+    // The scaling mode on the bed cached above: its ratios are those of its own rates, and the
+    // work of the chunks is counted.
+    let (code, stdout, stderr) = drumcal(&[
+        "--threads",
+        "2",
+        "bench",
+        "--scaling",
+        "--seconds",
+        "0.2",
+        "--rounds",
+        "1",
+        "--json",
+        "--cache",
+        cache,
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let s: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let get = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k} in {stdout}"));
+    assert_eq!(s["threads"], 2);
+    assert_eq!(get("particles"), particles);
+    let (one, copies, parallel) = (get("one_thread"), get("copies"), get("parallel"));
+    assert!(one > 0.0 && copies > 0.0 && parallel > 0.0, "{stdout}");
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9 * b.abs();
+    assert!(close(get("copies_speedup"), copies / one), "{stdout}");
+    assert!(close(get("parallel_speedup"), parallel / one), "{stdout}");
+    assert!(
+        close(get("parallel_of_copies"), parallel / copies),
+        "{stdout}"
+    );
+    // Per step, the chunks' work fits in the wall time of the threads that did it.
+    for (work, threads) in [("work_one_thread", 1.0), ("work_copy", 1.0)] {
+        let w = get(work);
+        assert!(w > 0.0 && w < threads * 1.0, "{work} = {w} s per step");
+    }
+    assert!(
+        get("work_parallel") > 0.0 && get("overhead_parallel") > 0.0,
+        "{stdout}"
+    );
+
+    // One thread has nothing to compare with; a bad --seconds or --rounds names itself.
+    for (args, named) in [
+        (vec!["--threads", "1", "bench", "--scaling"], "--threads"),
+        (vec!["bench", "--seconds", "0"], "--seconds"),
+        (vec!["bench", "--scaling", "--rounds", "0"], "--rounds"),
+    ] {
+        let mut args = args.clone();
+        args.extend(["--cache", cache]);
+        let (code, _, stderr) = drumcal(&args);
+        assert_eq!(code, 2, "{args:?}: {stderr}");
+        assert!(stderr.contains(named), "{args:?}: {stderr}");
+    }
+}

@@ -80,7 +80,9 @@ struct Stage<'f> {
     f: &'f (dyn Fn(usize) + Sync),
     members: usize,
     ranges: [Range; MAX_MEMBERS],
-    done: Range,
+    /// Chunks finished, per member (each on its own cache line, so that finishing a chunk
+    /// never waits for a line the other threads are writing).
+    done: [Range; MAX_MEMBERS],
     panicked: AtomicBool,
     work: Option<&'f WorkClock>,
 }
@@ -101,7 +103,7 @@ impl Stage<'_> {
             if let (Some(work), Some(t0)) = (self.work, t0) {
                 work.add(t0);
             }
-            self.done.0.fetch_add(1, Ordering::Release);
+            self.done[me].0.fetch_add(1, Ordering::Release);
         }
     }
 }
@@ -230,7 +232,7 @@ impl<'w> Team<'w> {
                     0
                 }))
             }),
-            done: Range(AtomicU64::new(0)),
+            done: std::array::from_fn(|_| Range(AtomicU64::new(0))),
             panicked: AtomicBool::new(false),
             work: self.work,
         };
@@ -240,7 +242,10 @@ impl<'w> Team<'w> {
         self.current.store(p, Ordering::SeqCst);
         self.generation.fetch_add(1, Ordering::Release);
         stage.run_chunks(0);
-        wait_until(|| stage.done.0.load(Ordering::Acquire) == n as u64);
+        wait_until(|| {
+            let done = stage.done[..members].iter();
+            done.map(|d| d.0.load(Ordering::Acquire)).sum::<u64>() == n as u64
+        });
         self.current.store(ptr::null_mut(), Ordering::SeqCst);
         wait_until(|| self.busy.load(Ordering::SeqCst) == 0);
         if stage.panicked.load(Ordering::Relaxed) {
@@ -317,7 +322,9 @@ impl MaxF64 {
     /// Puts in `x` (>= 0, or NaN, which is ignored as `f64::max` does).
     #[inline]
     pub fn put(&self, x: f64) {
-        if x > 0.0 {
+        // A read first: once the maximum is up, most puts leave it as it is, and a read-modify-
+        // write would take the cache line from the other threads every time.
+        if x > 0.0 && x.to_bits() > self.0.load(Ordering::Relaxed) {
             self.0.fetch_max(x.to_bits(), Ordering::Relaxed);
         }
     }

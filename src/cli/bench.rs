@@ -219,6 +219,43 @@ struct ScalingReport {
     /// Cores the hypervisor took back during the copies and during the parallel run.
     steal_copies: Option<f64>,
     steal_parallel: Option<f64>,
+    /// What the machine gives `threads` copies of a loop of register arithmetic (no memory
+    /// traffic at all) over one copy alone: below `threads` when busy cores run slower.
+    compute_speedup: f64,
+}
+
+/// Iterations per second of a chain of register arithmetic, for `seconds`.
+fn compute_rate(seconds: f64) -> f64 {
+    let start = Instant::now();
+    let (mut x, mut iterations) = (1.0_f64, 0u64);
+    while start.elapsed().as_secs_f64() < seconds {
+        for _ in 0..10_000 {
+            x = std::hint::black_box(x * 1.000_000_1 + 1e-9);
+        }
+        iterations += 10_000;
+    }
+    iterations as f64 / start.elapsed().as_secs_f64()
+}
+
+/// The summed rate of `threads` copies of `compute_rate` at once over one alone.
+fn compute_speedup(threads: usize, seconds: f64) -> f64 {
+    let alone = compute_rate(seconds);
+    let barrier = Barrier::new(threads);
+    let together: f64 = std::thread::scope(|sc| {
+        let copies: Vec<_> = (0..threads)
+            .map(|_| {
+                sc.spawn(|| {
+                    barrier.wait();
+                    compute_rate(seconds)
+                })
+            })
+            .collect();
+        copies
+            .into_iter()
+            .map(|c| c.join().expect("a compute copy panicked"))
+            .sum()
+    });
+    together / alone
 }
 
 /// The median (of a non-empty list).
@@ -295,6 +332,7 @@ fn scaling(
     let secs = args.seconds;
     let (mut one, mut copies, mut parallel) = (vec![], vec![], vec![]);
     let (mut steal_copies, mut steal_parallel) = (vec![], vec![]);
+    let mut compute = vec![];
     let (mut particles, mut dt) = (0, 0.0);
     for round in 1..=args.rounds {
         one.push(on_one_thread(|| {
@@ -334,14 +372,16 @@ fn scaling(
         let (r, steal) = with_steal(|| timed(&mut w, secs));
         parallel.push(r?);
         steal_parallel.extend(steal);
+        compute.push(compute_speedup(threads, (0.25 * secs).min(1.0)));
         if !args.json {
             eprintln!(
                 "round {round}/{}: 1 thread {:.3e}, {threads} copies {:.3e}, {threads} threads \
-                 {:.3e} particle-timesteps/s",
+                 {:.3e} particle-timesteps/s; {threads} copies of pure arithmetic {:.2}x one",
                 args.rounds,
                 one[round - 1].rate,
                 copies[round - 1].rate,
-                parallel[round - 1].rate
+                parallel[round - 1].rate,
+                compute[round - 1]
             );
         }
     }
@@ -373,6 +413,7 @@ fn scaling(
         ),
         steal_copies: opt_median(steal_copies),
         steal_parallel: opt_median(steal_parallel),
+        compute_speedup: median(compute),
     };
     if args.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));
@@ -407,6 +448,11 @@ fn scaling(
         us(report.work_parallel),
         us(report.overhead_parallel),
         cores(report.steal_parallel)
+    );
+    println!(
+        "  for reference, {threads} copies of a loop of register arithmetic at once: {:.2}x one \
+         alone (below {threads} where busy cores run slower)",
+        report.compute_speedup
     );
     Ok(())
 }

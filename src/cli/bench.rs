@@ -133,13 +133,10 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     let mut world = make()?;
     run_for(&mut world, WARM_UP_S)?;
     let t0 = world.stage_times();
-    let steal0 = steal_jiffies();
-    let (steps, wall) = run_for(&mut world, args.seconds)?;
-    let t1 = world.stage_times();
     // Cores the host took back meanwhile: on a shared VM a figure taken under steal is disturbed.
-    let steal = steal0
-        .zip(steal_jiffies())
-        .map(|(a, b)| (b.saturating_sub(a)) as f64 / 100.0 / wall);
+    let (measured, steal) = with_steal(|| run_for(&mut world, args.seconds));
+    let (steps, wall) = measured?;
+    let t1 = world.stage_times();
     let report = BenchReport {
         case: args.case,
         particles: world.particles.len(),

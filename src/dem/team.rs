@@ -8,9 +8,11 @@
 //! of the gather stage and a tenth of the pair stage.
 //!
 //! A [`Team`] keeps the other threads of the pool spinning between stages for as long as one
-//! [`Team::with`] call lasts (one `World::run`). A stage is `n` chunks; the leader (the thread
-//! that called `with`) and every helper take chunks from one counter until none are left, so
-//! the threads end together whatever each chunk costs. The leader never waits for a helper
+//! [`Team::with`] call lasts (one `World::run`). A stage is `n` chunks cut into one contiguous
+//! range per member; the leader (the thread that called `with`) and every helper run their own
+//! range, then take chunks from the backs of the others' until none are left, so the threads
+//! end together whatever each chunk costs. Each member counts its finished chunks on a cache
+//! line of its own, so no chunk writes a line that the other threads also write. The leader never waits for a helper
 //! that has not started: with none (a pool of one, or the other threads busy with other work)
 //! it runs every chunk itself. Which thread runs which chunk never changes a result: the
 //! stages write disjoint outputs per chunk and reduce with order-free operations.

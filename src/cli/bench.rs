@@ -370,17 +370,16 @@ fn scaling(
         parallel.push(r?);
         steal_parallel.extend(steal);
         compute.push(compute_speedup(threads, (0.25 * secs).min(1.0)));
-        if !args.json {
-            eprintln!(
-                "round {round}/{}: 1 thread {:.3e}, {threads} copies {:.3e}, {threads} threads \
-                 {:.3e} particle-timesteps/s; {threads} copies of pure arithmetic {:.2}x one",
-                args.rounds,
-                one[round - 1].rate,
-                copies[round - 1].rate,
-                parallel[round - 1].rate,
-                compute[round - 1]
-            );
-        }
+        // Progress on stderr, also with --json (whose stdout is the one object).
+        eprintln!(
+            "round {round}/{}: 1 thread {:.3e}, {threads} copies {:.3e}, {threads} threads \
+             {:.3e} particle-timesteps/s; {threads} copies of pure arithmetic {:.2}x one",
+            args.rounds,
+            one[round - 1].rate,
+            copies[round - 1].rate,
+            parallel[round - 1].rate,
+            compute[round - 1]
+        );
     }
     let ratio =
         |a: &[Timed], b: &[Timed]| median(a.iter().zip(b).map(|(x, y)| x.rate / y.rate).collect());

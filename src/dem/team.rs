@@ -166,7 +166,7 @@ impl<'w> Team<'w> {
 
     /// A team of the calling thread alone: every stage runs its chunks in order.
     pub fn solo() -> Team<'static> {
-        Team::new(0, None)
+        Team::solo_timed(None)
     }
 
     /// The same, counting the time of its chunks in `work`.

@@ -20,7 +20,7 @@ use nalgebra::Vector3;
 use super::contact::{ContactPoint, resolve};
 use super::material::PairTable;
 use super::neighbours::{Neighbours, PairStatic};
-use super::pair_kernel::{LANES, ParamSource, param_source, touching_pairs};
+use super::pair_kernel::{LANES, ParamSource, candidate_pairs, param_source};
 use super::particles::Particles;
 use super::team::{MaxF64, Parts, Team};
 use super::walls::{MAX_WALL_CONTACTS, Wall};
@@ -168,33 +168,57 @@ pub fn pair_forces(
     let out = SlotWriter(slots.as_mut_ptr(), slots.len());
     let params = param_source(nb.single_material, table);
     let m = nb.pairs.len();
+    let chunks = p.len().div_ceil(GATHER_CHUNK);
+    if nb.near_len.len() != chunks {
+        // Fresh lists: every pair of a chunk in its first list.
+        nb.near_len.clear();
+        nb.near_len.resize(chunks, u32::MAX);
+    }
     let (pairs, statics, slot_of) = (&nb.pairs[..], &nb.statics[..m], &nb.slot_of[..m]);
     let springs = Parts::new(&mut nb.springs[..m]);
-    let live = Parts::new(&mut nb.live[..m]);
+    let old_order = Parts::new(&mut nb.eval_order[..m]);
+    let new_order = Parts::new(&mut nb.eval_next[..m]);
+    let near_len = Parts::new(&mut nb.near_len[..chunks]);
     let worst = MaxF64::new();
     // Chunk c: the pairs (i, j) of the particles i of gather chunk c, so that a thread of a
     // team computes the pairs of the particles it gathers (the pairs are sorted by i).
     let first_pair = |i: usize| pairs.partition_point(|&[a, _]| (a as usize) < i);
-    team.for_each(p.len().div_ceil(GATHER_CHUNK), &|c| {
+    team.for_each(chunks, &|c| {
         let (lo, hi) = (
             first_pair(c * GATHER_CHUNK),
             first_pair((c + 1) * GATHER_CHUNK),
         );
         let chunk = PairChunk {
             p,
+            first: lo,
             pairs: &pairs[lo..hi],
             statics: &statics[lo..hi],
             slot_of: &slot_of[lo..hi],
             dt,
             out: &out,
         };
-        // SAFETY: chunk c alone takes items lo..hi of these arrays.
-        let (springs, live) = unsafe { (springs.range(lo, hi - lo), live.range(lo, hi - lo)) };
-        worst.put(match params {
-            Ok(uniform) => chunk.dispatch(uniform, springs, live),
-            Err(table) => chunk.dispatch(table, springs, live),
-        });
+        // SAFETY: chunk c alone takes items lo..hi of these arrays, and item c of `near_len`.
+        let (springs, old, next, near) = unsafe {
+            (
+                springs.range(lo, hi - lo),
+                old_order.range(lo, hi - lo),
+                new_order.range(lo, hi - lo),
+                &mut near_len.range(c, 1)[0],
+            )
+        };
+        let lists = Lists {
+            old,
+            near: (*near as usize).min(hi - lo),
+            new: next,
+        };
+        let (w, n) = match params {
+            Ok(uniform) => chunk.dispatch(uniform, springs, lists),
+            Err(table) => chunk.dispatch(table, springs, lists),
+        };
+        *near = n as u32;
+        worst.put(w);
     });
+    std::mem::swap(&mut nb.eval_order, &mut nb.eval_next);
     worst.get()
 }
 
@@ -206,11 +230,42 @@ const GATHER_CHUNK: usize = 64;
 /// One chunk of the candidate pairs.
 struct PairChunk<'a> {
     p: &'a Particles,
+    /// Index in the whole pair list of the chunk's first pair.
+    first: usize,
     pairs: &'a [[u32; 2]],
     statics: &'a [PairStatic],
     slot_of: &'a [[u32; 2]],
     dt: f64,
     out: &'a SlotWriter,
+}
+
+/// One chunk's evaluation lists (see `Neighbours::eval_order`): the last pass's, whose first
+/// `near` pairs touched, and the one this pass writes.
+struct Lists<'a> {
+    old: &'a mut [u32],
+    near: usize,
+    new: &'a mut [u32],
+}
+
+/// Where a pass puts each pair of a chunk in its new lists: touching pairs from the front,
+/// apart ones from the back.
+struct Placer<'a> {
+    new: &'a mut [u32],
+    front: usize,
+    back: usize,
+}
+
+impl Placer<'_> {
+    /// Puts `pair` without branching: it is written both at the front and at the back of
+    /// the places still free (`front..back`, never empty before the last pair is put), and
+    /// only its own end moves past it.
+    #[inline(always)]
+    fn put(&mut self, pair: u32, touching: bool) {
+        self.new[self.front] = pair;
+        self.new[self.back - 1] = pair;
+        self.front += touching as usize;
+        self.back -= !touching as usize;
+    }
 }
 
 impl PairChunk<'_> {
@@ -223,9 +278,9 @@ impl PairChunk<'_> {
         &self,
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
-        live: &mut [bool],
-    ) -> f64 {
-        self.run(params, springs, live)
+        lists: Lists,
+    ) -> (f64, usize) {
+        self.run(params, springs, lists)
     }
 
     /// `run_avx2` where the CPU has AVX2, else `run`.
@@ -233,92 +288,129 @@ impl PairChunk<'_> {
         &self,
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
-        live: &mut [bool],
-    ) -> f64 {
+        lists: Lists,
+    ) -> (f64, usize) {
         #[cfg(target_arch = "x86_64")]
         if avx2() {
             // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.run_avx2(params, springs, live) };
+            return unsafe { self.run_avx2(params, springs, lists) };
         }
-        self.run(params, springs, live)
+        self.run(params, springs, lists)
     }
 
-    /// Sorts each block of candidates into touching and apart without branching, then runs
-    /// the contact law over the touching ones only, `LANES` at a time (`pair_kernel`): no
-    /// mispredicted "touching?" branch, and the lanes' chains of roots and divisions overlap.
-    /// An apart pair writes its zero slots and spring only when it separates (`live`): most
-    /// candidates stay apart for many steps, and their slots already hold zeros. Returns the
-    /// largest overlap over the smaller radius (for the blow-up guard).
+    /// The contact law over the candidates `ks[..count]` (indices in the chunk): writes their
+    /// slots and springs (zeros for a pair that turns out apart), puts each in the new lists
+    /// and raises `worst` to the touching ones' overlap ratios.
+    #[inline(always)]
+    fn law(
+        &self,
+        params: impl ParamSource,
+        springs: &mut [Vector3<f64>],
+        ks: &[usize; LANES],
+        count: usize,
+        place: &mut Placer,
+        worst: &mut f64,
+    ) {
+        let (first, out, slot_of) = (self.first, self.out, &self.slot_of[..self.pairs.len()]);
+        candidate_pairs(
+            self.p,
+            params,
+            self.pairs,
+            self.statics,
+            springs,
+            ks,
+            count,
+            self.dt,
+            |k, touching, a, b, ratio| {
+                // An apart pair's slots are zero and its ratio negative.
+                place.put((first + k) as u32, touching);
+                *worst = if ratio > *worst { ratio } else { *worst };
+                out.write(slot_of[k][0], a);
+                out.write(slot_of[k][1], b);
+            },
+        );
+    }
+
+    /// The pairs that touched at the last step go straight to the contact law, `LANES` at a
+    /// time (`pair_kernel`), which tests each contact itself: they mostly still touch, and
+    /// the lanes' chains of roots and divisions overlap. The pairs that were apart are first
+    /// sorted into touching and apart without branching, and only the touching ones go to
+    /// the law. A pair that separates writes its zero slots and spring once; one that stays
+    /// apart writes nothing (its slots already hold zeros). Each pair goes to the front
+    /// (touching) or the back (apart) of the new lists. Which lane or list a pair is in never
+    /// changes its values. Returns the largest overlap over the smaller radius (for the
+    /// blow-up guard) and the number of touching pairs.
     #[inline(always)]
     fn run(
         &self,
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
-        live: &mut [bool],
-    ) -> f64 {
-        let (p, out) = (self.p, self.out);
-        // Arrays cut to common lengths and indices checked once, so that the loops below
-        // carry no per-access bounds checks.
+        lists: Lists,
+    ) -> (f64, usize) {
+        let p = self.p;
         let m = self.pairs.len();
-        let (pairs, slot_of, springs, live) = (
-            self.pairs,
-            &self.slot_of[..m],
-            &mut springs[..m],
-            &mut live[..m],
-        );
+        let (pairs, springs) = (self.pairs, &mut springs[..m]);
+        let Lists { old, near, new } = lists;
+        assert!(old.len() == m && new.len() == m && near <= m);
+        let first = self.first;
+        let local = |k: u32| {
+            let k = (k as usize).wrapping_sub(first);
+            assert!(k < m, "pair index out of its chunk");
+            k
+        };
         let n = p.len();
         let (position, radius) = (&p.position[..n], &p.radius[..n]);
         let mut worst = 0.0_f64;
+        let mut place = Placer {
+            new,
+            front: 0,
+            back: m,
+        };
+        // The pairs apart at the last step, a block at a time: those that now touch join
+        // the candidates for the law, in place (`old[..cands]`, never past what was read).
+        let mut cands = near;
+        let mut block = [0u32; PAIR_BLOCK];
         let mut touching = [0u16; PAIR_BLOCK];
         let mut apart = [0u16; PAIR_BLOCK];
-        for base in (0..pairs.len()).step_by(PAIR_BLOCK) {
-            let end = (base + PAIR_BLOCK).min(pairs.len());
+        for start in (near..m).step_by(PAIR_BLOCK) {
+            let far = &old[start..(start + PAIR_BLOCK).min(m)];
+            for (b, &k) in block.iter_mut().zip(far) {
+                *b = local(k) as u32;
+            }
+            let len = far.len();
             let (nt, na) = sort_block(
-                &pairs[base..end],
+                &block[..len],
+                pairs,
                 position,
                 radius,
                 &mut touching,
                 &mut apart,
             );
-            for &k in &apart[..na] {
-                let k = base + k as usize;
-                if live[k] {
-                    live[k] = false;
-                    springs[k] = Vector3::zeros();
-                    out.write(slot_of[k][0], PairSlot::default());
-                    out.write(slot_of[k][1], PairSlot::default());
-                }
+            for &b in &apart[..na] {
+                place.put((first + block[b as usize] as usize) as u32, false);
             }
-            for group in touching[..nt].chunks(LANES) {
-                let ks: [usize; LANES] =
-                    std::array::from_fn(|l| base + group[l.min(group.len() - 1)] as usize);
-                touching_pairs(
-                    p,
-                    params,
-                    pairs,
-                    self.statics,
-                    springs,
-                    &ks,
-                    group.len(),
-                    self.dt,
-                    |k, a, b, ratio| {
-                        live[k] = true;
-                        out.write(slot_of[k][0], a);
-                        out.write(slot_of[k][1], b);
-                        worst = if ratio > worst { ratio } else { worst };
-                    },
-                );
+            for &b in &touching[..nt] {
+                old[cands] = (first + block[b as usize] as usize) as u32;
+                cands += 1;
             }
         }
-        worst
+        // The law over the pairs that touched at the last step and those that touch now.
+        for group in old[..cands].chunks(LANES) {
+            let ks: [usize; LANES] = std::array::from_fn(|l| local(group[l.min(group.len() - 1)]));
+            self.law(params, springs, &ks, group.len(), &mut place, &mut worst);
+        }
+        debug_assert_eq!(place.front, place.back, "every pair placed once");
+        (worst, place.front)
     }
 }
 
-/// Sorts the candidate pairs of one block (at most `PAIR_BLOCK`) into touching and apart,
-/// without branching: their indices in the block go to `touching[..nt]` and `apart[..na]`.
-/// Out of line, so that its few registers are not spilled around the contact law's many.
+/// Sorts the candidate pairs `pairs[listed[..]]` (at most `PAIR_BLOCK`) into touching and
+/// apart, without branching: their positions in `listed` go to `touching[..nt]` and
+/// `apart[..na]`. Out of line, so that its few registers are not spilled around the contact
+/// law's many.
 #[inline(never)]
 fn sort_block(
+    listed: &[u32],
     pairs: &[[u32; 2]],
     position: &[Vector3<f64>],
     radius: &[f64],
@@ -326,20 +418,21 @@ fn sort_block(
     apart: &mut [u16; PAIR_BLOCK],
 ) -> (usize, usize) {
     assert!(
-        pairs.len() <= PAIR_BLOCK,
+        listed.len() <= PAIR_BLOCK,
         "a block is at most PAIR_BLOCK pairs"
     );
     let n = position.len();
     let radius = &radius[..n];
     let (mut nt, mut na) = (0usize, 0usize);
-    for (k, &[i, j]) in pairs.iter().enumerate() {
+    for (b, &k) in listed.iter().enumerate() {
+        let [i, j] = pairs[k as usize];
         let (i, j) = (i as usize, j as usize);
         assert!(i < n && j < n, "particle index out of range");
         let sum = radius[i] + radius[j];
         let t = (position[i] - position[j]).norm_squared() < sum * sum;
-        // nt, na <= k < PAIR_BLOCK (a power of two): the masks only drop the bounds checks.
-        touching[nt & (PAIR_BLOCK - 1)] = k as u16;
-        apart[na & (PAIR_BLOCK - 1)] = k as u16;
+        // nt, na <= b < PAIR_BLOCK (a power of two): the masks only drop the bounds checks.
+        touching[nt & (PAIR_BLOCK - 1)] = b as u16;
+        apart[na & (PAIR_BLOCK - 1)] = b as u16;
         nt += t as usize;
         na += !t as usize;
     }
@@ -798,8 +891,26 @@ mod tests {
     ) -> (Vec<u64>, usize) {
         let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
         let mut springs = nb.springs.clone();
-        let mut live = nb.live.clone();
-        pass(p, table, nb, build, &mut slots, &mut springs, &mut live)
+        let mut eval = Eval::fresh(nb.pairs.len());
+        pass(p, table, nb, build, &mut slots, &mut springs, &mut eval)
+    }
+
+    /// The evaluation lists of all pairs as one chunk.
+    struct Eval {
+        order: Vec<u32>,
+        next: Vec<u32>,
+        near: usize,
+    }
+
+    impl Eval {
+        /// As after a build: every pair in the first list.
+        fn fresh(m: usize) -> Eval {
+            Eval {
+                order: (0..m as u32).collect(),
+                next: vec![0; m],
+                near: m,
+            }
+        }
     }
 
     /// The packed bed, its lists, and springs of earlier steps (so that the spring rotation
@@ -830,7 +941,8 @@ mod tests {
         }
     }
 
-    /// One pass of `PairChunk` over all pairs on the given state.
+    /// One pass of `PairChunk` over all pairs on the given state. Checks that the new lists
+    /// hold every pair once, the touching ones first.
     fn pass(
         p: &Particles,
         table: &PairTable,
@@ -838,11 +950,12 @@ mod tests {
         build: impl Into<Build>,
         slots: &mut [PairSlot],
         springs: &mut [Vector3<f64>],
-        live: &mut [bool],
+        eval: &mut Eval,
     ) -> (Vec<u64>, usize) {
         let out = SlotWriter(slots.as_mut_ptr(), slots.len());
         let chunk = PairChunk {
             p,
+            first: 0,
             pairs: &nb.pairs,
             statics: &nb.statics,
             slot_of: &nb.slot_of,
@@ -851,17 +964,31 @@ mod tests {
         };
         let build = build.into();
         let uniform = Uniform(table.get(0, 0));
-        let worst = match (build.avx2, build.uniform) {
+        let lists = Lists {
+            old: &mut eval.order,
+            near: eval.near,
+            new: &mut eval.next,
+        };
+        let (worst, touching) = match (build.avx2, build.uniform) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: only called when the CPU has AVX2.
-            (true, false) => unsafe { chunk.run_avx2(table, springs, live) },
+            (true, false) => unsafe { chunk.run_avx2(table, springs, lists) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
-            (true, true) => unsafe { chunk.run_avx2(uniform, springs, live) },
-            (_, false) => chunk.run(table, springs, live),
-            (_, true) => chunk.run(uniform, springs, live),
+            (true, true) => unsafe { chunk.run_avx2(uniform, springs, lists) },
+            (_, false) => chunk.run(table, springs, lists),
+            (_, true) => chunk.run(uniform, springs, lists),
         };
-        let touching = live.iter().filter(|&&l| l).count();
+        std::mem::swap(&mut eval.order, &mut eval.next);
+        eval.near = touching;
+        let mut sorted = eval.order.clone();
+        sorted.sort_unstable();
+        assert!(sorted.iter().copied().eq(0..nb.pairs.len() as u32));
+        for (at, &k) in eval.order.iter().enumerate() {
+            let [i, j] = nb.pairs[k as usize];
+            let touches = pair_overlap_ratio(p, i as usize, j as usize) > 0.0;
+            assert_eq!(touches, at < touching, "pair {k} in the wrong list");
+        }
         let bits = slots
             .iter()
             .flat_map(|s| s.force.iter().chain(s.torque.iter()).copied())
@@ -903,40 +1030,45 @@ mod tests {
     }
 
     #[test]
-    fn pairs_that_separate_or_stay_apart_leave_zero_slots_without_rewriting_every_step() {
+    fn pairs_that_separate_stay_apart_or_touch_again_carry_their_lists_without_rewriting() {
         let (p, table, nb) = packed_lists();
         let mut expanded = p.clone();
         for x in &mut expanded.position {
             *x *= 1.015;
         }
-        // Step 1 from the build, then step 2 on an expanded packing (some pairs separate, some
-        // stay apart, some stay in contact), once with the flags carried over and once with
-        // every flag set again, which rewrites every slot and spring as a fresh build does.
-        let two_steps = |reset: bool| {
+        // Step 1 from the build, step 2 on an expanded packing (some pairs separate, some stay
+        // apart, some stay in contact), step 3 on the first packing again (the separated pairs
+        // touch again), once with the lists carried over and once with the lists set as a
+        // fresh build sets them before every step, which rewrites every slot and spring.
+        let steps = |reset: bool| {
             let mut slots = vec![PairSlot::default(); 2 * nb.pairs.len()];
-            let (mut springs, mut live) = (nb.springs.clone(), nb.live.clone());
-            let (_, before) = pass(&p, &table, &nb, false, &mut slots, &mut springs, &mut live);
-            if reset {
-                live.iter_mut().for_each(|l| *l = true);
+            let mut springs = nb.springs.clone();
+            let mut eval = Eval::fresh(nb.pairs.len());
+            let mut out = Vec::new();
+            for q in [&p, &expanded, &p] {
+                if reset {
+                    eval = Eval::fresh(nb.pairs.len());
+                }
+                out.push(pass(
+                    q,
+                    &table,
+                    &nb,
+                    false,
+                    &mut slots,
+                    &mut springs,
+                    &mut eval,
+                ));
             }
-            let (bits, after) = pass(
-                &expanded,
-                &table,
-                &nb,
-                false,
-                &mut slots,
-                &mut springs,
-                &mut live,
-            );
-            assert_eq!(live.iter().filter(|&&l| l).count(), after);
-            (bits, before, after)
+            out
         };
-        let (carried, before, after) = two_steps(false);
+        let carried = steps(false);
+        let (before, after) = (carried[0].1, carried[1].1);
         assert!(
             after > 50 && after + 50 < before,
             "{before} then {after} touching pairs: the test needs both kinds of change"
         );
-        assert_eq!(carried, two_steps(true).0);
+        assert_eq!(carried[2].1, before, "the same pairs touch again");
+        assert_eq!(carried, steps(true));
     }
 
     #[test]

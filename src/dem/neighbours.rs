@@ -53,10 +53,18 @@ pub struct Neighbours {
     /// For pair k, the slots its contributions to i and to j go to: a permutation of
     /// 0..2 * pairs, so every slot is written by exactly one pair.
     pub slot_of: Vec<[u32; 2]>,
-    /// Per pair: its two slots and its spring may hold a contact's values (true), or are known
-    /// to be zero (false), so an apart pair writes its zeros once, when it separates, instead
-    /// of every step. All true after a build: the first pass then writes every slot.
-    pub live: Vec<bool>,
+    /// The pair stage's evaluation lists. The pairs of one chunk of the stage (a contiguous
+    /// range `lo..hi` of `pairs`, see `forces::pair_forces`) are listed in
+    /// `eval_order[lo..hi]`: first the `near_len[c]` pairs that touched at the last step (they
+    /// go straight to the contact law, which tests the contact itself), then those that were
+    /// apart (tested first, cheaply; their slots and springs already hold zeros, so an apart
+    /// pair writes its zeros once, when it separates). After a build every pair is in the
+    /// first list (`near_len` is empty, meaning all), so the first pass writes every slot.
+    pub eval_order: Vec<u32>,
+    /// The lists the next pass writes (swapped with `eval_order` after each pass).
+    pub eval_next: Vec<u32>,
+    /// Per chunk of the pair stage, the length of its first list; empty after a build.
+    pub near_len: Vec<u32>,
     /// The one material every particle has, if they share one (found at the build, like the
     /// pair constants: materials do not change between builds).
     pub single_material: Option<u16>,
@@ -234,9 +242,12 @@ impl Neighbours {
         }
         std::mem::swap(&mut self.pairs, &mut self.new_pairs);
         std::mem::swap(&mut self.springs, &mut self.new_springs);
-        self.live.clear();
-        self.live.resize(self.pairs.len(), true);
         let m = self.pairs.len();
+        self.eval_order.clear();
+        self.eval_order.extend(0..m as u32);
+        self.eval_next.clear();
+        self.eval_next.resize(m, 0);
+        self.near_len.clear();
         self.statics.clear();
         self.statics.resize(m, PairStatic::default());
         let (pairs, statics) = (&self.pairs, Parts::new(&mut self.statics));

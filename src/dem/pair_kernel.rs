@@ -166,13 +166,16 @@ pub fn param_source(single: Option<u16>, table: &PairTable) -> Result<Uniform<'_
     }
 }
 
-/// Runs the contact law for the touching candidate pairs `ks[..count]` (indices into `pairs`,
-/// `statics` and `springs`; `count <= LANES`, the lanes past it repeat lane 0 and are dropped),
-/// updates their springs and hands each pair's two slots and its overlap over the smaller
-/// radius to `write(k, slot_i, slot_j, overlap_ratio)`.
+/// Runs the contact law for the candidate pairs `ks[..count]` (indices into `pairs`, `statics`
+/// and `springs`; `count <= LANES`, the lanes past it repeat lane 0 and are dropped). A pair
+/// touches when its centres are closer than the sum of its radii (the test of
+/// `forces::sort_block`, on the same operands). A touching pair's spring is updated and its
+/// two slots and its overlap over the smaller radius go to
+/// `write(k, true, slot_i, slot_j, overlap_ratio)`; an apart pair's spring is set to zero and
+/// it calls `write(k, false, zero slot, zero slot, negative ratio)`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn touching_pairs(
+pub fn candidate_pairs(
     p: &Particles,
     params: impl ParamSource,
     pairs: &[[u32; 2]],
@@ -181,7 +184,7 @@ pub fn touching_pairs(
     ks: &[usize; LANES],
     count: usize,
     dt: f64,
-    mut write: impl FnMut(usize, PairSlot, PairSlot, f64),
+    mut write: impl FnMut(usize, bool, PairSlot, PairSlot, f64),
 ) {
     debug_assert!((1..=LANES).contains(&count));
     // Every index is checked once here, against arrays cut to one common length, so the
@@ -210,7 +213,8 @@ pub fn touching_pairs(
     let d = V::load(|l| position[i(l)]).sub(&V::load(|l| position[j(l)]));
     let ri = lanes(|l| radius[i(l)]);
     let rj = lanes(|l| radius[j(l)]);
-    let dist = sqrt(&d.dot(&d));
+    let d2 = d.dot(&d);
+    let dist = sqrt(&d2);
     let n = d.scale(&lanes(|l| 1.0 / dist[l]));
     let wi = V::load(|l| angular_velocity[i(l)]);
     let wj = V::load(|l| angular_velocity[j(l)]);
@@ -219,8 +223,9 @@ pub fn touching_pairs(
         .sub(&V::load(|l| velocity[j(l)]))
         .sub(&surface.cross(&n));
     let w_rel = wi.sub(&wj);
-    let overlap = zip(&ri, &rj, |a, b| a + b);
-    let overlap = zip(&overlap, &dist, |s, d| s - d);
+    let sum = zip(&ri, &rj, |a, b| a + b);
+    let touches: [bool; LANES] = std::array::from_fn(|l| d2[l] < sum[l] * sum[l]);
+    let overlap = zip(&sum, &dist, |s, d| s - d);
     let st: [&PairStatic; LANES] = std::array::from_fn(|l| &statics[ks[l]]);
     let r_eff = lanes(|l| st[l].r_eff);
     let m_eff = lanes(|l| st[l].m_eff);
@@ -308,11 +313,22 @@ pub fn touching_pairs(
     let overlap_ratio = lanes(|l| overlap[l] / ri[l].min(rj[l]));
     let torque_i = rolling.sub(&lever.scale(&ri));
     let torque_j = rolling.map(|x, _| -x).sub(&lever.scale(&rj));
+    // An apart lane's values are not numbers: zeros instead, by selects (not branches).
+    let zero = V {
+        x: [0.0; LANES],
+        y: [0.0; LANES],
+        z: [0.0; LANES],
+    };
+    let on = |l: usize| touches[l];
+    let (spring, force) = (V::select(on, &spring, &zero), V::select(on, &force, &zero));
+    let torque_i = V::select(on, &torque_i, &zero);
+    let torque_j = V::select(on, &torque_j, &zero);
     for l in 0..count {
         springs[ks[l]] = spring.get(l);
         let f = force.get(l);
         write(
             ks[l],
+            touches[l],
             PairSlot {
                 force: f,
                 torque: torque_i.get(l),
@@ -457,11 +473,16 @@ pub(crate) mod tests {
                     _ => centred(&mut rng) * 1e-4,
                 })
                 .collect();
-            for count in 1..=LANES {
+            // Also with one lane's pair pulled apart: that lane reports it, with zeros.
+            for (count, apart) in (1..=LANES).map(|c| (c, None)).chain([(LANES, Some(1))]) {
+                let mut p = p.clone();
+                if let Some(l) = apart {
+                    p.position[2 * l + 1].x += 0.05;
+                }
                 let mut lane_springs = springs.clone();
                 let mut got = vec![None; LANES];
                 let ks: [usize; LANES] = std::array::from_fn(|l| if l < count { l } else { 0 });
-                touching_pairs(
+                candidate_pairs(
                     &p,
                     tab,
                     &pairs,
@@ -470,15 +491,24 @@ pub(crate) mod tests {
                     &ks,
                     count,
                     2e-5,
-                    |k, a, b, ratio| got[k] = Some((a, b, ratio)),
+                    |k, touching, a, b, ratio| got[k] = Some((touching, a, b, ratio)),
                 );
                 for l in 0..LANES {
                     let mut s = springs[l];
                     let (a, b, ratio) =
                         one_contact(&p, tab, 2 * l, 2 * l + 1, &statics[l], &mut s, 2e-5);
-                    if l < count {
-                        let (ga, gb, got_ratio) = got[l].expect("written");
-                        assert!(ratio > 0.0, "case {case} lane {l} touches");
+                    if apart == Some(l) {
+                        let (touching, ga, gb, got_ratio) = got[l].expect("written");
+                        assert!(!touching && got_ratio < 0.0, "case {case} lane {l} apart");
+                        assert_eq!((ga, gb), (PairSlot::default(), PairSlot::default()));
+                        assert_eq!(
+                            lane_springs[l],
+                            Vector3::zeros(),
+                            "an apart spring is reset"
+                        );
+                    } else if l < count {
+                        let (touching, ga, gb, got_ratio) = got[l].expect("written");
+                        assert!(touching && ratio > 0.0, "case {case} lane {l} touches");
                         assert_eq!(got_ratio.to_bits(), ratio.to_bits(), "overlap ratio");
                         assert_eq!(bits(&ga), bits(&a), "case {case} lane {l} side i");
                         assert_eq!(bits(&gb), bits(&b), "case {case} lane {l} side j");

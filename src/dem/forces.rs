@@ -190,7 +190,6 @@ pub fn pair_forces(
         );
         let chunk = PairChunk {
             p,
-            first: lo,
             pairs: &pairs[lo..hi],
             statics: &statics[lo..hi],
             slot_of: &slot_of[lo..hi],
@@ -206,6 +205,12 @@ pub fn pair_forces(
                 &mut near_len.range(c, 1)[0],
             )
         };
+        if *near == u32::MAX {
+            // Fresh lists (after a build): every pair of the chunk in the first list.
+            for (k, o) in old.iter_mut().enumerate() {
+                *o = k as u32;
+            }
+        }
         let lists = Lists {
             old,
             near: (*near as usize).min(hi - lo),
@@ -230,8 +235,6 @@ const GATHER_CHUNK: usize = 64;
 /// One chunk of the candidate pairs.
 struct PairChunk<'a> {
     p: &'a Particles,
-    /// Index in the whole pair list of the chunk's first pair.
-    first: usize,
     pairs: &'a [[u32; 2]],
     statics: &'a [PairStatic],
     slot_of: &'a [[u32; 2]],
@@ -261,8 +264,12 @@ impl Placer<'_> {
     /// only its own end moves past it.
     #[inline(always)]
     fn put(&mut self, pair: u32, touching: bool) {
-        self.new[self.front] = pair;
-        self.new[self.back - 1] = pair;
+        assert!(self.front < self.back, "a pair put twice");
+        // SAFETY: front < back <= new.len() (back starts there and only falls).
+        unsafe {
+            *self.new.get_unchecked_mut(self.front) = pair;
+            *self.new.get_unchecked_mut(self.back - 1) = pair;
+        }
         self.front += touching as usize;
         self.back -= !touching as usize;
     }
@@ -311,7 +318,7 @@ impl PairChunk<'_> {
         place: &mut Placer,
         worst: &mut f64,
     ) {
-        let (first, out, slot_of) = (self.first, self.out, &self.slot_of[..self.pairs.len()]);
+        let (out, slot_of) = (self.out, &self.slot_of[..self.pairs.len()]);
         candidate_pairs(
             self.p,
             params,
@@ -323,7 +330,7 @@ impl PairChunk<'_> {
             self.dt,
             |k, touching, a, b, ratio| {
                 // An apart pair's slots are zero and its ratio negative.
-                place.put((first + k) as u32, touching);
+                place.put(k as u32, touching);
                 *worst = if ratio > *worst { ratio } else { *worst };
                 out.write(slot_of[k][0], a);
                 out.write(slot_of[k][1], b);
@@ -352,12 +359,8 @@ impl PairChunk<'_> {
         let (pairs, springs) = (self.pairs, &mut springs[..m]);
         let Lists { old, near, new } = lists;
         assert!(old.len() == m && new.len() == m && near <= m);
-        let first = self.first;
-        let local = |k: u32| {
-            let k = (k as usize).wrapping_sub(first);
-            assert!(k < m, "pair index out of its chunk");
-            k
-        };
+        // The lists hold indices in the chunk (checked where they index).
+        let local = |k: u32| k as usize;
         let n = p.len();
         let (position, radius) = (&p.position[..n], &p.radius[..n]);
         let mut worst = 0.0_f64;
@@ -387,10 +390,10 @@ impl PairChunk<'_> {
                 &mut apart,
             );
             for &b in &apart[..na] {
-                place.put((first + block[b as usize] as usize) as u32, false);
+                place.put(block[b as usize], false);
             }
             for &b in &touching[..nt] {
-                old[cands] = (first + block[b as usize] as usize) as u32;
+                old[cands] = block[b as usize];
                 cands += 1;
             }
         }
@@ -955,7 +958,6 @@ mod tests {
         let out = SlotWriter(slots.as_mut_ptr(), slots.len());
         let chunk = PairChunk {
             p,
-            first: 0,
             pairs: &nb.pairs,
             statics: &nb.statics,
             slot_of: &nb.slot_of,

@@ -54,12 +54,13 @@ pub struct Neighbours {
     /// 0..2 * pairs, so every slot is written by exactly one pair.
     pub slot_of: Vec<[u32; 2]>,
     /// The pair stage's evaluation lists. The pairs of one chunk of the stage (a contiguous
-    /// range `lo..hi` of `pairs`, see `forces::pair_forces`) are listed in
-    /// `eval_order[lo..hi]`: first the `near_len[c]` pairs that touched at the last step (they
-    /// go straight to the contact law, which tests the contact itself), then those that were
-    /// apart (tested first, cheaply; their slots and springs already hold zeros, so an apart
-    /// pair writes its zeros once, when it separates). After a build every pair is in the
-    /// first list (`near_len` is empty, meaning all), so the first pass writes every slot.
+    /// range `lo..hi` of `pairs`, see `forces::pair_forces`) are listed, by their index in
+    /// the chunk, in `eval_order[lo..hi]`: first the `near_len[c]` pairs that touched at the
+    /// last step (they go straight to the contact law, which tests the contact itself), then
+    /// those that were apart (tested first, cheaply; their slots and springs already hold
+    /// zeros, so an apart pair writes its zeros once, when it separates). After a build every
+    /// pair is in the first list (`near_len` is empty, meaning all: the chunk then lists its
+    /// pairs in order itself), so the first pass writes every slot.
     pub eval_order: Vec<u32>,
     /// The lists the next pass writes (swapped with `eval_order` after each pass).
     pub eval_next: Vec<u32>,
@@ -244,7 +245,7 @@ impl Neighbours {
         std::mem::swap(&mut self.springs, &mut self.new_springs);
         let m = self.pairs.len();
         self.eval_order.clear();
-        self.eval_order.extend(0..m as u32);
+        self.eval_order.resize(m, 0);
         self.eval_next.clear();
         self.eval_next.resize(m, 0);
         self.near_len.clear();

@@ -359,8 +359,6 @@ impl PairChunk<'_> {
         let (pairs, springs) = (self.pairs, &mut springs[..m]);
         let Lists { old, near, new } = lists;
         assert!(old.len() == m && new.len() == m && near <= m);
-        // The lists hold indices in the chunk (checked where they index).
-        let local = |k: u32| k as usize;
         let n = p.len();
         let (position, radius) = (&p.position[..n], &p.radius[..n]);
         let mut worst = 0.0_f64;
@@ -376,11 +374,10 @@ impl PairChunk<'_> {
         let mut touching = [0u16; PAIR_BLOCK];
         let mut apart = [0u16; PAIR_BLOCK];
         for start in (near..m).step_by(PAIR_BLOCK) {
-            let far = &old[start..(start + PAIR_BLOCK).min(m)];
-            for (b, &k) in block.iter_mut().zip(far) {
-                *b = local(k) as u32;
-            }
-            let len = far.len();
+            // A copy: the loop below writes into `old` (the lists hold indices in the chunk,
+            // checked where they index).
+            let len = (m - start).min(PAIR_BLOCK);
+            block[..len].copy_from_slice(&old[start..start + len]);
             let (nt, na) = sort_block(
                 &block[..len],
                 pairs,
@@ -399,7 +396,8 @@ impl PairChunk<'_> {
         }
         // The law over the pairs that touched at the last step and those that touch now.
         for group in old[..cands].chunks(LANES) {
-            let ks: [usize; LANES] = std::array::from_fn(|l| local(group[l.min(group.len() - 1)]));
+            let ks: [usize; LANES] =
+                std::array::from_fn(|l| group[l.min(group.len() - 1)] as usize);
             self.law(params, springs, &ks, group.len(), &mut place, &mut worst);
         }
         debug_assert_eq!(place.front, place.back, "every pair placed once");

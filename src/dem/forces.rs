@@ -21,6 +21,8 @@ use super::contact::{ContactPoint, resolve};
 use super::material::PairTable;
 use super::neighbours::{Neighbours, PairStatic};
 use super::pair_kernel::{LANES, ParamSource, candidate_pairs, param_source};
+#[cfg(target_arch = "x86_64")]
+use super::pair_kernel_avx2;
 use super::particles::Particles;
 use super::team::{MaxF64, Parts, Team};
 use super::walls::{MAX_WALL_CONTACTS, Wall};
@@ -43,6 +45,7 @@ fn avx2() -> bool {
 
 /// One side of one pair's result for one step, stored where its particle reads it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
 pub struct PairSlot {
     /// Force on the particle, N.
     pub force: Vector3<f64>,
@@ -276,9 +279,9 @@ impl Placer<'_> {
 }
 
 impl PairChunk<'_> {
-    /// `run` compiled for AVX2: the lane kernel's arithmetic 4 wide instead of SSE2's 2 wide.
-    /// Both compile the same operations (Rust never fuses a multiply and an add), so the
-    /// results are bit-identical to `run` on any CPU.
+    /// `run` compiled for AVX2, its contact law the intrinsics kernel (`pair_kernel_avx2`)
+    /// instead of the compiler's lane kernel. Both compute the same operations (Rust never
+    /// fuses a multiply and an add), so the results are bit-identical to `run` on any CPU.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2(
@@ -287,7 +290,7 @@ impl PairChunk<'_> {
         springs: &mut [Vector3<f64>],
         lists: Lists,
     ) -> (f64, usize) {
-        self.run(params, springs, lists)
+        self.run::<true>(params, springs, lists)
     }
 
     /// `run_avx2` where the CPU has AVX2, else `run`.
@@ -302,7 +305,7 @@ impl PairChunk<'_> {
             // SAFETY: the CPU has AVX2 (checked just above).
             return unsafe { self.run_avx2(params, springs, lists) };
         }
-        self.run(params, springs, lists)
+        self.run::<false>(params, springs, lists)
     }
 
     /// The contact law over the candidates `ks[..count]` (indices in the chunk): writes their
@@ -338,8 +341,54 @@ impl PairChunk<'_> {
         );
     }
 
+    /// `law` over all of `cands`, `pair_kernel_avx2::WIDE` at a time, through the AVX2
+    /// intrinsics kernel (the same bits as the lane kernel).
+    ///
+    /// # Safety
+    /// The CPU has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn laws_avx2(
+        &self,
+        params: impl ParamSource,
+        springs: &mut [Vector3<f64>],
+        cands: &[u32],
+        place: &mut Placer,
+        worst: &mut f64,
+    ) {
+        use pair_kernel_avx2::{WIDE, candidate_pairs as candidate_pairs_avx2};
+        let out = self.out;
+        let mut out = pair_kernel_avx2::Out {
+            slots: out.0,
+            len: out.1,
+            slot_of: &self.slot_of[..self.pairs.len()],
+            placed: |k, touching, ratio| {
+                place.put(k as u32, touching);
+                *worst = if ratio > *worst { ratio } else { *worst };
+            },
+        };
+        for group in cands.chunks(WIDE) {
+            let ks = std::array::from_fn(|l| group[l.min(group.len() - 1)] as usize);
+            // SAFETY: the CPU has AVX2 (the caller's promise); the writer's pointer is valid
+            // for its length, and a chunk writes only its own pairs' slots.
+            unsafe {
+                candidate_pairs_avx2(
+                    self.p,
+                    params,
+                    self.pairs,
+                    self.statics,
+                    springs,
+                    &ks,
+                    group.len(),
+                    self.dt,
+                    &mut out,
+                )
+            };
+        }
+    }
+
     /// The pairs that touched at the last step go straight to the contact law, `LANES` at a
-    /// time (`pair_kernel`), which tests each contact itself: they mostly still touch, and
+    /// time (`pair_kernel`, or `pair_kernel_avx2` when `AVX2`), which tests each contact itself: they mostly still touch, and
     /// the lanes' chains of roots and divisions overlap. The pairs that were apart are first
     /// sorted into touching and apart without branching, and only the touching ones go to
     /// the law. A pair that separates writes its zero slots and spring once; one that stays
@@ -348,7 +397,7 @@ impl PairChunk<'_> {
     /// changes its values. Returns the largest overlap over the smaller radius (for the
     /// blow-up guard) and the number of touching pairs.
     #[inline(always)]
-    fn run(
+    fn run<const AVX2: bool>(
         &self,
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
@@ -394,11 +443,21 @@ impl PairChunk<'_> {
                 cands += 1;
             }
         }
-        // The law over the pairs that touched at the last step and those that touch now.
-        for group in old[..cands].chunks(LANES) {
-            let ks: [usize; LANES] =
-                std::array::from_fn(|l| group[l.min(group.len() - 1)] as usize);
-            self.law(params, springs, &ks, group.len(), &mut place, &mut worst);
+        // The law over the pairs that touched at the last step and those that touch now
+        // (a short group's last lanes repeat its last pair).
+        let mut laws = true;
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            laws = false;
+            // SAFETY: `AVX2` is set only by `run_avx2`, run where the CPU has AVX2.
+            unsafe { self.laws_avx2(params, springs, &old[..cands], &mut place, &mut worst) };
+        }
+        if laws {
+            for group in old[..cands].chunks(LANES) {
+                let ks: [usize; LANES] =
+                    std::array::from_fn(|l| group[l.min(group.len() - 1)] as usize);
+                self.law(params, springs, &ks, group.len(), &mut place, &mut worst);
+            }
         }
         debug_assert_eq!(place.front, place.back, "every pair placed once");
         (worst, place.front)
@@ -976,8 +1035,8 @@ mod tests {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
             (true, true) => unsafe { chunk.run_avx2(uniform, springs, lists) },
-            (_, false) => chunk.run(table, springs, lists),
-            (_, true) => chunk.run(uniform, springs, lists),
+            (_, false) => chunk.run::<false>(table, springs, lists),
+            (_, true) => chunk.run::<false>(uniform, springs, lists),
         };
         std::mem::swap(&mut eval.order, &mut eval.next);
         eval.near = touching;

@@ -7,6 +7,8 @@ pub mod forces;
 pub mod material;
 pub mod neighbours;
 pub mod pair_kernel;
+#[cfg(target_arch = "x86_64")]
+pub mod pair_kernel_avx2;
 pub mod particles;
 pub mod team;
 pub mod timestep;

@@ -1,0 +1,197 @@
+//! The particle–particle contact law alone, without the drum: `N` touching pairs (two beech
+//! spheres of 4 mm, overlap 20 um, random directions, velocities and spins) run through the
+//! compiler's lane kernel (`pair_kernel`, built for AVX2) and, where the CPU has AVX2, the
+//! intrinsics kernel (`pair_kernel_avx2`), four pairs at a time, as the pair stage calls them.
+//! Prints the nanoseconds per contact of each, three rounds alternated.
+//!
+//! `cargo run --release --example law_micro -- [N] [--shuffle]` (default 64 pairs, whose
+//! data stay in L1; `--shuffle` puts the pairs in random order, so that each group reads its
+//! particles from scattered places, as in a drum). With a few pairs the figure is the law's
+//! own cost; the drum adds the cost of fetching its particles.
+
+use std::time::Instant;
+
+use drumcal::dem::forces::PairSlot;
+use drumcal::dem::neighbours::PairStatic;
+use drumcal::dem::pair_kernel::{self, LANES, Uniform};
+use drumcal::dem::{Interaction, Material, PairTable, Particles, Rolling, RollingUnit};
+use nalgebra::Vector3;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use rand_xoshiro::rand_core::{RngCore, SeedableRng};
+
+/// Touching pairs and their state.
+struct Case {
+    p: Particles,
+    table: PairTable,
+    pairs: Vec<[u32; 2]>,
+    statics: Vec<PairStatic>,
+    slot_of: Vec<[u32; 2]>,
+}
+
+const DT: f64 = 2.3e-5;
+
+fn case(n: usize, shuffle: bool) -> Case {
+    let material = Material {
+        name: "beech".into(),
+        density: 700.0,
+        youngs_modulus: 1e7,
+        poisson_ratio: 0.3,
+    };
+    let interaction = Interaction {
+        restitution: 0.5,
+        sliding_friction: 0.4,
+        rolling: Rolling {
+            coefficient: 5e-5,
+            unit: RollingUnit::Metres,
+        },
+        tangential_damping: 0.0,
+    };
+    let table = PairTable::new(vec![material], &[(0, 0, interaction)]).expect("valid table");
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+    let mut u = move || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+    let mut p = Particles::default();
+    let r = 0.004;
+    for k in 0..n {
+        let x = Vector3::new(k as f64 * 0.02, 0.0, 0.0);
+        let dir = Vector3::new(u(), u(), u()).normalize();
+        p.push(&table, 0, r, x);
+        p.push(&table, 0, r, x + dir * (2.0 * r - 2e-5));
+    }
+    for q in 0..p.len() {
+        p.velocity[q] = Vector3::new(u(), u(), u()) * 0.05;
+        p.angular_velocity[q] = Vector3::new(u(), u(), u()) * 5.0;
+    }
+    let mut pairs: Vec<[u32; 2]> = (0..n as u32).map(|k| [2 * k, 2 * k + 1]).collect();
+    if shuffle {
+        for k in (1..n).rev() {
+            let to = ((u() + 0.5) * (k + 1) as f64) as usize;
+            pairs.swap(k, to.min(k));
+        }
+    }
+    let statics = pairs
+        .iter()
+        .map(|&[i, j]| PairStatic::new(&p, i as usize, j as usize))
+        .collect();
+    let slot_of = (0..n as u32).map(|k| [2 * k, 2 * k + 1]).collect();
+    Case {
+        p,
+        table,
+        pairs,
+        statics,
+        slot_of,
+    }
+}
+
+/// `reps` passes of the lane kernel over all pairs; returns a sum of the overlap ratios.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lanes_avx2(c: &Case, springs: &mut [Vector3<f64>], slots: &mut [PairSlot], reps: usize) -> f64 {
+    let params = Uniform(c.table.get(0, 0));
+    let m = c.pairs.len();
+    let mut sum = 0.0;
+    for _ in 0..reps {
+        for g in (0..m).step_by(LANES) {
+            let ks: [usize; LANES] = std::array::from_fn(|l| g + l);
+            pair_kernel::candidate_pairs(
+                &c.p,
+                params,
+                &c.pairs,
+                &c.statics,
+                springs,
+                &ks,
+                LANES,
+                DT,
+                |k, _, a, b, ratio| {
+                    slots[2 * k] = a;
+                    slots[2 * k + 1] = b;
+                    sum += ratio;
+                },
+            );
+        }
+    }
+    sum
+}
+
+/// The same through the intrinsics kernel.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn intrinsics(
+    c: &Case,
+    springs: &mut [Vector3<f64>],
+    slots: &mut [PairSlot],
+    reps: usize,
+) -> f64 {
+    use drumcal::dem::pair_kernel_avx2::{Out, WIDE, candidate_pairs};
+    let params = Uniform(c.table.get(0, 0));
+    let m = c.pairs.len();
+    let mut sum = 0.0;
+    let mut out = Out {
+        slots: slots.as_mut_ptr(),
+        len: slots.len(),
+        slot_of: &c.slot_of,
+        placed: |_, _, ratio| sum += ratio,
+    };
+    for _ in 0..reps {
+        for g in (0..m).step_by(WIDE) {
+            let ks: [usize; WIDE] = std::array::from_fn(|l| g + l);
+            // SAFETY: AVX2 (the caller's promise); `out.slots` holds 2 m slots.
+            unsafe {
+                candidate_pairs(
+                    &c.p, params, &c.pairs, &c.statics, springs, &ks, WIDE, DT, &mut out,
+                )
+            };
+        }
+    }
+    sum
+}
+
+type Kernel = fn(&Case, &mut [Vector3<f64>], &mut [PairSlot], usize) -> f64;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let n: usize = args
+        .iter()
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(64)
+        .max(LANES)
+        / LANES
+        * LANES;
+    let shuffle = args.iter().any(|a| a == "--shuffle");
+    let c = case(n, shuffle);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: nothing to compare");
+            return;
+        }
+        let kernels: [(&str, Kernel); 2] = [
+            // SAFETY: the CPU has AVX2 (checked above).
+            ("lane kernel", |c, s, o, r| unsafe {
+                lanes_avx2(c, s, o, r)
+            }),
+            ("intrinsics kernel", |c, s, o, r| unsafe {
+                intrinsics(c, s, o, r)
+            }),
+        ];
+        let reps = (20_000_000 / n).max(1);
+        println!(
+            "{n} touching pairs{}, {reps} passes each:",
+            if shuffle { " in random order" } else { "" }
+        );
+        for round in 1..=3 {
+            for (name, kernel) in kernels {
+                let mut springs = vec![Vector3::zeros(); n];
+                let mut slots = vec![PairSlot::default(); 2 * n];
+                let t0 = Instant::now();
+                let sum = kernel(&c, &mut springs, &mut slots, reps);
+                let ns = t0.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64;
+                println!("  round {round}: {name:17} {ns:6.2} ns per contact (check {sum:.6e})");
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    eprintln!("the intrinsics kernel is x86-64 only: nothing to compare ({n} pairs)");
+}

@@ -1,0 +1,808 @@
+//! The lane contact law of [`pair_kernel::candidate_pairs`] written in AVX2 intrinsics.
+//!
+//! Written for the compiler, the lane kernel keeps its `[f64; 4]` arrays in memory: callgrind
+//! counted 685 instructions per group of four pairs and 58 more per pair to write the results,
+//! two thirds of them loads, stores, inserts and extracts of single lanes. Here every quantity
+//! is one `__m256d` register, the particles' vectors come in as two-lane loads unpacked into
+//! components, and the slots and springs go out through the same transposes, one vector store
+//! per slot half.
+//!
+//! The arithmetic is the lane kernel's, operation for operation and operand for operand (no
+//! fused multiply-adds: the kernel's `a * b + c` is a multiply and then an add here too), and
+//! each of its selects is a blend on the same comparison, so the results are bit-identical
+//! (tested below against the lane kernel, and by the pair stage's AVX2-against-baseline test).
+//!
+//! [`pair_kernel::candidate_pairs`]: super::pair_kernel::candidate_pairs
+
+use std::arch::x86_64::*;
+
+use nalgebra::Vector3;
+
+use super::forces::PairSlot;
+use super::material::{PairParams, RollingUnit};
+use super::neighbours::PairStatic;
+use super::pair_kernel::{LANES, ParamSource};
+use super::particles::Particles;
+
+const _: () = assert!(
+    LANES == 4,
+    "a register holds four of the lane kernel's lanes"
+);
+const _: () = assert!(std::mem::size_of::<Vector3<f64>>() == 24);
+const _: () = assert!(std::mem::size_of::<PairSlot>() == 48);
+
+/// Registers of four lanes per kernel call. Two (eight lanes, two groups' chains of roots
+/// and divisions in one instruction stream) ran 12 % slower than one: the spills of twice the
+/// live registers cost more than the overlap gained.
+const H: usize = 1;
+
+/// Lanes per kernel call.
+pub const WIDE: usize = 4 * H;
+
+/// `WIDE` lanes: lanes 4h..4h+3 in register h.
+#[derive(Clone, Copy)]
+struct D([__m256d; H]);
+
+/// `D` from each register's `op`.
+macro_rules! both {
+    ($op:ident, $($a:expr),+) => {
+        D(std::array::from_fn(|h| $op($($a.0[h]),+)))
+    };
+}
+
+/// `WIDE` 3-vectors, one `D` per component.
+#[derive(Clone, Copy)]
+struct V {
+    x: D,
+    y: D,
+    z: D,
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn splat(a: f64) -> D {
+    D([_mm256_set1_pd(a); H])
+}
+
+/// Lane `l` of the result is `f(l)`.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn lanes(f: impl Fn(usize) -> f64) -> D {
+    D(std::array::from_fn(|h| {
+        let o = 4 * h;
+        _mm256_set_pd(f(o + 3), f(o + 2), f(o + 1), f(o))
+    }))
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn add(a: D, b: D) -> D {
+    both!(_mm256_add_pd, a, b)
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn sub(a: D, b: D) -> D {
+    both!(_mm256_sub_pd, a, b)
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn mul(a: D, b: D) -> D {
+    both!(_mm256_mul_pd, a, b)
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn div(a: D, b: D) -> D {
+    both!(_mm256_div_pd, a, b)
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn sqrt(a: D) -> D {
+    both!(_mm256_sqrt_pd, a)
+}
+
+/// Bitwise and: `a` where `m` is all ones, +0 where all zeros (a select against zero).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn and(a: D, m: D) -> D {
+    both!(_mm256_and_pd, a, m)
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn neg(a: D) -> D {
+    both!(_mm256_xor_pd, a, splat(-0.0))
+}
+
+/// Per lane `if m { a } else { b }` (`m` a comparison's all-ones or all-zeros lanes).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn select(m: D, a: D, b: D) -> D {
+    both!(_mm256_blendv_pd, b, a, m)
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn lt(a: D, b: D) -> D {
+    D(std::array::from_fn(|h| {
+        _mm256_cmp_pd::<_CMP_LT_OQ>(a.0[h], b.0[h])
+    }))
+}
+
+#[target_feature(enable = "avx2")]
+#[inline]
+fn gt(a: D, b: D) -> D {
+    D(std::array::from_fn(|h| {
+        _mm256_cmp_pd::<_CMP_GT_OQ>(a.0[h], b.0[h])
+    }))
+}
+
+/// `a != b` as Rust has it: true where either is NaN.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn ne(a: D, b: D) -> D {
+    D(std::array::from_fn(|h| {
+        _mm256_cmp_pd::<_CMP_NEQ_UQ>(a.0[h], b.0[h])
+    }))
+}
+
+/// A comparison's lanes as bits (lane `l` is bit `l`).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn mask(m: D) -> u32 {
+    (0..H).fold(0, |bits, h| {
+        bits | (_mm256_movemask_pd(m.0[h]) as u32) << (4 * h)
+    })
+}
+
+/// Per lane `a.max(b)` for a `b` that is never NaN: `b` where `a` is NaN (`maxpd` returns
+/// its second operand when either is NaN).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn max_of_number(a: D, b: D) -> D {
+    both!(_mm256_max_pd, a, b)
+}
+
+/// Per lane `a.min(b)`: the other where one is NaN.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn min(a: D, b: D) -> D {
+    let unordered = D(std::array::from_fn(|h| {
+        _mm256_cmp_pd::<_CMP_UNORD_Q>(b.0[h], b.0[h])
+    }));
+    select(unordered, a, both!(_mm256_min_pd, a, b))
+}
+
+impl V {
+    /// The vectors at `ptr[l]` (three consecutive `f64` each): x and y as two two-lane loads
+    /// unpacked, z lane by lane.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn load(v: [&Vector3<f64>; WIDE]) -> V {
+        let pair = |a: &Vector3<f64>, b: &Vector3<f64>| {
+            // SAFETY: a Vector3<f64> is three consecutive f64 (asserted size, nalgebra's
+            // column-major array storage); the loads read its first two.
+            unsafe {
+                _mm256_insertf128_pd::<1>(
+                    _mm256_castpd128_pd256(_mm_loadu_pd(a.as_ptr())),
+                    _mm_loadu_pd(b.as_ptr()),
+                )
+            }
+        };
+        let q: [_; H] = std::array::from_fn(|h| {
+            let o = 4 * h;
+            (pair(v[o], v[o + 2]), pair(v[o + 1], v[o + 3]))
+        });
+        V {
+            x: D(std::array::from_fn(|h| _mm256_unpacklo_pd(q[h].0, q[h].1))),
+            y: D(std::array::from_fn(|h| _mm256_unpackhi_pd(q[h].0, q[h].1))),
+            z: lanes(|l| v[l].z),
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn map(self, f: impl Fn(D) -> D) -> V {
+        V {
+            x: f(self.x),
+            y: f(self.y),
+            z: f(self.z),
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn zip(self, o: V, f: impl Fn(D, D) -> D) -> V {
+        V {
+            x: f(self.x, o.x),
+            y: f(self.y, o.y),
+            z: f(self.z, o.z),
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn add(self, o: V) -> V {
+        self.zip(o, |a, b| add(a, b))
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn sub(self, o: V) -> V {
+        self.zip(o, |a, b| sub(a, b))
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn scale(self, s: D) -> V {
+        self.map(|a| mul(a, s))
+    }
+
+    /// (x x' + y y') + z z', as nalgebra's dot.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn dot(self, o: V) -> D {
+        add(add(mul(self.x, o.x), mul(self.y, o.y)), mul(self.z, o.z))
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn cross(self, b: V) -> V {
+        V {
+            x: sub(mul(self.y, b.z), mul(self.z, b.y)),
+            y: sub(mul(self.z, b.x), mul(self.x, b.z)),
+            z: sub(mul(self.x, b.y), mul(self.y, b.x)),
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn select(m: D, a: V, b: V) -> V {
+        a.zip(b, |x, y| select(m, x, y))
+    }
+
+    /// Zero in the lanes where `m` is false (a select against zero, as a mask).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn keep(self, m: D) -> V {
+        self.map(|a| and(a, m))
+    }
+}
+
+/// `[x, y]` of each lane of one register: lanes 0 and 2 in `.0`, 1 and 3 in `.1`, as their
+/// low and high halves.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn xy_pairs(x: __m256d, y: __m256d) -> (__m256d, __m256d) {
+    (_mm256_unpacklo_pd(x, y), _mm256_unpackhi_pd(x, y))
+}
+
+/// The 128-bit half of lane `l` (0-3) from `xy_pairs`.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn half(p: (__m256d, __m256d), l: usize) -> __m128d {
+    let v = if l % 2 == 0 { p.0 } else { p.1 };
+    if l < 2 {
+        _mm256_castpd256_pd128(v)
+    } else {
+        _mm256_extractf128_pd::<1>(v)
+    }
+}
+
+/// Lane `l` of `a` (l a constant after inlining).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn lane(a: D, l: usize) -> f64 {
+    let a = a.0[l / 4];
+    let h = if l % 4 < 2 {
+        _mm256_castpd256_pd128(a)
+    } else {
+        _mm256_extractf128_pd::<1>(a)
+    };
+    if l % 2 == 0 {
+        _mm_cvtsd_f64(h)
+    } else {
+        _mm_cvtsd_f64(_mm_unpackhi_pd(h, h))
+    }
+}
+
+/// One side of `WIDE` pairs' slots, transposed to one 6-f64 record per lane.
+struct Slots {
+    /// `[fx, fy, fz, tx]` of each lane.
+    head: [__m256d; WIDE],
+    /// `[ty, tz]` of each lane, as `xy_pairs` of each register.
+    tail: [(__m256d, __m256d); H],
+}
+
+impl Slots {
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn new(force: V, torque: V) -> Slots {
+        let mut head = [_mm256_setzero_pd(); WIDE];
+        for h in 0..H {
+            let (t0, t1) = xy_pairs(force.x.0[h], force.y.0[h]);
+            let (t2, t3) = xy_pairs(force.z.0[h], torque.x.0[h]);
+            head[4 * h] = _mm256_permute2f128_pd::<0x20>(t0, t2);
+            head[4 * h + 1] = _mm256_permute2f128_pd::<0x20>(t1, t3);
+            head[4 * h + 2] = _mm256_permute2f128_pd::<0x31>(t0, t2);
+            head[4 * h + 3] = _mm256_permute2f128_pd::<0x31>(t1, t3);
+        }
+        Slots {
+            head,
+            tail: std::array::from_fn(|h| xy_pairs(torque.y.0[h], torque.z.0[h])),
+        }
+    }
+
+    /// Writes lane `l` to `*to`.
+    ///
+    /// # Safety
+    /// `to` is valid for writing one `PairSlot`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn store(&self, l: usize, to: *mut PairSlot) {
+        let to = to.cast::<f64>();
+        // SAFETY: PairSlot is repr(C), six f64: force then torque (caller: valid).
+        unsafe {
+            _mm256_storeu_pd(to, self.head[l]);
+            _mm_storeu_pd(to.add(4), half(self.tail[l / 4], l % 4));
+        }
+    }
+}
+
+/// Where the kernel writes: the slot array (`len` slots; only the given pairs' slots are
+/// written), each pair's two slot indices, and the callback told of each pair in lane order.
+pub struct Out<'a, F: FnMut(usize, bool, f64)> {
+    /// The gather-ordered slot array.
+    pub slots: *mut PairSlot,
+    /// Its length.
+    pub len: usize,
+    /// Slot indices of each pair, sides i and j.
+    pub slot_of: &'a [[u32; 2]],
+    /// `placed(k, touching, overlap_ratio)`, for each lane below `count` in order.
+    pub placed: F,
+}
+
+/// [`pair_kernel::candidate_pairs`](super::pair_kernel::candidate_pairs) in AVX2: the same
+/// candidates, the same springs, slots and calls in the same lane order, the same bits.
+/// Instead of handing each lane's slots to a callback it stores them at their indices in
+/// `out.slots` itself, and tells `out.placed` of the lane. It is [`head`] and then
+/// [`Head::finish`]. (Running the next group's head before this group's finish, so that the
+/// two chains overlap, was tried: 14 % more instructions and 14 % slower, `bench/HISTORY.md`.)
+///
+/// # Safety
+/// The CPU has AVX2; `out.slots` is valid for writing `out.len` slots, and no other thread
+/// touches the slots of these pairs while it runs.
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn candidate_pairs<F: FnMut(usize, bool, f64)>(
+    p: &Particles,
+    params: impl ParamSource,
+    pairs: &[[u32; 2]],
+    statics: &[PairStatic],
+    springs: &mut [Vector3<f64>],
+    ks: &[usize; WIDE],
+    count: usize,
+    dt: f64,
+    out: &mut Out<'_, F>,
+) {
+    let h = head(p, params, pairs, statics, ks, count, dt);
+    // SAFETY: the caller's promises.
+    unsafe { h.finish(springs, dt, out) }
+}
+
+/// A group's law up to its tangential spring: all that does not read or write the springs
+/// (distance, normal, Hertz stiffness, damping, rolling).
+#[derive(Clone, Copy)]
+pub struct Head {
+    ks: [usize; WIDE],
+    count: usize,
+    n: V,
+    v_t: V,
+    ri: D,
+    rj: D,
+    touches: D,
+    overlap_ratio: D,
+    sqrt_r_delta: D,
+    m_eff: D,
+    g_star: D,
+    tangential_damping: D,
+    limit: D,
+    normal_force: D,
+    rolling: V,
+}
+
+/// The head of the group `ks[..count]` (see [`candidate_pairs`]; lanes past `count` repeat
+/// one of the group's pairs).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[target_feature(enable = "avx2")]
+#[inline]
+pub fn head(
+    p: &Particles,
+    params: impl ParamSource,
+    pairs: &[[u32; 2]],
+    statics: &[PairStatic],
+    ks: &[usize; WIDE],
+    count: usize,
+    dt: f64,
+) -> Head {
+    assert!((1..=WIDE).contains(&count), "1 to {WIDE} pairs");
+    let m = pairs.len();
+    let statics = &statics[..m];
+    let ks: [usize; WIDE] = std::array::from_fn(|l| {
+        assert!(ks[l] < m, "pair index out of range");
+        ks[l]
+    });
+    let np = p.len();
+    let (position, velocity, angular_velocity, radius) = (
+        &p.position[..np],
+        &p.velocity[..np],
+        &p.angular_velocity[..np],
+        &p.radius[..np],
+    );
+    let ij: [[usize; 2]; WIDE] = std::array::from_fn(|l| {
+        let [i, j] = pairs[ks[l]];
+        let (i, j) = (i as usize, j as usize);
+        assert!(i < np && j < np, "particle index out of range");
+        [i, j]
+    });
+    let (i, j) = (|l: usize| ij[l][0], |l: usize| ij[l][1]);
+    let (ii, jj): ([usize; WIDE], [usize; WIDE]) = (ij.map(|x| x[0]), ij.map(|x| x[1]));
+    let gather = |a: &[Vector3<f64>], at: [usize; WIDE]| V::load(at.map(|k| &a[k]));
+    let d = gather(position, ii).sub(gather(position, jj));
+    let ri = lanes(|l| radius[i(l)]);
+    let rj = lanes(|l| radius[j(l)]);
+    let d2 = d.dot(d);
+    let dist = sqrt(d2);
+    let n = d.scale(div(splat(1.0), dist));
+    let wi = gather(angular_velocity, ii);
+    let wj = gather(angular_velocity, jj);
+    let surface = wi.scale(ri).add(wj.scale(rj));
+    let v_rel = gather(velocity, ii)
+        .sub(gather(velocity, jj))
+        .sub(surface.cross(n));
+    let w_rel = wi.sub(wj);
+    let sum = add(ri, rj);
+    let touches = lt(d2, mul(sum, sum));
+    let overlap = sub(sum, dist);
+    let st: [&PairStatic; WIDE] = std::array::from_fn(|l| &statics[ks[l]]);
+    let r_eff = lanes(|l| st[l].r_eff);
+    let m_eff = lanes(|l| st[l].m_eff);
+    let inv_inertia_sum = lanes(|l| st[l].inv_inertia_sum);
+    let pp: [&PairParams; WIDE] = std::array::from_fn(|l| params.get(p, i(l), j(l)));
+    let param = |f: fn(&PairParams) -> f64| lanes(|l| f(pp[l]));
+
+    // contact::resolve
+    let v_n = v_rel.dot(n);
+    let v_t = v_rel.sub(n.scale(v_n));
+
+    // normal::hertz_normal
+    let zero = splat(0.0);
+    let sqrt_r_delta = sqrt(mul(r_eff, overlap));
+    let k_n = mul(mul(splat(4.0 / 3.0), param(|q| q.e_star)), sqrt_r_delta);
+    let elastic = mul(k_n, overlap);
+    let alpha = param(|q| q.alpha_n);
+    let damping = select(
+        gt(alpha, zero),
+        mul(mul(alpha, sqrt(mul(m_eff, k_n))), v_n),
+        zero,
+    );
+    let normal_force = max_of_number(sub(elastic, damping), zero);
+    let limit = mul(param(|q| q.sliding_friction), normal_force);
+
+    // rolling::constant_torque (rolling_arm: the coefficient, or it times r_eff)
+    let coefficient = param(|q| q.rolling_coefficient);
+    let per_radius = param(|q| match q.rolling_unit {
+        RollingUnit::Radius => -1.0,
+        RollingUnit::Metres => 0.0,
+    });
+    let arm = select(lt(per_radius, zero), mul(coefficient, r_eff), coefficient);
+    let w = sqrt(w_rel.dot(w_rel));
+    let full = mul(arm, normal_force);
+    let stop = select(
+        gt(inv_inertia_sum, zero),
+        div(w, mul(splat(dt), inv_inertia_sum)),
+        splat(f64::INFINITY),
+    );
+    let coef = neg(div(min(full, stop), w));
+    let rolls = and(ne(arm, zero), ne(w, zero));
+    let rolling = w_rel.scale(coef).keep(rolls);
+
+    Head {
+        ks,
+        count,
+        n,
+        v_t,
+        ri,
+        rj,
+        touches,
+        overlap_ratio: div(overlap, both!(_mm256_min_pd, ri, rj)),
+        sqrt_r_delta,
+        m_eff,
+        g_star: param(|q| q.g_star),
+        tangential_damping: param(|q| q.tangential_damping),
+        limit,
+        normal_force,
+        rolling,
+    }
+}
+
+impl Head {
+    /// The rest of the group's law: the tangential spring and the Coulomb cut, then its
+    /// springs, slots and calls.
+    ///
+    /// # Safety
+    /// As [`candidate_pairs`].
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn finish<F: FnMut(usize, bool, f64)>(
+        self,
+        springs: &mut [Vector3<f64>],
+        dt: f64,
+        out: &mut Out<'_, F>,
+    ) {
+        let Head {
+            ks,
+            count,
+            n,
+            v_t,
+            ri,
+            rj,
+            touches,
+            overlap_ratio,
+            sqrt_r_delta,
+            m_eff,
+            g_star,
+            tangential_damping: g,
+            limit,
+            normal_force,
+            rolling,
+        } = self;
+        let m = out.slot_of.len();
+        let (springs, slot_of) = (&mut springs[..m], out.slot_of);
+        for &k in &ks {
+            assert!(k < m, "pair index out of range");
+        }
+        let zero = splat(0.0);
+
+        // tangential::spring_coulomb
+        let spring = V::load(std::array::from_fn(|l| &springs[ks[l]]));
+        let s_n = spring.dot(n);
+        let plen2 = sub(spring.dot(spring), mul(s_n, s_n));
+        let c = div(mul(s_n, s_n), plen2);
+        let one = splat(1.0);
+        let series = add(one, mul(c, sub(splat(0.5), mul(splat(0.125), c))));
+        let small = lt(c, splat(1e-5));
+        // The root only when some lane uses it: one whose rotation is not small and is kept
+        // (plen2 > 0). The normal turns little in a step, so most groups need none;
+        // elsewhere a lane's scale multiplies a rotation that is zeroed: the same bits.
+        let scale = if mask(gt(plen2, zero)) & !mask(small) & ((1 << WIDE) - 1) != 0 {
+            select(small, series, sqrt(add(one, c)))
+        } else {
+            series
+        };
+        let rotated = spring.sub(n.scale(s_n)).scale(scale);
+        let rotated = rotated.keep(gt(plen2, zero));
+        let spring = V::select(ne(s_n, zero), rotated, spring);
+        let spring = spring.add(v_t.scale(splat(dt)));
+        let k_t = mul(mul(splat(8.0), g_star), sqrt_r_delta);
+        let eta_t = if mask(gt(g, zero)) != 0 {
+            select(gt(g, zero), mul(g, sqrt(mul(m_eff, k_t))), zero)
+        } else {
+            zero
+        };
+        let elastic_t = spring.scale(neg(k_t));
+        let force = elastic_t.sub(v_t.scale(eta_t));
+        let f2 = force.dot(force);
+        let slide = gt(f2, mul(limit, limit));
+        let (tangential, spring) = if mask(slide) != 0 {
+            let cut = div(limit, sqrt(f2));
+            let limited = V::select(gt(f2, zero), force.scale(cut), force);
+            let slipped = limited.add(v_t.scale(eta_t)).map(|x| div(neg(x), k_t));
+            (
+                V::select(slide, limited, force),
+                V::select(slide, slipped, spring),
+            )
+        } else {
+            (force, spring)
+        };
+
+        // forces::pair_contact
+        let force = n.scale(normal_force).add(tangential);
+        let lever = n.cross(tangential);
+        let torque_i = rolling.sub(lever.scale(ri));
+        let torque_j = rolling.map(|x| neg(x)).sub(lever.scale(rj));
+        // An apart lane's values are not numbers: zeros instead (the lane kernel's selects).
+        let spring = spring.keep(touches);
+        let force = force.keep(touches);
+        let side_i = Slots::new(force, torque_i.keep(touches));
+        let side_j = Slots::new(force.map(|x| neg(x)), torque_j.keep(touches));
+        let spring_xy: [_; H] = std::array::from_fn(|h| xy_pairs(spring.x.0[h], spring.y.0[h]));
+        let touching = mask(touches);
+        for l in 0..WIDE {
+            if l >= count {
+                break;
+            }
+            let k = ks[l];
+            let to = &mut springs[k];
+            // SAFETY: `to` is one Vector3<f64>, three consecutive f64.
+            unsafe {
+                let at = to.as_mut_ptr();
+                _mm_storeu_pd(at, half(spring_xy[l / 4], l % 4));
+                *at.add(2) = lane(spring.z, l);
+            }
+            let [a, b] = slot_of[k].map(|s| s as usize);
+            assert!(a < out.len && b < out.len, "slot index out of range");
+            // SAFETY: in bounds (checked); the caller owns these pairs' slots.
+            unsafe {
+                side_i.store(l, out.slots.add(a));
+                side_j.store(l, out.slots.add(b));
+            }
+            (out.placed)(k, touching & (1 << l) != 0, lane(overlap_ratio, l));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::pair_kernel::tests::{centred, table, uniform};
+    use crate::dem::pair_kernel::{Uniform, candidate_pairs as lane_kernel};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+    use rand_xoshiro::rand_core::{RngCore, SeedableRng};
+
+    type Written = Vec<(usize, bool, u64)>;
+
+    /// Random touching and apart pairs with random springs through both kernels: the same
+    /// springs, slots and calls, bit for bit.
+    #[test]
+    fn the_avx2_kernel_gives_the_lane_kernels_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 on this CPU: nothing to compare");
+            return;
+        }
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+        let tables = [
+            table(0.4, 5e-5, 0.0),
+            table(0.05, 0.0, 0.0),
+            table(0.6, 2e-4, 0.3),
+            table(1e3, 5e-5, 0.0),
+        ];
+        let (mut groups, mut touching, mut apart) = (0, 0, 0);
+        for (case, tab) in tables.iter().enumerate() {
+            for round in 0..50 {
+                let mut p = Particles::default();
+                let np = 12;
+                for _ in 0..np {
+                    let x = centred(&mut rng) * 0.012;
+                    let r = 0.004 + 0.001 * uniform(&mut rng);
+                    p.push(tab, 0, r, x);
+                }
+                for i in 0..np {
+                    p.velocity[i] = centred(&mut rng);
+                    if i % 3 != 0 {
+                        p.angular_velocity[i] = centred(&mut rng) * 40.0;
+                    }
+                }
+                let mut pairs = Vec::new();
+                for i in 0..np as u32 {
+                    for j in i + 1..np as u32 {
+                        pairs.push([i, j]);
+                    }
+                }
+                let statics: Vec<PairStatic> = pairs
+                    .iter()
+                    .map(|&[i, j]| PairStatic::new(&p, i as usize, j as usize))
+                    .collect();
+                let springs: Vec<Vector3<f64>> = (0..pairs.len())
+                    .map(|k| match k % 5 {
+                        0 => Vector3::zeros(),
+                        1 => centred(&mut rng) * 1e-3,
+                        _ => centred(&mut rng) * 1e-5,
+                    })
+                    .collect();
+                let slot_of: Vec<[u32; 2]> = (0..pairs.len() as u32)
+                    .map(|k| [2 * k + 1, 2 * k])
+                    .collect();
+                let count = 1 + round % LANES;
+                let mut ks = [0usize; LANES];
+                for l in 0..LANES {
+                    ks[l] = if l < count {
+                        (rng.next_u64() as usize) % pairs.len()
+                    } else {
+                        ks[count - 1]
+                    };
+                }
+                if (1..count).any(|l| ks[..l].contains(&ks[l])) {
+                    continue;
+                }
+                // The lane kernel, with the slots written where the pair stage writes them.
+                let mut want_springs = springs.clone();
+                let mut want_slots = vec![PairSlot::default(); 2 * pairs.len()];
+                let mut want: Written = Vec::new();
+                lane_kernel(
+                    &p,
+                    tab,
+                    &pairs,
+                    &statics,
+                    &mut want_springs,
+                    &ks,
+                    count,
+                    2e-5,
+                    |k, t, a, b, ratio| {
+                        want_slots[slot_of[k][0] as usize] = a;
+                        want_slots[slot_of[k][1] as usize] = b;
+                        want.push((k, t, ratio.to_bits()));
+                    },
+                );
+                for uniform_params in [false, true] {
+                    let mut got_springs = springs.clone();
+                    let mut got_slots = vec![PairSlot::default(); 2 * pairs.len()];
+                    let mut got: Written = Vec::new();
+                    let mut out = Out {
+                        slots: got_slots.as_mut_ptr(),
+                        len: got_slots.len(),
+                        slot_of: &slot_of,
+                        placed: |k, t, ratio: f64| got.push((k, t, ratio.to_bits())),
+                    };
+                    // SAFETY: AVX2 checked above; `slots` is got_slots, alive and unshared.
+                    unsafe {
+                        if uniform_params {
+                            let q = Uniform(tab.get(0, 0));
+                            candidate_pairs(
+                                &p,
+                                q,
+                                &pairs,
+                                &statics,
+                                &mut got_springs,
+                                &ks,
+                                count,
+                                2e-5,
+                                &mut out,
+                            );
+                        } else {
+                            candidate_pairs(
+                                &p,
+                                tab,
+                                &pairs,
+                                &statics,
+                                &mut got_springs,
+                                &ks,
+                                count,
+                                2e-5,
+                                &mut out,
+                            );
+                        }
+                    }
+                    let _ = &mut out;
+                    let what = format!("case {case} round {round} uniform {uniform_params}");
+                    assert_eq!(got, want, "{what}: calls");
+                    for k in 0..pairs.len() {
+                        assert_eq!(
+                            got_springs[k].map(f64::to_bits),
+                            want_springs[k].map(f64::to_bits),
+                            "{what}: spring {k}"
+                        );
+                    }
+                    for (s, (g, w)) in got_slots.iter().zip(&want_slots).enumerate() {
+                        let bits = |x: &PairSlot| [x.force, x.torque].map(|v| v.map(f64::to_bits));
+                        assert_eq!(bits(g), bits(w), "{what}: slot {s}");
+                    }
+                }
+                groups += 1;
+                apart += want.iter().filter(|w| !w.1).count();
+                touching += want.iter().filter(|w| w.1).count();
+            }
+        }
+        assert!(groups > 100, "{groups} groups compared");
+        assert!(
+            apart > 50 && touching > 50,
+            "{apart} apart, {touching} touching lanes"
+        );
+    }
+}

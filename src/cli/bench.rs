@@ -152,7 +152,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     let detail = format!(
         "per particle at the end: {:.2} candidate pairs, {:.2} touching pairs, {:.2} wall \
          contacts; stages: pairs {:.0} %, gather+walls+kicks {:.0} %, first kick/drift {:.0} %, neighbour \
-         rebuilds {:.0} %; peak memory {:.0} MB; hypervisor steal {} cores",
+         rebuilds {:.0} %; peak memory {:.0} MB; hypervisor steal {} cores; contact law: {}",
         per(world.candidate_pairs()),
         per(touching),
         per(wall_contacts),
@@ -161,7 +161,8 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         pct(t1.kick_drift, t0.kick_drift),
         pct(t1.neighbours, t0.neighbours),
         peak_memory_mb().unwrap_or(f64::NAN),
-        steal.map_or("unknown".to_string(), |c| format!("{c:.2}"))
+        steal.map_or("unknown".to_string(), |c| format!("{c:.2}")),
+        crate::dem::forces::pair_law_name()
     );
     if args.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));

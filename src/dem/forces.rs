@@ -36,6 +36,17 @@ pub fn allow_avx2(allowed: bool) {
     AVX2_ALLOWED.store(allowed, Ordering::Relaxed);
 }
 
+/// Which contact law the pair stage runs here: the AVX2 intrinsics kernel
+/// (`pair_kernel_avx2`) or the compiler's lane kernel (`pair_kernel`). Both give the same bits;
+/// the first is about twice as fast (`examples/law_micro.rs`).
+pub fn pair_law_name() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        return "AVX2 intrinsics kernel";
+    }
+    "lane kernel (no AVX2)"
+}
+
 /// The AVX2 builds run: allowed and the CPU has AVX2.
 #[cfg(target_arch = "x86_64")]
 #[inline]

@@ -103,7 +103,7 @@ impl Stage<'_> {
                 self.panicked.store(true, Ordering::Relaxed);
             }
             if let (Some(work), Some(t0)) = (self.work, t0) {
-                work.add(t0);
+                work.add(me, t0);
             }
             self.done[me].0.fetch_add(1, Ordering::Release);
         }
@@ -113,25 +113,43 @@ impl Stage<'_> {
 /// Time spent inside chunks, summed over the threads that ran them (ns). With the wall time
 /// of the stages it separates the work from the waiting: on T threads the stages take at least
 /// work / T, and a slower work rate than on one thread is the machine's (caches, shared cores).
+/// Each member counts on a cache line of its own, so that counting does not move a line
+/// between the threads after every chunk (which would slow the very run it measures).
+#[derive(Debug)]
+pub struct WorkClock([Count; MAX_MEMBERS]);
+
+/// A counter alone on its cache line.
 #[derive(Debug, Default)]
-pub struct WorkClock(AtomicU64);
+#[repr(align(64))]
+struct Count(AtomicU64);
+
+impl Default for WorkClock {
+    fn default() -> Self {
+        WorkClock(std::array::from_fn(|_| Count::default()))
+    }
+}
 
 impl Clone for WorkClock {
     fn clone(&self) -> Self {
-        WorkClock(AtomicU64::new(self.0.load(Ordering::Relaxed)))
+        WorkClock(std::array::from_fn(|m| {
+            Count(AtomicU64::new(self.0[m].0.load(Ordering::Relaxed)))
+        }))
     }
 }
 
 impl WorkClock {
+    /// Adds the time since `since` to member `me`'s count.
     #[inline]
-    fn add(&self, since: Instant) {
-        self.0
+    fn add(&self, me: usize, since: Instant) {
+        self.0[me]
+            .0
             .fetch_add(since.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
 
-    /// Seconds counted so far.
+    /// Seconds counted so far, summed over the members.
     pub fn seconds(&self) -> f64 {
-        self.0.load(Ordering::Relaxed) as f64 * 1e-9
+        let ns: u64 = self.0.iter().map(|c| c.0.load(Ordering::Relaxed)).sum();
+        ns as f64 * 1e-9
     }
 }
 
@@ -213,7 +231,7 @@ impl<'w> Team<'w> {
                 Some(work) => (0..n).for_each(|k| {
                     let t0 = Instant::now();
                     f(k);
-                    work.add(t0);
+                    work.add(0, t0);
                 }),
             }
             return;

@@ -399,14 +399,14 @@ impl PairChunk<'_> {
     }
 
     /// The pairs that touched at the last step go straight to the contact law, `LANES` at a
-    /// time (`pair_kernel`, or `pair_kernel_avx2` when `AVX2`), which tests each contact itself: they mostly still touch, and
-    /// the lanes' chains of roots and divisions overlap. The pairs that were apart are first
-    /// sorted into touching and apart without branching, and only the touching ones go to
-    /// the law. A pair that separates writes its zero slots and spring once; one that stays
-    /// apart writes nothing (its slots already hold zeros). Each pair goes to the front
-    /// (touching) or the back (apart) of the new lists. Which lane or list a pair is in never
-    /// changes its values. Returns the largest overlap over the smaller radius (for the
-    /// blow-up guard) and the number of touching pairs.
+    /// time (`pair_kernel`, or `pair_kernel_avx2` when `AVX2`), which tests each contact
+    /// itself: they mostly still touch, and the lanes' chains of roots and divisions overlap.
+    /// The pairs that were apart are first sorted into touching and apart without branching,
+    /// and only the touching ones go to the law. A pair that separates writes its zero slots
+    /// and spring once; one that stays apart writes nothing (its slots already hold zeros).
+    /// Each pair goes to the front (touching) or the back (apart) of the new lists. Which lane
+    /// or list a pair is in never changes its values. Returns the largest overlap over the
+    /// smaller radius (for the blow-up guard) and the number of touching pairs.
     #[inline(always)]
     fn run<const AVX2: bool>(
         &self,

@@ -166,6 +166,30 @@ pub fn param_source(single: Option<u16>, table: &PairTable) -> Result<Uniform<'_
     }
 }
 
+/// The group of pairs `ks` (indices into `pairs`) and their particles `(i, j)`, each index
+/// checked once here against `pairs.len()` and `np` particles, so that the kernels' accesses
+/// to arrays cut to those lengths need no further bounds checks (callgrind: 1260 -> 1170
+/// instructions per particle-timestep with the same in `forces::PairChunk::run`).
+#[inline(always)]
+pub(crate) fn checked_group<const N: usize>(
+    pairs: &[[u32; 2]],
+    ks: &[usize; N],
+    np: usize,
+) -> ([usize; N], [[usize; 2]; N]) {
+    let m = pairs.len();
+    let ks: [usize; N] = std::array::from_fn(|l| {
+        assert!(ks[l] < m, "pair index out of range");
+        ks[l]
+    });
+    let ij = std::array::from_fn(|l| {
+        let [i, j] = pairs[ks[l]];
+        let (i, j) = (i as usize, j as usize);
+        assert!(i < np && j < np, "particle index out of range");
+        [i, j]
+    });
+    (ks, ij)
+}
+
 /// Runs the contact law for the candidate pairs `ks[..count]` (indices into `pairs`, `statics`
 /// and `springs`; `count <= LANES`, the lanes past it repeat lane 0 and are dropped). A pair
 /// touches when its centres are closer than the sum of its radii (the test of
@@ -187,28 +211,17 @@ pub fn candidate_pairs(
     mut write: impl FnMut(usize, bool, PairSlot, PairSlot, f64),
 ) {
     debug_assert!((1..=LANES).contains(&count));
-    // Every index is checked once here, against arrays cut to one common length, so the
-    // compiler drops the per-access bounds checks below (callgrind: 1260 -> 1170 instructions
-    // per particle-timestep with the same in `forces::PairChunk::run`).
+    // Every index is checked once (`checked_group`), against arrays cut to one common length.
     let m = pairs.len();
     let (statics, springs) = (&statics[..m], &mut springs[..m]);
-    let ks: [usize; LANES] = std::array::from_fn(|l| {
-        assert!(ks[l] < m, "pair index out of range");
-        ks[l]
-    });
     let np = p.len();
+    let (ks, ij) = checked_group(pairs, ks, np);
     let (position, velocity, angular_velocity, radius) = (
         &p.position[..np],
         &p.velocity[..np],
         &p.angular_velocity[..np],
         &p.radius[..np],
     );
-    let ij: [[usize; 2]; LANES] = std::array::from_fn(|l| {
-        let [i, j] = pairs[ks[l]];
-        let (i, j) = (i as usize, j as usize);
-        assert!(i < np && j < np, "particle index out of range");
-        [i, j]
-    });
     let (i, j) = (|l: usize| ij[l][0], |l: usize| ij[l][1]);
     let d = V::load(|l| position[i(l)]).sub(&V::load(|l| position[j(l)]));
     let ri = lanes(|l| radius[i(l)]);

@@ -21,7 +21,7 @@ use nalgebra::Vector3;
 use super::forces::PairSlot;
 use super::material::{PairParams, RollingUnit};
 use super::neighbours::PairStatic;
-use super::pair_kernel::{LANES, ParamSource};
+use super::pair_kernel::{LANES, ParamSource, checked_group};
 use super::particles::Particles;
 
 const _: () = assert!(
@@ -432,25 +432,15 @@ pub fn head(
     dt: f64,
 ) -> Head {
     assert!((1..=WIDE).contains(&count), "1 to {WIDE} pairs");
-    let m = pairs.len();
-    let statics = &statics[..m];
-    let ks: [usize; WIDE] = std::array::from_fn(|l| {
-        assert!(ks[l] < m, "pair index out of range");
-        ks[l]
-    });
+    let statics = &statics[..pairs.len()];
     let np = p.len();
+    let (ks, ij) = checked_group(pairs, ks, np);
     let (position, velocity, angular_velocity, radius) = (
         &p.position[..np],
         &p.velocity[..np],
         &p.angular_velocity[..np],
         &p.radius[..np],
     );
-    let ij: [[usize; 2]; WIDE] = std::array::from_fn(|l| {
-        let [i, j] = pairs[ks[l]];
-        let (i, j) = (i as usize, j as usize);
-        assert!(i < np && j < np, "particle index out of range");
-        [i, j]
-    });
     let (i, j) = (|l: usize| ij[l][0], |l: usize| ij[l][1]);
     let (ii, jj): ([usize; WIDE], [usize; WIDE]) = (ij.map(|x| x[0]), ij.map(|x| x[1]));
     let gather = |a: &[Vector3<f64>], at: [usize; WIDE]| V::load(at.map(|k| &a[k]));

@@ -621,9 +621,14 @@ fn wall_contacts(
             }
         });
     }
+    // The whole arrays, in copies of fixed sizes the compiler inlines (copying `..count`, or
+    // all 192 bytes of the springs at once, is a call of `memcpy`: 1.4 % of a plain step).
+    // Entries past `count` are zeros.
     hist.len = count as u8;
-    hist.keys[..count].copy_from_slice(&keys[..count]);
-    hist.springs[..count].copy_from_slice(&springs[..count]);
+    hist.keys = keys;
+    const HALF: usize = MAX_WALL_CONTACTS / 2;
+    hist.springs[..HALF].copy_from_slice(&springs[..HALF]);
+    hist.springs[HALF..].copy_from_slice(&springs[HALF..]);
     overflow
 }
 

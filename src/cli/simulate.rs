@@ -98,7 +98,7 @@ impl ScenarioFlags {
 pub struct SimulateArgs {
     /// Scenario TOML file (optional when the flags give drum, fill and rpm).
     pub scenario: Option<PathBuf>,
-    /// Output folder (default results/simulate-<drum>-<rpm>rpm).
+    /// Output folder (default results/simulate-DRUM-RPMrpm, e.g. results/simulate-10L+1I-5rpm).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Folder of the settled-bed cache.

@@ -64,7 +64,7 @@ pub(crate) fn load_rgb_or_grey(path: &Path) -> Result<image::DynamicImage, Photo
 }
 
 /// Expand photo arguments: a file stays as it is, a folder becomes its image files
-/// (extensions in [`PHOTO_EXTENSIONS`], case-insensitive), sorted by name.
+/// (the extensions in `PHOTO_EXTENSIONS`, case-insensitive), sorted by name.
 pub fn expand_photo_paths(args: &[PathBuf]) -> Result<Vec<PathBuf>, PhotoError> {
     let mut out = Vec::new();
     for arg in args {

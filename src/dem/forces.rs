@@ -536,7 +536,9 @@ pub struct GatherInput<'a> {
     /// The largest pair overlap ratio stage 1 found (its return value).
     pub pair_worst: f64,
     /// Also apply the next step's opening half kick and drift (the arithmetic of
-    /// [`kick_drift`], fused into this pass), leaving velocities at the half step.
+    /// [`kick_drift`], fused into this pass), leaving velocities at the half step. The
+    /// particles' force and torque are then not written (48 bytes a particle less per step):
+    /// they hold the last unfused step's.
     pub fuse_next: bool,
 }
 
@@ -770,9 +772,11 @@ impl GatherShared<'_> {
             } else {
                 vel[k] = vn;
                 omg[k] = wn;
+                // Only here: a fused step's next kick takes f and t from registers, and
+                // the last step of a run (never fused) leaves them for the next run's kick.
+                frc[k] = f;
+                trq[k] = t;
             }
-            frc[k] = f;
-            trq[k] = t;
             if fault.is_none() {
                 // A sum is finite only when every term is.
                 let sum = vn.x + vn.y + vn.z + wn.x + wn.y + wn.z + x.x + x.y + x.z;

@@ -13,9 +13,11 @@ pub struct Particles {
     pub velocity: Vec<Vector3<f64>>,
     /// Angular velocity, rad/s.
     pub angular_velocity: Vec<Vector3<f64>>,
-    /// Total force of the last step (contacts and gravity), N.
+    /// Total force of the last step (contacts and gravity), N. Written by the last step of
+    /// each `World::run` (the steps before it keep theirs in registers), so a run that fails
+    /// part way leaves an earlier step's.
     pub force: Vec<Vector3<f64>>,
-    /// Total torque of the last step, N m.
+    /// Total torque of the last step, N m (written as `force` is).
     pub torque: Vec<Vector3<f64>>,
     /// Radius, m.
     pub radius: Vec<f64>,

@@ -192,7 +192,9 @@ fn steps_in_one_call_equal_single_steps_bit_for_bit() {
         assert!(bits(&a.particles.position) == bits(&w.particles.position));
         assert!(bits(&a.particles.velocity) == bits(&w.particles.velocity));
         assert!(bits(&a.particles.angular_velocity) == bits(&w.particles.angular_velocity));
+        // Forces and torques: a fused step leaves them in registers, the last one writes.
         assert!(bits(&a.particles.force) == bits(&w.particles.force));
+        assert!(bits(&a.particles.torque) == bits(&w.particles.torque));
     }
 }
 

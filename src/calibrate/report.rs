@@ -87,8 +87,13 @@ pub fn sensitivity_from(
 #[derive(Serialize)]
 struct CalibrationJson<'a> {
     parameters: &'a BTreeMap<String, f64>,
-    mae_deg: f64,
+    /// Null when no operating point of the best evaluation could be measured.
+    mae_deg: Option<f64>,
     mae_by_plot: BTreeMap<String, f64>,
+    /// The best evaluation's failed operating points (`point: message`); when there are any,
+    /// no material was fitted.
+    #[serde(skip_serializing_if = "<[String]>::is_empty")]
+    failed_points: &'a [String],
     evaluations: usize,
     evaluations_computed: usize,
     evaluations_reused: usize,
@@ -608,25 +613,8 @@ pub fn plot_objective(evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes every output; returns the files.
-pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let mut files = Vec::new();
-    let best = &o.best;
-    let reused = o.evaluations.iter().filter(|e| e.reused).count();
-    let json = CalibrationJson {
-        parameters: &best.parameters,
-        mae_deg: best.mae_deg.unwrap_or(best.score_deg),
-        mae_by_plot: mae_by_plot(cal, best),
-        evaluations: o.evaluations.len(),
-        evaluations_computed: o.evaluations.len() - reused,
-        evaluations_reused: reused,
-        search_stopped: (o.stopped != SearchEnd::Budget).then_some(o.stopped.name()),
-        wall_s: o.wall_s,
-        confirmation: o.confirmation.as_ref(),
-    };
-    let p = dir.join("calibration.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")?;
-    files.push(p);
+/// The fitted material: `cal`'s with `best`'s parameters, named `<material>_calibrated`.
+fn write_material(cal: &Calibration, best: &Evaluation, p: &Path) -> anyhow::Result<()> {
     let values: Vec<f64> = cal
         .parameters
         .iter()
@@ -637,7 +625,6 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
     };
     let mut fitted = space.material(&cal.material, &values);
     fitted.name = format!("{}_calibrated", cal.material.name);
-    let p = dir.join("material.toml");
     let header = format!(
         "# {} calibrated by `drumcal calibrate {}`: {}; MAE {} deg.\n",
         cal.material.name,
@@ -649,8 +636,38 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
             .join(", "),
         opt(best.mae_deg, 2)
     );
-    std::fs::write(&p, header + &fitted.to_toml())?;
+    std::fs::write(p, header + &fitted.to_toml())?;
+    Ok(())
+}
+
+/// Writes every output; returns the files.
+pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    let best = &o.best;
+    let reused = o.evaluations.iter().filter(|e| e.reused).count();
+    let json = CalibrationJson {
+        parameters: &best.parameters,
+        mae_deg: best.mae_deg,
+        mae_by_plot: mae_by_plot(cal, best),
+        failed_points: &best.errors,
+        evaluations: o.evaluations.len(),
+        evaluations_computed: o.evaluations.len() - reused,
+        evaluations_reused: reused,
+        search_stopped: (o.stopped != SearchEnd::Budget).then_some(o.stopped.name()),
+        wall_s: o.wall_s,
+        confirmation: o.confirmation.as_ref(),
+    };
+    let p = dir.join("calibration.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")?;
     files.push(p);
+    let p = dir.join("material.toml");
+    if best.errors.is_empty() {
+        write_material(cal, best, &p)?;
+        files.push(p);
+    } else if p.exists() {
+        // An earlier run's fit would read as this one's.
+        std::fs::remove_file(&p)?;
+    }
     let p = dir.join("mae.md");
     std::fs::write(
         &p,

@@ -192,6 +192,22 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
     let search_best = obj
         .best()
         .ok_or_else(|| anyhow::anyhow!("no evaluation was made"))?;
+    if !search_best.errors.is_empty() {
+        // Even the best evaluation failed at some point: nothing to fit a material to. The
+        // reports of the evaluations are written (they show why), without a fitted material.
+        let outcome = Outcome {
+            name: cal.name.clone(),
+            best: search_best,
+            evaluations: obj.evaluations(),
+            sensitivity: None,
+            confirmation: None,
+            stopped,
+            wall_s: t0.elapsed().as_secs_f64(),
+            files: Vec::new(),
+        };
+        report::write_all(cal, &outcome, &opts.out)?;
+        return Err(not_fitted(cal, &outcome.best, opts));
+    }
     // A confirmation that cannot start (a bed that cannot be filled) is reported, and the
     // search's best is written as without one: the search is not lost.
     let confirmed = match cal.solver.confirm_candidates {
@@ -238,7 +254,25 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         files: Vec::new(),
     };
     outcome.files = report::write_all(cal, &outcome, &opts.out)?;
+    if !outcome.best.errors.is_empty() {
+        return Err(not_fitted(cal, &outcome.best, opts));
+    }
     Ok(outcome)
+}
+
+/// The error of a calibration whose best evaluation `b` failed at some operating point (its
+/// reports are written, without a fitted material).
+fn not_fitted(cal: &Calibration, b: &Evaluation, opts: &RunOptions) -> anyhow::Error {
+    anyhow::anyhow!(
+        "no material fitted: the best evaluation, number {}, failed at {} of {} operating \
+         points (first: {}), and every other one scored worse. Fix those points' settings \
+         and run again (stored evaluations are reused); every evaluation's errors are in {}",
+        b.index,
+        b.errors.len(),
+        cal.points.len(),
+        b.errors[0],
+        opts.out.join("evaluations.jsonl").display()
+    )
 }
 
 /// Settled beds of every point filled with `sim.seed`, with their cache keys (identical ones

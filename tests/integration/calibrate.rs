@@ -333,7 +333,7 @@ fn batch_writes_one_result_per_file_and_a_combined_summary() {
 }
 
 #[test]
-fn a_point_that_cannot_be_measured_is_penalized_and_logged_not_fatal() {
+fn a_point_that_cannot_be_measured_is_penalized_and_logged_and_only_failures_fit_nothing() {
     let dir = tempfile::tempdir().unwrap();
     // 0.1 s of a flighted drum: no lifter empties, so no discharge angle can be taken.
     let p = dir.path().join("pen.toml");
@@ -349,11 +349,18 @@ fn a_point_that_cannot_be_measured_is_penalized_and_logged_not_fatal() {
     .unwrap();
     let out = dir.path().join("results");
     let (code, stdout, stderr) = calibrate(dir.path(), &[p.to_str().unwrap()], &[]);
-    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    // Every evaluation failed: no fit, a failed run (exit 1) that says so, and the reports.
+    assert_eq!(code, 1, "{stdout}\n{stderr}");
     assert!(
         stderr.contains("penalized") && stderr.contains("no lifter emptied"),
         "{stderr}"
     );
+    assert!(
+        stderr.contains("no material fitted") && stderr.contains("failed at 1 of 1"),
+        "{stderr}"
+    );
+    assert!(!out.join("pen").join("material.toml").exists());
+    assert!(out.join("pen").join("mae.md").exists());
     let log = std::fs::read_to_string(out.join("pen").join("evaluations.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 3);
     for line in log.lines() {
@@ -370,7 +377,14 @@ fn a_point_that_cannot_be_measured_is_penalized_and_logged_not_fatal() {
         &std::fs::read_to_string(out.join("pen").join("calibration.json")).unwrap(),
     )
     .unwrap();
-    assert_eq!(j["mae_deg"].as_f64(), Some(90.0));
+    assert!(j["mae_deg"].is_null(), "{j}");
+    assert!(
+        j["failed_points"][0]
+            .as_str()
+            .unwrap()
+            .contains("no lifter emptied"),
+        "{j}"
+    );
 }
 
 #[test]

@@ -66,12 +66,24 @@ pub fn render_photos(
         "# SYNTHETIC lab data: {label}. Photos rendered by drumcal from a simulation whose\n\
          # parameters are known only to the script that generated them.\n"
     );
-    let _ = writeln!(
+    let g = &point.geometry;
+    let _ = write!(
         s,
         "[drum]\nconfiguration = \"{}\"\ndiameter_m = {}\n",
-        point.geometry.name,
-        2.0 * point.geometry.radius
+        g.name,
+        2.0 * g.radius
     );
+    if let Some(l) = g.lifters.first() {
+        let _ = write!(
+            s,
+            "lifters = {}\nradial_leg_m = {}\ntip_leg_m = {}\nplate_thickness_m = {}\n",
+            g.lifters.len(),
+            l.radial_leg,
+            l.tip_leg,
+            g.plate_thickness
+        );
+    }
+    s.push('\n');
     let _ = writeln!(
         s,
         "[photos]\nfolder = \"photos\"\ncentre_px = [{:.3}, {:.3}]\nradius_px = {:.3}\nbed = \

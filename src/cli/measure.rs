@@ -12,7 +12,7 @@ use crate::vision::discharge::{
 use crate::vision::repose::{
     ReposeOptions, measure_repose_batch, measure_repose_batch_with_overlays,
 };
-use crate::vision::{DrumCircle, PhotoError, Polarity, expand_photo_paths};
+use crate::vision::{DrumCircle, LifterGeometry, PhotoError, Polarity, expand_photo_paths};
 
 /// Bed polarity flag.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -72,6 +72,13 @@ pub struct DischargeArgs {
     /// Frame rate, Hz: frame i at i / rate (overrides the manifest).
     #[arg(long)]
     pub frame_rate: Option<f64>,
+    /// Drum configuration nL+mI, e.g. 10L+0I: n lifters evenly spaced with legs of 0.2 of
+    /// the radius, as the study's drums (required without a manifest; overrides it).
+    #[arg(long)]
+    pub configuration: Option<String>,
+    /// Inner drum diameter, m, with --configuration (default 0.5, the study's drum).
+    #[arg(long, requires = "configuration")]
+    pub diameter: Option<f64>,
 }
 
 /// The measurements.
@@ -204,9 +211,26 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
         MeasureCommand::Discharge(a) => {
             let m = manifest(&a.photo)?;
             let paths = photos(&a.photo, m.as_ref())?;
-            let mut opts = match &m {
-                Some(m) => m.discharge_options().map_err(bad)?,
-                None => DischargeOptions::default(),
+            let mut opts = match (&m, &a.configuration) {
+                (_, Some(c)) => DischargeOptions {
+                    photo: m
+                        .as_ref()
+                        .map(|m| m.repose_options().photo)
+                        .unwrap_or_default(),
+                    geometry: lifter_geometry(c, a.diameter.unwrap_or(0.5))?,
+                    ..m.as_ref()
+                        .map(|m| m.discharge_options())
+                        .transpose()
+                        .map_err(bad)?
+                        .unwrap_or_default()
+                },
+                (Some(m), None) => m.discharge_options().map_err(bad)?,
+                (None, None) => {
+                    return Err(bad(anyhow::anyhow!(
+                        "the drum is unknown: give --configuration (e.g. 10L+0I, with \
+                         --diameter in m, default 0.5) or a --manifest with its [drum]"
+                    )));
+                }
             };
             if let Some(c) = circle(&a.photo) {
                 opts.photo.drum = Some(c);
@@ -235,6 +259,18 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     )));
                 }
             };
+            let g = &opts.geometry;
+            eprintln!(
+                "drum: radius {} m, {} lifters (legs {} and {} m, plates {} m), {} rpm, lifter 1 \
+                 at {} deg at t = 0",
+                g.drum_radius_m,
+                g.count,
+                g.radial_leg_m,
+                g.tip_leg_m,
+                g.plate_thickness_m,
+                opts.speed_rpm,
+                opts.phase_deg
+            );
             let batch = measure_discharge_sequence(&frames, &opts).map_err(bad)?;
             if a.photo.json {
                 println!("{}", batch.to_json());
@@ -250,7 +286,46 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     f(batch.report.std_deg)
                 );
             }
-            report_failures(&batch.failures, frames.len())
+            report_failures(&batch.failures, frames.len())?;
+            if batch.report.passes.is_empty() {
+                return Err(CliError::Failed(format!(
+                    "no lifter was seen discharging in the {} frames: a pass needs a lifter \
+                     that holds particles and empties while in view; check the drum \
+                     (geometry above), --rpm, --phase-deg and the frame times, and that the \
+                     frames span the discharge",
+                    frames.len()
+                )));
+            }
+            Ok(())
         }
     }
+}
+
+/// The lifters of configuration `c` (`nL+mI`, legs 0.2 of the radius as the study's drums)
+/// in a drum of `diameter` m.
+fn lifter_geometry(c: &str, diameter: f64) -> Result<LifterGeometry, CliError> {
+    if !(diameter.is_finite() && diameter > 0.0) {
+        return Err(bad(anyhow::anyhow!(
+            "--diameter {diameter}: give the inner drum diameter in metres (> 0)"
+        )));
+    }
+    let spec = crate::drum::geometry::DrumSpec {
+        configuration: Some(c.to_string()),
+        diameter,
+        ..Default::default()
+    };
+    let g = crate::drum::geometry::DrumGeometry::from_spec(&spec, "--configuration")
+        .map_err(|e| bad(anyhow::anyhow!("{e}")))?;
+    let Some(l) = g.lifters.first() else {
+        return Err(bad(anyhow::anyhow!(
+            "--configuration {c}: a discharge measurement needs a drum with lifters"
+        )));
+    };
+    Ok(LifterGeometry {
+        drum_radius_m: g.radius,
+        count: g.lifters.len(),
+        radial_leg_m: l.radial_leg,
+        tip_leg_m: l.tip_leg,
+        plate_thickness_m: g.plate_thickness,
+    })
 }

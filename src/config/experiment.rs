@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [drum]
-//! configuration = "10L+0I"     # "0L+0I", "10L+0I", "10L+1I", "10L+4I"
+//! configuration = "10L+0I"     # "0L+0I", "10L+0I", "10L+1I", "10L+4I" (or "custom")
 //! diameter_m = 0.5
 //! lifters = 10
 //! radial_leg_m = 0.05
@@ -42,13 +42,13 @@ use crate::vision::{
 #[derive(Debug, thiserror::Error)]
 pub enum ManifestError {
     /// The file could not be read.
-    #[error("manifest {}: cannot read: {source}", file.display())]
+    #[error("manifest {}: cannot read: {cause}", file.display())]
     Read {
         /// The manifest.
         file: PathBuf,
-        /// The io error.
-        #[source]
-        source: std::io::Error,
+        /// The io error (in the message, so not also the error's source: `{:#}` would
+        /// print it twice).
+        cause: std::io::Error,
     },
     /// TOML syntax or schema error (toml's message names the key and line).
     #[error("manifest {}: {message}", file.display())]
@@ -71,13 +71,12 @@ pub enum ManifestError {
         hint: &'static str,
     },
     /// The photo folder could not be listed.
-    #[error("manifest {}: photos: {source}", file.display())]
+    #[error("manifest {}: photos: {cause}", file.display())]
     Photos {
         /// The manifest.
         file: PathBuf,
-        /// The photo error.
-        #[source]
-        source: Box<crate::vision::PhotoError>,
+        /// The photo error (in the message only, as for `Read`).
+        cause: Box<crate::vision::PhotoError>,
     },
 }
 
@@ -182,9 +181,9 @@ pub struct ExperimentManifest {
 impl ExperimentManifest {
     /// Read, parse and validate a manifest.
     pub fn load(path: &Path) -> Result<Self, ManifestError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Read {
+        let text = std::fs::read_to_string(path).map_err(|cause| ManifestError::Read {
             file: path.into(),
-            source,
+            cause,
         })?;
         Self::parse(&text, path)
     }
@@ -217,6 +216,27 @@ impl ExperimentManifest {
 
     fn validate(&self) -> Result<(), ManifestError> {
         let d = &self.drum;
+        match crate::drum::geometry::parse_configuration(&d.configuration) {
+            Some((_, 0 | 1 | 4)) => {}
+            None if d.configuration == "custom" => {}
+            _ => {
+                return Err(self.invalid(
+                    "drum.configuration",
+                    format!("{:?}", d.configuration),
+                    "give nL+mI with m internals 0, 1 or 4 (0L+0I, 10L+0I, 10L+1I, 10L+4I), \
+                     or \"custom\"",
+                ));
+            }
+        }
+        if let Some((n, _)) = crate::drum::geometry::parse_configuration(&d.configuration)
+            && n != d.lifters
+        {
+            return Err(self.invalid(
+                "drum.lifters",
+                format!("{} with configuration {:?}", d.lifters, d.configuration),
+                "give as many lifters as the configuration names (lifters = 0 for 0L)",
+            ));
+        }
         if !(d.diameter_m > 0.0 && d.diameter_m.is_finite()) {
             return Err(self.invalid(
                 "drum.diameter_m",
@@ -256,10 +276,17 @@ impl ExperimentManifest {
             ));
         }
         match (p.centre_px, p.radius_px) {
-            (Some(_), None) | (None, Some(_)) => {
+            (Some([x, y]), None) => {
                 return Err(self.invalid(
-                    "photos.centre_px/radius_px",
-                    format!("{:?}/{:?}", p.centre_px, p.radius_px),
+                    "photos.radius_px",
+                    format!("missing (centre_px = [{x}, {y}])"),
+                    "give both the drum centre and radius, or neither to detect the rim",
+                ));
+            }
+            (None, Some(r)) => {
+                return Err(self.invalid(
+                    "photos.centre_px",
+                    format!("missing (radius_px = {r})"),
                     "give both the drum centre and radius, or neither to detect the rim",
                 ));
             }
@@ -297,6 +324,28 @@ impl ExperimentManifest {
                 format!("{} times for {} files", t.len(), p.files.len()),
                 "give one time per photo file",
             ));
+        }
+        if let Some(t) = &p.frame_times_s {
+            if let Some(bad) = t.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                return Err(self.invalid(
+                    "photos.frame_times_s",
+                    format!("contains {bad}"),
+                    "give the frames' times in seconds, >= 0 and increasing",
+                ));
+            }
+            if let Some(k) = t.windows(2).position(|w| w[1] <= w[0]) {
+                return Err(self.invalid(
+                    "photos.frame_times_s",
+                    format!(
+                        "{} after {} (entries {} and {})",
+                        t[k + 1],
+                        t[k],
+                        k + 1,
+                        k + 2
+                    ),
+                    "give the frames' times in seconds, >= 0 and increasing (in the photos' order)",
+                ));
+            }
         }
         let o = &self.operating_point;
         if !(o.speed_rpm > 0.0 && o.speed_rpm.is_finite()) {
@@ -343,12 +392,29 @@ impl ExperimentManifest {
     /// The photo files: the listed files, or the folder's images sorted by name.
     pub fn photo_paths(&self) -> Result<Vec<PathBuf>, ManifestError> {
         match &self.photos.folder {
-            Some(folder) => expand_photo_paths(&[self.resolve(folder)]).map_err(|source| {
-                ManifestError::Photos {
-                    file: self.file.clone(),
-                    source: Box::new(source),
+            Some(folder) => {
+                let dir = self.resolve(folder);
+                if !dir.is_dir() {
+                    return Err(self.invalid(
+                        "photos.folder",
+                        format!("{:?} ({} is not a folder)", folder, dir.display()),
+                        "name the folder of the photos, relative to the manifest's own folder",
+                    ));
                 }
-            }),
+                let paths =
+                    expand_photo_paths(&[dir.clone()]).map_err(|cause| ManifestError::Photos {
+                        file: self.file.clone(),
+                        cause: Box::new(cause),
+                    })?;
+                if paths.is_empty() {
+                    return Err(self.invalid(
+                        "photos.folder",
+                        format!("{:?} ({} holds no image file)", folder, dir.display()),
+                        "put the photos there (png, jpg, jpeg, tif or tiff) or name their folder",
+                    ));
+                }
+                Ok(paths)
+            }
             None => Ok(self.photos.files.iter().map(|f| self.resolve(f)).collect()),
         }
     }

@@ -133,7 +133,8 @@ pub struct PlateLine {
     pub group: usize,
 }
 
-fn parse_configuration(name: &str) -> Option<(usize, usize)> {
+/// Lifters and internals of a configuration name `nL+mI`, if it is of that form.
+pub(crate) fn parse_configuration(name: &str) -> Option<(usize, usize)> {
     let (l, i) = name.split_once('+')?;
     let l = l.strip_suffix('L')?.parse().ok()?;
     let i = i.strip_suffix('I')?.parse().ok()?;

@@ -75,6 +75,35 @@ impl SampleWriter {
             buf: Vec::with_capacity(record_bytes(header.radii.len())),
         })
     }
+
+    /// Opens the samples of a run in `dir` to continue it: `dir/samples.json` must hold
+    /// `header`; `Observer::resume` then keeps the records its checkpoint counts.
+    pub fn reopen(dir: &Path, interval: f64, header: &SampleHeader) -> std::io::Result<Self> {
+        let hp = dir.join("samples.json");
+        let same = std::fs::read(&hp)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<SampleHeader>(&b).ok())
+            .is_some_and(|h| &h == header);
+        if !same {
+            return Err(std::io::Error::other(format!(
+                "{}: missing or of another run; the samples cannot be continued (start \
+                 afresh without --resume)",
+                hp.display()
+            )));
+        }
+        let path = dir.join("samples.bin");
+        let f = OpenOptions::new().append(true).open(&path).map_err(|e| {
+            std::io::Error::other(format!("{}: cannot reopen: {e}", path.display()))
+        })?;
+        Ok(SampleWriter {
+            path,
+            interval,
+            writer: BufWriter::new(f),
+            count: 0,
+            n: header.radii.len(),
+            buf: Vec::with_capacity(record_bytes(header.radii.len())),
+        })
+    }
 }
 
 impl Observer for SampleWriter {
@@ -99,6 +128,10 @@ impl Observer for SampleWriter {
         self.writer.flush()
     }
 
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.writer.flush()
+    }
+
     fn state(&self) -> serde_json::Value {
         serde_json::json!({ "count": self.count })
     }
@@ -107,7 +140,19 @@ impl Observer for SampleWriter {
         self.writer.flush()?;
         self.count = state["count"].as_u64().unwrap_or(0);
         let f = OpenOptions::new().write(true).open(&self.path)?;
-        f.set_len(self.count * record_bytes(self.n) as u64)?;
+        // The records the checkpoint counts are on disk (flushed before it was written);
+        // those after it are dropped, to be written again.
+        let keep = self.count * record_bytes(self.n) as u64;
+        let have = f.metadata()?.len();
+        if have < keep {
+            return Err(std::io::Error::other(format!(
+                "{}: {have} bytes, fewer than the {keep} of the {} samples the checkpoint \
+                 counts; start afresh without --resume",
+                self.path.display(),
+                self.count
+            )));
+        }
+        f.set_len(keep)?;
         let mut f = OpenOptions::new().append(true).open(&self.path)?;
         f.flush()?;
         self.writer = BufWriter::new(f);

@@ -610,6 +610,13 @@ impl CalibrationFile {
         {
             return Err(err(format!("[simulation] dt = {dt} must be positive")));
         }
+        if let Some(v) = sim.max_impact_speed
+            && !finite_positive(v)
+        {
+            return Err(err(format!(
+                "[simulation] max_impact_speed = {v} m/s must be positive and finite"
+            )));
+        }
         if self.experiment.is_empty() {
             return Err(err(
                 "no [[experiment]]: give at least one operating point".into()

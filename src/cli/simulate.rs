@@ -139,6 +139,10 @@ pub fn scenario(path: Option<&Path>, flags: &ScenarioFlags) -> Result<Scenario, 
 
 #[derive(Serialize)]
 struct Summary<'a> {
+    /// The inputs' hash (`--resume` of a complete run does nothing).
+    run_key: &'a str,
+    /// The run reached its end without error (a resumed run: its whole length).
+    complete: bool,
     drum: &'a str,
     material: &'a str,
     fill: Option<f64>,
@@ -183,10 +187,83 @@ pub fn settled(s: &Scenario, cache: &Path) -> Result<fill::SettledBed, CliError>
     Ok(bed)
 }
 
+/// `analyze` on the run in `out`, with its defaults.
+fn analyze_run(out: &Path) -> Result<(), CliError> {
+    super::analyze::run_command(super::analyze::AnalyzeArgs {
+        run: out.to_path_buf(),
+        json: false,
+        seed: 1,
+        threshold: crate::analysis::ZoneRule::default().threshold,
+    })
+}
+
+/// Whether `out/summary.json` is that of a finished run of the inputs `key`.
+fn completed(out: &Path, key: &str) -> bool {
+    std::fs::read(out.join("summary.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v["run_key"] == key && v["error"].is_null() && v["complete"] == true)
+}
+
+/// Removes the files a run writes into `out` (only those: the folder may hold others).
+fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
+    let files = [
+        "checkpoint.json",
+        "checkpoint.json.tmp",
+        "summary.json",
+        "timeseries.csv",
+        "samples.json",
+        "samples.bin",
+        "analysis.json",
+    ];
+    for f in files {
+        match std::fs::remove_file(out.join(f)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+            _ => {}
+        }
+    }
+    // Numbered snapshots and frames, and their collections.
+    let ours = |name: &str| {
+        let numbered = |prefix: &str, ext: &[&str]| {
+            name.strip_prefix(prefix).is_some_and(|rest| {
+                rest.split_once('.').is_some_and(|(n, e)| {
+                    !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) && ext.contains(&e)
+                })
+            })
+        };
+        numbered("particles_", &["vtp"])
+            || numbered("walls_", &["vtp"])
+            || numbered("frame_", &["png", "json"])
+            || name == "particles.pvd"
+            || name == "walls.pvd"
+    };
+    for sub in ["vtk", "frames"] {
+        let Ok(entries) = std::fs::read_dir(out.join(sub)) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            if e.file_name().to_str().is_some_and(ours) {
+                std::fs::remove_file(e.path())?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Runs the command.
 pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let s = scenario(args.scenario.as_deref(), &args.flags)
         .map_err(|e| CliError::BadInput(e.into()))?;
+    if args.analyze && s.output.sample_interval.unwrap_or(s.rpm) <= 0.0 {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--analyze needs the particle samples, and this run takes none ({}): set \
+             [output] sample_interval > 0 (s), or leave it out in a turning drum",
+            match s.output.sample_interval {
+                Some(v) => format!("[output] sample_interval = {v}"),
+                None => format!("rpm = {}", s.rpm),
+            }
+        )));
+    }
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("results/simulate-{}-{}rpm", s.geometry.name, s.rpm))
     });
@@ -221,6 +298,17 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         )
     );
     let cp_path = out.join("checkpoint.json");
+    if args.resume && completed(&out, &key) {
+        eprintln!(
+            "the run in {} is complete (its summary.json has these inputs and no error): \
+             nothing to resume",
+            out.display()
+        );
+        if args.analyze && !out.join("analysis.json").exists() {
+            return analyze_run(&out);
+        }
+        return Ok(());
+    }
     let resumed: Option<RunCheckpoint> = if args.resume {
         match std::fs::read_to_string(&cp_path) {
             Ok(text) => {
@@ -255,9 +343,19 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     } else {
         None
     };
+    if resumed.is_none() {
+        // A fresh run: what an earlier run left in the folder would mix with this one's
+        // outputs (and its checkpoint would be resumed later).
+        clear_run_outputs(&out).map_err(io)?;
+    }
     let series_interval = s.output.timeseries_interval.max(s.dt);
     let mut series = match &resumed {
-        Some(cp) => TimeSeries::reopen(&out.join("timeseries.csv"), series_interval, cp.world.time),
+        Some(cp) => TimeSeries::reopen(
+            &out.join("timeseries.csv"),
+            series_interval,
+            cp.world.time,
+            s.dt,
+        ),
         None => TimeSeries::create(&out.join("timeseries.csv"), series_interval),
     }
     .map_err(io)?;
@@ -285,7 +383,14 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
             drum: drum_info(&s.geometry, s.rpm.max(1e-9), d),
             radii: world.particles.radius.clone(),
         };
-        Some(SampleWriter::create(&out, sample_interval.max(s.dt), &header).map_err(io)?)
+        let interval = sample_interval.max(s.dt);
+        Some(
+            match &resumed {
+                Some(_) => SampleWriter::reopen(&out, interval, &header),
+                None => SampleWriter::create(&out, interval, &header),
+            }
+            .map_err(io)?,
+        )
     } else {
         None
     };
@@ -333,6 +438,8 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     pb.finish_and_clear();
     drop(observers);
     let summary = Summary {
+        run_key: &key,
+        complete: report.error.is_none(),
         surface_angle_deg: series.surface_angle_stats(0.5 * s.duration),
         drum: &s.geometry.name,
         material: &s.material.name,
@@ -354,12 +461,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         out.display()
     );
     if args.analyze && report.error.is_none() {
-        super::analyze::run_command(super::analyze::AnalyzeArgs {
-            run: out.clone(),
-            json: false,
-            seed: 1,
-            threshold: crate::analysis::ZoneRule::default().threshold,
-        })?;
+        analyze_run(&out)?;
     }
     match report.error {
         None => Ok(()),

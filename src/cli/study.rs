@@ -144,7 +144,7 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
                         continue;
                     }
                     runs.push(Run {
-                        name: format!("{g}_{}_F{:.0}_{r}rpm", mat.name, f * 100.0),
+                        name: format!("{g}_{}_F{}_{}rpm", mat.name, short(f * 100.0), short(r)),
                         material: m.clone(),
                         moisture_percent: mat.moisture_percent,
                         fill: f,
@@ -160,6 +160,39 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
             "{fname}: the selection leaves no run; check --moisture/--fill/--rpm/--geometry"
         )));
     }
+    // Every grid point gets its own folder, and every run's scenario is valid, before
+    // anything is simulated (a bad value would otherwise show only when its turn came).
+    for (k, r) in runs.iter().enumerate() {
+        if let Some(q) = runs[..k].iter().find(|q| q.name == r.name) {
+            return Err(bad(anyhow::anyhow!(
+                "{fname}: two grid points share the run folder {}: (moisture {:?}, fill {}, \
+                 rpm {}) and (moisture {:?}, fill {}, rpm {}); give values that differ in \
+                 their first four decimals of percent or rpm, and materials with different \
+                 names",
+                r.name,
+                q.material,
+                q.fill,
+                q.rpm,
+                r.material,
+                r.fill,
+                r.rpm
+            )));
+        }
+        let text = scenario_text(r, &file);
+        let label = "its scenario";
+        crate::config::parse_toml::<crate::config::scenario::ScenarioFile>(&text, label)
+            .and_then(|f| f.resolve(label, Path::new(".")))
+            .map_err(|e| {
+                bad(anyhow::anyhow!(
+                    "{fname}: the run (moisture {:?}, fill {}, rpm {}, geometry {:?}) is \
+                     impossible: {e}",
+                    r.material,
+                    r.fill,
+                    r.rpm,
+                    r.geometry
+                ))
+            })?;
+    }
     std::fs::create_dir_all(&dir).map_err(|e| CliError::Other(e.into()))?;
     let t0 = std::time::Instant::now();
     let mut points = Vec::new();
@@ -168,11 +201,18 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     for (k, r) in runs.iter().enumerate() {
         let rd = dir.join(&r.name);
         let done = rd.join("analysis.json");
-        if !done.exists() {
+        if !complete(&rd, r, &file) {
+            if done.exists() {
+                eprintln!(
+                    "run {}: its scenario.toml differs from this study's (changed inputs): \
+                     simulating it again",
+                    r.name
+                );
+            }
             let elapsed = t0.elapsed().as_secs_f64();
             let todo = runs[k..]
                 .iter()
-                .filter(|q| !dir.join(&q.name).join("analysis.json").exists())
+                .filter(|q| !complete(&dir.join(&q.name), q, &file))
                 .count();
             let eta = if simulated > 0 {
                 format!(
@@ -244,6 +284,35 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     }
 }
 
+/// `v` with at most four decimals and no trailing zeros (10, 12.5, 1.04): run folder names.
+fn short(v: f64) -> String {
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
+
+/// The scenario file of run `r`.
+fn scenario_text(r: &Run, file: &StudyFile) -> String {
+    let material = if Path::new(&r.material).exists() {
+        std::fs::canonicalize(&r.material).map_or(r.material.clone(), |p| p.display().to_string())
+    } else {
+        r.material.clone()
+    };
+    format!(
+        "[drum]\nconfiguration = \"{}\"\n\n[material]\nname = {:?}\n\n[operating]\nfill = {}\n\
+         rpm = {}\n\n[run]\nrevolutions = {}\nseed = {}\n\n[output]\nsnapshot_interval = 0.0\n\
+         frame_interval = 0.0\ntimeseries_interval = 0.05\nframe_size = 800\n",
+        r.geometry, material, r.fill, r.rpm, file.revolutions, file.seed
+    )
+}
+
+/// Whether run `r` in `rd` is analysed, from the scenario this study gives it now.
+fn complete(rd: &Path, r: &Run, file: &StudyFile) -> bool {
+    rd.join("analysis.json").exists()
+        && std::fs::read_to_string(rd.join("scenario.toml"))
+            .is_ok_and(|t| t == scenario_text(r, file))
+}
+
 fn simulate_and_analyze(
     r: &Run,
     rd: &Path,
@@ -252,17 +321,9 @@ fn simulate_and_analyze(
 ) -> Result<(), CliError> {
     std::fs::create_dir_all(rd).map_err(|e| CliError::Other(e.into()))?;
     let scenario = rd.join("scenario.toml");
-    let material = if Path::new(&r.material).exists() {
-        std::fs::canonicalize(&r.material).map_or(r.material.clone(), |p| p.display().to_string())
-    } else {
-        r.material.clone()
-    };
-    let text = format!(
-        "[drum]\nconfiguration = \"{}\"\n\n[material]\nname = {:?}\n\n[operating]\nfill = {}\n\
-         rpm = {}\n\n[run]\nrevolutions = {}\nseed = {}\n\n[output]\nsnapshot_interval = 0.0\n\
-         frame_interval = 0.0\ntimeseries_interval = 0.05\nframe_size = 800\n",
-        r.geometry, material, r.fill, r.rpm, file.revolutions, file.seed
-    );
+    let text = scenario_text(r, file);
+    // A checkpoint continues only the same scenario (simulate refuses another's).
+    let same = std::fs::read_to_string(&scenario).is_ok_and(|t| t == text);
     std::fs::write(&scenario, text).map_err(|e| CliError::Other(e.into()))?;
     let mut argv: Vec<String> = [
         "drumcal",
@@ -276,7 +337,7 @@ fn simulate_and_analyze(
     ]
     .map(String::from)
     .to_vec();
-    if rd.join("checkpoint.json").exists() {
+    if same && rd.join("checkpoint.json").exists() {
         argv.push("--resume".into());
     }
     let cli = super::Cli::try_parse_from(&argv).map_err(|e| CliError::Other(e.into()))?;
@@ -294,10 +355,10 @@ fn summary_markdown(name: &str, points: &[(&Run, StudyPoint, AnalysisSummary)]) 
     for (r, p, a) in points {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.0} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
             r.geometry,
             r.material,
-            p.fill_percent,
+            short(p.fill_percent),
             r.rpm,
             a.tau_n,
             a.sigma,

@@ -402,7 +402,7 @@ impl ExperimentManifest {
                     ));
                 }
                 let paths =
-                    expand_photo_paths(&[dir.clone()]).map_err(|cause| ManifestError::Photos {
+                    expand_photo_paths(std::slice::from_ref(&dir)).map_err(|cause| ManifestError::Photos {
                         file: self.file.clone(),
                         cause: Box::new(cause),
                     })?;

@@ -97,9 +97,9 @@ pub struct RunSpec {
     pub threads: Option<usize>,
 }
 
-/// `[output]`.
+/// `[output]` (each key defaults as when the table is left out).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct OutputSpec {
     /// Seconds between VTK snapshots (0: none).
     pub snapshot_interval: f64,
@@ -280,7 +280,16 @@ impl ScenarioFile {
                 return Err(err(format!("[run] dt = {dt} s must be positive")));
             }
             Some(dt) => dt,
-            None => crate::drum::auto_dt(&geometry, &material, run.max_impact_speed),
+            None => {
+                if let Some(v) = run.max_impact_speed
+                    && !(v.is_finite() && v > 0.0)
+                {
+                    return Err(err(format!(
+                        "[run] max_impact_speed = {v} m/s must be positive and finite"
+                    )));
+                }
+                crate::drum::auto_dt(&geometry, &material, run.max_impact_speed)
+            }
         };
         if let Some(t) = run.threads
             && t == 0

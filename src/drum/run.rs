@@ -19,6 +19,11 @@ pub trait Observer {
     fn finish(&mut self) -> std::io::Result<()> {
         Ok(())
     }
+    /// Puts everything written so far into its files (before a checkpoint, so that a run
+    /// killed after it finds on disk all that the checkpoint counts).
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
     /// What the writer needs to continue after a restart (stored in the run checkpoint).
     fn state(&self) -> serde_json::Value {
         serde_json::Value::Null
@@ -56,8 +61,11 @@ fn write_checkpoint(
     c: &Checkpointing,
     world: &World,
     next: &[f64],
-    observers: &[&mut dyn Observer],
+    observers: &mut [&mut dyn Observer],
 ) -> std::io::Result<()> {
+    for o in observers.iter_mut() {
+        o.flush()?;
+    }
     let cp = RunCheckpoint {
         key: c.key.to_string(),
         world: world.checkpoint(),
@@ -362,14 +370,21 @@ impl Observer for TimeSeries {
 }
 
 impl TimeSeries {
-    /// Reopens `path` to continue a run checkpointed at `time`: rows after `time` (written
-    /// before the interruption, and computed again now) are dropped.
-    pub fn reopen(path: &std::path::Path, interval: f64, time: f64) -> std::io::Result<Self> {
+    /// Reopens `path` to continue a run checkpointed at `time` with steps of `dt`: rows from
+    /// `time` on (written before the interruption, and computed again now) are dropped. The
+    /// rows before it are at least a step earlier, while a row's time is printed to 1e-6 s,
+    /// which may round it past `time`; so the cut is half a step before `time`.
+    pub fn reopen(
+        path: &std::path::Path,
+        interval: f64,
+        time: f64,
+        dt: f64,
+    ) -> std::io::Result<Self> {
         let text = std::fs::read_to_string(path)?;
         let mut kept = String::new();
         for (k, line) in text.lines().enumerate() {
             let t: Option<f64> = line.split(',').next().and_then(|v| v.parse().ok());
-            if k == 0 || t.is_some_and(|t| t < time - 1e-12) {
+            if k == 0 || t.is_some_and(|t| t < time - 0.5 * dt) {
                 kept.push_str(line);
                 kept.push('\n');
             }

@@ -559,6 +559,16 @@ impl CalibrationFile {
                 parameters.len() + 2
             )));
         }
+        if let Some(k) = s.initial_points
+            && !(parameters.len() < k && k <= s.evaluations)
+        {
+            return Err(err(format!(
+                "[solver] initial_points = {k}: give from {} (parameters + 1, a simplex) to the \
+                 budget of {} evaluations, or leave it out for 2n + 1",
+                parameters.len() + 1,
+                s.evaluations
+            )));
+        }
         if !(finite_positive(s.penalty_deg)
             && finite_positive(s.tolerance_deg)
             && finite_positive(s.sensitivity_step)
@@ -673,7 +683,7 @@ fn resolve_point(
         },
         (None, None) => {
             return Err(err(
-                "no drum: give `drum = {{ configuration = \"0L+0I\" }}` or a manifest".into(),
+                "no drum: give `drum = { configuration = \"0L+0I\" }` or a manifest".into(),
             ));
         }
     };
@@ -740,8 +750,30 @@ fn resolve_point(
             ));
         }
     };
-    if !mean.is_finite() {
-        return Err(err(format!("measured mean {mean} is not a number")));
+    let (lo, hi) = match kind {
+        Measurement::Repose => (0.0, 90.0),
+        Measurement::Discharge => (-360.0, 360.0),
+    };
+    if !(mean.is_finite() && (lo..=hi).contains(&mean)) {
+        return Err(err(format!(
+            "measured mean_deg = {mean}: a {} angle lies in [{lo}, {hi}] degrees",
+            match kind {
+                Measurement::Repose => "repose",
+                Measurement::Discharge => "discharge",
+            }
+        )));
+    }
+    if let Some(sd) = std
+        && !(sd.is_finite() && sd >= 0.0)
+    {
+        return Err(err(format!(
+            "measured std_deg = {sd}: a standard deviation is finite and >= 0"
+        )));
+    }
+    if !(moisture.is_finite() && (0.0..100.0).contains(&moisture)) {
+        return Err(err(format!(
+            "moisture_percent = {moisture}: give the moisture content in percent, in [0, 100)"
+        )));
     }
     let fill_percent = if e.particles.is_some() {
         None

@@ -335,6 +335,28 @@ impl<'a> Objective<'a> {
                 ));
             }
         }
+        if self.progress.is_hidden() {
+            // No bar (stderr is not a terminal: a log file, a batch job): a line each.
+            let best = self.best().map_or(f64::NAN, |b| b.score_deg);
+            eprintln!(
+                "{}: evaluation {} ({:?}{}): score {:.2} deg, best {best:.2} deg, {:.0} s{}",
+                self.cal.name,
+                e.index,
+                e.phase,
+                if phase.in_search() {
+                    format!(
+                        ", {}/{} of the budget",
+                        self.budget_used(),
+                        self.cal.solver.evaluations
+                    )
+                } else {
+                    String::new()
+                },
+                e.score_deg,
+                e.wall_s,
+                if e.reused { ", stored" } else { "" }
+            );
+        }
         e
     }
 

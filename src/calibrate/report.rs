@@ -246,8 +246,8 @@ pub fn mae_markdown(
         let _ = writeln!(
             s,
             "| {} | {} | {} | {meas} | {sim} | {} |",
-            p.name,
-            p.plot,
+            cell(&p.name),
+            cell(&p.plot),
             p.rpm,
             opt(a.map(|a| (a - p.measured_mean_deg).abs()), 2)
         );
@@ -259,7 +259,7 @@ pub fn mae_markdown(
     let by_plot = mae_by_plot(cal, best);
     for (k, v) in &by_plot {
         let n = cal.points.iter().filter(|p| &p.plot == k).count();
-        let _ = writeln!(s, "| {k} | {n} | {v:.2} |");
+        let _ = writeln!(s, "| {} | {n} | {v:.2} |", cell(k));
     }
     let _ = writeln!(
         s,
@@ -449,7 +449,7 @@ pub fn sensitivity_markdown(cal: &Calibration, s: &Sensitivity) -> String {
     );
     let _ = write!(out, "| parameter | low | high |");
     for p in &cal.points {
-        let _ = write!(out, " {} |", p.name);
+        let _ = write!(out, " {} |", cell(&p.name));
     }
     let _ = writeln!(out, " determined |");
     let _ = writeln!(out, "|---|---|---|{}---|", "---|".repeat(cal.points.len()));
@@ -638,6 +638,11 @@ fn write_material(cal: &Calibration, best: &Evaluation, p: &Path) -> anyhow::Res
     );
     std::fs::write(p, header + &fitted.to_toml())?;
     Ok(())
+}
+
+/// `text` as a Markdown table cell: its `|` escaped (a point named `a | b` stays one cell).
+pub fn cell(text: &str) -> String {
+    text.replace('|', "\\|")
 }
 
 /// Writes every output; returns the files.

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use anyhow::Context as _;
 use argmin::core::{Executor, State, TerminationReason};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::{Particle, ParticleSwarm};
@@ -98,15 +99,16 @@ fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
 /// folder) — failed evaluations are penalized inside.
 pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome> {
     let t0 = Instant::now();
-    std::fs::create_dir_all(&opts.out)?;
-    let store = Store::open(&opts.out.join("evaluations"))?;
-    if opts.resume && store.is_empty() {
+    let (stored, unreadable) = Store::count_in(&opts.out.join("evaluations"));
+    if opts.resume && stored == 0 {
         anyhow::bail!(
             "--resume: no stored evaluations in {}; run without --resume to start",
             opts.out.join("evaluations").display()
         );
     }
-    let stored = store.len();
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("cannot create the results folder {}", opts.out.display()))?;
+    let store = Store::open(&opts.out.join("evaluations"))?;
     let beds = settle_beds(cal, &cal.simulation, opts)?;
 
     let budget = cal.solver.evaluations;
@@ -120,6 +122,17 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
             &pb,
             format!(
                 "{}: {stored} stored point evaluations in {} are reused",
+                cal.name,
+                opts.out.join("evaluations").display()
+            ),
+        );
+    }
+    if unreadable > 0 {
+        say(
+            &pb,
+            format!(
+                "{}: {unreadable} files in {} are not readable evaluations (truncated or \
+                 foreign); the points they held are computed again",
                 cal.name,
                 opts.out.join("evaluations").display()
             ),

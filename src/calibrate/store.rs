@@ -114,20 +114,43 @@ impl Store {
         std::fs::rename(&tmp, &path)
     }
 
-    /// Number of stored evaluations.
+    /// Number of stored evaluations (readable ones under their own key).
     pub fn len(&self) -> usize {
-        std::fs::read_dir(&self.dir)
-            .map(|d| {
-                d.filter_map(Result::ok)
-                    .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
-                    .count()
-            })
-            .unwrap_or(0)
+        Self::count_in(&self.dir).0
     }
 
     /// Whether the store is empty.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// The evaluations stored in `dir` (which may not exist): how many are readable, and how
+    /// many `.json` files are not (truncated, foreign: they are computed again).
+    pub fn count_in(dir: &Path) -> (usize, usize) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return (0, 0);
+        };
+        let (mut good, mut bad) = (0, 0);
+        for e in entries.filter_map(Result::ok) {
+            let path = e.path();
+            if path.extension().is_none_or(|x| x != "json") {
+                continue;
+            }
+            let key = path
+                .file_stem()
+                .and_then(|k| k.to_str())
+                .unwrap_or_default();
+            let ok = std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|t| serde_json::from_str::<StoredPoint>(&t).ok())
+                .is_some_and(|s| s.key == key);
+            if ok {
+                good += 1;
+            } else {
+                bad += 1;
+            }
+        }
+        (good, bad)
     }
 }
 

@@ -49,6 +49,38 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             )));
         }
     }
+    // The folders, before any work: a run that could not write would lose its evaluations.
+    let bad = |m: String| CliError::BadInput(anyhow::anyhow!(m));
+    if args.out.exists() && !args.out.is_dir() {
+        return Err(bad(format!(
+            "--out {}: a file, not a folder; give the folder for the results",
+            args.out.display()
+        )));
+    }
+    if args.cache.exists() && !args.cache.is_dir() {
+        return Err(bad(format!(
+            "--cache {}: a file, not a folder; give the folder of the settled beds",
+            args.cache.display()
+        )));
+    }
+    std::fs::create_dir_all(&args.cache).map_err(|e| {
+        bad(format!(
+            "--cache {}: cannot create it ({e}); give a writable folder",
+            args.cache.display()
+        ))
+    })?;
+    if args.resume {
+        for c in &cals {
+            let store = results_dir(&args.out, c).join("evaluations");
+            if crate::calibrate::store::Store::count_in(&store).0 == 0 {
+                return Err(bad(format!(
+                    "--resume: {}: no stored evaluations in {}; run without --resume to start",
+                    c.name,
+                    store.display()
+                )));
+            }
+        }
+    }
     let mut outcomes: Vec<(Calibration, Outcome)> = Vec::new();
     let mut failures = Vec::new();
     for cal in cals {
@@ -59,7 +91,8 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             progress: true,
         };
         eprintln!(
-            "calibrating {} ({} points, {} parameters, budget {}) -> {}",
+            "calibrating {} ({} points, {} parameters, budget {}) -> {} (interrupt it any \
+             time: the same command continues from the stored evaluations)",
             cal.name,
             cal.points.len(),
             cal.parameters.len(),
@@ -189,8 +222,13 @@ fn write_summary(
         let worst = by_plot
             .iter()
             .max_by(|a, b| a.1.total_cmp(b.1))
-            .map_or("-".into(), |(k, v)| format!("{v:.2} ({k})"));
-        let _ = write!(md, "| {} | {} |", c.name, c.material.name);
+            .map_or("-".into(), |(k, v)| format!("{v:.2} ({})", report::cell(k)));
+        let _ = write!(
+            md,
+            "| {} | {} |",
+            report::cell(&c.name),
+            report::cell(&c.material.name)
+        );
         let mut row = vec![c.name.clone(), c.material.name.clone()];
         for n in &names {
             let v = o.best.parameters.get(n).map_or_else(

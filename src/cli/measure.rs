@@ -123,9 +123,20 @@ fn photos(a: &PhotoArgs, m: Option<&ExperimentManifest>) -> Result<Vec<PathBuf>,
         expand_photo_paths(&a.photos).map_err(bad)?
     };
     if paths.is_empty() {
+        let given: Vec<String> = a.photos.iter().map(|p| p.display().to_string()).collect();
         return Err(bad(anyhow::anyhow!(
-            "no image files found in {:?}",
-            a.photos
+            "no image files (png, jpg, jpeg, tif, tiff) in {}",
+            given.join(", ")
+        )));
+    }
+    if let Some(p) = paths.iter().find(|p| !p.exists()) {
+        let from = match (a.photos.is_empty(), m) {
+            (true, Some(m)) => format!(" (listed in the manifest {})", m.file.display()),
+            _ => String::new(),
+        };
+        return Err(bad(anyhow::anyhow!(
+            "photo {} does not exist{from}; check the path",
+            p.display()
         )));
     }
     Ok(paths)
@@ -179,7 +190,11 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             let batch = match &overlay {
                 Some(dir) => {
                     std::fs::create_dir_all(dir).map_err(|e| {
-                        CliError::Other(anyhow::anyhow!("cannot create {}: {e}", dir.display()))
+                        bad(anyhow::anyhow!(
+                            "--overlay {}: cannot create the folder ({e}); give a writable \
+                             folder",
+                            dir.display()
+                        ))
                     })?;
                     measure_repose_batch_with_overlays(&paths, &opts, dir)
                 }

@@ -406,3 +406,17 @@ fn write_csv(path: &Path, points: &[(&Run, StudyPoint, AnalysisSummary)]) -> any
     w.flush()?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_folders_keep_what_tells_grid_points_apart() {
+        assert_eq!(short(0.1 * 100.0), "10");
+        assert_eq!(short(1.04), "1.04");
+        assert_eq!(short(12.5), "12.5");
+        assert_eq!(short(5.0), "5");
+        assert_ne!(short(0.12 * 100.0), short(0.125 * 100.0));
+    }
+}

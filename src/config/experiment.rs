@@ -401,11 +401,12 @@ impl ExperimentManifest {
                         "name the folder of the photos, relative to the manifest's own folder",
                     ));
                 }
-                let paths =
-                    expand_photo_paths(std::slice::from_ref(&dir)).map_err(|cause| ManifestError::Photos {
+                let paths = expand_photo_paths(std::slice::from_ref(&dir)).map_err(|cause| {
+                    ManifestError::Photos {
                         file: self.file.clone(),
                         cause: Box::new(cause),
-                    })?;
+                    }
+                })?;
                 if paths.is_empty() {
                     return Err(self.invalid(
                         "photos.folder",
@@ -586,5 +587,43 @@ angle_std_deg = 2.0
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/m.toml"), "{e}");
+        let once = "No such file or directory";
+        assert_eq!(e.matches(once).count(), 1, "the cause once: {e}");
+        for (from, to, field) in [
+            ("\"10L+0I\"", "\"3L+9I\"", "drum.configuration"),
+            ("lifters = 10", "lifters = 4", "drum.lifters"),
+            ("[0.0, 0.1]", "[0.2, 0.1]", "photos.frame_times_s"),
+            ("[0.0, 0.1]", "[-1.0, 0.1]", "photos.frame_times_s"),
+            (
+                "radius_px = 480.0",
+                "",
+                "photos.radius_px = missing (centre_px = [960, 540])",
+            ),
+        ] {
+            let text = GOOD.replace(from, to);
+            let e = ExperimentManifest::parse(&text, path)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field) && e.contains("/x/op.toml"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_missing_or_empty_photo_folder_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = GOOD.replace("files = [\"a.png\", \"/abs/b.png\"]", "folder = \"shots\"");
+        let text = text.replace("frame_times_s = [0.0, 0.1]\n", "");
+        let m = ExperimentManifest::parse(&text, &dir.path().join("m.toml")).unwrap();
+        let e = m.photo_paths().unwrap_err().to_string();
+        assert!(
+            e.contains("photos.folder") && e.contains("not a folder"),
+            "{e}"
+        );
+        std::fs::create_dir(dir.path().join("shots")).unwrap();
+        let e = m.photo_paths().unwrap_err().to_string();
+        assert!(
+            e.contains("photos.folder") && e.contains("no image file"),
+            "{e}"
+        );
     }
 }

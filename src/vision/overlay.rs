@@ -21,10 +21,43 @@ pub const LINE_COLOUR: Rgb<u8> = Rgb([40, 255, 40]);
 
 /// The overlay file for `photo` in `dir`: `<dir>/<photo stem>_overlay.png`.
 pub fn overlay_path(dir: &Path, photo: &Path) -> PathBuf {
-    let stem = photo
+    dir.join(format!("{}_overlay.png", stem(photo)))
+}
+
+fn stem(photo: &Path) -> String {
+    photo
         .file_stem()
-        .map_or_else(|| "photo".into(), |s| s.to_string_lossy().into_owned());
-    dir.join(format!("{stem}_overlay.png"))
+        .map_or_else(|| "photo".into(), |s| s.to_string_lossy().into_owned())
+}
+
+/// The overlay files of a batch of `photos`: [`overlay_path`], except that photos whose names
+/// would collide (`a/photo_000.jpg`, `b/photo_000.jpg`) are named after their folder too
+/// (`a_photo_000_overlay.png`), and after their place in the batch if that still collides.
+pub fn overlay_paths(dir: &Path, photos: &[PathBuf]) -> Vec<PathBuf> {
+    let count = |name: &dyn Fn(&Path) -> String, of: &Path| {
+        photos.iter().filter(|p| name(p) == name(of)).count()
+    };
+    let with_folder = |p: &Path| {
+        let folder = p
+            .parent()
+            .and_then(|f| f.file_name())
+            .map_or_else(String::new, |f| format!("{}_", f.to_string_lossy()));
+        format!("{folder}{}", stem(p))
+    };
+    photos
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let name = if count(&|q| stem(q), p) == 1 {
+                stem(p)
+            } else if count(&with_folder, p) == 1 {
+                with_folder(p)
+            } else {
+                format!("{}_{}", with_folder(p), k + 1)
+            };
+            dir.join(format!("{name}_overlay.png"))
+        })
+        .collect()
 }
 
 /// Draw the measurement on `img` (in place).
@@ -74,4 +107,30 @@ pub fn write_repose_overlay(
             path: out.to_path_buf(),
             source,
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlays_of_photos_with_the_same_name_do_not_overwrite_each_other() {
+        let photos: Vec<PathBuf> = ["a/photo_000.jpg", "b/photo_000.jpg", "a/photo_001.jpg"]
+            .map(PathBuf::from)
+            .to_vec();
+        let o = overlay_paths(Path::new("ov"), &photos);
+        assert_eq!(
+            o,
+            [
+                "ov/a_photo_000_overlay.png",
+                "ov/b_photo_000_overlay.png",
+                "ov/photo_001_overlay.png"
+            ]
+            .map(PathBuf::from)
+        );
+        // The same photo twice: numbered by its place.
+        let twice = vec![PathBuf::from("a/p.png"), PathBuf::from("a/p.png")];
+        let o = overlay_paths(Path::new("ov"), &twice);
+        assert_ne!(o[0], o[1]);
+    }
 }

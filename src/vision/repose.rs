@@ -19,7 +19,7 @@ use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 pub use super::fit::FitWindow;
 use super::fit::{ImageLine, fit_surface_line};
 use super::image_io::{load_grey, load_rgb_or_grey};
-use super::overlay::{overlay_path, write_repose_overlay};
+use super::overlay::{overlay_paths, write_repose_overlay};
 use super::report::{ImageAngle, ReposeReport, mean_and_std};
 use super::resample::{DEFAULT_MAX_ANALYSIS_DIAMETER_PX, MIN_ANALYSIS_DIAMETER_PX};
 use super::rim::{RimOptions, detect_drum_circle};
@@ -266,22 +266,17 @@ pub fn measure_repose_file(
 fn measure_one(
     path: &Path,
     opts: &ReposeOptions,
-    overlay_dir: Option<&Path>,
+    overlay: Option<&Path>,
 ) -> Result<ReposeMeasurement, PhotoError> {
-    let Some(dir) = overlay_dir else {
+    let Some(overlay) = overlay else {
         // No colour copy needed: decode straight to grey.
         let grey = load_grey(path)?;
         return measure_repose_image(&grey, opts).map_err(|p| PhotoError::new(path, p));
     };
     let img = load_rgb_or_grey(path)?;
     let m = measure_repose_image(&img.to_luma8(), opts).map_err(|p| PhotoError::new(path, p))?;
-    write_repose_overlay(
-        &img.into_rgb8(),
-        &m,
-        opts.wall_margin,
-        &overlay_path(dir, path),
-    )
-    .map_err(|p| PhotoError::new(path, p))?;
+    write_repose_overlay(&img.into_rgb8(), &m, opts.wall_margin, overlay)
+        .map_err(|p| PhotoError::new(path, p))?;
     Ok(m)
 }
 
@@ -314,7 +309,7 @@ pub fn measure_repose_batch(
 }
 
 /// As [`measure_repose_batch`], also writing an overlay PNG per measured photo into `dir`
-/// (named by [`overlay_path`]).
+/// (named by [`overlay_paths`](super::overlay::overlay_paths)).
 pub fn measure_repose_batch_with_overlays(
     paths: &[PathBuf],
     opts: &ReposeOptions,
@@ -329,9 +324,11 @@ fn batch(
     overlay_dir: Option<&Path>,
 ) -> Result<ReposeBatch, OptionsError> {
     opts.validate()?;
+    let overlays = overlay_dir.map(|d| overlay_paths(d, paths));
     let results: Vec<_> = paths
         .par_iter()
-        .map(|p| measure_one(p, opts, overlay_dir))
+        .enumerate()
+        .map(|(k, p)| measure_one(p, opts, overlays.as_ref().map(|o| o[k].as_path())))
         .collect();
     let mut measurements = Vec::new();
     let mut failures = Vec::new();

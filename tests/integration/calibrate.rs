@@ -181,6 +181,28 @@ fn calibration_file_errors_name_the_field() {
                 .replace("measured = { mean_deg = 30.0 }", "manifest = \"nope.toml\""),
             "nope.toml",
         ),
+        (
+            format!(
+                "{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n[solver]\n\
+                 initial_points = 1\n"
+            ),
+            "initial_points = 1",
+        ),
+        (
+            format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n")
+                .replace("mean_deg = 30.0 }", "mean_deg = 30.0, std_deg = -4.2 }"),
+            "std_deg = -4.2",
+        ),
+        (
+            format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n")
+                .replace("mean_deg = 30.0", "mean_deg = 3000"),
+            "mean_deg = 3000",
+        ),
+        (
+            format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n")
+                .replace("fill = 0.2", "fill = 0.2\nmoisture_percent = -5"),
+            "moisture_percent = -5",
+        ),
     ];
     for (i, (text, expect)) in cases.iter().enumerate() {
         let p = write(&format!("c{i}.toml"), text);
@@ -205,8 +227,9 @@ fn calibration_file_errors_name_the_field() {
         out.to_str().unwrap(),
         "--resume",
     ]);
-    assert_eq!(code, 1, "{stderr}");
+    assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("no stored evaluations"), "{stderr}");
+    assert!(!out.exists(), "a refused --resume leaves no folder behind");
 }
 
 #[test]

@@ -84,6 +84,53 @@ fn bad_scenario_input_exits_2_naming_the_field() {
 }
 
 #[test]
+fn measure_discharge_needs_its_drum_and_fails_when_no_lifter_discharges() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = DrumScene::centred(300, 300);
+    let (img, _) = bed_photo(&scene, &BedSurface::default(), &Effects::default(), 7);
+    let photo = dir.path().join("plain.png");
+    img.save(&photo).unwrap();
+    let c = format!("{},{}", scene.circle.cx, scene.circle.cy);
+    let r = scene.circle.radius.to_string();
+    let args = [
+        "measure",
+        "discharge",
+        photo.to_str().unwrap(),
+        "--rpm",
+        "5",
+        "--frame-rate",
+        "10",
+        "--drum-center",
+        &c,
+        "--drum-radius",
+        &r,
+    ];
+    // No drum given: no silent default geometry.
+    let (code, _, stderr) = drumcal(&args);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--configuration"), "{stderr}");
+    // A plain drum's photo has no discharge: a failed measurement, not a success.
+    let mut with_drum = args.to_vec();
+    with_drum.extend(["--configuration", "10L+0I"]);
+    let (code, _, stderr) = drumcal(&with_drum);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(
+        stderr.contains("no lifter was seen discharging") && stderr.contains("10 lifters"),
+        "{stderr}"
+    );
+    // A missing photo is bad input, named.
+    let missing = dir.path().join("nope.png");
+    let mut gone = with_drum.clone();
+    gone[2] = missing.to_str().unwrap();
+    let (code, _, stderr) = drumcal(&gone);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("nope.png") && stderr.contains("does not exist"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn simulate_resumes_from_its_checkpoint_exactly() {
     let dir = tempfile::tempdir().unwrap();
     let scen = dir.path().join("small.toml");
@@ -113,12 +160,26 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
         (out, stderr)
     };
     let (a, _) = run("a", &[]);
-    // The last checkpoint (t = 0.24 s) is still there: resuming recomputes 0.24..0.3 s.
+    // As if killed after its last checkpoint (t = 0.24 s), before the end: no summary yet.
+    // Resuming recomputes 0.24..0.3 s.
+    std::fs::remove_file(a.join("summary.json")).unwrap();
     let (_, stderr) = run("a", &["--resume"]);
     assert!(stderr.contains("resuming at t = 0.24"), "{stderr}");
     let (b, _) = run("b", &[]);
     let csv = |d: &std::path::Path| std::fs::read_to_string(d.join("timeseries.csv")).unwrap();
+    let bin = |d: &std::path::Path| std::fs::read(d.join("samples.bin")).unwrap();
     assert_eq!(csv(&a), csv(&b), "resumed time series differs");
+    assert!(!bin(&b).is_empty());
+    assert!(bin(&a) == bin(&b), "resumed samples differ");
+    // A complete run is left as it is.
+    let (_, stderr) = run("a", &["--resume"]);
+    assert!(stderr.contains("nothing to resume"), "{stderr}");
+    assert!(bin(&a) == bin(&b) && csv(&a) == csv(&b));
+    // A fresh run into the folder clears the earlier run's checkpoint and outputs first.
+    std::fs::write(a.join("vtk/particles_00099.vtp"), "stale").unwrap();
+    let (_, _) = run("a", &[]);
+    assert!(!a.join("vtk/particles_00099.vtp").exists());
+    assert_eq!(csv(&a), csv(&b));
     let pvd = std::fs::read_to_string(a.join("vtk/particles.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet").count(), 4, "{pvd}");
     // A checkpoint of other inputs is refused with exit 2.
@@ -239,5 +300,35 @@ fn bench_json_and_its_scaling_mode() {
         let (code, _, stderr) = drumcal(&args);
         assert_eq!(code, 2, "{args:?}: {stderr}");
         assert!(stderr.contains(named), "{args:?}: {stderr}");
+    }
+}
+
+#[test]
+fn study_checks_its_whole_grid_before_simulating() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cases = [
+        // 1.04 % and 1 % were one folder ("F1") once: the second run got the first's results.
+        ("fill = [0.01, 0.0100001]", "share the run folder"),
+        ("fill = [0.1, 1.5]", "fill = 1.5"),
+    ];
+    for (k, (fill, expect)) in cases.iter().enumerate() {
+        let p = dir.path().join(format!("s{k}.toml"));
+        std::fs::write(
+            &p,
+            format!(
+                "moisture = [\"dry\"]\n{fill}\nrpm = [60.0]\ngeometry = [\"0L+0I\"]\n\
+                 revolutions = 2\n"
+            ),
+        )
+        .unwrap();
+        let (code, _, stderr) =
+            drumcal(&["study", p.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert_eq!(code, 2, "{stderr}");
+        assert!(
+            stderr.contains(expect) && stderr.contains(&format!("s{k}.toml")),
+            "{stderr}"
+        );
+        assert!(!out.exists(), "nothing simulated, nothing written");
     }
 }

@@ -192,7 +192,7 @@ impl ScenarioFile {
         if let Some(e) = self.material.youngs_modulus {
             if !(e.is_finite() && e > 0.0) {
                 return Err(err(format!(
-                    "[material] youngs_modulus = {e} Pa must be positive"
+                    "[material] youngs_modulus = {e} Pa must be positive and finite"
                 )));
             }
             material.particle.youngs_modulus = e;
@@ -248,7 +248,9 @@ impl ScenarioFile {
             .rpm
             .ok_or_else(|| err("[operating] rpm is required (e.g. rpm = 5)".into()))?;
         if !(rpm.is_finite() && rpm >= 0.0) {
-            return Err(err(format!("[operating] rpm = {rpm} must be >= 0")));
+            return Err(err(format!(
+                "[operating] rpm = {rpm} must be >= 0 and finite"
+            )));
         }
         let run = &self.run;
         let duration = match (run.revolutions, run.seconds) {
@@ -272,12 +274,14 @@ impl ScenarioFile {
         };
         if !(duration.is_finite() && duration > 0.0) {
             return Err(err(format!(
-                "[run] the run length {duration} s must be positive"
+                "[run] the run length {duration} s must be positive and finite"
             )));
         }
         let dt = match run.dt {
             Some(dt) if !(dt.is_finite() && dt > 0.0) => {
-                return Err(err(format!("[run] dt = {dt} s must be positive")));
+                return Err(err(format!(
+                    "[run] dt = {dt} s must be positive and finite"
+                )));
             }
             Some(dt) => dt,
             None => {
@@ -303,7 +307,9 @@ impl ScenarioFile {
             ("timeseries_interval", o.timeseries_interval),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(err(format!("[output] {name} = {v} s must be >= 0")));
+                return Err(err(format!(
+                    "[output] {name} = {v} s must be >= 0 and finite"
+                )));
             }
         }
         if !(64..=8192).contains(&o.frame_size) {

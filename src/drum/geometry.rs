@@ -173,19 +173,19 @@ impl DrumGeometry {
         let err = |m: String| ConfigError::new(file, m);
         if !(spec.diameter.is_finite() && spec.diameter > 0.0) {
             return Err(err(format!(
-                "[drum] diameter = {} m must be positive",
+                "[drum] diameter = {} m must be positive and finite",
                 spec.diameter
             )));
         }
         if !(spec.length.is_finite() && spec.length > 0.0) {
             return Err(err(format!(
-                "[drum] length = {} m must be positive",
+                "[drum] length = {} m must be positive and finite",
                 spec.length
             )));
         }
         if !(spec.plate_thickness.is_finite() && spec.plate_thickness >= 0.0) {
             return Err(err(format!(
-                "[drum] plate_thickness = {} m must be >= 0",
+                "[drum] plate_thickness = {} m must be >= 0 and finite",
                 spec.plate_thickness
             )));
         }

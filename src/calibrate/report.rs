@@ -87,7 +87,8 @@ pub fn sensitivity_from(
 #[derive(Serialize)]
 struct CalibrationJson<'a> {
     parameters: &'a BTreeMap<String, f64>,
-    /// Null when no operating point of the best evaluation could be measured.
+    /// Null when some operating point of the best evaluation could not be measured (then
+    /// nothing is fitted).
     mae_deg: Option<f64>,
     mae_by_plot: BTreeMap<String, f64>,
     /// The best evaluation's failed operating points (`point: message`); when there are any,
@@ -261,12 +262,24 @@ pub fn mae_markdown(
         let n = cal.points.iter().filter(|p| &p.plot == k).count();
         let _ = writeln!(s, "| {} | {n} | {v:.2} |", cell(k));
     }
-    let _ = writeln!(
-        s,
-        "\nOverall MAE: {} deg over {} points.",
-        opt(best.mae_deg, 2),
-        cal.points.len()
-    );
+    let measured = best.angles.iter().filter(|a| a.is_some()).count();
+    if measured == cal.points.len() {
+        let _ = writeln!(
+            s,
+            "\nOverall MAE: {} deg over {} points.",
+            opt(best.mae_deg, 2),
+            cal.points.len()
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "\nNo material fitted: {} of {} points failed in the best evaluation (MAE {} deg \
+             over the {measured} measured).",
+            cal.points.len() - measured,
+            cal.points.len(),
+            opt(best.mae_deg, 2)
+        );
+    }
     if let Some(c) = confirmation {
         confirmation_markdown(&mut s, c);
     }
@@ -652,7 +665,8 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
     let reused = o.evaluations.iter().filter(|e| e.reused).count();
     let json = CalibrationJson {
         parameters: &best.parameters,
-        mae_deg: best.mae_deg,
+        // No fit to give an error of when some point failed.
+        mae_deg: best.mae_deg.filter(|_| best.errors.is_empty()),
         mae_by_plot: mae_by_plot(cal, best),
         failed_points: &best.errors,
         evaluations: o.evaluations.len(),

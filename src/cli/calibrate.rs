@@ -63,12 +63,6 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             args.cache.display()
         )));
     }
-    std::fs::create_dir_all(&args.cache).map_err(|e| {
-        bad(format!(
-            "--cache {}: cannot create it ({e}); give a writable folder",
-            args.cache.display()
-        ))
-    })?;
     if args.resume {
         for c in &cals {
             let store = results_dir(&args.out, c).join("evaluations");
@@ -80,6 +74,14 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
                 )));
             }
         }
+    }
+    for (flag, dir) in [("--cache", &args.cache), ("--out", &args.out)] {
+        std::fs::create_dir_all(dir).map_err(|e| {
+            bad(format!(
+                "{flag} {}: cannot create it ({e}); give a writable folder",
+                dir.display()
+            ))
+        })?;
     }
     let mut outcomes: Vec<(Calibration, Outcome)> = Vec::new();
     let mut failures = Vec::new();

@@ -237,6 +237,21 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
             || name == "particles.pvd"
             || name == "walls.pvd"
     };
+    let analysis = [
+        "trajectory.png",
+        "zones.png",
+        "residence.csv",
+        "porosity_eps_s.csv",
+        "porosity_eps_s.png",
+        "porosity_distribution.csv",
+        "porosity_distribution.png",
+    ];
+    for f in analysis {
+        match std::fs::remove_file(out.join("analysis").join(f)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+            _ => {}
+        }
+    }
     for sub in ["vtk", "frames"] {
         let Ok(entries) = std::fs::read_dir(out.join(sub)) else {
             continue;
@@ -262,6 +277,13 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
                 Some(v) => format!("[output] sample_interval = {v}"),
                 None => format!("rpm = {}", s.rpm),
             }
+        )));
+    }
+    let revolutions = s.duration * s.rpm / 60.0;
+    if args.analyze && revolutions < 2.0 - 1e-9 {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--analyze needs at least 2 drum revolutions (the porosity is averaged over the \
+             2nd), and this run is {revolutions:.3}: lengthen it (e.g. --revolutions 2)"
         )));
     }
     let out = args.out.clone().unwrap_or_else(|| {

@@ -298,8 +298,19 @@ fn scenario_text(r: &Run, file: &StudyFile) -> String {
     } else {
         r.material.clone()
     };
+    // A material file's contents are part of the run (a run of an edited file is not the
+    // same run): a comment with their hash.
+    let contents = std::fs::read(&material).map_or_else(
+        |_| String::new(),
+        |b| {
+            format!(
+                "# material file contents: {:016x}\n",
+                crate::drum::fill::stable_hash(&b)
+            )
+        },
+    );
     format!(
-        "[drum]\nconfiguration = \"{}\"\n\n[material]\nname = {:?}\n\n[operating]\nfill = {}\n\
+        "{contents}[drum]\nconfiguration = \"{}\"\n\n[material]\nname = {:?}\n\n[operating]\nfill = {}\n\
          rpm = {}\n\n[run]\nrevolutions = {}\nseed = {}\n\n[output]\nsnapshot_interval = 0.0\n\
          frame_interval = 0.0\ntimeseries_interval = 0.05\nframe_size = 800\n",
         r.geometry, material, r.fill, r.rpm, file.revolutions, file.seed

@@ -277,6 +277,13 @@ impl ScenarioFile {
                 "[run] the run length {duration} s must be positive and finite"
             )));
         }
+        if let Some(v) = run.max_impact_speed
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(err(format!(
+                "[run] max_impact_speed = {v} m/s must be positive and finite"
+            )));
+        }
         let dt = match run.dt {
             Some(dt) if !(dt.is_finite() && dt > 0.0) => {
                 return Err(err(format!(
@@ -284,16 +291,7 @@ impl ScenarioFile {
                 )));
             }
             Some(dt) => dt,
-            None => {
-                if let Some(v) = run.max_impact_speed
-                    && !(v.is_finite() && v > 0.0)
-                {
-                    return Err(err(format!(
-                        "[run] max_impact_speed = {v} m/s must be positive and finite"
-                    )));
-                }
-                crate::drum::auto_dt(&geometry, &material, run.max_impact_speed)
-            }
+            None => crate::drum::auto_dt(&geometry, &material, run.max_impact_speed),
         };
         if let Some(t) = run.threads
             && t == 0
@@ -311,6 +309,13 @@ impl ScenarioFile {
                     "[output] {name} = {v} s must be >= 0 and finite"
                 )));
             }
+        }
+        if let Some(v) = o.sample_interval
+            && !(v.is_finite() && v >= 0.0)
+        {
+            return Err(err(format!(
+                "[output] sample_interval = {v} s must be >= 0 and finite (0: no samples)"
+            )));
         }
         if !(64..=8192).contains(&o.frame_size) {
             return Err(err(format!(

@@ -32,11 +32,8 @@ fn stem(photo: &Path) -> String {
 
 /// The overlay files of a batch of `photos`: [`overlay_path`], except that photos whose names
 /// would collide (`a/photo_000.jpg`, `b/photo_000.jpg`) are named after their folder too
-/// (`a_photo_000_overlay.png`), and after their place in the batch if that still collides.
+/// (`a_photo_000_overlay.png`), and a name still taken gets a number (`_2`, `_3`, ...).
 pub fn overlay_paths(dir: &Path, photos: &[PathBuf]) -> Vec<PathBuf> {
-    let count = |name: &dyn Fn(&Path) -> String, of: &Path| {
-        photos.iter().filter(|p| name(p) == name(of)).count()
-    };
     let with_folder = |p: &Path| {
         let folder = p
             .parent()
@@ -44,17 +41,18 @@ pub fn overlay_paths(dir: &Path, photos: &[PathBuf]) -> Vec<PathBuf> {
             .map_or_else(String::new, |f| format!("{}_", f.to_string_lossy()));
         format!("{folder}{}", stem(p))
     };
+    let mut taken = std::collections::HashSet::new();
     photos
         .iter()
-        .enumerate()
-        .map(|(k, p)| {
-            let name = if count(&|q| stem(q), p) == 1 {
-                stem(p)
-            } else if count(&with_folder, p) == 1 {
-                with_folder(p)
-            } else {
-                format!("{}_{}", with_folder(p), k + 1)
-            };
+        .map(|p| {
+            let shared = photos.iter().filter(|q| stem(q) == stem(p)).count() > 1;
+            let wanted = if shared { with_folder(p) } else { stem(p) };
+            let mut name = wanted.clone();
+            let mut n = 2;
+            while !taken.insert(name.clone()) {
+                name = format!("{wanted}_{n}");
+                n += 1;
+            }
             dir.join(format!("{name}_overlay.png"))
         })
         .collect()
@@ -128,9 +126,12 @@ mod tests {
             ]
             .map(PathBuf::from)
         );
-        // The same photo twice: numbered by its place.
-        let twice = vec![PathBuf::from("a/p.png"), PathBuf::from("a/p.png")];
-        let o = overlay_paths(Path::new("ov"), &twice);
-        assert_ne!(o[0], o[1]);
+        // The same photo twice, and a folder-qualified name that is another photo's own.
+        let tricky: Vec<PathBuf> = ["a/p.png", "a/p.png", "b/p.png", "c/a_p.png", "a_p_2.png"]
+            .map(PathBuf::from)
+            .to_vec();
+        let o = overlay_paths(Path::new("ov"), &tricky);
+        let unique: std::collections::HashSet<_> = o.iter().collect();
+        assert_eq!(unique.len(), o.len(), "{o:?}");
     }
 }

@@ -143,6 +143,14 @@ struct Summary<'a> {
     run_key: &'a str,
     /// The run reached its end without error (a resumed run: its whole length).
     complete: bool,
+    /// Where this invocation took the run up (`--resume`); `steps`, `simulated_s` and
+    /// `wall_s` below are then this invocation's part.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    resumed_from_s: Option<f64>,
+    /// Steps of the whole run, from t = 0.
+    total_steps: u64,
+    /// Simulated seconds of the whole run.
+    total_simulated_s: f64,
     drum: &'a str,
     material: &'a str,
     fill: Option<f64>,
@@ -462,6 +470,9 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let summary = Summary {
         run_key: &key,
         complete: report.error.is_none(),
+        resumed_from_s: resumed.as_ref().map(|cp| cp.world.time),
+        total_steps: world.step_index,
+        total_simulated_s: world.time,
         surface_angle_deg: series.surface_angle_stats(0.5 * s.duration),
         drum: &s.geometry.name,
         material: &s.material.name,

@@ -171,6 +171,16 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
     assert_eq!(csv(&a), csv(&b), "resumed time series differs");
     assert!(!bin(&b).is_empty());
     assert!(bin(&a) == bin(&b), "resumed samples differ");
+    let summary = |d: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let (sa, sb) = (summary(&a), summary(&b));
+    assert!(
+        (sa["resumed_from_s"].as_f64().unwrap() - 0.24).abs() < 1e-3,
+        "{sa}"
+    );
+    assert_eq!(sa["total_steps"], sb["steps"], "{sa}\n{sb}");
+    assert!(sa["steps"].as_u64() < sb["steps"].as_u64());
     // A complete run is left as it is.
     let (_, stderr) = run("a", &["--resume"]);
     assert!(stderr.contains("nothing to resume"), "{stderr}");

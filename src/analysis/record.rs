@@ -66,14 +66,19 @@ impl SampleWriter {
         )?;
         let path = dir.join("samples.bin");
         let f = File::create(&path)?;
-        Ok(SampleWriter {
+        Ok(Self::writing(path, f, interval, header))
+    }
+
+    /// A writer appending to `f` (the file at `path`) with nothing counted yet.
+    fn writing(path: PathBuf, f: File, interval: f64, header: &SampleHeader) -> Self {
+        SampleWriter {
             path,
             interval,
             writer: BufWriter::new(f),
             count: 0,
             n: header.radii.len(),
             buf: Vec::with_capacity(record_bytes(header.radii.len())),
-        })
+        }
     }
 
     /// Opens the samples of a run in `dir` to continue it: `dir/samples.json` must hold
@@ -95,14 +100,7 @@ impl SampleWriter {
         let f = OpenOptions::new().append(true).open(&path).map_err(|e| {
             std::io::Error::other(format!("{}: cannot reopen: {e}", path.display()))
         })?;
-        Ok(SampleWriter {
-            path,
-            interval,
-            writer: BufWriter::new(f),
-            count: 0,
-            n: header.radii.len(),
-            buf: Vec::with_capacity(record_bytes(header.radii.len())),
-        })
+        Ok(Self::writing(path, f, interval, header))
     }
 }
 

@@ -76,7 +76,8 @@ pub struct DischargeArgs {
     /// the radius, as the study's drums (required without a manifest; overrides it).
     #[arg(long)]
     pub configuration: Option<String>,
-    /// Inner drum diameter, m, with --configuration (default 0.5, the study's drum).
+    /// Inner drum diameter, m, with --configuration (default: the manifest's, else 0.5, the
+    /// study's drum).
     #[arg(long, requires = "configuration")]
     pub diameter: Option<f64>,
 }
@@ -227,19 +228,19 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             let m = manifest(&a.photo)?;
             let paths = photos(&a.photo, m.as_ref())?;
             let mut opts = match (&m, &a.configuration) {
-                (_, Some(c)) => DischargeOptions {
-                    photo: m
-                        .as_ref()
-                        .map(|m| m.repose_options().photo)
-                        .unwrap_or_default(),
-                    geometry: lifter_geometry(c, a.diameter.unwrap_or(0.5))?,
-                    ..m.as_ref()
-                        .map(|m| m.discharge_options())
-                        .transpose()
-                        .map_err(bad)?
-                        .unwrap_or_default()
-                },
                 (Some(m), None) => m.discharge_options().map_err(bad)?,
+                (m, Some(c)) => {
+                    // The flags' drum; the rest from the manifest, if there is one.
+                    let mut o = DischargeOptions::default();
+                    if let Some(m) = m {
+                        o.photo = m.repose_options().photo;
+                        o.speed_rpm = m.operating_point.speed_rpm;
+                        o.phase_deg = m.photos.lifter1_phase_deg;
+                    }
+                    let diameter = a.diameter.or(m.as_ref().map(|m| m.drum.diameter_m));
+                    o.geometry = lifter_geometry(c, diameter.unwrap_or(0.5))?;
+                    o
+                }
                 (None, None) => {
                     return Err(bad(anyhow::anyhow!(
                         "the drum is unknown: give --configuration (e.g. 10L+0I, with \

@@ -224,11 +224,12 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
         "samples.bin",
         "analysis.json",
     ];
+    let remove = |p: &Path| match std::fs::remove_file(p) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    };
     for f in files {
-        match std::fs::remove_file(out.join(f)) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
-            _ => {}
-        }
+        remove(&out.join(f))?;
     }
     // Numbered snapshots and frames, and their collections.
     let ours = |name: &str| {
@@ -255,10 +256,7 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
         "porosity_distribution.png",
     ];
     for f in analysis {
-        match std::fs::remove_file(out.join("analysis").join(f)) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
-            _ => {}
-        }
+        remove(&out.join("analysis").join(f))?;
     }
     for sub in ["vtk", "frames"] {
         let Ok(entries) = std::fs::read_dir(out.join(sub)) else {
@@ -266,7 +264,7 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
         };
         for e in entries.flatten() {
             if e.file_name().to_str().is_some_and(ours) {
-                std::fs::remove_file(e.path())?;
+                remove(&e.path())?;
             }
         }
     }

@@ -44,6 +44,17 @@ impl Default for AnalyzeOptions {
     }
 }
 
+/// The files [`analyze_run`] writes into `dir/analysis/` (a fresh `simulate` removes them).
+pub const ANALYSIS_FILES: [&str; 7] = [
+    "porosity_eps_s.csv",
+    "porosity_distribution.csv",
+    "porosity_eps_s.png",
+    "porosity_distribution.png",
+    "zones.png",
+    "residence.csv",
+    "trajectory.png",
+];
+
 /// Analyses the run in `dir`; writes into `dir/analysis/` and `dir/analysis.json`. Residence
 /// times are evaluated after the first revolution (the bed's start-up) when the run has at
 /// least two, else over the whole run.

@@ -246,16 +246,7 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
             || name == "particles.pvd"
             || name == "walls.pvd"
     };
-    let analysis = [
-        "trajectory.png",
-        "zones.png",
-        "residence.csv",
-        "porosity_eps_s.csv",
-        "porosity_eps_s.png",
-        "porosity_distribution.csv",
-        "porosity_distribution.png",
-    ];
-    for f in analysis {
+    for f in crate::analysis::run::ANALYSIS_FILES {
         remove(&out.join("analysis").join(f))?;
     }
     for sub in ["vtk", "frames"] {

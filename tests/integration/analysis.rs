@@ -73,6 +73,17 @@ fn simulate_then_analyze_gives_the_documented_json_and_files() {
     ] {
         assert!(out.join("analysis").join(f).exists(), "{f}");
     }
+    // ... and exactly the files a fresh run clears.
+    let mut written: Vec<String> = std::fs::read_dir(out.join("analysis"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    written.sort();
+    let mut listed = drumcal::analysis::run::ANALYSIS_FILES
+        .map(String::from)
+        .to_vec();
+    listed.sort();
+    assert_eq!(written, listed);
     // A folder without samples is bad input that says what to do.
     let (code, _, stderr) = drumcal(&["analyze", dir.path().to_str().unwrap()]);
     assert_eq!(code, 2, "{stderr}");

@@ -205,25 +205,13 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
     let search_best = obj
         .best()
         .ok_or_else(|| anyhow::anyhow!("no evaluation was made"))?;
-    if !search_best.errors.is_empty() {
-        // Even the best evaluation failed at some point: nothing to fit a material to. The
-        // reports of the evaluations are written (they show why), without a fitted material.
-        let outcome = Outcome {
-            name: cal.name.clone(),
-            best: search_best,
-            evaluations: obj.evaluations(),
-            sensitivity: None,
-            confirmation: None,
-            stopped,
-            wall_s: t0.elapsed().as_secs_f64(),
-            files: Vec::new(),
-        };
-        report::write_all(cal, &outcome, &opts.out)?;
-        return Err(not_fitted(cal, &outcome.best, opts));
-    }
+    // Even the best evaluation failed at some point: nothing to fit, confirm or probe. The
+    // reports are written (they show why), without a fitted material, and the run fails.
+    let failed = !search_best.errors.is_empty();
     // A confirmation that cannot start (a bed that cannot be filled) is reported, and the
     // search's best is written as without one: the search is not lost.
     let confirmed = match cal.solver.confirm_candidates {
+        _ if failed => None,
         0 => None,
         _ => match confirmation(&mut obj, opts) {
             Ok(c) => Some(c),
@@ -247,10 +235,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         }
         None => (search_best, None),
     };
-    let sensitivity = cal
-        .solver
-        .sensitivity
-        .then(|| sensitivity(&obj, &best, opts.progress));
+    let sensitivity =
+        (cal.solver.sensitivity && !failed).then(|| sensitivity(&obj, &best, opts.progress));
     let evaluations = obj.evaluations();
     let best = match &confirmation {
         Some(c) => c.reported(&best),

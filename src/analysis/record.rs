@@ -178,6 +178,14 @@ pub fn read_samples(dir: &Path) -> anyhow::Result<(SampleHeader, Samples)> {
     let n = header.radii.len();
     let rb = record_bytes(n);
     let records = bytes.len() / rb;
+    if bytes.len() % rb != 0 {
+        anyhow::bail!(
+            "{}: {} bytes, not a whole number of samples of {rb} bytes ({n} particles): the \
+             file is truncated or of another run; simulate the run again",
+            bp.display(),
+            bytes.len()
+        );
+    }
     if records < 2 {
         anyhow::bail!(
             "{}: {records} samples; the analyses need a run with many (at least 100 per \

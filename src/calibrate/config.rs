@@ -642,6 +642,15 @@ impl CalibrationFile {
                     p.name
                 )));
             }
+            if self.solver.weight_by_std && p.measured_std_deg.is_none() {
+                return Err(err(format!(
+                    "experiment {} ({}): [solver] weight_by_std = true weights each point by \
+                     1/std, and this one has none: give measured std_deg (or a manifest with \
+                     photos or angle_std_deg)",
+                    i + 1,
+                    p.name
+                )));
+            }
             points.push(p);
         }
         Ok(Calibration {

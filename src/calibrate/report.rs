@@ -281,7 +281,7 @@ pub fn mae_markdown(
         );
     }
     if let Some(c) = confirmation {
-        confirmation_markdown(&mut s, c);
+        confirmation_markdown(&mut s, c, cal.solver.weight_by_std);
     }
     let _ = writeln!(s, "\n## Noise of the objective near the best point\n");
     match noise_near_best(evals, best) {
@@ -310,24 +310,35 @@ pub fn mae_markdown(
     s
 }
 
-fn confirmation_markdown(s: &mut String, c: &Confirmation) {
+fn confirmation_markdown(s: &mut String, c: &Confirmation, weighted: bool) {
     let seeds: Vec<String> = c.seeds.iter().map(|x| x.to_string()).collect();
     let _ = writeln!(
         s,
         "\n## Confirmation on more beds\n\nThe {} best distinct points of the search, simulated \
-         again from beds filled with seeds {} (the search's first). The choice is the lowest MAE \
+         again from beds filled with seeds {} (the search's first). The choice is the lowest {} \
          of the angles averaged over the beds (a failure on any bed is penalized).\n",
         c.candidates.len(),
-        seeds.join(", ")
+        seeds.join(", "),
+        if weighted {
+            "score (the objective: each point's error weighted by 1/std, `weight_by_std`)"
+        } else {
+            "MAE"
+        }
     );
     let _ = write!(s, "| evaluation | parameters |");
     for x in &seeds {
         let _ = write!(s, " MAE bed {x} (deg) |");
     }
+    let score_head = if weighted {
+        " score of the mean angles (deg) |"
+    } else {
+        ""
+    };
     let _ = writeln!(
         s,
-        " mean ± std (deg) | MAE of the mean angles (deg) |\n|---|---|{}---|---|",
-        "---|".repeat(seeds.len())
+        " mean ± std (deg) | MAE of the mean angles (deg) |{score_head}\n|---|---|{}---|---|{}",
+        "---|".repeat(seeds.len()),
+        if weighted { "---|" } else { "" }
     );
     for (i, k) in c.candidates.iter().enumerate() {
         let params: Vec<String> = k
@@ -340,18 +351,22 @@ fn confirmation_markdown(s: &mut String, c: &Confirmation) {
         for m in &k.mae_deg_by_bed {
             let _ = write!(s, " {} |", opt(*m, 2));
         }
-        let _ = writeln!(
+        let _ = write!(
             s,
             " {} | {} |",
             mean_std(&k.mae_deg_by_bed),
             opt(k.mae_deg, 2)
         );
+        if weighted {
+            let _ = write!(s, " {:.2} |", k.score_deg);
+        }
+        s.push('\n');
     }
     let first = &c.candidates[0];
     let _ = writeln!(
         s,
-        "\nThe search's best, evaluation {}, scored {} deg on its bed and {} on average over \
-         the beds: the bed-by-bed spread is the noise that one simulation carries.",
+        "\nThe search's best, evaluation {}, had an MAE of {} deg on its bed and {} on average \
+         over the beds: the bed-by-bed spread is the noise that one simulation carries.",
         first.evaluation,
         opt(first.mae_deg_by_bed[0], 2),
         mean_std(&first.mae_deg_by_bed)

@@ -33,6 +33,15 @@ pub fn run_command(args: AnalyzeArgs) -> Result<(), CliError> {
             args.threshold
         )));
     }
+    // (A folder without samples gets read_samples' own message.)
+    if args.run.join("samples.json").exists() && !super::simulate::finished(&args.run) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "{}: not a finished run (its summary.json is missing, says it failed or is \
+             incomplete); finish it first (`drumcal simulate ... --out {} --resume`)",
+            args.run.display(),
+            args.run.display()
+        )));
+    }
     let opts = AnalyzeOptions {
         seed: args.seed,
         zones: ZoneRule {

@@ -20,14 +20,15 @@ pub struct CalibrateArgs {
     /// Results folder; each calibration writes OUT/NAME/.
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
-    /// Continue from the stored evaluations (an error if there are none). A plain re-run also
-    /// reuses everything stored.
+    /// Continue from the stored evaluations (an error if no file has any; a file without any
+    /// starts afresh). A plain re-run also reuses everything stored.
     #[arg(long)]
     pub resume: bool,
     /// Settled-bed cache folder.
     #[arg(long, default_value = "results/cache")]
     pub cache: PathBuf,
-    /// Print `calibration.json` of each file on stdout (one JSON object per line).
+    /// Print `calibration.json` of each file on stdout, with its `calibration` name added (one
+    /// JSON object per line; a failed one is `{"calibration": .., "error": ..}`).
     #[arg(long)]
     pub json: bool,
 }
@@ -63,17 +64,21 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             args.cache.display()
         )));
     }
-    if args.resume {
-        for c in &cals {
-            let store = results_dir(&args.out, c).join("evaluations");
-            if crate::calibrate::store::Store::count_in(&store).0 == 0 {
-                return Err(bad(format!(
-                    "--resume: {}: no stored evaluations in {}; run without --resume to start",
-                    c.name,
-                    store.display()
-                )));
-            }
-        }
+    // --resume: at least one calibration has stored evaluations (else --out is likely
+    // mistyped); those without any (a batch stopped before they began) start afresh.
+    let stored = |c: &Calibration| {
+        crate::calibrate::store::Store::count_in(&results_dir(&args.out, c).join("evaluations")).0
+            > 0
+    };
+    if args.resume && !cals.iter().any(stored) {
+        return Err(bad(format!(
+            "--resume: no stored evaluations under {} for {}; run without --resume to start",
+            args.out.display(),
+            cals.iter()
+                .map(|c| c.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
     }
     for (flag, dir) in [("--cache", &args.cache), ("--out", &args.out)] {
         std::fs::create_dir_all(dir).map_err(|e| {
@@ -86,10 +91,14 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
     let mut outcomes: Vec<(Calibration, Outcome)> = Vec::new();
     let mut failures = Vec::new();
     for cal in cals {
+        let resume = args.resume && stored(&cal);
+        if args.resume && !resume {
+            eprintln!("{}: nothing stored yet, starting afresh", cal.name);
+        }
         let opts = RunOptions {
             out: results_dir(&args.out, &cal),
             cache: args.cache.clone(),
-            resume: args.resume,
+            resume,
             progress: true,
         };
         eprintln!(
@@ -117,12 +126,17 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             }
             Err(e) => {
                 eprintln!("{}: calibration failed: {e:#}", cal.name);
+                if args.json {
+                    let v =
+                        serde_json::json!({ "calibration": cal.name, "error": format!("{e:#}") });
+                    println!("{v}");
+                }
                 failures.push(format!("{}: {e:#}", cal.name));
             }
         }
     }
-    if outcomes.len() > 1 {
-        let files = write_summary(&args.out, &outcomes).map_err(CliError::Other)?;
+    if args.files.len() > 1 && !outcomes.is_empty() {
+        let files = write_summary(&args.out, &outcomes, &failures).map_err(CliError::Other)?;
         eprintln!("combined summary: {}", files.join(", "));
     }
     if failures.is_empty() {
@@ -139,10 +153,14 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
 
 fn print_outcome(cal: &Calibration, o: &Outcome, json: bool) {
     if json {
-        if let Ok(v) = std::fs::read_to_string(results_dir_of(o))
+        if let Ok(mut v) = std::fs::read_to_string(results_dir_of(o))
             .map_err(anyhow::Error::from)
             .and_then(|s| Ok(serde_json::from_str::<serde_json::Value>(&s)?))
         {
+            // Which file's line this is, in a batch.
+            if let Some(m) = v.as_object_mut() {
+                m.insert("calibration".into(), cal.name.clone().into());
+            }
             println!("{v}");
         }
         return;
@@ -165,7 +183,7 @@ fn print_outcome(cal: &Calibration, o: &Outcome, json: bool) {
         let fmt = |m: Option<f64>| m.map_or("-".into(), |m| format!("{m:.2}"));
         println!(
             "  confirmed on {} beds: evaluation {} chosen of {} candidates (MAE of its \
-             bed-averaged angles above); the search's best, evaluation {}, scored {} deg on its \
+             bed-averaged angles above); the search's best, evaluation {}, had an MAE of {} deg on its \
              bed and {} averaged",
             c.seeds.len(),
             c.chosen().evaluation,
@@ -197,6 +215,7 @@ fn results_dir_of(o: &Outcome) -> PathBuf {
 fn write_summary(
     out: &std::path::Path,
     outcomes: &[(Calibration, Outcome)],
+    failures: &[String],
 ) -> anyhow::Result<Vec<String>> {
     let mut names: Vec<String> = Vec::new();
     for (c, _) in outcomes {
@@ -260,6 +279,12 @@ fn write_summary(
         w.write_record(&row)?;
     }
     w.flush()?;
+    if !failures.is_empty() {
+        md.push_str("\nFailed (no row above):\n\n");
+        for f in failures {
+            let _ = writeln!(md, "- {f}");
+        }
+    }
     let md_path = out.join("summary.md");
     std::fs::write(&md_path, md)?;
     Ok(vec![

@@ -205,12 +205,40 @@ fn analyze_run(out: &Path) -> Result<(), CliError> {
     })
 }
 
-/// Whether `out/summary.json` is that of a finished run of the inputs `key`.
-fn completed(out: &Path, key: &str) -> bool {
+/// `out/summary.json`, if readable.
+fn summary_of(out: &Path) -> Option<serde_json::Value> {
     std::fs::read(out.join("summary.json"))
         .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|b| serde_json::from_slice(&b).ok())
+}
+
+/// Whether `out/summary.json` is that of a finished run of the inputs `key`.
+fn completed(out: &Path, key: &str) -> bool {
+    summary_of(out)
         .is_some_and(|v| v["run_key"] == key && v["error"].is_null() && v["complete"] == true)
+}
+
+/// Whether the run in `out` reached its end without error (its `summary.json` says so; one
+/// written before `complete` existed counts when it has no error).
+pub fn finished(out: &Path) -> bool {
+    summary_of(out).is_some_and(|v| v["error"].is_null() && v["complete"] != false)
+}
+
+/// Removes `out/analysis.json` and the files of `out/analysis/`: they describe another run,
+/// or a shorter part of this one.
+fn clear_analysis(out: &Path) -> std::io::Result<()> {
+    remove_if_there(&out.join("analysis.json"))?;
+    for f in crate::analysis::run::ANALYSIS_FILES {
+        remove_if_there(&out.join("analysis").join(f))?;
+    }
+    Ok(())
+}
+
+fn remove_if_there(p: &Path) -> std::io::Result<()> {
+    match std::fs::remove_file(p) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
 }
 
 /// Removes the files a run writes into `out` (only those: the folder may hold others).
@@ -222,15 +250,11 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
         "timeseries.csv",
         "samples.json",
         "samples.bin",
-        "analysis.json",
     ];
-    let remove = |p: &Path| match std::fs::remove_file(p) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
-        _ => Ok(()),
-    };
     for f in files {
-        remove(&out.join(f))?;
+        remove_if_there(&out.join(f))?;
     }
+    clear_analysis(out)?;
     // Numbered snapshots and frames, and their collections.
     let ours = |name: &str| {
         let numbered = |prefix: &str, ext: &[&str]| {
@@ -246,16 +270,13 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
             || name == "particles.pvd"
             || name == "walls.pvd"
     };
-    for f in crate::analysis::run::ANALYSIS_FILES {
-        remove(&out.join("analysis").join(f))?;
-    }
     for sub in ["vtk", "frames"] {
         let Ok(entries) = std::fs::read_dir(out.join(sub)) else {
             continue;
         };
         for e in entries.flatten() {
             if e.file_name().to_str().is_some_and(ours) {
-                remove(&e.path())?;
+                remove_if_there(&e.path())?;
             }
         }
     }
@@ -362,10 +383,12 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     } else {
         None
     };
-    if resumed.is_none() {
+    match resumed {
         // A fresh run: what an earlier run left in the folder would mix with this one's
         // outputs (and its checkpoint would be resumed later).
-        clear_run_outputs(&out).map_err(io)?;
+        None => clear_run_outputs(&out).map_err(io)?,
+        // An analysis of the part before the interruption is not this run's.
+        Some(_) => clear_analysis(&out).map_err(io)?,
     }
     let series_interval = s.output.timeseries_interval.max(s.dt);
     let mut series = match &resumed {

@@ -320,6 +320,7 @@ fn scenario_text(r: &Run, file: &StudyFile) -> String {
 /// Whether run `r` in `rd` is analysed, from the scenario this study gives it now.
 fn complete(rd: &Path, r: &Run, file: &StudyFile) -> bool {
     rd.join("analysis.json").exists()
+        && super::simulate::finished(rd)
         && std::fs::read_to_string(rd.join("scenario.toml"))
             .is_ok_and(|t| t == scenario_text(r, file))
 }

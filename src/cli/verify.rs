@@ -12,7 +12,8 @@ pub struct VerifyArgs {
     /// Print `{"checks":[...]}` on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Run only the groups whose name contains this (e.g. `rolling`, `hertz`).
+    /// Run only the groups whose name, or whose checks' names, contain this (e.g. `rolling`,
+    /// `hertz`, `co3`); an unknown one lists them.
     #[arg(long)]
     pub only: Option<String>,
 }
@@ -27,9 +28,13 @@ pub fn run(args: VerifyArgs) -> Result<(), CliError> {
     let start = std::time::Instant::now();
     let checks = verify::run(args.only.as_deref());
     if checks.is_empty() {
-        let names: Vec<&str> = verify::SUITES.iter().map(|s| s.name).collect();
+        let names: Vec<String> = verify::SUITES
+            .iter()
+            .map(|s| format!("{} ({})", s.name, s.rows))
+            .collect();
         return Err(CliError::BadInput(anyhow::anyhow!(
-            "--only {:?} matches no check group; groups are: {}",
+            "--only {:?} matches no check group or check name; groups (their checks' names) \
+             are: {}",
             args.only.unwrap_or_default(),
             names.join(", ")
         )));

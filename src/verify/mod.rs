@@ -84,6 +84,8 @@ impl Check {
 pub struct Suite {
     /// Group name (`--only` filter).
     pub name: &'static str,
+    /// How its checks' names begin (`--only` matches these too), e.g. `co1, co2`.
+    pub rows: &'static str,
     /// Runs the group.
     pub run: fn() -> Vec<Check>,
 }
@@ -92,54 +94,67 @@ pub struct Suite {
 pub const SUITES: &[Suite] = &[
     Suite {
         name: "hertz",
+        rows: "co1, co2",
         run: chung_ooi::elastic_normal,
     },
     Suite {
         name: "damping",
+        rows: "co3",
         run: chung_ooi::damped_normal,
     },
     Suite {
         name: "restitution",
+        rows: "damping_e",
         run: chung_ooi::restitution_range,
     },
     Suite {
         name: "oblique",
+        rows: "co4",
         run: chung_ooi::oblique_constant_speed,
     },
     Suite {
         name: "tangential",
+        rows: "co5",
         run: chung_ooi::oblique_varying_tangential,
     },
     Suite {
         name: "spin",
+        rows: "co6",
         run: chung_ooi::spinning_on_plane,
     },
     Suite {
         name: "spin_pair",
+        rows: "co7",
         run: chung_ooi::spinning_pair,
     },
     Suite {
         name: "unequal",
+        rows: "co8",
         run: chung_ooi::unequal_spheres,
     },
     Suite {
         name: "rolling_stop",
+        rows: "rolling_stop",
         run: rolling::rolling_stop,
     },
     Suite {
         name: "rolling_slope",
+        rows: "rolling_slope",
         run: rolling::rolling_slope,
     },
     Suite {
         name: "rolling_rest",
+        rows: "rolling_rest",
         run: rolling::rolling_rest,
     },
     Suite {
         name: "incline",
+        rows: "incline",
         run: rolling::incline,
     },
     Suite {
         name: "energy",
+        rows: "energy_box",
         run: rolling::energy_box,
     },
 ];
@@ -150,7 +165,9 @@ pub fn run(filter: Option<&str>) -> Vec<Check> {
     use rayon::prelude::*;
     let chosen: Vec<&Suite> = SUITES
         .iter()
-        .filter(|s| filter.is_none_or(|f| s.name.contains(f)))
+        .filter(|s| {
+            filter.is_none_or(|f| s.name.contains(f) || s.rows.split(", ").any(|r| r.contains(f)))
+        })
         .collect();
     chosen
         .par_iter()

@@ -29,6 +29,24 @@ fn verify_json_has_exactly_the_documented_keys() {
     let (code, _, stderr) = drumcal(&["verify", "--only", "nothing_like_this"]);
     assert_eq!(code, 2);
     assert!(stderr.contains("nothing_like_this"), "{stderr}");
+    assert!(
+        stderr.contains("damping (co3)"),
+        "the groups and their checks: {stderr}"
+    );
+    // A check's own name selects its group.
+    let (code, stdout, _) = drumcal(&["verify", "--json", "--only", "co5"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let names: Vec<&str> = v["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        !names.is_empty() && names.iter().all(|n| n.starts_with("co5")),
+        "{names:?}"
+    );
 }
 
 #[test]
@@ -163,6 +181,10 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
     // As if killed after its last checkpoint (t = 0.24 s), before the end: no summary yet.
     // Resuming recomputes 0.24..0.3 s.
     std::fs::remove_file(a.join("summary.json")).unwrap();
+    // An unfinished run cannot be analysed (its analysis would pass for the whole run's).
+    let (code, _, stderr) = drumcal(&["analyze", a.to_str().unwrap()]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("not a finished run"), "{stderr}");
     let (_, stderr) = run("a", &["--resume"]);
     assert!(stderr.contains("resuming at t = 0.24"), "{stderr}");
     let (b, _) = run("b", &[]);

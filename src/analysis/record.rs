@@ -69,6 +69,11 @@ impl SampleWriter {
         Ok(Self::writing(path, f, interval, header))
     }
 
+    /// Samples written so far (after a resume: from the start of the run).
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
     /// A writer appending to `f` (the file at `path`) with nothing counted yet.
     fn writing(path: PathBuf, f: File, interval: f64, header: &SampleHeader) -> Self {
         SampleWriter {
@@ -178,6 +183,21 @@ pub fn read_samples(dir: &Path) -> anyhow::Result<(SampleHeader, Samples)> {
     let n = header.radii.len();
     let rb = record_bytes(n);
     let records = bytes.len() / rb;
+    // The run's own count, where its summary gives one: a file cut at a record boundary
+    // would otherwise pass for a shorter run.
+    let counted = std::fs::read(dir.join("summary.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v["particle_samples"].as_u64());
+    if let Some(c) = counted
+        && c != records as u64
+    {
+        anyhow::bail!(
+            "{}: {records} samples, but the run's summary.json counts {c}: the file is \
+             truncated or of another run; simulate the run again",
+            bp.display()
+        );
+    }
     if bytes.len() % rb != 0 {
         anyhow::bail!(
             "{}: {} bytes, not a whole number of samples of {rb} bytes ({n} particles): the \

@@ -135,7 +135,7 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             }
         }
     }
-    if args.files.len() > 1 && !outcomes.is_empty() {
+    if args.files.len() > 1 {
         let files = write_summary(&args.out, &outcomes, &failures).map_err(CliError::Other)?;
         eprintln!("combined summary: {}", files.join(", "));
     }

@@ -151,6 +151,9 @@ struct Summary<'a> {
     total_steps: u64,
     /// Simulated seconds of the whole run.
     total_simulated_s: f64,
+    /// Particle samples in `samples.bin` (`analyze` checks the file against it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    particle_samples: Option<u64>,
     drum: &'a str,
     material: &'a str,
     fill: Option<f64>,
@@ -485,6 +488,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         resumed_from_s: resumed.as_ref().map(|cp| cp.world.time),
         total_steps: world.step_index,
         total_simulated_s: world.time,
+        particle_samples: samples.as_ref().map(SampleWriter::count),
         surface_angle_deg: series.surface_angle_stats(0.5 * s.duration),
         drum: &s.geometry.name,
         material: &s.material.name,

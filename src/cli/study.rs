@@ -203,11 +203,13 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
         let done = rd.join("analysis.json");
         if !complete(&rd, r, &file) {
             if done.exists() {
-                eprintln!(
-                    "run {}: its scenario.toml differs from this study's (changed inputs): \
-                     simulating it again",
-                    r.name
-                );
+                let why = if super::simulate::finished(&rd) {
+                    "its scenario.toml differs from this study's (changed inputs): simulating \
+                     it again"
+                } else {
+                    "its simulation did not finish: continuing it"
+                };
+                eprintln!("run {}: {why}", r.name);
             }
             let elapsed = t0.elapsed().as_secs_f64();
             let todo = runs[k..]

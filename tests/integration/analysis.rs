@@ -84,6 +84,19 @@ fn simulate_then_analyze_gives_the_documented_json_and_files() {
         .to_vec();
     listed.sort();
     assert_eq!(written, listed);
+    // A samples.bin cut at a record boundary does not pass for a shorter run.
+    let bin = out.join("samples.bin");
+    let len = std::fs::metadata(&bin).unwrap().len();
+    let record = (len as usize / samples) as u64;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&bin)
+        .unwrap()
+        .set_len(len - record)
+        .unwrap();
+    let (code, _, stderr) = drumcal(&["analyze", out.to_str().unwrap()]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("truncated"), "{stderr}");
     // A folder without samples is bad input that says what to do.
     let (code, _, stderr) = drumcal(&["analyze", dir.path().to_str().unwrap()]);
     assert_eq!(code, 2, "{stderr}");

@@ -182,6 +182,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         }
     };
     let stopped = match result {
+        // Whatever the solver says, a search that used its whole budget ended by it.
+        _ if obj.budget_used() >= budget => SearchEnd::Budget,
         Ok(Some(TerminationReason::SolverConverged)) => SearchEnd::Tolerance,
         Ok(Some(TerminationReason::MaxItersReached)) => SearchEnd::Iterations,
         Ok(other) => SearchEnd::Other(format!("{other:?}")),

@@ -255,6 +255,11 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                 opts.photo.polarity = b.into();
             }
             if let Some(r) = a.rpm {
+                if !(r.is_finite() && r > 0.0) {
+                    return Err(bad(anyhow::anyhow!(
+                        "--rpm {r}: give the drum speed in rpm (> 0)"
+                    )));
+                }
                 opts.speed_rpm = r;
             }
             if let Some(p) = a.phase_deg {
@@ -277,8 +282,8 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             };
             let g = &opts.geometry;
             eprintln!(
-                "drum: radius {} m, {} lifters (legs {} and {} m, plates {} m), {} rpm, lifter 1 \
-                 at {} deg at t = 0",
+                "drum: radius {:.4} m, {} lifters (legs {:.4} and {:.4} m, plates {:.4} m), {} \
+                 rpm, lifter 1 at {} deg at t = 0",
                 g.drum_radius_m,
                 g.count,
                 g.radial_leg_m,

@@ -304,7 +304,8 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     if args.analyze && revolutions < 2.0 - 1e-9 {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "--analyze needs at least 2 drum revolutions (the porosity is averaged over the \
-             2nd), and this run is {revolutions:.3}: lengthen it (e.g. --revolutions 2)"
+             2nd), and this run is {revolutions:.3} revolutions: lengthen it (e.g. \
+             --revolutions 2)"
         )));
     }
     let out = args.out.clone().unwrap_or_else(|| {

@@ -129,32 +129,47 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
             .map_or("study".into(), |s| s.to_string_lossy().into_owned())
     });
     let dir = args.out.join(&name);
-    let mut runs = Vec::new();
-    for m in &file.moisture {
-        let mat = MaterialFile::resolve(m)
-            .map_err(|e| bad(anyhow::anyhow!("{fname}: moisture {m:?}: {e}")))?;
+    // A material file is found relative to the study file (or, as before, to the current
+    // folder); a name is a built-in material.
+    let study_dir = args.file.parent().unwrap_or(Path::new("."));
+    let located = |m: &String| {
+        let p = Path::new(m);
+        let beside = study_dir.join(p);
+        if p.is_relative() && m.ends_with(".toml") && (beside.exists() || !p.exists()) {
+            beside.display().to_string()
+        } else {
+            m.clone()
+        }
+    };
+    // The whole grid (its finished runs make the study's tables and plots), and which of
+    // it the flags select to run now.
+    let mut grid = Vec::new();
+    for given in &file.moisture {
+        let m = located(given);
+        let mat = MaterialFile::resolve(&m)
+            .map_err(|e| bad(anyhow::anyhow!("{fname}: moisture {given:?}: {e}")))?;
         for &f in &file.fill {
             for &r in &file.rpm {
                 for g in &file.geometry {
-                    if !(keep(&args.moisture, m)
+                    let selected = keep(&args.moisture, given)
                         && keep(&args.fill, &f)
                         && keep(&args.rpm, &r)
-                        && keep(&args.geometry, g))
-                    {
-                        continue;
-                    }
-                    runs.push(Run {
+                        && keep(&args.geometry, g);
+                    let run = Run {
                         name: format!("{g}_{}_F{}_{}rpm", mat.name, short(f * 100.0), short(r)),
                         material: m.clone(),
                         moisture_percent: mat.moisture_percent,
                         fill: f,
                         rpm: r,
                         geometry: g.clone(),
-                    });
+                    };
+                    grid.push((run, selected));
                 }
             }
         }
     }
+    let all: Vec<&Run> = grid.iter().map(|(r, _)| r).collect();
+    let runs: Vec<&Run> = grid.iter().filter(|(_, s)| *s).map(|(r, _)| r).collect();
     if runs.is_empty() {
         return Err(bad(anyhow::anyhow!(
             "{fname}: the selection leaves no run; check --moisture/--fill/--rpm/--geometry"
@@ -162,8 +177,8 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     }
     // Every grid point gets its own folder, and every run's scenario is valid, before
     // anything is simulated (a bad value would otherwise show only when its turn came).
-    for (k, r) in runs.iter().enumerate() {
-        if let Some(q) = runs[..k].iter().find(|q| q.name == r.name) {
+    for (k, r) in all.iter().enumerate() {
+        if let Some(q) = all[..k].iter().find(|q| q.name == r.name) {
             return Err(bad(anyhow::anyhow!(
                 "{fname}: two grid points share the run folder {}: (moisture {:?}, fill {}, \
                  rpm {}) and (moisture {:?}, fill {}, rpm {}); give values that differ in \
@@ -239,6 +254,14 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
         } else {
             eprintln!("run {}/{}: {} complete, skipped", k + 1, runs.len(), r.name);
         }
+    }
+    // The study's tables and plots: every finished run of the grid, selected now or not.
+    for &r in &all {
+        let rd = dir.join(&r.name);
+        if !complete(&rd, r, &file) {
+            continue;
+        }
+        let done = rd.join("analysis.json");
         let s: AnalysisSummary = std::fs::read_to_string(&done)
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
@@ -268,8 +291,11 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
         std::fs::write(dir.join("summary.md"), md).map_err(|e| CliError::Other(e.into()))?;
         write_csv(&dir.join("summary.csv"), &points).map_err(CliError::Other)?;
         eprintln!(
-            "study {name}: {} runs in {:.0} s; wrote {}/summary.md, summary.csv and {} plots",
+            "study {name}: {} finished runs of {} in the grid ({} run now) in {:.0} s; wrote \
+             {}/summary.md, summary.csv and {} plots",
             points.len(),
+            all.len(),
+            runs.len(),
             t0.elapsed().as_secs_f64(),
             dir.display(),
             files.len()

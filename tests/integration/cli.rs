@@ -364,3 +364,39 @@ fn study_checks_its_whole_grid_before_simulating() {
         assert!(!out.exists(), "nothing simulated, nothing written");
     }
 }
+
+#[test]
+fn a_study_run_in_parts_reports_every_finished_run_of_its_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    // A material file beside the study file, named relative to it.
+    std::fs::create_dir(dir.path().join("mat")).unwrap();
+    let dry = std::fs::read_to_string("calibration/materials/beech_dry.toml").unwrap();
+    std::fs::write(dir.path().join("mat/m.toml"), dry).unwrap();
+    let p = dir.path().join("parts.toml");
+    std::fs::write(
+        &p,
+        "moisture = [\"mat/m.toml\"]\nfill = [0.01]\nrpm = [60.0, 40.0]\n\
+         geometry = [\"0L+0I\"]\nrevolutions = 2\n",
+    )
+    .unwrap();
+    let study = |rpm: &str| {
+        let (code, _, stderr) = drumcal(&[
+            "study",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--rpm",
+            rpm,
+        ]);
+        assert_eq!(code, 0, "{stderr}");
+        std::fs::read_to_string(out.join("parts/summary.csv")).unwrap()
+    };
+    assert_eq!(
+        study("60").lines().count(),
+        2,
+        "header and the one finished run"
+    );
+    let both = study("40");
+    assert_eq!(both.lines().count(), 3, "both finished runs: {both}");
+}

@@ -234,6 +234,8 @@ fn clear_analysis(out: &Path) -> std::io::Result<()> {
     for f in crate::analysis::run::ANALYSIS_FILES {
         remove_if_there(&out.join("analysis").join(f))?;
     }
+    // The folder too, when nothing else is in it (an error only says it is not empty).
+    let _ = std::fs::remove_dir(out.join("analysis"));
     Ok(())
 }
 

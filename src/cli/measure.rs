@@ -6,6 +6,7 @@ use clap::{Args, Subcommand, ValueEnum};
 
 use super::CliError;
 use crate::config::experiment::ExperimentManifest;
+use crate::render::FrameMeta;
 use crate::vision::discharge::{
     DischargeOptions, Frame, frames_at_rate, measure_discharge_sequence,
 };
@@ -152,6 +153,39 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
     ))
 }
 
+/// The drum circle that `drumcal simulate` writes beside each rendered frame
+/// (`frame_*.json`), when every photo has one and they all agree.
+fn sidecar_circle(paths: &[PathBuf]) -> Option<DrumCircle> {
+    let read = |p: &PathBuf| {
+        std::fs::read(p.with_extension("json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice::<FrameMeta>(&b).ok())
+            .map(|m| (m.centre_px, m.drum_radius_px))
+    };
+    let first = read(paths.first()?)?;
+    paths
+        .iter()
+        .all(|p| read(p) == Some(first))
+        .then(|| DrumCircle {
+            cx: first.0[0],
+            cy: first.0[1],
+            radius: first.1,
+        })
+}
+
+/// Without a circle from the flags or the manifest, the frames' own (see [`sidecar_circle`]).
+fn circle_from_frames(drum: &mut Option<DrumCircle>, paths: &[PathBuf]) {
+    if drum.is_none()
+        && let Some(c) = sidecar_circle(paths)
+    {
+        eprintln!(
+            "drum circle from the frames' .json files: centre {:.1},{:.1}, radius {:.1} px",
+            c.cx, c.cy, c.radius
+        );
+        *drum = Some(c);
+    }
+}
+
 fn circle(a: &PhotoArgs) -> Option<DrumCircle> {
     match (a.drum_center, a.drum_radius) {
         (Some((cx, cy)), Some(radius)) => Some(DrumCircle { cx, cy, radius }),
@@ -188,6 +222,7 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             if let Some(b) = photo.bed {
                 opts.photo.polarity = b.into();
             }
+            circle_from_frames(&mut opts.photo.drum, &paths);
             let batch = match &overlay {
                 Some(dir) => {
                     std::fs::create_dir_all(dir).map_err(|e| {
@@ -254,6 +289,7 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             if let Some(b) = a.photo.bed {
                 opts.photo.polarity = b.into();
             }
+            circle_from_frames(&mut opts.photo.drum, &paths);
             if let Some(r) = a.rpm {
                 if !(r.is_finite() && r > 0.0) {
                     return Err(bad(anyhow::anyhow!(

@@ -400,3 +400,33 @@ fn a_study_run_in_parts_reports_every_finished_run_of_its_grid() {
     let both = study("40");
     assert_eq!(both.lines().count(), 3, "both finished runs: {both}");
 }
+
+#[test]
+fn measure_takes_the_drum_circle_from_rendered_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = dir.path().join("f.toml");
+    std::fs::write(
+        &scen,
+        "[drum]\nconfiguration = \"0L+0I\"\ndiameter = 0.2\nlength = 0.04\n\
+         [operating]\nparticles = 300\nrpm = 20\n[run]\nseconds = 0.6\n\
+         [output]\nsnapshot_interval = 0.0\nframe_interval = 0.3\nframe_size = 300\n",
+    )
+    .unwrap();
+    let out = dir.path().join("run");
+    let cache = dir.path().join("cache");
+    let (code, _, stderr) = drumcal(&[
+        "simulate",
+        scen.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let frames = out.join("frames");
+    let (_, _, stderr) = drumcal(&["measure", "repose", frames.to_str().unwrap()]);
+    assert!(
+        stderr.contains("drum circle from the frames' .json files") && !stderr.contains("rim"),
+        "{stderr}"
+    );
+}

@@ -1,32 +1,20 @@
 //! simulate writes particle samples; analyze turns them into the SPEC 5 figures.
 
-use super::drumcal;
+use super::{drumcal, simulate_in};
 
 #[test]
 fn simulate_then_analyze_gives_the_documented_json_and_files() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("s.toml");
     // 120 particles in a small flighted drum at 40 rpm (1.5 s per revolution), 2.1 revolutions.
-    std::fs::write(
-        &scenario,
+    let (out, code, stderr) = simulate_in(
+        dir.path(),
         "[drum]\nconfiguration = \"4L+0I\"\ndiameter = 0.2\nlength = 0.04\nlifters = [\
          {angle_deg = 0.0, radial_leg = 0.025, tip_leg = 0.02}, {angle_deg = 90.0, radial_leg = \
          0.025, tip_leg = 0.02}, {angle_deg = 180.0, radial_leg = 0.025, tip_leg = 0.02}, \
          {angle_deg = 270.0, radial_leg = 0.025, tip_leg = 0.02}]\n[operating]\nparticles = 120\n\
          rpm = 40.0\n[run]\nrevolutions = 2.1\n[output]\nsnapshot_interval = 0.0\n\
          frame_interval = 0.0\ntimeseries_interval = 0.05\nframe_size = 400\n",
-    )
-    .unwrap();
-    let out = dir.path().join("run");
-    let cache = dir.path().join("cache");
-    let (code, _, stderr) = drumcal(&[
-        "simulate",
-        scenario.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-    ]);
+    );
     assert_eq!(code, 0, "{stderr}");
     let (code, stdout, stderr) = drumcal(&["analyze", out.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{stderr}");

@@ -1,6 +1,6 @@
 //! The binary end to end: exit codes, JSON shapes, errors that name the input.
 
-use super::drumcal;
+use super::{drumcal, simulate_in};
 
 use drumcal::vision::synthetic::{BedSurface, DrumScene, Effects, bed_photo};
 
@@ -404,24 +404,12 @@ fn a_study_run_in_parts_reports_every_finished_run_of_its_grid() {
 #[test]
 fn measure_takes_the_drum_circle_from_rendered_frames() {
     let dir = tempfile::tempdir().unwrap();
-    let scen = dir.path().join("f.toml");
-    std::fs::write(
-        &scen,
+    let (out, code, stderr) = simulate_in(
+        dir.path(),
         "[drum]\nconfiguration = \"0L+0I\"\ndiameter = 0.2\nlength = 0.04\n\
          [operating]\nparticles = 300\nrpm = 20\n[run]\nseconds = 0.6\n\
          [output]\nsnapshot_interval = 0.0\nframe_interval = 0.3\nframe_size = 300\n",
-    )
-    .unwrap();
-    let out = dir.path().join("run");
-    let cache = dir.path().join("cache");
-    let (code, _, stderr) = drumcal(&[
-        "simulate",
-        scen.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-    ]);
+    );
     assert_eq!(code, 0, "{stderr}");
     let frames = out.join("frames");
     let (_, _, stderr) = drumcal(&["measure", "repose", frames.to_str().unwrap()]);

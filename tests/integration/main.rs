@@ -20,3 +20,20 @@ pub fn drumcal(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// Writes `scenario` to `dir/scenario.toml` and simulates it into `dir/run` with the bed cache
+/// `dir/cache`: (the run folder, exit code, stderr).
+pub fn simulate_in(dir: &std::path::Path, scenario: &str) -> (std::path::PathBuf, i32, String) {
+    let file = dir.join("scenario.toml");
+    std::fs::write(&file, scenario).unwrap();
+    let (out, cache) = (dir.join("run"), dir.join("cache"));
+    let (code, _, stderr) = drumcal(&[
+        "simulate",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ]);
+    (out, code, stderr)
+}

@@ -25,7 +25,7 @@ use super::pair_kernel::{LANES, ParamSource, candidate_pairs, param_source};
 use super::pair_kernel_avx2;
 use super::particles::Particles;
 use super::team::{MaxF64, Parts, Team};
-use super::walls::{MAX_WALL_CONTACTS, Wall};
+use super::walls::{MAX_WALL_CONTACTS, Wall, WallHit};
 
 /// Whether the AVX2 builds of the pair and gather stages may run (see [`allow_avx2`]).
 static AVX2_ALLOWED: AtomicBool = AtomicBool::new(true);
@@ -573,10 +573,34 @@ struct WallParticle {
     material: u16,
 }
 
+impl WallParticle {
+    /// Its contact with `wall` at `hit`.
+    #[inline(always)]
+    fn contact(&self, wall: &Wall, hit: &WallHit) -> ContactPoint {
+        let (r, v, w, n) = (self.r, self.v, self.w, hit.normal);
+        ContactPoint {
+            normal: n,
+            overlap: hit.overlap,
+            r_eff: r,
+            m_eff: self.mass,
+            inv_inertia_sum: self.inv_inertia,
+            v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
+            w_rel: w - wall.motion.omega(),
+        }
+    }
+}
+
+/// The history key of a contact with wall `wi` at `hit`: the wall and its feature.
+#[inline(always)]
+fn wall_key(wi: u16, hit: &WallHit) -> u32 {
+    ((wi as u32) << 16) | hit.feature
+}
+
 /// The contacts of particle `me` with its candidate walls `cands`, in order: adds each one's
 /// force and torque to `f` and `t`, its overlap ratio to `worst`, and replaces the particle's
 /// wall history `hist` (springs keyed by wall and feature). Returns whether it touched more
-/// than `MAX_WALL_CONTACTS` features. Out of line: most particles have no wall candidate, and
+/// than `MAX_WALL_CONTACTS` features (those past the first `MAX_WALL_CONTACTS` count for the
+/// overlap ratio only: the step fails). Out of line: most particles have no wall candidate, and
 /// the gather loop keeps its registers for them.
 #[inline(never)]
 fn wall_contacts(
@@ -588,7 +612,7 @@ fn wall_contacts(
     t: &mut Vector3<f64>,
     worst: &mut f64,
 ) -> bool {
-    let (x, r, v, w) = (me.x, me.r, me.v, me.w);
+    let (x, r) = (me.x, me.r);
     let mut keys = [0u32; MAX_WALL_CONTACTS];
     let mut springs = [Vector3::zeros(); MAX_WALL_CONTACTS];
     let mut count = 0usize;
@@ -598,29 +622,20 @@ fn wall_contacts(
         let wall = &inp.walls[wi as usize];
         let params = inp.table.get(me.material as usize, wall.material);
         wall.contacts(&x, r, |hit| {
-            let key = ((wi as u32) << 16) | hit.feature;
+            *worst = worst.max(hit.overlap / r);
+            if count == MAX_WALL_CONTACTS {
+                overflow = true;
+                return;
+            }
+            let key = wall_key(wi, &hit);
             let mut spring = old.find(key);
-            let n = hit.normal;
-            let cp = ContactPoint {
-                normal: n,
-                overlap: hit.overlap,
-                r_eff: r,
-                m_eff: me.mass,
-                inv_inertia_sum: me.inv_inertia,
-                v_rel: v - (w * r).cross(&n) - wall.motion.velocity_at(&hit.point),
-                w_rel: w - wall.motion.omega(),
-            };
+            let cp = me.contact(wall, &hit);
             let cf = resolve(params, &cp, &mut spring, inp.dt);
             *f += cf.force;
-            *t += cf.rolling - n.cross(&cf.tangential) * r;
-            *worst = worst.max(hit.overlap / r);
-            if count < MAX_WALL_CONTACTS {
-                keys[count] = key;
-                springs[count] = spring;
-                count += 1;
-            } else {
-                overflow = true;
-            }
+            *t += cf.rolling - hit.normal.cross(&cf.tangential) * r;
+            keys[count] = key;
+            springs[count] = spring;
+            count += 1;
         });
     }
     // The whole arrays, in copies of fixed sizes the compiler inlines (copying `..count`, or
@@ -662,7 +677,7 @@ impl GatherShared<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2(&self, lo: usize, share: GatherShare) -> (Option<Fault>, f64) {
-        self.run(lo, share)
+        WALL_LANES.with_borrow_mut(|batch| self.run(lo, share, Some(batch)))
     }
 
     /// `run_avx2` where the CPU has AVX2, else `run`.
@@ -672,13 +687,76 @@ impl GatherShared<'_> {
             // SAFETY: the CPU has AVX2 (checked just above).
             return unsafe { self.run_avx2(lo, share) };
         }
-        self.run(lo, share)
+        self.run(lo, share, None)
+    }
+
+    /// The wall contacts of the chunk's particles from `k0` (chunk indices) into `batch`, as
+    /// many particles as surely fit: their collisions are found, and each contact's point,
+    /// coefficients and last spring are put in the batch, in the order `wall_contacts` takes
+    /// them. Each particle with wall candidates gets in `walls[k - k0]` its number of
+    /// contacts (at most `MAX_WALL_CONTACTS`; more set `overflow`, and count for `beyond`
+    /// only). Returns the end of the particles collected.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn collect_walls(
+        &self,
+        k0: usize,
+        part: &GatherPart,
+        hist: &[WallHistory],
+        batch: &mut pair_kernel_avx2::WallLanes,
+        walls: &mut [ParticleWalls; GATHER_CHUNK],
+    ) -> usize {
+        let inp = self.inp;
+        batch.len = 0;
+        let len = part.vel.len();
+        for k in k0..len {
+            let (w0, w1) = (part.wall_start[k] as usize, part.wall_start[k + 1] as usize);
+            if w0 == w1 {
+                continue;
+            }
+            if !batch.has_room(MAX_WALL_CONTACTS) {
+                return k;
+            }
+            let mut count = 0usize;
+            let mut beyond = None;
+            let me = part.particle(k);
+            let old = &hist[k];
+            for &wi in &inp.nb.walls[w0..w1] {
+                let wall = &inp.walls[wi as usize];
+                let params = inp.table.get(me.material as usize, wall.material);
+                wall.contacts(&me.x, me.r, |hit| {
+                    if count == MAX_WALL_CONTACTS {
+                        let ratio = hit.overlap / me.r;
+                        beyond = Some(beyond.map_or(ratio, |b: f64| b.max(ratio)));
+                        return;
+                    }
+                    let key = wall_key(wi, &hit);
+                    batch.push(key, params, &me.contact(wall, &hit), &old.find(key));
+                    count += 1;
+                });
+            }
+            walls[k - k0] = ParticleWalls {
+                count: count as u8,
+                beyond,
+            };
+        }
+        len
     }
 
     /// The chunk of particles from `lo`: the first fault and the largest squared
-    /// displacement of the fused drift.
+    /// displacement of the fused drift. With a `batch` (only where the CPU has AVX2) the wall
+    /// contacts are resolved four at a time in lanes (`pair_kernel_avx2::wall_laws`), a
+    /// batch of particles ahead of their gather, else one by one (`wall_contacts`); both give
+    /// the same bits.
     #[inline(always)]
-    fn run(&self, lo: usize, share: GatherShare) -> (Option<Fault>, f64) {
+    fn run(
+        &self,
+        lo: usize,
+        share: GatherShare,
+        #[cfg(target_arch = "x86_64")] mut batch: Option<&mut pair_kernel_avx2::WallLanes>,
+        #[cfg(not(target_arch = "x86_64"))] _batch: Option<()>,
+    ) -> (Option<Fault>, f64) {
         let GatherShare {
             vel,
             omg,
@@ -716,93 +794,201 @@ impl GatherShared<'_> {
         );
         let gather_start = part(&inp.nb.gather_start, lo, len + 1);
         let wall_start = part(&inp.nb.wall_start, lo, len + 1);
-        for k in 0..len {
-            let i = lo + k;
-            let mut worst = self.pair_ratios.map_or(0.0, |w| w[i]);
-            let g0 = gather_start[k] as usize;
-            let g1 = gather_start[k + 1] as usize;
-            let (mut f, mut t) = sum_slots(mass[k] * inp.gravity, &inp.slots[g0..g1]);
-            // Wall contacts, with their histories keyed by (wall, feature). Most particles
-            // have no wall within the skin: they skip this, and their history (232 bytes) is
-            // neither read nor written. Such a history is empty: a contact of the last step
-            // leaves its wall within the skin, so the wall is a candidate after any rebuild.
-            let (x, r, v, w) = (position[k], radius[k], vel[k], omg[k]);
-            let w0 = wall_start[k] as usize;
-            let w1 = wall_start[k + 1] as usize;
-            let mut overflow = false;
-            debug_assert!(
-                w0 < w1 || hist[k].is_empty(),
-                "particle {i}: stale wall history"
-            );
-            if w0 < w1 {
-                let me = WallParticle {
-                    x,
-                    r,
-                    v,
-                    w,
-                    mass: mass[k],
-                    inv_inertia: inv_inertia[k],
-                    material: material[k],
+        // With lanes: per particle of the batch its wall contacts' count, overflow and
+        // worst overlap ratio, and the batch's next contact.
+        #[cfg(target_arch = "x86_64")]
+        let mut walls = [ParticleWalls::default(); GATHER_CHUNK];
+        #[cfg(target_arch = "x86_64")]
+        let mut next = 0usize;
+        let mut k0 = 0;
+        while k0 < len {
+            // The particles k0..k1 (all of them without lanes).
+            #[allow(unused_mut)]
+            let mut k1 = len;
+            #[cfg(target_arch = "x86_64")]
+            if let Some(batch) = batch.as_deref_mut() {
+                let part = GatherPart {
+                    position,
+                    vel,
+                    omg,
+                    radius,
+                    mass,
+                    inv_inertia,
+                    material,
+                    wall_start,
                 };
-                overflow = wall_contacts(
-                    inp,
-                    &inp.nb.walls[w0..w1],
-                    &me,
-                    &mut hist[k],
-                    &mut f,
-                    &mut t,
-                    &mut worst,
+                k1 = self.collect_walls(k0, &part, hist, batch, &mut walls);
+                // SAFETY: a batch is given only where the CPU has AVX2 (`run_avx2`).
+                unsafe { pair_kernel_avx2::wall_laws(batch, dt) };
+                next = 0;
+            }
+            for k in k0..k1 {
+                let i = lo + k;
+                let mut worst = self.pair_ratios.map_or(0.0, |w| w[i]);
+                let g0 = gather_start[k] as usize;
+                let g1 = gather_start[k + 1] as usize;
+                let (mut f, mut t) = sum_slots(mass[k] * inp.gravity, &inp.slots[g0..g1]);
+                // Wall contacts, with their histories keyed by (wall, feature). Most particles
+                // have no wall within the skin: they skip this, and their history (232 bytes) is
+                // neither read nor written. Such a history is empty: a contact of the last step
+                // leaves its wall within the skin, so the wall is a candidate after any rebuild.
+                let (x, r, v, w) = (position[k], radius[k], vel[k], omg[k]);
+                let w0 = wall_start[k] as usize;
+                let w1 = wall_start[k + 1] as usize;
+                let mut overflow = false;
+                debug_assert!(
+                    w0 < w1 || hist[k].is_empty(),
+                    "particle {i}: stale wall history"
                 );
-            }
-            let dv = f * (inv_mass[k] * inp.half_kick);
-            let dw = t * (inv_inertia[k] * inp.half_kick);
-            let (vn, wn) = (v + dv, w + dw);
-            if inp.fuse_next {
-                // The next step's opening half kick and drift, as `kick_drift` does them
-                // (its half kick is this one's: `half_kick` = dt / 2 when fused).
-                let vh = vn + dv;
-                vel[k] = vh;
-                omg[k] = wn + dw;
-                let xn = x + vh * dt;
-                // A blown-up particle keeps its last finite position (the step fails).
-                if (xn.x + xn.y + xn.z).is_finite() {
-                    position[k] = xn;
+                #[allow(unused_mut, unused_assignments)]
+                let mut lanes = false;
+                #[cfg(target_arch = "x86_64")]
+                if let Some(batch) = batch.as_deref() {
+                    lanes = true;
+                    if w0 < w1 {
+                        let ParticleWalls { count, beyond } = walls[k - k0];
+                        let count = count as usize;
+                        let h = &mut hist[k];
+                        for e in 0..count {
+                            use pair_kernel_avx2::wall_row::{FORCE, RATIO, SPRING, TORQUE};
+                            let c = next + e;
+                            f += batch.vector(FORCE, c);
+                            t += batch.vector(TORQUE, c);
+                            worst = worst.max(batch.q[RATIO][c]);
+                            h.keys[e] = batch.key[c];
+                            h.springs[e] = batch.vector(SPRING, c);
+                        }
+                        // The contacts past the most a history keeps: the step fails.
+                        if let Some(b) = beyond {
+                            overflow = true;
+                            worst = worst.max(b);
+                        }
+                        // Entries past the length stay zero.
+                        for e in count..h.len as usize {
+                            h.keys[e] = 0;
+                            h.springs[e] = Vector3::zeros();
+                        }
+                        h.len = count as u8;
+                        next += count;
+                    }
                 }
-                moved = moved.max((xn - reference[k]).norm_squared());
-            } else {
-                vel[k] = vn;
-                omg[k] = wn;
-                // Only here: a fused step's next kick takes f and t from registers, and
-                // the last step of a run (never fused) leaves them for the next run's kick.
-                frc[k] = f;
-                trq[k] = t;
-            }
-            if fault.is_none() {
-                // A sum is finite only when every term is.
-                let sum = vn.x + vn.y + vn.z + wn.x + wn.y + wn.z + x.x + x.y + x.z;
-                let reason = if !sum.is_finite() {
-                    Some("has a non-finite position or velocity".to_string())
-                } else if worst > inp.max_overlap_ratio {
-                    Some(format!(
-                        "overlaps a neighbour or wall by {:.1} % of its radius (limit {:.1} %)",
-                        100.0 * worst,
-                        100.0 * inp.max_overlap_ratio
-                    ))
-                } else if overflow {
-                    Some(format!(
-                        "touches more than {MAX_WALL_CONTACTS} wall features at once"
-                    ))
+                if w0 < w1 && !lanes {
+                    let me = WallParticle {
+                        x,
+                        r,
+                        v,
+                        w,
+                        mass: mass[k],
+                        inv_inertia: inv_inertia[k],
+                        material: material[k],
+                    };
+                    overflow = wall_contacts(
+                        inp,
+                        &inp.nb.walls[w0..w1],
+                        &me,
+                        &mut hist[k],
+                        &mut f,
+                        &mut t,
+                        &mut worst,
+                    );
+                }
+                let dv = f * (inv_mass[k] * inp.half_kick);
+                let dw = t * (inv_inertia[k] * inp.half_kick);
+                let (vn, wn) = (v + dv, w + dw);
+                if inp.fuse_next {
+                    // The next step's opening half kick and drift, as `kick_drift` does them
+                    // (its half kick is this one's: `half_kick` = dt / 2 when fused).
+                    let vh = vn + dv;
+                    vel[k] = vh;
+                    omg[k] = wn + dw;
+                    let xn = x + vh * dt;
+                    // A blown-up particle keeps its last finite position (the step fails).
+                    if (xn.x + xn.y + xn.z).is_finite() {
+                        position[k] = xn;
+                    }
+                    moved = moved.max((xn - reference[k]).norm_squared());
                 } else {
-                    None
-                };
-                fault = reason.map(|reason| Fault {
-                    particle: i,
-                    reason,
-                });
+                    vel[k] = vn;
+                    omg[k] = wn;
+                    // Only here: a fused step's next kick takes f and t from registers, and
+                    // the last step of a run (never fused) leaves them for the next run's kick.
+                    frc[k] = f;
+                    trq[k] = t;
+                }
+                if fault.is_none() {
+                    // A sum is finite only when every term is.
+                    let sum = vn.x + vn.y + vn.z + wn.x + wn.y + wn.z + x.x + x.y + x.z;
+                    let reason = if !sum.is_finite() {
+                        Some("has a non-finite position or velocity".to_string())
+                    } else if worst > inp.max_overlap_ratio {
+                        Some(format!(
+                            "overlaps a neighbour or wall by {:.1} % of its radius (limit {:.1} %)",
+                            100.0 * worst,
+                            100.0 * inp.max_overlap_ratio
+                        ))
+                    } else if overflow {
+                        Some(format!(
+                            "touches more than {MAX_WALL_CONTACTS} wall features at once"
+                        ))
+                    } else {
+                        None
+                    };
+                    fault = reason.map(|reason| Fault {
+                        particle: i,
+                        reason,
+                    });
+                }
             }
+            k0 = k1;
         }
         (fault, moved)
     }
+}
+
+/// What `GatherShared::collect_walls` reads of a chunk's particles.
+#[cfg(target_arch = "x86_64")]
+struct GatherPart<'a> {
+    position: &'a [Vector3<f64>],
+    vel: &'a [Vector3<f64>],
+    omg: &'a [Vector3<f64>],
+    radius: &'a [f64],
+    mass: &'a [f64],
+    inv_inertia: &'a [f64],
+    material: &'a [u16],
+    wall_start: &'a [u32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl GatherPart<'_> {
+    /// Particle `k` of the chunk, as its wall contacts see it.
+    #[inline(always)]
+    fn particle(&self, k: usize) -> WallParticle {
+        WallParticle {
+            x: self.position[k],
+            r: self.radius[k],
+            v: self.vel[k],
+            w: self.omg[k],
+            mass: self.mass[k],
+            inv_inertia: self.inv_inertia[k],
+            material: self.material[k],
+        }
+    }
+}
+
+/// One particle's wall contacts in a batch: how many, and, when there were more than a
+/// history keeps, the largest overlap ratio of those left out.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy, Default)]
+struct ParticleWalls {
+    count: u8,
+    beyond: Option<f64>,
+}
+
+#[cfg(target_arch = "x86_64")]
+thread_local! {
+    /// Each thread's batch of wall contacts for the lanes (allocated once per thread).
+    static WALL_LANES: std::cell::RefCell<Box<pair_kernel_avx2::WallLanes>> =
+        std::cell::RefCell::new(Box::default());
 }
 
 /// `a[lo..lo + len]`: one chunk's share of a per-particle array.

@@ -466,85 +466,154 @@ pub fn head(
     let inv_inertia_sum = lanes(|l| st[l].inv_inertia_sum);
     let pp: [&PairParams; WIDE] = std::array::from_fn(|l| params.get(p, i(l), j(l)));
     let param = |f: fn(&PairParams) -> f64| lanes(|l| f(pp[l]));
+    let coefficients = Coefficients {
+        e_star: param(|q| q.e_star),
+        alpha_n: param(|q| q.alpha_n),
+        sliding_friction: param(|q| q.sliding_friction),
+        rolling_coefficient: param(|q| q.rolling_coefficient),
+        per_radius: param(|q| match q.rolling_unit {
+            RollingUnit::Radius => -1.0,
+            RollingUnit::Metres => 0.0,
+        }),
+        g_star: param(|q| q.g_star),
+        tangential_damping: param(|q| q.tangential_damping),
+    };
+    let contact = Contact {
+        n,
+        v_rel,
+        w_rel,
+        overlap,
+        r_eff,
+        m_eff,
+        inv_inertia_sum,
+    };
+    let law = law_head(&contact, &coefficients, dt);
+    Head {
+        ks,
+        count,
+        n,
+        v_t: law.v_t,
+        ri,
+        rj,
+        touches,
+        overlap_ratio: div(overlap, both!(_mm256_min_pd, ri, rj)),
+        sqrt_r_delta: law.sqrt_r_delta,
+        m_eff,
+        g_star: coefficients.g_star,
+        tangential_damping: coefficients.tangential_damping,
+        limit: law.limit,
+        normal_force: law.normal_force,
+        rolling: law.rolling,
+    }
+}
 
+/// One group's contacts as the law takes them (`contact::ContactPoint` in lanes).
+struct Contact {
+    n: V,
+    v_rel: V,
+    w_rel: V,
+    overlap: D,
+    r_eff: D,
+    m_eff: D,
+    inv_inertia_sum: D,
+}
+
+/// One group's coefficients (`PairParams` in lanes; `per_radius` is -1 where the rolling
+/// coefficient is per radius, 0 where it is in metres).
+struct Coefficients {
+    e_star: D,
+    alpha_n: D,
+    sliding_friction: D,
+    rolling_coefficient: D,
+    per_radius: D,
+    g_star: D,
+    tangential_damping: D,
+}
+
+/// What the law's first part hands to its spring part.
+struct LawHead {
+    v_t: V,
+    sqrt_r_delta: D,
+    limit: D,
+    normal_force: D,
+    rolling: V,
+}
+
+/// The law up to its tangential spring, for pairs and walls alike: `contact::resolve`'s
+/// split of the relative velocity, `normal::hertz_normal` and `rolling::constant_torque`,
+/// operation for operation.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn law_head(c: &Contact, k: &Coefficients, dt: f64) -> LawHead {
+    let n = c.n;
     // contact::resolve
-    let v_n = v_rel.dot(n);
-    let v_t = v_rel.sub(n.scale(v_n));
+    let v_n = c.v_rel.dot(n);
+    let v_t = c.v_rel.sub(n.scale(v_n));
 
     // normal::hertz_normal
     let zero = splat(0.0);
-    let sqrt_r_delta = sqrt(mul(r_eff, overlap));
-    let k_n = mul(mul(splat(4.0 / 3.0), param(|q| q.e_star)), sqrt_r_delta);
-    let elastic = mul(k_n, overlap);
-    let alpha = param(|q| q.alpha_n);
+    let sqrt_r_delta = sqrt(mul(c.r_eff, c.overlap));
+    let k_n = mul(mul(splat(4.0 / 3.0), k.e_star), sqrt_r_delta);
+    let elastic = mul(k_n, c.overlap);
+    let alpha = k.alpha_n;
     let damping = select(
         gt(alpha, zero),
-        mul(mul(alpha, sqrt(mul(m_eff, k_n))), v_n),
+        mul(mul(alpha, sqrt(mul(c.m_eff, k_n))), v_n),
         zero,
     );
     let normal_force = max_of_number(sub(elastic, damping), zero);
-    let limit = mul(param(|q| q.sliding_friction), normal_force);
+    let limit = mul(k.sliding_friction, normal_force);
 
     // rolling::constant_torque (rolling_arm: the coefficient, or it times r_eff)
-    let coefficient = param(|q| q.rolling_coefficient);
-    let per_radius = param(|q| match q.rolling_unit {
-        RollingUnit::Radius => -1.0,
-        RollingUnit::Metres => 0.0,
-    });
-    let arm = select(lt(per_radius, zero), mul(coefficient, r_eff), coefficient);
+    let coefficient = k.rolling_coefficient;
+    let arm = select(
+        lt(k.per_radius, zero),
+        mul(coefficient, c.r_eff),
+        coefficient,
+    );
+    let w_rel = c.w_rel;
     let w = sqrt(w_rel.dot(w_rel));
     let full = mul(arm, normal_force);
     let stop = select(
-        gt(inv_inertia_sum, zero),
-        div(w, mul(splat(dt), inv_inertia_sum)),
+        gt(c.inv_inertia_sum, zero),
+        div(w, mul(splat(dt), c.inv_inertia_sum)),
         splat(f64::INFINITY),
     );
     let coef = neg(div(min(full, stop), w));
     let rolls = and(ne(arm, zero), ne(w, zero));
     let rolling = w_rel.scale(coef).keep(rolls);
-
-    Head {
-        ks,
-        count,
-        n,
+    LawHead {
         v_t,
-        ri,
-        rj,
-        touches,
-        overlap_ratio: div(overlap, both!(_mm256_min_pd, ri, rj)),
         sqrt_r_delta,
-        m_eff,
-        g_star: param(|q| q.g_star),
-        tangential_damping: param(|q| q.tangential_damping),
         limit,
         normal_force,
         rolling,
     }
 }
 
-impl Head {
-    /// The rest of the group's law: the tangential spring and the Coulomb cut, then its
-    /// springs, slots and calls.
-    ///
-    /// # Safety
-    /// As [`candidate_pairs`].
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub unsafe fn finish<F: FnMut(usize, bool, f64)>(
-        self,
-        springs: &mut [Vector3<f64>],
-        dt: f64,
-        out: &mut Out<'_, F>,
-    ) {
+/// The law's results past its head, each zero in the lanes whose pair is apart.
+struct Tail {
+    spring: V,
+    force: V,
+    torque_i: V,
+    torque_j: V,
+}
+
+/// The law's spring part (`tangential::spring_coulomb`) and the contact's force and torques
+/// (`forces::pair_contact`) of the group `$head`, from the spring of the last step `$spring`:
+/// a `Tail`. A macro, so that the pair and the wall kernels each have the code inline (as a
+/// function called from both, the compiler left it out of line, and the pair stage ran 17 %
+/// slower).
+macro_rules! tail {
+    ($head:expr, $spring:expr, $dt:expr) => {{
+        let spring: V = $spring;
+        let dt: f64 = $dt;
         let Head {
-            ks,
-            count,
             n,
             v_t,
             ri,
             rj,
             touches,
-            overlap_ratio,
             sqrt_r_delta,
             m_eff,
             g_star,
@@ -552,16 +621,11 @@ impl Head {
             limit,
             normal_force,
             rolling,
-        } = self;
-        let m = out.slot_of.len();
-        let (springs, slot_of) = (&mut springs[..m], out.slot_of);
-        for &k in &ks {
-            assert!(k < m, "pair index out of range");
-        }
+            ..
+        } = $head;
         let zero = splat(0.0);
 
         // tangential::spring_coulomb
-        let spring = V::load(std::array::from_fn(|l| &springs[ks[l]]));
         let s_n = spring.dot(n);
         let plen2 = sub(spring.dot(spring), mul(s_n, s_n));
         let c = div(mul(s_n, s_n), plen2);
@@ -608,10 +672,45 @@ impl Head {
         let torque_i = rolling.sub(lever.scale(ri));
         let torque_j = rolling.map(|x| neg(x)).sub(lever.scale(rj));
         // An apart lane's values are not numbers: zeros instead (the lane kernel's selects).
-        let spring = spring.keep(touches);
-        let force = force.keep(touches);
-        let side_i = Slots::new(force, torque_i.keep(touches));
-        let side_j = Slots::new(force.map(|x| neg(x)), torque_j.keep(touches));
+        Tail {
+            spring: spring.keep(touches),
+            force: force.keep(touches),
+            torque_i: torque_i.keep(touches),
+            torque_j: torque_j.keep(touches),
+        }
+    }};
+}
+
+impl Head {
+    /// The rest of the group's law: the tangential spring and the Coulomb cut, then its
+    /// springs, slots and calls.
+    ///
+    /// # Safety
+    /// As [`candidate_pairs`].
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn finish<F: FnMut(usize, bool, f64)>(
+        self,
+        springs: &mut [Vector3<f64>],
+        dt: f64,
+        out: &mut Out<'_, F>,
+    ) {
+        let (ks, count, touches, overlap_ratio) =
+            (self.ks, self.count, self.touches, self.overlap_ratio);
+        let m = out.slot_of.len();
+        let (springs, slot_of) = (&mut springs[..m], out.slot_of);
+        for &k in &ks {
+            assert!(k < m, "pair index out of range");
+        }
+        let spring = V::load(std::array::from_fn(|l| &springs[ks[l]]));
+        let Tail {
+            spring,
+            force,
+            torque_i,
+            torque_j,
+        } = tail!(self, spring, dt);
+        let side_i = Slots::new(force, torque_i);
+        let side_j = Slots::new(force.map(|x| neg(x)), torque_j);
         let spring_xy: [_; H] = std::array::from_fn(|h| xy_pairs(spring.x.0[h], spring.y.0[h]));
         let touching = mask(touches);
         for l in 0..WIDE {
@@ -635,6 +734,212 @@ impl Head {
             }
             (out.placed)(k, touching & (1 << l) != 0, lane(overlap_ratio, l));
         }
+    }
+}
+
+/// Room for this many wall contacts in one [`WallLanes`] batch (a multiple of `WIDE`).
+pub const WALL_BATCH: usize = 64;
+const _: () = assert!(WALL_BATCH % WIDE == 0);
+
+/// Rows of [`WallLanes::q`]: one wall contact is one column.
+pub mod wall_row {
+    /// Unit normal from the wall towards the particle.
+    pub const NORMAL: usize = 0;
+    /// Relative velocity of the particle at the contact point, m/s.
+    pub const V_REL: usize = 3;
+    /// Relative angular velocity, rad/s.
+    pub const W_REL: usize = 6;
+    /// The spring of the last step in, this step's out, m.
+    pub const SPRING: usize = 9;
+    /// Overlap, m.
+    pub const OVERLAP: usize = 12;
+    /// The particle's radius (the contact's effective radius), m.
+    pub const R_EFF: usize = 13;
+    /// The particle's mass, kg.
+    pub const M_EFF: usize = 14;
+    /// The particle's 1/I, 1/(kg m^2).
+    pub const INV_INERTIA: usize = 15;
+    /// The pair's coefficients, as [`super::Coefficients`].
+    pub const E_STAR: usize = 16;
+    /// Normal damping coefficient.
+    pub const ALPHA_N: usize = 17;
+    /// Coulomb sliding friction.
+    pub const SLIDING_FRICTION: usize = 18;
+    /// Rolling coefficient as given.
+    pub const ROLLING_COEFFICIENT: usize = 19;
+    /// -1 where the rolling coefficient is per radius, 0 in metres.
+    pub const PER_RADIUS: usize = 20;
+    /// Effective shear modulus, Pa.
+    pub const G_STAR: usize = 21;
+    /// Tangential damping ratio.
+    pub const TANGENTIAL_DAMPING: usize = 22;
+    /// Results: the force on the particle, N.
+    pub const FORCE: usize = 23;
+    /// Results: its torque, N m.
+    pub const TORQUE: usize = 26;
+    /// Results: the overlap over the radius (for the blow-up guard).
+    pub const RATIO: usize = 29;
+    /// Number of rows.
+    pub const ROWS: usize = 30;
+}
+
+/// A batch of wall contacts, one column each in rows of `WALL_BATCH` (structure of arrays),
+/// so that four contacts load into lanes with one load per quantity. [`wall_laws`] runs the
+/// law over the first `len` columns, four at a time, with the very operations of the scalar
+/// law (`contact::resolve`, as the pair kernel), so each contact's results are bit-identical
+/// to it.
+#[derive(Clone)]
+pub struct WallLanes {
+    /// Contacts in the batch.
+    pub len: usize,
+    /// Inputs and results (`wall_row`).
+    pub q: [[f64; WALL_BATCH]; wall_row::ROWS],
+    /// Each contact's history key (wall and feature).
+    pub key: [u32; WALL_BATCH],
+}
+
+impl Default for WallLanes {
+    fn default() -> Self {
+        WallLanes {
+            len: 0,
+            q: [[0.0; WALL_BATCH]; wall_row::ROWS],
+            key: [0; WALL_BATCH],
+        }
+    }
+}
+
+impl WallLanes {
+    /// Whether `n` more contacts fit.
+    #[inline(always)]
+    pub fn has_room(&self, n: usize) -> bool {
+        self.len + n <= WALL_BATCH
+    }
+
+    /// Appends one contact: its history key, its `PairParams` and the `ContactPoint` fields
+    /// with the spring of the last step.
+    #[inline(always)]
+    pub fn push(
+        &mut self,
+        key: u32,
+        params: &PairParams,
+        c: &crate::dem::contact::ContactPoint,
+        spring: &Vector3<f64>,
+    ) {
+        use wall_row::*;
+        let k = self.len;
+        assert!(k < WALL_BATCH, "a full wall batch");
+        self.key[k] = key;
+        let q = &mut self.q;
+        for a in 0..3 {
+            q[NORMAL + a][k] = c.normal[a];
+            q[V_REL + a][k] = c.v_rel[a];
+            q[W_REL + a][k] = c.w_rel[a];
+            q[SPRING + a][k] = spring[a];
+        }
+        q[OVERLAP][k] = c.overlap;
+        q[R_EFF][k] = c.r_eff;
+        q[M_EFF][k] = c.m_eff;
+        q[INV_INERTIA][k] = c.inv_inertia_sum;
+        q[E_STAR][k] = params.e_star;
+        q[ALPHA_N][k] = params.alpha_n;
+        q[SLIDING_FRICTION][k] = params.sliding_friction;
+        q[ROLLING_COEFFICIENT][k] = params.rolling_coefficient;
+        q[PER_RADIUS][k] = match params.rolling_unit {
+            RollingUnit::Radius => -1.0,
+            RollingUnit::Metres => 0.0,
+        };
+        q[G_STAR][k] = params.g_star;
+        q[TANGENTIAL_DAMPING][k] = params.tangential_damping;
+        self.len += 1;
+    }
+
+    /// Column `k` of the rows `row..row + 3` as a vector.
+    #[inline(always)]
+    pub fn vector(&self, row: usize, k: usize) -> Vector3<f64> {
+        Vector3::new(self.q[row][k], self.q[row + 1][k], self.q[row + 2][k])
+    }
+}
+
+/// The law over the batch's contacts, `WIDE` at a time: writes each one's force, torque, new
+/// spring and overlap ratio into its column (`wall_row::FORCE`, `TORQUE`, `SPRING`, `RATIO`). The lanes of a last,
+/// short group repeat its last contact.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[target_feature(enable = "avx2")]
+pub fn wall_laws(b: &mut WallLanes, dt: f64) {
+    use wall_row::*;
+    let len = b.len;
+    if len == 0 {
+        return;
+    }
+    // The short group's lanes: copies of its last contact (numbers, not stale columns).
+    let end = len.next_multiple_of(WIDE);
+    for row in b.q[..FORCE].iter_mut() {
+        let last = row[len - 1];
+        row[len..end].fill(last);
+    }
+    let q = &mut b.q;
+    for g in (0..len).step_by(WIDE) {
+        // SAFETY: g + WIDE <= end <= WALL_BATCH: four f64 of the row from g.
+        let load =
+            |row: &[f64; WALL_BATCH]| D([unsafe { _mm256_loadu_pd(row[g..g + WIDE].as_ptr()) }]);
+        let vector = |r: usize| V {
+            x: load(&q[r]),
+            y: load(&q[r + 1]),
+            z: load(&q[r + 2]),
+        };
+        let contact = Contact {
+            n: vector(NORMAL),
+            v_rel: vector(V_REL),
+            w_rel: vector(W_REL),
+            overlap: load(&q[OVERLAP]),
+            r_eff: load(&q[R_EFF]),
+            m_eff: load(&q[M_EFF]),
+            inv_inertia_sum: load(&q[INV_INERTIA]),
+        };
+        let coefficients = Coefficients {
+            e_star: load(&q[E_STAR]),
+            alpha_n: load(&q[ALPHA_N]),
+            sliding_friction: load(&q[SLIDING_FRICTION]),
+            rolling_coefficient: load(&q[ROLLING_COEFFICIENT]),
+            per_radius: load(&q[PER_RADIUS]),
+            g_star: load(&q[G_STAR]),
+            tangential_damping: load(&q[TANGENTIAL_DAMPING]),
+        };
+        let law = law_head(&contact, &coefficients, dt);
+        // Every lane touches: all ones.
+        let all = D([_mm256_castsi256_pd(_mm256_set1_epi64x(-1))]);
+        let head = Head {
+            ks: [0; WIDE],
+            count: WIDE,
+            n: contact.n,
+            v_t: law.v_t,
+            ri: contact.r_eff,
+            rj: contact.r_eff,
+            touches: all,
+            overlap_ratio: splat(0.0),
+            sqrt_r_delta: law.sqrt_r_delta,
+            m_eff: contact.m_eff,
+            g_star: coefficients.g_star,
+            tangential_damping: coefficients.tangential_damping,
+            limit: law.limit,
+            normal_force: law.normal_force,
+            rolling: law.rolling,
+        };
+        let tail = tail!(head, vector(SPRING), dt);
+        let mut store = |r: usize, v: V| {
+            for (a, d) in [v.x, v.y, v.z].into_iter().enumerate() {
+                // SAFETY: as the loads.
+                unsafe { _mm256_storeu_pd(q[r + a][g..g + WIDE].as_mut_ptr(), d.0[0]) };
+            }
+        };
+        store(SPRING, tail.spring);
+        store(FORCE, tail.force);
+        store(TORQUE, tail.torque_i);
+        let ratio = div(contact.overlap, contact.r_eff);
+        // SAFETY: as the loads.
+        unsafe { _mm256_storeu_pd(q[RATIO][g..g + WIDE].as_mut_ptr(), ratio.0[0]) };
     }
 }
 
@@ -793,6 +1098,98 @@ mod tests {
         assert!(
             apart > 50 && touching > 50,
             "{apart} apart, {touching} touching lanes"
+        );
+    }
+
+    /// Random wall contacts (sticking and sliding, with and without rolling, springs along
+    /// and off the tangent plane, a particle without inertia, batches of every length mod 4)
+    /// through `wall_laws` and through the scalar law: the same force, torque, spring and
+    /// overlap ratio, bit for bit.
+    #[test]
+    fn the_wall_lanes_give_the_scalar_laws_bits() {
+        use crate::dem::contact::{ContactPoint, resolve};
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 on this CPU: nothing to compare");
+            return;
+        }
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let tables = [
+            table(0.4, 5e-5, 0.0),
+            table(0.05, 0.0, 0.0),
+            table(0.6, 2e-4, 0.3),
+            table(1e3, 5e-5, 0.0),
+        ];
+        let mut params: Vec<PairParams> = tables.iter().map(|t| *t.get(0, 0)).collect();
+        let mut per_radius = *table(0.5, 0.02, 0.0).get(0, 0);
+        per_radius.rolling_unit = RollingUnit::Radius;
+        params.push(per_radius);
+        let dt = 2.3e-5;
+        let (mut contacts, mut slid) = (0, 0);
+        let mut batch = WallLanes::default();
+        for round in 0..400 {
+            let len = 1 + round % WALL_BATCH;
+            batch.len = 0;
+            let mut expected = Vec::new();
+            for k in 0..len {
+                let params = &params[(round + k) % params.len()];
+                let normal = centred(&mut rng).normalize();
+                let c = ContactPoint {
+                    normal,
+                    overlap: 1e-5 + 2e-4 * uniform(&mut rng),
+                    r_eff: 0.004 + 0.001 * uniform(&mut rng),
+                    m_eff: 2e-4 + 1e-4 * uniform(&mut rng),
+                    inv_inertia_sum: if k % 7 == 3 {
+                        0.0
+                    } else {
+                        1e8 * (1.0 + uniform(&mut rng))
+                    },
+                    v_rel: centred(&mut rng) * if k % 3 == 0 { 1e-3 } else { 1.0 },
+                    w_rel: if k % 5 == 1 {
+                        Vector3::zeros()
+                    } else {
+                        centred(&mut rng) * 40.0
+                    },
+                };
+                let spring = match k % 4 {
+                    0 => Vector3::zeros(),
+                    1 => centred(&mut rng) * 1e-3,
+                    _ => centred(&mut rng) * 1e-5,
+                };
+                batch.push(k as u32, params, &c, &spring);
+                let mut s = spring;
+                let f = resolve(params, &c, &mut s, dt);
+                let torque = f.rolling - c.normal.cross(&f.tangential) * c.r_eff;
+                slid += (f.tangential.norm() >= params.sliding_friction * f.normal_force * 0.999999)
+                    as usize;
+                expected.push((f.force, torque, s, c.overlap / c.r_eff));
+            }
+            // SAFETY: the CPU has AVX2 (checked above).
+            unsafe { wall_laws(&mut batch, dt) };
+            for (k, (force, torque, spring, ratio)) in expected.into_iter().enumerate() {
+                let bits = |v: Vector3<f64>| v.map(f64::to_bits);
+                assert_eq!(
+                    bits(batch.vector(wall_row::FORCE, k)),
+                    bits(force),
+                    "force {k}"
+                );
+                assert_eq!(
+                    bits(batch.vector(wall_row::TORQUE, k)),
+                    bits(torque),
+                    "torque {k}"
+                );
+                assert_eq!(
+                    bits(batch.vector(wall_row::SPRING, k)),
+                    bits(spring),
+                    "spring {k}"
+                );
+                assert_eq!(batch.q[wall_row::RATIO][k].to_bits(), ratio.to_bits());
+                assert_eq!(batch.key[k], k as u32);
+                contacts += 1;
+            }
+        }
+        assert!(
+            slid > 1000 && contacts - slid > 1000,
+            "{slid} of {contacts} slid"
         );
     }
 }

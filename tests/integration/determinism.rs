@@ -266,3 +266,81 @@ fn checkpoint_and_restore_continue_bit_identically() {
     let mut c = drum_world(1e7, 1e-5);
     assert!(c.restore(&back).is_err());
 }
+
+#[test]
+fn wall_contacts_in_lanes_agree_with_the_scalar_ones_when_a_chunk_has_many() {
+    // A layer of spheres pressed between a floor and a ceiling, sliding and spinning: two
+    // wall contacts each, so every chunk of 64 particles fills the lanes' batch of wall
+    // contacts more than once. With and without the AVX2 builds: the same bits.
+    let wood = Material {
+        name: "wood".into(),
+        density: 727.0,
+        youngs_modulus: 1e7,
+        poisson_ratio: 0.35,
+    };
+    let steel = Material {
+        name: "steel".into(),
+        ..wood.clone()
+    };
+    let contact = |mu: f64, rolling: f64| Interaction {
+        restitution: 0.6,
+        sliding_friction: mu,
+        rolling: Rolling {
+            coefficient: rolling,
+            unit: RollingUnit::Metres,
+        },
+        tangential_damping: 0.0,
+    };
+    let table = PairTable::new(
+        vec![wood, steel],
+        &[(0, 0, contact(0.3, 1e-5)), (0, 1, contact(0.4, 5e-5))],
+    )
+    .unwrap();
+    let r = 0.004;
+    let plane = |name: &str, z: f64, normal: Vector3<f64>| Wall {
+        name: name.into(),
+        shape: Shape::Plane {
+            point: Vector3::new(0.0, 0.0, z),
+            normal,
+        },
+        material: 1,
+        motion: Motion::FIXED,
+    };
+    let walls = vec![
+        plane("floor", 0.0, Vector3::z()),
+        plane("ceiling", 2.0 * r - 2e-4, -Vector3::z()),
+    ];
+    let mut p = Particles::default();
+    for k in 0..400 {
+        let (ix, iy) = ((k % 20) as f64, (k / 20) as f64);
+        let x = Vector3::new(ix * 0.0085, iy * 0.0085, r - 1e-4);
+        p.push(&table, 0, r * (1.0 + 0.01 * (k % 3) as f64), x);
+        let s = (k * 7919 % 13) as f64 / 13.0 - 0.5;
+        p.velocity[k] = Vector3::new(0.05 * s, -0.03 * s, 0.0);
+        p.angular_velocity[k] = Vector3::new(3.0 * s, 1.0, -2.0 * s);
+    }
+    let run = |avx2: bool| {
+        drumcal::dem::forces::allow_avx2(avx2);
+        let mut w = World::new(
+            p.clone(),
+            walls.clone(),
+            table.clone(),
+            Vector3::new(0.3, 0.0, -9.81),
+            1e-5,
+            WorldSettings::default(),
+        )
+        .unwrap();
+        let result = w.run(3000);
+        drumcal::dem::forces::allow_avx2(true);
+        result.unwrap();
+        w
+    };
+    let (a, b) = (run(true), run(false));
+    let walls_touched = a.contact_count().1;
+    assert!(walls_touched > 700, "{walls_touched} wall contacts");
+    assert!(bits(&a.particles.position) == bits(&b.particles.position));
+    assert!(bits(&a.particles.velocity) == bits(&b.particles.velocity));
+    assert!(bits(&a.particles.angular_velocity) == bits(&b.particles.angular_velocity));
+    assert!(bits(&a.particles.force) == bits(&b.particles.force));
+    assert!(bits(&a.particles.torque) == bits(&b.particles.torque));
+}

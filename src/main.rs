@@ -3,6 +3,13 @@
 use clap::Parser;
 
 fn main() {
+    // A closed pipe (`drumcal verify --json | head`) ends the process quietly, as it does
+    // other Unix tools, instead of a panic in `println!`.
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to the default before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = drumcal::cli::Cli::parse();
     if let Err(e) = drumcal::cli::run(cli) {
         eprintln!("error: {e}");

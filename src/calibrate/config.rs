@@ -44,7 +44,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::experiment::ExperimentManifest;
 use crate::config::material::MaterialFile;
-use crate::config::{ConfigError, read_toml};
+use crate::config::{ConfigError, read_toml, short};
 use crate::drum::geometry::{DrumGeometry, DrumSpec};
 
 /// The four contact parameters a calibration can fit (SPEC 4.3), plus the restitution
@@ -790,13 +790,13 @@ fn resolve_point(
         fill.map(|f| f * 100.0)
     };
     let name = e.name.clone().unwrap_or_else(|| {
-        let f = fill_percent.map_or(format!("N{particles}"), |f| format!("F{f:.0}%"));
+        let f = fill_percent.map_or(format!("N{particles}"), |f| format!("F{}%", short(f)));
         format!("{kind:?} {} {f} {rpm}rpm", geometry.name).to_lowercase()
     });
     let plot = e.plot.clone().unwrap_or_else(|| match kind {
         Measurement::Repose => {
-            let f = fill_percent.map_or(format!("N{particles}"), |f| format!("F{f:.0}%"));
-            format!("repose w{moisture:.0}% {f}")
+            let f = fill_percent.map_or(format!("N{particles}"), |f| format!("F{}%", short(f)));
+            format!("repose w{}% {f}", short(moisture))
         }
         Measurement::Discharge => format!("discharge {}", geometry.name),
     });

@@ -23,7 +23,7 @@ use crate::analysis::StudyPoint;
 use crate::analysis::run::AnalysisSummary;
 use crate::analysis::study_plots;
 use crate::config::material::MaterialFile;
-use crate::config::read_toml;
+use crate::config::{read_toml, short};
 
 fn default_moisture() -> Vec<String> {
     vec!["dry".into(), "wet".into()]
@@ -310,13 +310,6 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
             failed.join("; ")
         )))
     }
-}
-
-/// `v` with at most four decimals and no trailing zeros (10, 12.5, 1.04): run folder names.
-fn short(v: f64) -> String {
-    let s = format!("{v:.4}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    s.to_string()
 }
 
 /// The scenario file of run `r`.

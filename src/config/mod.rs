@@ -9,6 +9,14 @@ use std::path::Path;
 
 use thiserror::Error;
 
+/// A number for a name or a label: up to 4 decimals, trailing zeros dropped (`10`, `0.3`,
+/// `1.04`), so that values that differ in the first decimals get different names.
+pub fn short(v: f64) -> String {
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
+
 /// A configuration error, with the file it came from.
 #[derive(Debug, Error, Clone, PartialEq)]
 #[error("{file}: {message}")]

@@ -19,20 +19,16 @@ pub const POINT_COLOUR: Rgb<u8> = Rgb([255, 30, 30]);
 /// Fitted line colour (green).
 pub const LINE_COLOUR: Rgb<u8> = Rgb([40, 255, 40]);
 
-/// The overlay file for `photo` in `dir`: `<dir>/<photo stem>_overlay.png`.
-pub fn overlay_path(dir: &Path, photo: &Path) -> PathBuf {
-    dir.join(format!("{}_overlay.png", stem(photo)))
-}
-
 fn stem(photo: &Path) -> String {
     photo
         .file_stem()
         .map_or_else(|| "photo".into(), |s| s.to_string_lossy().into_owned())
 }
 
-/// The overlay files of a batch of `photos`: [`overlay_path`], except that photos whose names
-/// would collide (`a/photo_000.jpg`, `b/photo_000.jpg`) are named after their folder too
-/// (`a_photo_000_overlay.png`), and a name still taken gets a number (`_2`, `_3`, ...).
+/// The overlay files of a batch of `photos`: `<dir>/<photo stem>_overlay.png`, except that
+/// photos whose names would collide (`a/photo_000.jpg`, `b/photo_000.jpg`) are named after
+/// their folder too (`a_photo_000_overlay.png`), and a name still taken gets a number (`_2`,
+/// `_3`, ...).
 pub fn overlay_paths(dir: &Path, photos: &[PathBuf]) -> Vec<PathBuf> {
     let with_folder = |p: &Path| {
         let folder = p

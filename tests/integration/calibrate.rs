@@ -451,3 +451,40 @@ fn a_search_that_has_closed_in_on_its_best_stops_before_its_budget() {
     assert_ne!(code, 0, "{stdout}");
     assert!(stderr.contains("x_tolerance = 0.7"), "{stderr}");
 }
+
+#[test]
+fn point_and_plot_names_keep_the_decimals_of_fill_and_moisture() {
+    // A fill of 0.3 % and a moisture of 18.5 % were named "f0%" and "w18%" (rounded), so two
+    // points could share a name.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("names.toml");
+    let experiment = |fill: f64| {
+        format!(
+            "[[experiment]]\n{DRUM}\nfill = {fill}\nrpm = 2.5\nmoisture_percent = 18.5\n\
+             measured = {{ mean_deg = 30.0 }}\n"
+        )
+    };
+    std::fs::write(
+        &path,
+        format!(
+            "material = \"dry\"\n{}{}[parameters]\n\
+             sliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n",
+            experiment(0.003),
+            experiment(0.004)
+        ),
+    )
+    .unwrap();
+    let cal = Calibration::load(&path).unwrap();
+    let names: Vec<(&str, &str)> = cal
+        .points
+        .iter()
+        .map(|p| (p.name.as_str(), p.plot.as_str()))
+        .collect();
+    assert_eq!(
+        names,
+        [
+            ("repose 0l+0i f0.3% 2.5rpm", "repose w18.5% F0.3%"),
+            ("repose 0l+0i f0.4% 2.5rpm", "repose w18.5% F0.4%")
+        ]
+    );
+}

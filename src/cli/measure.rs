@@ -240,13 +240,20 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             if photo.json {
                 println!("{}", batch.to_json());
             } else {
+                // The file column as wide as the longest name (at least 40).
+                let w = batch
+                    .report
+                    .images
+                    .iter()
+                    .map(|i| i.file.chars().count())
+                    .fold(40, usize::max);
                 println!(
-                    "{:<40} {:>10} {:>7} {:>12}",
+                    "{:<w$} {:>10} {:>7} {:>12}",
                     "file", "angle_deg", "points", "residual_px"
                 );
                 for i in &batch.report.images {
                     println!(
-                        "{:<40} {:>10.2} {:>7} {:>12.2}",
+                        "{:<w$} {:>10.2} {:>7} {:>12.2}",
                         i.file, i.angle_deg, i.points, i.residual_px
                     );
                 }

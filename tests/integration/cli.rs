@@ -302,8 +302,10 @@ fn bench_json_and_its_scaling_mode() {
     assert_eq!(get("particles"), particles);
     let (one, copies, parallel) = (get("one_thread"), get("copies"), get("parallel"));
     assert!(one > 0.0 && copies > 0.0 && parallel > 0.0, "{stdout}");
+    // A ratio of two timings of a loop on two cores (about 2): other tests running beside
+    // it on this machine can slow either side, so only its sanity is checked.
     let compute = get("compute_speedup");
-    assert!(compute > 0.0 && compute < 2.5, "{stdout}");
+    assert!(compute > 0.0 && compute < 10.0, "{stdout}");
     let close = |a: f64, b: f64| (a - b).abs() < 1e-9 * b.abs();
     assert!(close(get("copies_speedup"), copies / one), "{stdout}");
     assert!(close(get("parallel_speedup"), parallel / one), "{stdout}");

@@ -794,8 +794,8 @@ impl GatherShared<'_> {
         );
         let gather_start = part(&inp.nb.gather_start, lo, len + 1);
         let wall_start = part(&inp.nb.wall_start, lo, len + 1);
-        // With lanes: per particle of the batch its wall contacts' count, overflow and
-        // worst overlap ratio, and the batch's next contact.
+        // With lanes: per particle of the batch its wall contacts (`ParticleWalls`), and the
+        // batch's next contact.
         #[cfg(target_arch = "x86_64")]
         let mut walls = [ParticleWalls::default(); GATHER_CHUNK];
         #[cfg(target_arch = "x86_64")]
@@ -846,30 +846,9 @@ impl GatherShared<'_> {
                 if let Some(batch) = batch.as_deref() {
                     lanes = true;
                     if w0 < w1 {
-                        let ParticleWalls { count, beyond } = walls[k - k0];
-                        let count = count as usize;
-                        let h = &mut hist[k];
-                        for e in 0..count {
-                            use pair_kernel_avx2::wall_row::{FORCE, RATIO, SPRING, TORQUE};
-                            let c = next + e;
-                            f += batch.vector(FORCE, c);
-                            t += batch.vector(TORQUE, c);
-                            worst = worst.max(batch.q[RATIO][c]);
-                            h.keys[e] = batch.key[c];
-                            h.springs[e] = batch.vector(SPRING, c);
-                        }
-                        // The contacts past the most a history keeps: the step fails.
-                        if let Some(b) = beyond {
-                            overflow = true;
-                            worst = worst.max(b);
-                        }
-                        // Entries past the length stay zero.
-                        for e in count..h.len as usize {
-                            h.keys[e] = 0;
-                            h.springs[e] = Vector3::zeros();
-                        }
-                        h.len = count as u8;
-                        next += count;
+                        let c = walls[k - k0];
+                        overflow = c.add(batch, next, &mut hist[k], &mut f, &mut t, &mut worst);
+                        next += c.count as usize;
                     }
                 }
                 if w0 < w1 && !lanes {
@@ -982,6 +961,46 @@ impl GatherPart<'_> {
 struct ParticleWalls {
     count: u8,
     beyond: Option<f64>,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl ParticleWalls {
+    /// As `wall_contacts` does for one particle, from the resolved batch whose columns from
+    /// `first` are its contacts: adds their forces and torques to `f` and `t` and their
+    /// overlap ratios to `worst`, and replaces its history `h`. Returns whether it had more
+    /// contacts than a history keeps.
+    #[inline(always)]
+    fn add(
+        &self,
+        batch: &pair_kernel_avx2::WallLanes,
+        first: usize,
+        h: &mut WallHistory,
+        f: &mut Vector3<f64>,
+        t: &mut Vector3<f64>,
+        worst: &mut f64,
+    ) -> bool {
+        use pair_kernel_avx2::wall_row::{FORCE, RATIO, SPRING, TORQUE};
+        let count = self.count as usize;
+        for e in 0..count {
+            let c = first + e;
+            *f += batch.vector(FORCE, c);
+            *t += batch.vector(TORQUE, c);
+            *worst = worst.max(batch.q[RATIO][c]);
+            h.keys[e] = batch.key[c];
+            h.springs[e] = batch.vector(SPRING, c);
+        }
+        // The contacts past the most a history keeps: the step fails.
+        if let Some(b) = self.beyond {
+            *worst = worst.max(b);
+        }
+        // Entries past the length stay zero.
+        for e in count..h.len as usize {
+            h.keys[e] = 0;
+            h.springs[e] = Vector3::zeros();
+        }
+        h.len = count as u8;
+        self.beyond.is_some()
+    }
 }
 
 #[cfg(target_arch = "x86_64")]

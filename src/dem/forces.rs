@@ -64,22 +64,23 @@ pub struct PairSlot {
     pub torque: Vector3<f64>,
 }
 
-/// Overlap of particles i and j over the smaller radius, 0 when they do not touch: the very
-/// operations of the pair stage, so the blow-up guard's slow path sees the stage's values.
-pub fn pair_overlap_ratio(p: &Particles, i: usize, j: usize) -> f64 {
+/// Overlap of particles i and j, m, 0 when they do not touch: the very operations of the
+/// pair stage (which reports the deepest to the blow-up guard).
+pub fn pair_overlap(p: &Particles, i: usize, j: usize) -> f64 {
     let d = p.position[i] - p.position[j];
-    let (ri, rj) = (p.radius[i], p.radius[j]);
-    let sum = ri + rj;
+    let sum = p.radius[i] + p.radius[j];
     let d2 = d.norm_squared();
-    if d2 < sum * sum {
-        (sum - d2.sqrt()) / ri.min(rj)
-    } else {
-        0.0
-    }
+    if d2 < sum * sum { sum - d2.sqrt() } else { 0.0 }
+}
+
+/// Overlap of particles i and j over the smaller radius, 0 when they do not touch (the
+/// blow-up guard's slow path, from the pair stage's overlap).
+pub fn pair_overlap_ratio(p: &Particles, i: usize, j: usize) -> f64 {
+    pair_overlap(p, i, j) / p.radius[i].min(p.radius[j])
 }
 
 /// Per particle, the largest overlap ratio of its pairs (the guard's slow path, run only
-/// when the pair stage reported a ratio above the limit).
+/// when the pair stage reported an overlap that may be past the limit).
 fn pair_overlap_ratios(p: &Particles, nb: &Neighbours) -> Vec<f64> {
     let mut worst = vec![0.0_f64; p.len()];
     for &[i, j] in &nb.pairs {
@@ -169,7 +170,9 @@ fn first(a: Option<Fault>, b: Option<Fault>) -> Option<Fault> {
 }
 
 /// Stage 1: every candidate pair's contact, independently; each pair writes its two sides
-/// into the slots its particles read in stage 2.
+/// into the slots its particles read in stage 2. Returns the deepest overlap of a touching
+/// pair, m (0 when none touches): when it is past the overlap limit times the smallest
+/// radius, stage 2 works out each particle's overlap ratios (`pair_overlap_ratios`).
 pub fn pair_forces(
     p: &Particles,
     table: &PairTable,
@@ -193,7 +196,7 @@ pub fn pair_forces(
     let old_order = Parts::new(&mut nb.eval_order[..m]);
     let new_order = Parts::new(&mut nb.eval_next[..m]);
     let near_len = Parts::new(&mut nb.near_len[..chunks]);
-    let worst = MaxF64::new();
+    let deepest = MaxF64::new();
     // Chunk c: the pairs (i, j) of the particles i of gather chunk c, so that a thread of a
     // team computes the pairs of the particles it gathers (the pairs are sorted by i).
     let first_pair = |i: usize| pairs.partition_point(|&[a, _]| (a as usize) < i);
@@ -235,10 +238,10 @@ pub fn pair_forces(
             Err(table) => chunk.dispatch(table, springs, lists),
         };
         *near = n as u32;
-        worst.put(w);
+        deepest.put(w);
     });
     std::mem::swap(&mut nb.eval_order, &mut nb.eval_next);
-    worst.get()
+    deepest.get()
 }
 
 /// Particles per chunk of the gather stage (and whose pairs make a chunk of the pair stage):
@@ -321,7 +324,7 @@ impl PairChunk<'_> {
 
     /// The contact law over the candidates `ks[..count]` (indices in the chunk): writes their
     /// slots and springs (zeros for a pair that turns out apart), puts each in the new lists
-    /// and raises `worst` to the touching ones' overlap ratios.
+    /// and raises `deepest` to the touching ones' overlaps.
     #[inline(always)]
     fn law(
         &self,
@@ -330,7 +333,7 @@ impl PairChunk<'_> {
         ks: &[usize; LANES],
         count: usize,
         place: &mut Placer,
-        worst: &mut f64,
+        deepest: &mut f64,
     ) {
         let (out, slot_of) = (self.out, &self.slot_of[..self.pairs.len()]);
         candidate_pairs(
@@ -342,10 +345,14 @@ impl PairChunk<'_> {
             ks,
             count,
             self.dt,
-            |k, touching, a, b, ratio| {
-                // An apart pair's slots are zero and its ratio negative.
+            |k, touching, a, b, overlap| {
+                // An apart pair's slots are zero and its overlap negative.
                 place.put(k as u32, touching);
-                *worst = if ratio > *worst { ratio } else { *worst };
+                *deepest = if overlap > *deepest {
+                    overlap
+                } else {
+                    *deepest
+                };
                 out.write(slot_of[k][0], a);
                 out.write(slot_of[k][1], b);
             },
@@ -365,7 +372,7 @@ impl PairChunk<'_> {
         springs: &mut [Vector3<f64>],
         cands: &[u32],
         place: &mut Placer,
-        worst: &mut f64,
+        deepest: &mut f64,
     ) {
         use pair_kernel_avx2::{WIDE, candidate_pairs as candidate_pairs_avx2};
         let out = self.out;
@@ -373,9 +380,13 @@ impl PairChunk<'_> {
             slots: out.0,
             len: out.1,
             slot_of: &self.slot_of[..self.pairs.len()],
-            placed: |k, touching, ratio| {
+            placed: |k, touching, overlap| {
                 place.put(k as u32, touching);
-                *worst = if ratio > *worst { ratio } else { *worst };
+                *deepest = if overlap > *deepest {
+                    overlap
+                } else {
+                    *deepest
+                };
             },
         };
         for group in cands.chunks(WIDE) {
@@ -405,8 +416,8 @@ impl PairChunk<'_> {
     /// and only the touching ones go to the law. A pair that separates writes its zero slots
     /// and spring once; one that stays apart writes nothing (its slots already hold zeros).
     /// Each pair goes to the front (touching) or the back (apart) of the new lists. Which lane
-    /// or list a pair is in never changes its values. Returns the largest overlap over the
-    /// smaller radius (for the blow-up guard) and the number of touching pairs.
+    /// or list a pair is in never changes its values. Returns the deepest overlap, m (for
+    /// the blow-up guard: no division per pair), and the number of touching pairs.
     #[inline(always)]
     fn run<const AVX2: bool>(
         &self,
@@ -421,7 +432,7 @@ impl PairChunk<'_> {
         assert!(old.len() == m && new.len() == m && near <= m);
         let n = p.len();
         let (position, radius) = (&p.position[..n], &p.radius[..n]);
-        let mut worst = 0.0_f64;
+        let mut deepest = 0.0_f64;
         let mut place = Placer {
             new,
             front: 0,
@@ -461,17 +472,17 @@ impl PairChunk<'_> {
         if AVX2 {
             laws = false;
             // SAFETY: `AVX2` is set only by `run_avx2`, run where the CPU has AVX2.
-            unsafe { self.laws_avx2(params, springs, &old[..cands], &mut place, &mut worst) };
+            unsafe { self.laws_avx2(params, springs, &old[..cands], &mut place, &mut deepest) };
         }
         if laws {
             for group in old[..cands].chunks(LANES) {
                 let ks: [usize; LANES] =
                     std::array::from_fn(|l| group[l.min(group.len() - 1)] as usize);
-                self.law(params, springs, &ks, group.len(), &mut place, &mut worst);
+                self.law(params, springs, &ks, group.len(), &mut place, &mut deepest);
             }
         }
         debug_assert_eq!(place.front, place.back, "every pair placed once");
-        (worst, place.front)
+        (deepest, place.front)
     }
 }
 
@@ -533,8 +544,8 @@ pub struct GatherInput<'a> {
     pub half_kick: f64,
     /// Overlap over radius above which the step fails.
     pub max_overlap_ratio: f64,
-    /// The largest pair overlap ratio stage 1 found (its return value).
-    pub pair_worst: f64,
+    /// The deepest pair overlap stage 1 found (its return value), m.
+    pub pair_deepest: f64,
     /// Also apply the next step's opening half kick and drift (the arithmetic of
     /// [`kick_drift`], fused into this pass), leaving velocities at the half step. The
     /// particles' force and torque are then not written (48 bytes a particle less per step):
@@ -885,7 +896,9 @@ impl GatherShared<'_> {
                     if (xn.x + xn.y + xn.z).is_finite() {
                         position[k] = xn;
                     }
-                    moved = moved.max((xn - reference[k]).norm_squared());
+                    // `f64::max` without its NaN handling (a NaN is dropped here as there).
+                    let d2 = (xn - reference[k]).norm_squared();
+                    moved = if d2 > moved { d2 } else { moved };
                 } else {
                     vel[k] = vn;
                     omg[k] = wn;
@@ -894,33 +907,39 @@ impl GatherShared<'_> {
                     frc[k] = f;
                     trq[k] = t;
                 }
-                if fault.is_none() {
-                    // A sum is finite only when every term is.
-                    let sum = vn.x + vn.y + vn.z + wn.x + wn.y + wn.z + x.x + x.y + x.z;
-                    let reason = if !sum.is_finite() {
-                        Some("has a non-finite position or velocity".to_string())
-                    } else if worst > inp.max_overlap_ratio {
-                        Some(format!(
-                            "overlaps a neighbour or wall by {:.1} % of its radius (limit {:.1} %)",
-                            100.0 * worst,
-                            100.0 * inp.max_overlap_ratio
-                        ))
-                    } else if overflow {
-                        Some(format!(
-                            "touches more than {MAX_WALL_CONTACTS} wall features at once"
-                        ))
-                    } else {
-                        None
-                    };
-                    fault = reason.map(|reason| Fault {
+                // A sum is finite only when every term is (summed as a tree: a short chain
+                // at the end of each particle's work, which the next particle's waits behind).
+                let s = (vn + wn) + x;
+                let finite = ((s.x + s.y) + s.z).is_finite();
+                if (!finite | (worst > inp.max_overlap_ratio) | overflow) && fault.is_none() {
+                    fault = Some(Fault {
                         particle: i,
-                        reason,
+                        reason: fault_reason(finite, worst, inp.max_overlap_ratio, overflow),
                     });
                 }
             }
             k0 = k1;
         }
         (fault, moved)
+    }
+}
+
+/// Why a particle fails the step (out of line: formatting a message is rare).
+#[cold]
+#[inline(never)]
+fn fault_reason(finite: bool, worst: f64, max_overlap_ratio: f64, overflow: bool) -> String {
+    if !finite {
+        "has a non-finite position or velocity".to_string()
+    } else if worst > max_overlap_ratio {
+        format!(
+            "overlaps a neighbour or wall by {:.1} % of its radius (limit {:.1} %)",
+            100.0 * worst,
+            100.0 * max_overlap_ratio
+        )
+    } else if overflow {
+        format!("touches more than {MAX_WALL_CONTACTS} wall features at once")
+    } else {
+        unreachable!("a particle that fails the step has a reason")
     }
 }
 
@@ -1027,8 +1046,8 @@ pub fn gather_walls_kick(
 ) -> (Option<Fault>, f64) {
     // Pair overlaps per particle only when some pair is past the limit: the slots do not
     // carry them, so the common step reads 48 bytes per slot instead of 56.
-    let pair_ratios =
-        (inp.pair_worst > inp.max_overlap_ratio).then(|| pair_overlap_ratios(p, inp.nb));
+    let pair_ratios = (inp.pair_deepest > inp.max_overlap_ratio * inp.nb.min_radius)
+        .then(|| pair_overlap_ratios(p, inp.nb));
     let Particles {
         position,
         velocity,
@@ -1382,6 +1401,50 @@ mod tests {
             }
             Err(e) => panic!("unexpected error {e}"),
             Ok(_) => panic!("a 40 % overlap must fail the step"),
+        }
+    }
+
+    /// The pair stage reports only the deepest overlap in metres; the guard compares it with
+    /// the limit times the smallest radius, and only then works out the ratios. So a deep
+    /// overlap of two large particles beside a small one is looked at but passes, and the
+    /// same depth between a large and a small particle fails (at 40 % of the small radius).
+    #[test]
+    fn the_overlap_guard_judges_each_pair_by_its_smaller_radius_in_a_mixed_bed() {
+        use crate::dem::world::{SimError, World, WorldSettings};
+        let run = |small_partner: bool| {
+            let table = crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0);
+            let mut p = Particles::default();
+            let (big, small, depth) = (0.01, 0.002, 0.0008);
+            // A large pair overlapping by 8 % of its radius, 40 % of the small radius.
+            p.push(&table, 0, big, Vector3::new(0.0, 0.0, 0.0));
+            let partner = if small_partner { small } else { big };
+            p.push(
+                &table,
+                0,
+                partner,
+                Vector3::new(big + partner - depth, 0.0, 0.0),
+            );
+            // The small particle, alone (or the partner's twin, far away).
+            p.push(&table, 0, small, Vector3::new(0.1, 0.0, 0.0));
+            World::new(
+                p,
+                Vec::new(),
+                table,
+                Vector3::zeros(),
+                1e-7,
+                WorldSettings::default(),
+            )
+        };
+        assert!(run(false).is_ok(), "8 % of the radius is within the limit");
+        match run(true) {
+            Err(SimError::BlowUp {
+                particle, reason, ..
+            }) => {
+                assert_eq!(particle, 0, "the pair's first particle: {reason}");
+                assert!(reason.contains("by 40.0 %"), "{reason}");
+            }
+            Err(e) => panic!("unexpected error {e}"),
+            Ok(_) => panic!("40 % of the small radius must fail the step"),
         }
     }
 }

@@ -75,6 +75,9 @@ pub struct Neighbours {
     pub walls: Vec<u16>,
     /// Number of list builds so far.
     pub builds: u64,
+    /// The smallest particle radius, m (found at the build, like `single_material`), for the
+    /// blow-up guard's bound on the overlap ratio.
+    pub min_radius: f64,
     reference: Vec<Vector3<f64>>,
     wall_angles: Vec<f64>,
     // Scratch kept between builds so a rebuild allocates only when the system grows.
@@ -132,6 +135,7 @@ impl Neighbours {
         self.build_pairs(team, particles);
         self.build_walls(team, particles, walls);
         self.single_material = super::pair_kernel::single_material(particles);
+        self.min_radius = particles.min_radius();
         self.reference.clear();
         self.reference.extend_from_slice(&particles.position);
         self.wall_angles.clear();

@@ -194,9 +194,9 @@ pub(crate) fn checked_group<const N: usize>(
 /// and `springs`; `count <= LANES`, the lanes past it repeat lane 0 and are dropped). A pair
 /// touches when its centres are closer than the sum of its radii (the test of
 /// `forces::sort_block`, on the same operands). A touching pair's spring is updated and its
-/// two slots and its overlap over the smaller radius go to
-/// `write(k, true, slot_i, slot_j, overlap_ratio)`; an apart pair's spring is set to zero and
-/// it calls `write(k, false, zero slot, zero slot, negative ratio)`.
+/// two slots and its overlap (m) go to `write(k, true, slot_i, slot_j, overlap)`; an apart
+/// pair's spring is set to zero and it calls `write(k, false, zero slot, zero slot, negative
+/// overlap)`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn candidate_pairs(
@@ -323,7 +323,6 @@ pub fn candidate_pairs(
     // forces::pair_contact
     let force = n.scale(&normal_force).add(&tangential);
     let lever = n.cross(&tangential);
-    let overlap_ratio = lanes(|l| overlap[l] / ri[l].min(rj[l]));
     let torque_i = rolling.sub(&lever.scale(&ri));
     let torque_j = rolling.map(|x, _| -x).sub(&lever.scale(&rj));
     // An apart lane's values are not numbers: zeros instead, by selects (not branches).
@@ -350,7 +349,7 @@ pub fn candidate_pairs(
                 force: -f,
                 torque: torque_j.get(l),
             },
-            overlap_ratio[l],
+            overlap[l],
         );
     }
 }
@@ -359,7 +358,7 @@ pub fn candidate_pairs(
 pub(crate) mod tests {
     use super::*;
     use crate::dem::contact::{ContactPoint, resolve};
-    use crate::dem::forces::pair_overlap_ratio;
+    use crate::dem::forces::pair_overlap;
     use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
     use rand_xoshiro::Xoshiro256PlusPlus;
     use rand_xoshiro::rand_core::{RngCore, SeedableRng};
@@ -410,7 +409,7 @@ pub(crate) mod tests {
                 force: -f.force,
                 torque: -f.rolling - lever * rj,
             },
-            pair_overlap_ratio(p, i, j),
+            pair_overlap(p, i, j),
         )
     }
 
@@ -504,15 +503,15 @@ pub(crate) mod tests {
                     &ks,
                     count,
                     2e-5,
-                    |k, touching, a, b, ratio| got[k] = Some((touching, a, b, ratio)),
+                    |k, touching, a, b, overlap| got[k] = Some((touching, a, b, overlap)),
                 );
                 for l in 0..LANES {
                     let mut s = springs[l];
-                    let (a, b, ratio) =
+                    let (a, b, overlap) =
                         one_contact(&p, tab, 2 * l, 2 * l + 1, &statics[l], &mut s, 2e-5);
                     if apart == Some(l) {
-                        let (touching, ga, gb, got_ratio) = got[l].expect("written");
-                        assert!(!touching && got_ratio < 0.0, "case {case} lane {l} apart");
+                        let (touching, ga, gb, got_overlap) = got[l].expect("written");
+                        assert!(!touching && got_overlap < 0.0, "case {case} lane {l} apart");
                         assert_eq!((ga, gb), (PairSlot::default(), PairSlot::default()));
                         assert_eq!(
                             lane_springs[l],
@@ -520,9 +519,9 @@ pub(crate) mod tests {
                             "an apart spring is reset"
                         );
                     } else if l < count {
-                        let (touching, ga, gb, got_ratio) = got[l].expect("written");
-                        assert!(touching && ratio > 0.0, "case {case} lane {l} touches");
-                        assert_eq!(got_ratio.to_bits(), ratio.to_bits(), "overlap ratio");
+                        let (touching, ga, gb, got_overlap) = got[l].expect("written");
+                        assert!(touching && overlap > 0.0, "case {case} lane {l} touches");
+                        assert_eq!(got_overlap.to_bits(), overlap.to_bits(), "overlap");
                         assert_eq!(bits(&ga), bits(&a), "case {case} lane {l} side i");
                         assert_eq!(bits(&gb), bits(&b), "case {case} lane {l} side j");
                         assert_eq!(lane_springs[l].map(f64::to_bits), s.map(f64::to_bits));

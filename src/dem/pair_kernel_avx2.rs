@@ -361,7 +361,8 @@ pub struct Out<'a, F: FnMut(usize, bool, f64)> {
     pub len: usize,
     /// Slot indices of each pair, sides i and j.
     pub slot_of: &'a [[u32; 2]],
-    /// `placed(k, touching, overlap_ratio)`, for each lane below `count` in order.
+    /// `placed(k, touching, overlap)` (m, negative where apart), for each lane below
+    /// `count` in order.
     pub placed: F,
 }
 
@@ -405,7 +406,7 @@ pub struct Head {
     ri: D,
     rj: D,
     touches: D,
-    overlap_ratio: D,
+    overlap: D,
     sqrt_r_delta: D,
     m_eff: D,
     g_star: D,
@@ -496,7 +497,7 @@ pub fn head(
         ri,
         rj,
         touches,
-        overlap_ratio: div(overlap, both!(_mm256_min_pd, ri, rj)),
+        overlap,
         sqrt_r_delta: law.sqrt_r_delta,
         m_eff,
         g_star: coefficients.g_star,
@@ -695,8 +696,7 @@ impl Head {
         dt: f64,
         out: &mut Out<'_, F>,
     ) {
-        let (ks, count, touches, overlap_ratio) =
-            (self.ks, self.count, self.touches, self.overlap_ratio);
+        let (ks, count, touches, overlap) = (self.ks, self.count, self.touches, self.overlap);
         let m = out.slot_of.len();
         let (springs, slot_of) = (&mut springs[..m], out.slot_of);
         for &k in &ks {
@@ -732,7 +732,7 @@ impl Head {
                 side_i.store(l, out.slots.add(a));
                 side_j.store(l, out.slots.add(b));
             }
-            (out.placed)(k, touching & (1 << l) != 0, lane(overlap_ratio, l));
+            (out.placed)(k, touching & (1 << l) != 0, lane(overlap, l));
         }
     }
 }
@@ -918,7 +918,7 @@ pub fn wall_laws(b: &mut WallLanes, dt: f64) {
             ri: contact.r_eff,
             rj: contact.r_eff,
             touches: all,
-            overlap_ratio: splat(0.0),
+            overlap: splat(0.0),
             sqrt_r_delta: law.sqrt_r_delta,
             m_eff: contact.m_eff,
             g_star: coefficients.g_star,
@@ -1029,10 +1029,10 @@ mod tests {
                     &ks,
                     count,
                     2e-5,
-                    |k, t, a, b, ratio| {
+                    |k, t, a, b, overlap| {
                         want_slots[slot_of[k][0] as usize] = a;
                         want_slots[slot_of[k][1] as usize] = b;
-                        want.push((k, t, ratio.to_bits()));
+                        want.push((k, t, overlap.to_bits()));
                     },
                 );
                 for uniform_params in [false, true] {
@@ -1043,7 +1043,7 @@ mod tests {
                         slots: got_slots.as_mut_ptr(),
                         len: got_slots.len(),
                         slot_of: &slot_of,
-                        placed: |k, t, ratio: f64| got.push((k, t, ratio.to_bits())),
+                        placed: |k, t, overlap: f64| got.push((k, t, overlap.to_bits())),
                     };
                     // SAFETY: AVX2 checked above; `slots` is got_slots, alive and unshared.
                     unsafe {

@@ -307,7 +307,7 @@ impl World {
     ) -> Result<f64, SimError> {
         let t0 = Instant::now();
         // Pairs: geometry + law, one independent slot each.
-        let pair_worst = forces::pair_forces(
+        let pair_deepest = forces::pair_forces(
             &self.particles,
             &self.table,
             &mut self.neighbours,
@@ -327,7 +327,7 @@ impl World {
             dt,
             half_kick,
             max_overlap_ratio: self.settings.max_overlap_ratio,
-            pair_worst,
+            pair_deepest,
             fuse_next,
         };
         let (fault, moved) =

@@ -291,12 +291,13 @@ pub fn candidate_pairs(
     let limit = lanes(|l| pp[l].sliding_friction * normal_force[l]);
     let f2 = force.dot(&force);
     let slide = |l: usize| f2[l] > limit[l] * limit[l];
-    // The Coulomb cut (a root and four divisions) only when some lane slides; otherwise both
+    // The Coulomb cut (a root and two divisions) only when some lane slides; otherwise both
     // selects below would take the elastic side in every lane anyway.
     let (tangential, spring) = if (0..LANES).any(slide) {
         let cut = lanes(|l| limit[l] / f2[l].sqrt());
         let limited = force.map(|x, l| if f2[l] > 0.0 { x * cut[l] } else { x });
-        let slipped = limited.add(&v_t.scale(&eta_t)).map(|x, l| -x / k_t[l]);
+        let inv_k = lanes(|l| -1.0 / k_t[l]);
+        let slipped = limited.add(&v_t.scale(&eta_t)).map(|x, l| x * inv_k[l]);
         (
             V::select(slide, &limited, &force),
             V::select(slide, &slipped, &spring),
@@ -310,12 +311,13 @@ pub fn candidate_pairs(
     let w = sqrt(&w_rel.dot(&w_rel));
     let coef = lanes(|l| {
         let full = arm[l] * normal_force[l];
-        let stop = if inv_inertia_sum[l] > 0.0 {
-            w[l] / (dt * inv_inertia_sum[l])
+        let a = dt * inv_inertia_sum[l];
+        let (size, over) = if full * a < w[l] {
+            (full, w[l])
         } else {
-            f64::INFINITY
+            (1.0, a)
         };
-        -(full.min(stop) / w[l])
+        -(size / over)
     });
     let rolls = |l: usize| arm[l] != 0.0 && w[l] != 0.0;
     let rolling = w_rel.map(|x, l| if rolls(l) { x * coef[l] } else { 0.0 });

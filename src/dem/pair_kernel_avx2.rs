@@ -166,16 +166,6 @@ fn max_of_number(a: D, b: D) -> D {
     both!(_mm256_max_pd, a, b)
 }
 
-/// Per lane `a.min(b)`: the other where one is NaN.
-#[target_feature(enable = "avx2")]
-#[inline]
-fn min(a: D, b: D) -> D {
-    let unordered = D(std::array::from_fn(|h| {
-        _mm256_cmp_pd::<_CMP_UNORD_Q>(b.0[h], b.0[h])
-    }));
-    select(unordered, a, both!(_mm256_min_pd, a, b))
-}
-
 impl V {
     /// The vectors at `ptr[l]` (three consecutive `f64` each): x and y as two two-lane loads
     /// unpacked, z lane by lane.
@@ -575,12 +565,12 @@ fn law_head(c: &Contact, k: &Coefficients, dt: f64) -> LawHead {
     let w_rel = c.w_rel;
     let w = sqrt(w_rel.dot(w_rel));
     let full = mul(arm, normal_force);
-    let stop = select(
-        gt(c.inv_inertia_sum, zero),
-        div(w, mul(splat(dt), c.inv_inertia_sum)),
-        splat(f64::INFINITY),
-    );
-    let coef = neg(div(min(full, stop), w));
+    let a = mul(splat(dt), c.inv_inertia_sum);
+    let below_stop = lt(mul(full, a), w);
+    let coef = neg(div(
+        select(below_stop, full, splat(1.0)),
+        select(below_stop, w, a),
+    ));
     let rolls = and(ne(arm, zero), ne(w, zero));
     let rolling = w_rel.scale(coef).keep(rolls);
     LawHead {
@@ -658,7 +648,8 @@ macro_rules! tail {
         let (tangential, spring) = if mask(slide) != 0 {
             let cut = div(limit, sqrt(f2));
             let limited = V::select(gt(f2, zero), force.scale(cut), force);
-            let slipped = limited.add(v_t.scale(eta_t)).map(|x| div(neg(x), k_t));
+            let inv_k = div(splat(-1.0), k_t);
+            let slipped = limited.add(v_t.scale(eta_t)).map(|x| mul(x, inv_k));
             (
                 V::select(slide, limited, force),
                 V::select(slide, slipped, spring),

@@ -57,7 +57,8 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
     let photos = std::fs::read_dir(lab.join("photos")).unwrap().count();
     assert_eq!(photos, 11, "1.0 s of frames every 0.1 s, both ends");
 
-    // The calibration reads only the manifest and its photos.
+    // The calibration reads only the manifest and its photos. It spends its whole budget
+    // (`x_tolerance = 0`: no early stop), so that the re-run below has every evaluation to reuse.
     let cal_path = root.join("fit.toml");
     std::fs::write(
         &cal_path,
@@ -65,7 +66,7 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
             "name = \"fit\"\nmaterial = \"dry\"\n[[experiment]]\nmanifest = \
              \"experiments/p1/manifest.toml\"\n{DRUM}\nfill = 0.2\n[parameters]\n\
              sliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n[solver]\nevaluations = 14\n\
-             initial_points = 4\nsensitivity = false\n{SIM}"
+             initial_points = 4\nsensitivity = false\nx_tolerance = 0.0\n{SIM}"
         ),
     )
     .unwrap();

@@ -29,11 +29,11 @@ pub fn constant_torque(
     if arm == 0.0 || w == 0.0 {
         return Vector3::zeros();
     }
+    // The torque's size over w: full / w, or stop / w = 1 / (dt * inv_inertia_sum) where the
+    // stop torque w / (dt * inv_inertia_sum) is the smaller (full * a >= w; never where
+    // inv_inertia_sum = 0: nothing stops an infinite inertia). One division either way.
     let full = arm * normal.force;
-    let stop = if inv_inertia_sum > 0.0 {
-        w / (dt * inv_inertia_sum)
-    } else {
-        f64::INFINITY
-    };
-    -(full.min(stop) / w) * w_rel
+    let a = dt * inv_inertia_sum;
+    let (size, over) = if full * a < w { (full, w) } else { (1.0, a) };
+    -(size / over) * w_rel
 }

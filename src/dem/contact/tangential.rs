@@ -59,7 +59,8 @@ pub fn spring_coulomb(
         if f2 > 0.0 {
             force *= limit / f2.sqrt();
         }
-        *spring = -(force + eta_t * v_t) / k_t;
+        // The spring that gives the cut force: one division, then products.
+        *spring = (force + eta_t * v_t) * (-1.0 / k_t);
     }
     force
 }

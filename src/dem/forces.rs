@@ -573,6 +573,40 @@ fn sum_slots(gravity: Vector3<f64>, slots: &[PairSlot]) -> (Vector3<f64>, Vector
     )
 }
 
+/// `sum_slots` in AVX2 registers: force and torque x of a slot in one four-lane add, torque y
+/// and z in one two-lane add (the compiler's packing of `sum_slots` takes four adds). Each
+/// component is summed in slot order from the same start, so the bits are `sum_slots`'s.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn sum_slots_avx2(gravity: Vector3<f64>, slots: &[PairSlot]) -> (Vector3<f64>, Vector3<f64>) {
+    use std::arch::x86_64::*;
+    let mut head = _mm256_set_pd(0.0, gravity.z, gravity.y, gravity.x);
+    let mut tail = _mm_setzero_pd();
+    for s in slots {
+        let at = (s as *const PairSlot).cast::<f64>();
+        // SAFETY: a PairSlot is six consecutive f64 (repr(C)): force, then torque.
+        unsafe {
+            head = _mm256_add_pd(head, _mm256_loadu_pd(at));
+            tail = _mm_add_pd(tail, _mm_loadu_pd(at.add(4)));
+        }
+    }
+    let mut h = [0.0; 4];
+    let mut t = [0.0; 2];
+    // SAFETY: stores into local arrays of the registers' sizes.
+    unsafe {
+        _mm256_storeu_pd(h.as_mut_ptr(), head);
+        _mm_storeu_pd(t.as_mut_ptr(), tail);
+    }
+    (
+        Vector3::new(h[0], h[1], h[2]),
+        Vector3::new(h[3], t[0], t[1]),
+    )
+}
+
 /// What the wall contacts of one particle need of it.
 struct WallParticle {
     x: Vector3<f64>,
@@ -838,7 +872,15 @@ impl GatherShared<'_> {
                 let mut worst = self.pair_ratios.map_or(0.0, |w| w[i]);
                 let g0 = gather_start[k] as usize;
                 let g1 = gather_start[k + 1] as usize;
-                let (mut f, mut t) = sum_slots(mass[k] * inp.gravity, &inp.slots[g0..g1]);
+                let (gravity, slots) = (mass[k] * inp.gravity, &inp.slots[g0..g1]);
+                #[allow(unused_mut)]
+                let mut sums = None;
+                #[cfg(target_arch = "x86_64")]
+                if batch.is_some() {
+                    // SAFETY: a batch is given only where the CPU has AVX2 (`run_avx2`).
+                    sums = Some(unsafe { sum_slots_avx2(gravity, slots) });
+                }
+                let (mut f, mut t) = sums.unwrap_or_else(|| sum_slots(gravity, slots));
                 // Wall contacts, with their histories keyed by (wall, feature). Most particles
                 // have no wall within the skin: they skip this, and their history (232 bytes) is
                 // neither read nor written. Such a history is empty: a contact of the last step

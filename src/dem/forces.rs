@@ -276,13 +276,22 @@ struct Placer<'a> {
 }
 
 impl Placer<'_> {
-    /// Puts `pair` without branching: it is written both at the front and at the back of
-    /// the places still free (`front..back`, never empty before the last pair is put), and
-    /// only its own end moves past it.
+    /// Whether `n` more pairs can be put (callers check a run of puts at once).
     #[inline(always)]
-    fn put(&mut self, pair: u32, touching: bool) {
-        assert!(self.front < self.back, "a pair put twice");
-        // SAFETY: front < back <= new.len() (back starts there and only falls).
+    fn has_room(&self, n: usize) -> bool {
+        self.back - self.front >= n
+    }
+
+    /// Puts `pair` without branching: it is written both at the front and at the back of
+    /// the places still free (`front..back`), and only its own end moves past it.
+    ///
+    /// # Safety
+    /// A place is free (`front < back`): the caller checked `has_room` for this put.
+    #[inline(always)]
+    unsafe fn put(&mut self, pair: u32, touching: bool) {
+        debug_assert!(self.front < self.back, "a pair put twice");
+        // SAFETY: front < back <= new.len() (the caller's promise; back starts at the
+        // length and only falls).
         unsafe {
             *self.new.get_unchecked_mut(self.front) = pair;
             *self.new.get_unchecked_mut(self.back - 1) = pair;
@@ -347,7 +356,9 @@ impl PairChunk<'_> {
             self.dt,
             |k, touching, a, b, overlap| {
                 // An apart pair's slots are zero and its overlap negative.
-                place.put(k as u32, touching);
+                assert!(place.has_room(1), "a pair put twice");
+                // SAFETY: room checked just above.
+                unsafe { place.put(k as u32, touching) };
                 *deepest = if overlap > *deepest {
                     overlap
                 } else {
@@ -376,18 +387,17 @@ impl PairChunk<'_> {
     ) {
         use pair_kernel_avx2::{WIDE, candidate_pairs as candidate_pairs_avx2};
         let out = self.out;
+        // Each candidate is put once, one per call of `placed` (one per lane below a group's
+        // count): room for all of them, checked once.
+        assert!(place.has_room(cands.len()), "a pair put twice");
         let mut out = pair_kernel_avx2::Out {
             slots: out.0,
             len: out.1,
             slot_of: &self.slot_of[..self.pairs.len()],
-            placed: |k, touching, overlap| {
-                place.put(k as u32, touching);
-                *deepest = if overlap > *deepest {
-                    overlap
-                } else {
-                    *deepest
-                };
-            },
+            // SAFETY: room for every candidate (checked above), each put once.
+            placed: |k, touching| unsafe { place.put(k as u32, touching) },
+            // SAFETY: the CPU has AVX2 (the caller's promise).
+            deepest: unsafe { std::arch::x86_64::_mm256_setzero_pd() },
         };
         for group in cands.chunks(WIDE) {
             let ks = std::array::from_fn(|l| group[l.min(group.len() - 1)] as usize);
@@ -407,6 +417,9 @@ impl PairChunk<'_> {
                 )
             };
         }
+        // SAFETY: the CPU has AVX2 (the caller's promise).
+        let d = unsafe { out.deepest() };
+        *deepest = if d > *deepest { d } else { *deepest };
     }
 
     /// The pairs that touched at the last step go straight to the contact law, `LANES` at a
@@ -457,8 +470,10 @@ impl PairChunk<'_> {
                 &mut touching,
                 &mut apart,
             );
+            assert!(place.has_room(na), "a pair put twice");
             for &b in &apart[..na] {
-                place.put(block[b as usize], false);
+                // SAFETY: room for all `na` (checked just above).
+                unsafe { place.put(block[b as usize], false) };
             }
             for &b in &touching[..nt] {
                 old[cands] = block[b as usize];

@@ -343,17 +343,36 @@ impl Slots {
 }
 
 /// Where the kernel writes: the slot array (`len` slots; only the given pairs' slots are
-/// written), each pair's two slot indices, and the callback told of each pair in lane order.
-pub struct Out<'a, F: FnMut(usize, bool, f64)> {
+/// written), each pair's two slot indices, the callback told of each pair in lane order, and
+/// the deepest overlap so far.
+pub struct Out<'a, F: FnMut(usize, bool)> {
     /// The gather-ordered slot array.
     pub slots: *mut PairSlot,
     /// Its length.
     pub len: usize,
     /// Slot indices of each pair, sides i and j.
     pub slot_of: &'a [[u32; 2]],
-    /// `placed(k, touching, overlap)` (m, negative where apart), for each lane below
-    /// `count` in order.
+    /// `placed(k, touching)`, for each lane below `count` in order.
     pub placed: F,
+    /// Per lane, the deepest overlap of the groups so far, m (start from zeros; take
+    /// [`Out::deepest`]). A lane past a group's count repeats one of the group's pairs, and an
+    /// apart pair's overlap is negative, so this is the deepest overlap of a touching pair.
+    pub deepest: __m256d,
+}
+
+impl<F: FnMut(usize, bool)> Out<'_, F> {
+    /// The deepest overlap of all lanes, m (at least the lanes' start).
+    ///
+    /// # Safety
+    /// The CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn deepest(&self) -> f64 {
+        let mut d = [0.0; 4];
+        // SAFETY: a store into a local array of the register's size.
+        unsafe { _mm256_storeu_pd(d.as_mut_ptr(), self.deepest) };
+        d.into_iter().fold(f64::NEG_INFINITY, f64::max)
+    }
 }
 
 /// [`pair_kernel::candidate_pairs`](super::pair_kernel::candidate_pairs) in AVX2: the same
@@ -369,7 +388,7 @@ pub struct Out<'a, F: FnMut(usize, bool, f64)> {
 #[target_feature(enable = "avx2")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
-pub unsafe fn candidate_pairs<F: FnMut(usize, bool, f64)>(
+pub unsafe fn candidate_pairs<F: FnMut(usize, bool)>(
     p: &Particles,
     params: impl ParamSource,
     pairs: &[[u32; 2]],
@@ -681,7 +700,7 @@ impl Head {
     /// As [`candidate_pairs`].
     #[target_feature(enable = "avx2")]
     #[inline]
-    pub unsafe fn finish<F: FnMut(usize, bool, f64)>(
+    pub unsafe fn finish<F: FnMut(usize, bool)>(
         self,
         springs: &mut [Vector3<f64>],
         dt: f64,
@@ -723,8 +742,10 @@ impl Head {
                 side_i.store(l, out.slots.add(a));
                 side_j.store(l, out.slots.add(b));
             }
-            (out.placed)(k, touching & (1 << l) != 0, lane(overlap, l));
+            (out.placed)(k, touching & (1 << l) != 0);
         }
+        // `maxpd` returns its second operand where either is NaN: a NaN overlap is dropped.
+        out.deepest = _mm256_max_pd(overlap.0[0], out.deepest);
     }
 }
 
@@ -1029,12 +1050,14 @@ mod tests {
                 for uniform_params in [false, true] {
                     let mut got_springs = springs.clone();
                     let mut got_slots = vec![PairSlot::default(); 2 * pairs.len()];
-                    let mut got: Written = Vec::new();
+                    let mut got: Vec<(usize, bool)> = Vec::new();
                     let mut out = Out {
                         slots: got_slots.as_mut_ptr(),
                         len: got_slots.len(),
                         slot_of: &slot_of,
-                        placed: |k, t, overlap: f64| got.push((k, t, overlap.to_bits())),
+                        placed: |k, t| got.push((k, t)),
+                        // SAFETY: AVX2 checked above.
+                        deepest: unsafe { _mm256_setzero_pd() },
                     };
                     // SAFETY: AVX2 checked above; `slots` is got_slots, alive and unshared.
                     unsafe {
@@ -1065,9 +1088,13 @@ mod tests {
                             );
                         }
                     }
-                    let _ = &mut out;
+                    // SAFETY: AVX2 checked above.
+                    let got_deepest = unsafe { out.deepest() };
                     let what = format!("case {case} round {round} uniform {uniform_params}");
-                    assert_eq!(got, want, "{what}: calls");
+                    let want_deepest = want.iter().map(|w| f64::from_bits(w.2)).fold(0.0, f64::max);
+                    assert_eq!(got_deepest, want_deepest, "{what}: deepest overlap");
+                    let calls: Vec<(usize, bool)> = want.iter().map(|w| (w.0, w.1)).collect();
+                    assert_eq!(got, calls, "{what}: calls");
                     for k in 0..pairs.len() {
                         assert_eq!(
                             got_springs[k].map(f64::to_bits),

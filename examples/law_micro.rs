@@ -82,7 +82,8 @@ fn case(n: usize, shuffle: bool) -> Case {
     }
 }
 
-/// `reps` passes of the lane kernel over all pairs; returns a sum of the overlap ratios.
+/// `reps` passes of the lane kernel over all pairs; returns the touching contacts met (a check
+/// that the kernels did the work).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn lanes_avx2(c: &Case, springs: &mut [Vector3<f64>], slots: &mut [PairSlot], reps: usize) -> f64 {
@@ -101,10 +102,10 @@ fn lanes_avx2(c: &Case, springs: &mut [Vector3<f64>], slots: &mut [PairSlot], re
                 &ks,
                 LANES,
                 DT,
-                |k, _, a, b, ratio| {
+                |k, touching, a, b, _| {
                     slots[2 * k] = a;
                     slots[2 * k + 1] = b;
-                    sum += ratio;
+                    sum += f64::from(u8::from(touching));
                 },
             );
         }
@@ -125,6 +126,7 @@ unsafe fn intrinsics(
     reps: usize,
 ) -> f64 {
     use drumcal::dem::pair_kernel_avx2::{Out, WIDE, candidate_pairs};
+    use std::arch::x86_64::_mm256_setzero_pd;
     let params = Uniform(c.table.get(0, 0));
     let m = c.pairs.len();
     let mut sum = 0.0;
@@ -132,7 +134,8 @@ unsafe fn intrinsics(
         slots: slots.as_mut_ptr(),
         len: slots.len(),
         slot_of: &c.slot_of,
-        placed: |_, _, ratio| sum += ratio,
+        placed: |_, touching| sum += f64::from(u8::from(touching)),
+        deepest: _mm256_setzero_pd(),
     };
     for _ in 0..reps {
         for g in (0..m).step_by(WIDE) {

@@ -664,18 +664,15 @@ macro_rules! tail {
         let force = elastic_t.sub(v_t.scale(eta_t));
         let f2 = force.dot(force);
         let slide = gt(f2, mul(limit, limit));
-        let (tangential, spring) = if mask(slide) != 0 {
-            let cut = div(limit, sqrt(f2));
-            let limited = V::select(gt(f2, zero), force.scale(cut), force);
-            let inv_k = div(splat(-1.0), k_t);
-            let slipped = limited.add(v_t.scale(eta_t)).map(|x| mul(x, inv_k));
-            (
-                V::select(slide, limited, force),
-                V::select(slide, slipped, spring),
-            )
-        } else {
-            (force, spring)
-        };
+        // The Coulomb cut in every group, without a branch: in a cascading bed some lane of
+        // most groups slides, and a branch on it mispredicts (`bench --case plain`, paired:
+        // 6 % faster without it; the selects give the same bits either way).
+        let cut = div(limit, sqrt(f2));
+        let limited = V::select(gt(f2, zero), force.scale(cut), force);
+        let inv_k = div(splat(-1.0), k_t);
+        let slipped = limited.add(v_t.scale(eta_t)).map(|x| mul(x, inv_k));
+        let tangential = V::select(slide, limited, force);
+        let spring = V::select(slide, slipped, spring);
 
         // forces::pair_contact
         let force = n.scale(normal_force).add(tangential);

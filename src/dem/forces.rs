@@ -233,12 +233,12 @@ pub fn pair_forces(
             near: (*near as usize).min(hi - lo),
             new: next,
         };
-        let (w, n) = match params {
+        let (d, n) = match params {
             Ok(uniform) => chunk.dispatch(uniform, springs, lists),
             Err(table) => chunk.dispatch(table, springs, lists),
         };
         *near = n as u32;
-        deepest.put(w);
+        deepest.put(d);
     });
     std::mem::swap(&mut nb.eval_order, &mut nb.eval_next);
     deepest.get()

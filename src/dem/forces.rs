@@ -1433,7 +1433,7 @@ mod tests {
 
     #[test]
     fn a_pair_past_the_overlap_limit_fails_the_step_naming_its_smaller_particle_and_overlap() {
-        use crate::dem::world::{SimError, World, WorldSettings};
+        use crate::dem::world::{World, WorldSettings};
         let table = crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0);
         let mut p = Particles::default();
         let r = 0.005;
@@ -1449,15 +1449,29 @@ mod tests {
             1e-6,
             WorldSettings::default(),
         );
+        expect_blow_up(world, 3, "by 40.0 %", "a 40 % overlap must fail the step");
+    }
+
+    /// `world` failed its first step with a blow-up of `particle` whose reason contains
+    /// `needle`; `otherwise` is the message when it did not fail.
+    fn expect_blow_up(
+        world: Result<crate::dem::world::World, crate::dem::world::SimError>,
+        particle: usize,
+        needle: &str,
+        otherwise: &str,
+    ) {
+        use crate::dem::world::SimError;
         match world {
             Err(SimError::BlowUp {
-                particle, reason, ..
+                particle: got,
+                reason,
+                ..
             }) => {
-                assert_eq!(particle, 3, "{reason}");
-                assert!(reason.contains("by 40.0 %"), "{reason}");
+                assert_eq!(got, particle, "{reason}");
+                assert!(reason.contains(needle), "{reason}");
             }
             Err(e) => panic!("unexpected error {e}"),
-            Ok(_) => panic!("a 40 % overlap must fail the step"),
+            Ok(_) => panic!("{otherwise}"),
         }
     }
 
@@ -1467,7 +1481,7 @@ mod tests {
     /// same depth between a large and a small particle fails (at 40 % of the small radius).
     #[test]
     fn the_overlap_guard_judges_each_pair_by_its_smaller_radius_in_a_mixed_bed() {
-        use crate::dem::world::{SimError, World, WorldSettings};
+        use crate::dem::world::{World, WorldSettings};
         let run = |small_partner: bool| {
             let table = crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0);
             let mut p = Particles::default();
@@ -1493,15 +1507,12 @@ mod tests {
             )
         };
         assert!(run(false).is_ok(), "8 % of the radius is within the limit");
-        match run(true) {
-            Err(SimError::BlowUp {
-                particle, reason, ..
-            }) => {
-                assert_eq!(particle, 0, "the pair's first particle: {reason}");
-                assert!(reason.contains("by 40.0 %"), "{reason}");
-            }
-            Err(e) => panic!("unexpected error {e}"),
-            Ok(_) => panic!("40 % of the small radius must fail the step"),
-        }
+        // Named by the pair's first particle.
+        expect_blow_up(
+            run(true),
+            0,
+            "by 40.0 %",
+            "40 % of the small radius must fail the step",
+        );
     }
 }

@@ -117,7 +117,10 @@ impl Observer for SampleWriter {
     fn observe(&mut self, world: &World, _geometry: &DrumGeometry) -> std::io::Result<()> {
         self.buf.clear();
         self.buf.extend_from_slice(&world.time.to_le_bytes());
-        for p in &world.particles.position {
+        // In id order: record k follows one particle through the run (the engine renumbers
+        // its particles now and then).
+        let particles = &world.particles;
+        for p in particles.in_id_order(&particles.position) {
             for c in [p.x, p.y, p.z] {
                 self.buf.extend_from_slice(&(c as f32).to_le_bytes());
             }

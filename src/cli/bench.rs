@@ -9,8 +9,8 @@ use serde::Serialize;
 
 use super::CliError;
 use super::simulate::{ScenarioFlags, scenario, settled};
-use crate::dem::World;
-use crate::drum::drum_world;
+use crate::dem::{World, WorldSettings};
+use crate::drum::drum_world_with;
 
 /// Wall seconds each run steps before it is timed.
 const WARM_UP_S: f64 = 1.0;
@@ -51,6 +51,10 @@ pub struct BenchArgs {
     /// Rounds of the three `--scaling` runs (the medians are reported).
     #[arg(long, default_value_t = 3, requires = "scaling")]
     pub rounds: usize,
+    /// Renumber the particles in space order every this many steps (0: never), to measure
+    /// what renumbering gives; the default is the engine's.
+    #[arg(long)]
+    pub sort_interval: Option<u64>,
 }
 
 #[derive(Serialize)]
@@ -107,8 +111,12 @@ fn case_world(args: &BenchArgs) -> Result<impl Fn() -> Result<World, CliError>, 
     };
     let s = scenario(None, &flags).map_err(|e| CliError::BadInput(e.into()))?;
     let bed = settled(&s, &args.cache)?;
+    let mut settings = WorldSettings::default();
+    if let Some(k) = args.sort_interval {
+        settings.sort_interval = (k > 0).then_some(k);
+    }
     Ok(move || {
-        drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
+        drum_world_with(&s.geometry, &s.material, &bed, s.rpm, s.dt, settings)
             .map_err(|e| CliError::Failed(e.to_string()))
     })
 }

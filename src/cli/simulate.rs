@@ -429,7 +429,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
             geometry: s.geometry.name.clone(),
             rpm: s.rpm,
             drum: drum_info(&s.geometry, s.rpm.max(1e-9), d),
-            radii: world.particles.radius.clone(),
+            radii: world.particles.in_id_order(&world.particles.radius),
         };
         let interval = sample_interval.max(s.dt);
         Some(

@@ -247,7 +247,7 @@ pub fn pair_forces(
 /// Particles per chunk of the gather stage (and whose pairs make a chunk of the pair stage):
 /// small enough that the threads of a team end together, large enough that taking a chunk
 /// costs nothing.
-const GATHER_CHUNK: usize = 64;
+pub const GATHER_CHUNK: usize = 64;
 
 /// One chunk of the candidate pairs.
 struct PairChunk<'a> {
@@ -1116,6 +1116,7 @@ pub fn gather_walls_kick(
         inv_mass,
         inv_inertia,
         material,
+        id: _,
     } = p;
     let (radius, mass, inv_mass, inv_inertia, material) =
         (&*radius, &*mass, &*inv_mass, &*inv_inertia, &*material);

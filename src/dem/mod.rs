@@ -6,6 +6,7 @@ pub mod damping;
 pub mod forces;
 pub mod material;
 pub mod neighbours;
+pub mod order;
 pub mod pair_kernel;
 #[cfg(target_arch = "x86_64")]
 pub mod pair_kernel_avx2;

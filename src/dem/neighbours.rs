@@ -144,6 +144,30 @@ impl Neighbours {
         self.builds += 1;
     }
 
+    /// Follows a renumbering of the particles (`at[old] = new`): the pairs and their springs
+    /// are carried to the new numbers (a pair whose two ends change order keeps its spring
+    /// with the sign flipped, as the spring of j on i is minus that of i on j). The lists must
+    /// be built again before the next force evaluation (`build_on`), which carries the
+    /// springs over from these.
+    pub fn renumber(&mut self, at: &[u32]) {
+        let mut moved: Vec<([u32; 2], Vector3<f64>)> = self
+            .pairs
+            .iter()
+            .zip(&self.springs)
+            .map(|(&[i, j], &s)| {
+                let (a, b) = (at[i as usize], at[j as usize]);
+                if a < b { ([a, b], s) } else { ([b, a], -s) }
+            })
+            .collect();
+        moved.sort_unstable_by_key(|&(pair, _)| pair);
+        self.pairs.clear();
+        self.springs.clear();
+        for (pair, s) in moved {
+            self.pairs.push(pair);
+            self.springs.push(s);
+        }
+    }
+
     fn build_pairs(&mut self, team: &Team, particles: &Particles) {
         let pos = &particles.position;
         let rad = &particles.radius;

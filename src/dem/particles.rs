@@ -4,7 +4,9 @@ use nalgebra::Vector3;
 
 use super::material::PairTable;
 
-/// All particles of a world, one entry per particle in every array; the index is the id.
+/// All particles of a world, one entry per particle in every array. A world renumbers its
+/// particles now and then so that neighbours in space are neighbours in memory
+/// (`WorldSettings::sort_interval`); `id` is what stays: the index at which each was pushed.
 #[derive(Clone, Debug, Default)]
 pub struct Particles {
     /// Centre position, m.
@@ -29,6 +31,8 @@ pub struct Particles {
     pub inv_inertia: Vec<f64>,
     /// Material index into the pair table.
     pub material: Vec<u16>,
+    /// The particle's id: its index when it was pushed (a permutation of 0..len).
+    pub id: Vec<u32>,
 }
 
 impl Particles {
@@ -64,7 +68,48 @@ impl Particles {
         self.inv_mass.push(1.0 / mass);
         self.inv_inertia.push(1.0 / inertia);
         self.material.push(material as u16);
+        self.id.push(self.id.len() as u32);
         self.position.len() - 1
+    }
+
+    /// Renumbers the particles: the new particle k is the old particle `order[k]` (`order` is
+    /// a permutation of 0..len).
+    pub fn permute(&mut self, order: &[u32]) {
+        fn apply<T: Copy>(a: &mut Vec<T>, order: &[u32]) {
+            *a = order.iter().map(|&o| a[o as usize]).collect();
+        }
+        assert_eq!(order.len(), self.len(), "a permutation of every particle");
+        apply(&mut self.position, order);
+        apply(&mut self.velocity, order);
+        apply(&mut self.angular_velocity, order);
+        apply(&mut self.force, order);
+        apply(&mut self.torque, order);
+        apply(&mut self.radius, order);
+        apply(&mut self.mass, order);
+        apply(&mut self.inv_mass, order);
+        apply(&mut self.inv_inertia, order);
+        apply(&mut self.material, order);
+        apply(&mut self.id, order);
+    }
+
+    /// Where each id is now: `index_of()[id]` is the particle's index.
+    pub fn index_of(&self) -> Vec<u32> {
+        let mut at = vec![0u32; self.len()];
+        for (k, &id) in self.id.iter().enumerate() {
+            at[id as usize] = k as u32;
+        }
+        at
+    }
+
+    /// The values of a per-particle array in id order (particle 0 as pushed first, ...): what
+    /// outputs that follow particles over time write.
+    pub fn in_id_order<T: Copy>(&self, a: &[T]) -> Vec<T> {
+        assert_eq!(a.len(), self.len(), "one value per particle");
+        let mut out = a.to_vec();
+        for (k, &id) in self.id.iter().enumerate() {
+            out[id as usize] = a[k];
+        }
+        out
     }
 
     /// Moment of inertia of particle `i`, kg m^2 (infinite when frozen).
@@ -86,5 +131,54 @@ impl Particles {
     /// Smallest radius, m (infinite when empty).
     pub fn min_radius(&self) -> f64 {
         self.radius.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
+
+    #[test]
+    fn a_permutation_moves_every_array_and_ids_find_the_particles_again() {
+        let m = Material {
+            name: "m".into(),
+            density: 1000.0,
+            youngs_modulus: 1e7,
+            poisson_ratio: 0.3,
+        };
+        let i = Interaction {
+            restitution: 0.5,
+            sliding_friction: 0.3,
+            rolling: Rolling {
+                coefficient: 0.0,
+                unit: RollingUnit::Metres,
+            },
+            tangential_damping: 0.0,
+        };
+        let table = PairTable::new(vec![m], &[(0, 0, i)]).unwrap();
+        let mut p = Particles::default();
+        for k in 0..5 {
+            p.push(
+                &table,
+                0,
+                0.01 + 0.001 * k as f64,
+                Vector3::new(k as f64, 0.0, 0.0),
+            );
+            p.velocity[k] = Vector3::new(0.0, k as f64, 0.0);
+        }
+        let before = p.clone();
+        p.permute(&[3, 0, 4, 1, 2]);
+        assert_eq!(p.id, vec![3, 0, 4, 1, 2]);
+        for k in 0..5 {
+            let old = p.id[k] as usize;
+            assert_eq!(p.position[k], before.position[old]);
+            assert_eq!(p.velocity[k], before.velocity[old]);
+            assert_eq!(p.radius[k], before.radius[old]);
+            assert_eq!(p.mass[k], before.mass[old]);
+            assert_eq!(p.index_of()[old], k as u32);
+        }
+        assert_eq!(p.in_id_order(&p.position), before.position);
+        assert_eq!(p.in_id_order(&p.radius), before.radius);
     }
 }

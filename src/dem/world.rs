@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use thiserror::Error;
 
 use super::contact::hertz_energy;
-use super::forces::{self, GatherInput, PairSlot, WallHistory};
+use super::forces::{self, GATHER_CHUNK, GatherInput, PairSlot, WallHistory};
 use super::material::PairTable;
 use super::neighbours::Neighbours;
 use super::particles::Particles;
@@ -46,13 +46,24 @@ pub struct WorldSettings {
     pub skin: Option<f64>,
     /// Overlap over radius that stops the run as unstable.
     pub max_overlap_ratio: f64,
+    /// Renumber the particles in space order (`order::spatial_order`) when the world is made
+    /// and at every step index that is a multiple of this; `None` keeps their order. The bed
+    /// moves, and its order in memory decays with it: on the `plain` bench drum at 5 rpm the
+    /// share of candidate pairs within one chunk of 64 particles fell from 63 % to 20 % in
+    /// 6 s of rolling without renumbering. A world of fewer than `SORT_MIN_PARTICLES` is
+    /// never renumbered (it fits in the caches and is not shared out between threads).
+    pub sort_interval: Option<u64>,
 }
+
+/// Fewest particles for which a world renumbers its particles in space order.
+pub const SORT_MIN_PARTICLES: usize = TEAM_MIN_PARTICLES;
 
 impl Default for WorldSettings {
     fn default() -> Self {
         WorldSettings {
             skin: None,
             max_overlap_ratio: 0.3,
+            sort_interval: Some(1000),
         }
     }
 }
@@ -121,6 +132,10 @@ pub struct Checkpoint {
     pub springs: Vec<(u32, u32, [f64; 3])>,
     /// Tangential springs of wall contacts (particle, wall-feature key, spring in m).
     pub wall_springs: Vec<(u32, u32, [f64; 3])>,
+    /// The id of each particle (the arrays above are in the world's order, which
+    /// renumbering changes); empty in checkpoints from before renumbering (ids in order).
+    #[serde(default)]
+    pub id: Vec<u32>,
 }
 
 /// Fewest particles for which `World::run` shares its steps with the pool's other threads.
@@ -223,6 +238,9 @@ impl World {
             times: StageTimes::default(),
             work: None,
         };
+        if world.sorts() {
+            world.renumber();
+        }
         world.neighbours.build(&world.particles, &world.walls);
         // Forces at t = 0 for the first half kick (no velocity change, no history).
         world.forces(0.0, 0.0, false, &Team::solo())?;
@@ -270,6 +288,32 @@ impl World {
         out
     }
 
+    /// Whether this world renumbers its particles (`WorldSettings::sort_interval`).
+    fn sorts(&self) -> bool {
+        self.settings.sort_interval.is_some() && self.particles.len() >= SORT_MIN_PARTICLES
+    }
+
+    /// Renumbers the particles in space order, with everything kept per particle or per
+    /// pair; the neighbour lists must be built next.
+    fn renumber(&mut self) {
+        let order = super::order::spatial_order(&self.particles.position, GATHER_CHUNK);
+        self.apply_order(&order);
+    }
+
+    /// Renumbers the particles so that the new particle k is the old `order[k]`.
+    fn apply_order(&mut self, order: &[u32]) {
+        self.particles.permute(order);
+        self.wall_history = order
+            .iter()
+            .map(|&o| self.wall_history[o as usize])
+            .collect();
+        let mut at = vec![0u32; order.len()];
+        for (k, &o) in order.iter().enumerate() {
+            at[o as usize] = k as u32;
+        }
+        self.neighbours.renumber(&at);
+    }
+
     /// Counts from now on the time spent inside the chunks of the parallel stages, summed over
     /// the threads (`StageTimes::work`; two clock reads per chunk of 64 particles), or stops.
     pub fn time_work(&mut self, on: bool) {
@@ -287,8 +331,19 @@ impl World {
         for w in &mut self.walls {
             w.motion.advance(dt);
         }
-        // Verlet lists: rebuild only past half the skin; springs carried over.
-        if self.neighbours.needs_rebuild(moved, &self.walls) {
+        // Now and then the particles are renumbered in space order (at step indices fixed in
+        // advance, so that a resumed run does it where the uninterrupted one did); the lists
+        // are then built again. Otherwise Verlet lists: rebuild only past half the skin;
+        // springs carried over.
+        let sort_now = self.sorts()
+            && self
+                .settings
+                .sort_interval
+                .is_some_and(|k| k > 0 && self.step_index % k == 0);
+        if sort_now {
+            self.renumber();
+        }
+        if sort_now || self.neighbours.needs_rebuild(moved, &self.walls) {
             self.neighbours.build_on(team, &self.particles, &self.walls);
             self.times.neighbours += t1.elapsed().as_secs_f64();
         }
@@ -409,6 +464,7 @@ impl World {
                         .map(move |(k, s)| (i as u32, k, [s.x, s.y, s.z]))
                 })
                 .collect(),
+            id: p.id.clone(),
         }
     }
 
@@ -417,6 +473,27 @@ impl World {
     /// it would have without the interruption.
     pub fn restore(&mut self, c: &Checkpoint) -> Result<(), SimError> {
         let n = self.particles.len();
+        // The checkpoint's numbering first (ids in order when it has none).
+        let ids: Vec<u32> = if c.id.is_empty() {
+            (0..n as u32).collect()
+        } else {
+            c.id.clone()
+        };
+        let mut seen = vec![false; n];
+        let ids_ok = ids.len() == n
+            && ids
+                .iter()
+                .all(|&id| (id as usize) < n && !std::mem::replace(&mut seen[id as usize], true));
+        if !ids_ok {
+            return Err(SimError::Setup(
+                "the checkpoint's particle ids are not those of this set-up: start afresh \
+                 without --resume"
+                    .into(),
+            ));
+        }
+        let index_of = self.particles.index_of();
+        let order: Vec<u32> = ids.iter().map(|&id| index_of[id as usize]).collect();
+        self.apply_order(&order);
         let same = c.radius.len() == n
             && c.radius
                 .iter()
@@ -435,7 +512,8 @@ impl World {
             && c.dt == self.dt;
         if !same {
             return Err(SimError::Setup(
-                "the checkpoint belongs to another set-up (particles, walls or dt differ):                  start afresh without --resume"
+                "the checkpoint belongs to another set-up (particles, walls or dt differ): \
+                 start afresh without --resume"
                     .into(),
             ));
         }
@@ -452,13 +530,16 @@ impl World {
         }
         self.time = c.time;
         self.step_index = c.step_index;
+        // The springs are the checkpoint's alone.
+        self.neighbours.springs.fill(Vector3::zeros());
         self.neighbours.build(&self.particles, &self.walls);
         for &(i, j, s) in &c.springs {
             match self.neighbours.pairs.binary_search(&[i, j]) {
                 Ok(k) => self.neighbours.springs[k] = Vector3::from(s),
                 Err(_) => {
                     return Err(SimError::Setup(format!(
-                        "checkpoint spring of pair ({i}, {j}) has no contact: the checkpoint is                          damaged"
+                        "checkpoint spring of pair ({i}, {j}) has no contact: the checkpoint is \
+                         damaged"
                     )));
                 }
             }

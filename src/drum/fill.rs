@@ -18,8 +18,10 @@ use super::geometry::DrumGeometry;
 use crate::config::material::{MaterialFile, PARTICLE, WALL};
 use crate::dem::{Particles, SimError, World, WorldSettings};
 
-/// Version of the filling procedure; part of the cache key, bump it when filling changes.
-pub const FILL_VERSION: u32 = 2;
+/// Version of the filling procedure; part of the cache key, bump it when filling changes
+/// (3: the settling world renumbers its particles in space order, which changes the bits of the
+/// settled bed).
+pub const FILL_VERSION: u32 = 3;
 /// Mean particle speed below which a bed counts as settled, m/s.
 pub const SETTLED_SPEED: f64 = 0.002;
 /// Longest settling time before giving up, s.

@@ -45,12 +45,24 @@ pub fn drum_world(
     rpm: f64,
     dt: f64,
 ) -> Result<World, SimError> {
+    drum_world_with(geometry, material, bed, rpm, dt, WorldSettings::default())
+}
+
+/// The same with the engine's tunables given (`WorldSettings`).
+pub fn drum_world_with(
+    geometry: &DrumGeometry,
+    material: &MaterialFile,
+    bed: &fill::SettledBed,
+    rpm: f64,
+    dt: f64,
+    settings: WorldSettings,
+) -> Result<World, SimError> {
     World::new(
         bed.particles(material),
         geometry.walls(WALL, angular_velocity(rpm)),
         material.pair_table(),
         Vector3::new(0.0, -GRAVITY, 0.0),
         dt,
-        WorldSettings::default(),
+        settings,
     )
 }

@@ -84,14 +84,22 @@ impl Observer for VtkSnapshots {
     fn observe(&mut self, world: &World, geometry: &DrumGeometry) -> io::Result<()> {
         let k = self.particles.len();
         let p = &world.particles;
+        // In id order, so that point k is the same particle in every snapshot (the engine
+        // renumbers its particles now and then).
+        let v3 = |a: &[nalgebra::Vector3<f64>]| {
+            p.in_id_order(a)
+                .iter()
+                .map(|v| [v.x, v.y, v.z])
+                .collect::<Vec<_>>()
+        };
         let frame = ParticleFrame {
             time_s: world.time,
             ids: (0..p.len() as u32).collect(),
-            positions: p.position.iter().map(|v| [v.x, v.y, v.z]).collect(),
-            radii: p.radius.clone(),
-            velocities: p.velocity.iter().map(|v| [v.x, v.y, v.z]).collect(),
-            angular_velocities: p.angular_velocity.iter().map(|v| [v.x, v.y, v.z]).collect(),
-            materials: p.material.clone(),
+            positions: v3(&p.position),
+            radii: p.in_id_order(&p.radius),
+            velocities: v3(&p.velocity),
+            angular_velocities: v3(&p.angular_velocity),
+            materials: p.in_id_order(&p.material),
         };
         let pname = format!("particles_{k:05}.vtp");
         write_particles_vtp(&self.dir.join(&pname), &frame).map_err(io_err)?;

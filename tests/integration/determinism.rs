@@ -7,6 +7,10 @@ use drumcal::dem::{
 use nalgebra::{Vector2, Vector3};
 
 fn drum_world(youngs_modulus: f64, dt: f64) -> World {
+    drum_world_with(youngs_modulus, dt, WorldSettings::default())
+}
+
+fn drum_world_with(youngs_modulus: f64, dt: f64, settings: WorldSettings) -> World {
     let beech = Material {
         name: "beech".into(),
         density: 727.0,
@@ -109,15 +113,7 @@ fn drum_world(youngs_modulus: f64, dt: f64) -> World {
             }
         }
     }
-    World::new(
-        p,
-        walls,
-        table,
-        Vector3::new(0.0, -9.81, 0.0),
-        dt,
-        WorldSettings::default(),
-    )
-    .unwrap()
+    World::new(p, walls, table, Vector3::new(0.0, -9.81, 0.0), dt, settings).unwrap()
 }
 
 fn run_on(threads: usize, steps: u64) -> Particles {
@@ -343,4 +339,56 @@ fn wall_contacts_in_lanes_agree_with_the_scalar_ones_when_a_chunk_has_many() {
     assert!(bits(&a.particles.angular_velocity) == bits(&b.particles.angular_velocity));
     assert!(bits(&a.particles.force) == bits(&b.particles.force));
     assert!(bits(&a.particles.torque) == bits(&b.particles.torque));
+}
+
+#[test]
+fn renumbering_in_space_order_follows_every_particle_and_spring() {
+    // The same bed with its particles renumbered every 250 steps, and never: renumbering
+    // changes only the order of the sums, so each particle (by id) is where it is without,
+    // to rounding grown over the run. A spring lost or carried with the wrong sign moves the
+    // particles it holds by far more.
+    let run = |sort_interval| {
+        let settings = WorldSettings {
+            sort_interval,
+            ..WorldSettings::default()
+        };
+        let mut w = drum_world_with(1e7, 2e-5, settings);
+        w.run(STEPS).unwrap();
+        w
+    };
+    const STEPS: u64 = 4000;
+    let (a, b) = (run(None), run(Some(250)));
+    let identity = |w: &World| {
+        w.particles
+            .id
+            .iter()
+            .enumerate()
+            .all(|(k, &id)| k == id as usize)
+    };
+    assert!(identity(&a), "never renumbered");
+    assert!(!identity(&b), "renumbered");
+    let (pa, pb) = (
+        a.particles.in_id_order(&a.particles.position),
+        b.particles.in_id_order(&b.particles.position),
+    );
+    let worst = pa
+        .iter()
+        .zip(&pb)
+        .map(|(x, y)| (x - y).norm())
+        .fold(0.0, f64::max);
+    println!("largest difference of a position: {worst:e} m");
+    assert!(worst < 1e-9, "a particle is {worst} m off");
+    let (wa, wb) = (
+        a.particles.in_id_order(&a.particles.angular_velocity),
+        b.particles.in_id_order(&b.particles.angular_velocity),
+    );
+    let worst_w = wa
+        .iter()
+        .zip(&wb)
+        .map(|(x, y)| (x - y).norm())
+        .fold(0.0, f64::max);
+    assert!(worst_w < 1e-5, "an angular velocity is {worst_w} rad/s off");
+    // The bed was in contact, with springs loaded, when it was renumbered.
+    assert!(b.contact_count().0 > 500);
+    assert!(b.checkpoint().springs.len() > 500);
 }

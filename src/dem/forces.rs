@@ -249,6 +249,16 @@ pub fn pair_forces(
 /// costs nothing.
 pub const GATHER_CHUNK: usize = 64;
 
+/// A local that puts the frame of a force kernel on a 64-byte boundary. The kernels keep
+/// dozens of 32-byte AVX2 values on the stack; on a frame aligned to 16 bytes only, which the
+/// callers' frames above decide, some of them straddle two cache lines at every load and
+/// store. Measured on `bench --case plain`, one thread: the same kernel code ran 10 % slower
+/// when an unrelated change elsewhere shifted the callers' frames (its pair stage 24 % slower
+/// per step), and as fast as before with this alignment; on two threads each thread's
+/// frame lies where its own call chain puts it.
+#[repr(align(64))]
+struct FrameAlign(#[allow(dead_code)] u8);
+
 /// One chunk of the candidate pairs.
 struct PairChunk<'a> {
     p: &'a Particles,
@@ -313,6 +323,8 @@ impl PairChunk<'_> {
         springs: &mut [Vector3<f64>],
         lists: Lists,
     ) -> (f64, usize) {
+        let frame = FrameAlign(0);
+        std::hint::black_box(&frame);
         self.run::<true>(params, springs, lists)
     }
 
@@ -737,6 +749,8 @@ impl GatherShared<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2(&self, lo: usize, share: GatherShare) -> (Option<Fault>, f64) {
+        let frame = FrameAlign(0);
+        std::hint::black_box(&frame);
         WALL_LANES.with_borrow_mut(|batch| self.run(lo, share, Some(batch)))
     }
 

@@ -75,8 +75,12 @@ impl Particles {
     /// Renumbers the particles: the new particle k is the old particle `order[k]` (`order` is
     /// a permutation of 0..len).
     pub fn permute(&mut self, order: &[u32]) {
-        fn apply<T: Copy>(a: &mut Vec<T>, order: &[u32]) {
-            *a = order.iter().map(|&o| a[o as usize]).collect();
+        // Into the arrays' own memory: where the hot arrays lie relative to each other (and to
+        // 4 KiB pages) changes the speed of the force stages by several per cent, so they
+        // keep the places they were given.
+        fn apply<T: Copy>(a: &mut [T], order: &[u32]) {
+            let moved: Vec<T> = order.iter().map(|&o| a[o as usize]).collect();
+            a.copy_from_slice(&moved);
         }
         assert_eq!(order.len(), self.len(), "a permutation of every particle");
         apply(&mut self.position, order);

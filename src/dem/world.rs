@@ -303,10 +303,11 @@ impl World {
     /// Renumbers the particles so that the new particle k is the old `order[k]`.
     fn apply_order(&mut self, order: &[u32]) {
         self.particles.permute(order);
-        self.wall_history = order
+        let history: Vec<WallHistory> = order
             .iter()
             .map(|&o| self.wall_history[o as usize])
             .collect();
+        self.wall_history.copy_from_slice(&history);
         let mut at = vec![0u32; order.len()];
         for (k, &o) in order.iter().enumerate() {
             at[o as usize] = k as u32;

@@ -141,26 +141,10 @@ impl Particles {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dem::material::{Interaction, Material, Rolling, RollingUnit};
 
     #[test]
     fn a_permutation_moves_every_array_and_ids_find_the_particles_again() {
-        let m = Material {
-            name: "m".into(),
-            density: 1000.0,
-            youngs_modulus: 1e7,
-            poisson_ratio: 0.3,
-        };
-        let i = Interaction {
-            restitution: 0.5,
-            sliding_friction: 0.3,
-            rolling: Rolling {
-                coefficient: 0.0,
-                unit: RollingUnit::Metres,
-            },
-            tangential_damping: 0.0,
-        };
-        let table = PairTable::new(vec![m], &[(0, 0, i)]).unwrap();
+        let table = crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0);
         let mut p = Particles::default();
         for k in 0..5 {
             p.push(

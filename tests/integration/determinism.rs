@@ -367,26 +367,21 @@ fn renumbering_in_space_order_follows_every_particle_and_spring() {
     };
     assert!(identity(&a), "never renumbered");
     assert!(!identity(&b), "renumbered");
-    let (pa, pb) = (
-        a.particles.in_id_order(&a.particles.position),
-        b.particles.in_id_order(&b.particles.position),
-    );
-    let worst = pa
-        .iter()
-        .zip(&pb)
-        .map(|(x, y)| (x - y).norm())
-        .fold(0.0, f64::max);
+    // The largest difference of a per-particle vector between the two runs, by id.
+    let largest = |field: fn(&Particles) -> &[Vector3<f64>]| {
+        let (x, y) = (
+            a.particles.in_id_order(field(&a.particles)),
+            b.particles.in_id_order(field(&b.particles)),
+        );
+        x.iter()
+            .zip(&y)
+            .map(|(u, v)| (u - v).norm())
+            .fold(0.0, f64::max)
+    };
+    let worst = largest(|p| &p.position);
     println!("largest difference of a position: {worst:e} m");
     assert!(worst < 1e-9, "a particle is {worst} m off");
-    let (wa, wb) = (
-        a.particles.in_id_order(&a.particles.angular_velocity),
-        b.particles.in_id_order(&b.particles.angular_velocity),
-    );
-    let worst_w = wa
-        .iter()
-        .zip(&wb)
-        .map(|(x, y)| (x - y).norm())
-        .fold(0.0, f64::max);
+    let worst_w = largest(|p| &p.angular_velocity);
     assert!(worst_w < 1e-5, "an angular velocity is {worst_w} rad/s off");
     // The bed was in contact, with springs loaded, when it was renumbered.
     assert!(b.contact_count().0 > 500);

@@ -29,6 +29,15 @@ pub fn spatial_order(position: &[Vector3<f64>], chunk: usize) -> Vec<u32> {
     order
 }
 
+/// The inverse of the permutation `p` (a permutation of 0..len): `inverse(p)[p[k]] = k`.
+pub fn inverse(p: &[u32]) -> Vec<u32> {
+    let mut at = vec![0u32; p.len()];
+    for (k, &v) in p.iter().enumerate() {
+        at[v as usize] = k as u32;
+    }
+    at
+}
+
 fn bisect(block: &mut [u32], position: &[Vector3<f64>], chunk: usize) {
     let n = block.len();
     if n <= LEAF {

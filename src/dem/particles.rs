@@ -75,9 +75,7 @@ impl Particles {
     /// Renumbers the particles: the new particle k is the old particle `order[k]` (`order` is
     /// a permutation of 0..len).
     pub fn permute(&mut self, order: &[u32]) {
-        // Into the arrays' own memory: where the hot arrays lie relative to each other (and to
-        // 4 KiB pages) changes the speed of the force stages by several per cent, so they
-        // keep the places they were given.
+        // Into the arrays' own memory, so that renumbering never reallocates them.
         fn apply<T: Copy>(a: &mut [T], order: &[u32]) {
             let moved: Vec<T> = order.iter().map(|&o| a[o as usize]).collect();
             a.copy_from_slice(&moved);
@@ -98,11 +96,7 @@ impl Particles {
 
     /// Where each id is now: `index_of()[id]` is the particle's index.
     pub fn index_of(&self) -> Vec<u32> {
-        let mut at = vec![0u32; self.len()];
-        for (k, &id) in self.id.iter().enumerate() {
-            at[id as usize] = k as u32;
-        }
-        at
+        super::order::inverse(&self.id)
     }
 
     /// The values of a per-particle array in id order (particle 0 as pushed first, ...): what

@@ -308,11 +308,7 @@ impl World {
             .map(|&o| self.wall_history[o as usize])
             .collect();
         self.wall_history.copy_from_slice(&history);
-        let mut at = vec![0u32; order.len()];
-        for (k, &o) in order.iter().enumerate() {
-            at[o as usize] = k as u32;
-        }
-        self.neighbours.renumber(&at);
+        self.neighbours.renumber(&super::order::inverse(order));
     }
 
     /// Counts from now on the time spent inside the chunks of the parallel stages, summed over
@@ -333,14 +329,15 @@ impl World {
             w.motion.advance(dt);
         }
         // Now and then the particles are renumbered in space order (at step indices fixed in
-        // advance, so that a resumed run does it where the uninterrupted one did); the lists
+        // advance, so that a resumed run does it where the uninterrupted one did; not at step
+        // 0, as the world was renumbered when it was made); the lists
         // are then built again. Otherwise Verlet lists: rebuild only past half the skin;
         // springs carried over.
         let sort_now = self.sorts()
             && self
                 .settings
                 .sort_interval
-                .is_some_and(|k| k > 0 && self.step_index % k == 0);
+                .is_some_and(|k| k > 0 && self.step_index > 0 && self.step_index % k == 0);
         if sort_now {
             self.renumber();
         }

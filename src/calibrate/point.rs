@@ -121,11 +121,7 @@ impl Observer for Grabber<'_> {
         }
         self.count += 1;
         let grey = image::DynamicImage::ImageRgb8(rgb).into_luma8();
-        let circle = DrumCircle {
-            cx: meta.centre_px[0],
-            cy: meta.centre_px[1],
-            radius: meta.drum_radius_px,
-        };
+        let circle = DrumCircle::of_frame(&meta);
         self.circle = Some(circle);
         match self.kind {
             Measurement::Repose => {

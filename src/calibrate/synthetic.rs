@@ -60,6 +60,7 @@ pub fn render_photos(
     }
     std::fs::remove_dir_all(&raw)?;
     let m = meta.ok_or_else(|| anyhow::anyhow!("{}: no frames were rendered", point.name))?;
+    let circle = crate::vision::DrumCircle::of_frame(&m);
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -88,9 +89,9 @@ pub fn render_photos(
         s,
         "[photos]\nfolder = \"photos\"\ncentre_px = [{:.3}, {:.3}]\nradius_px = {:.3}\nbed = \
          \"light\"\nframe_rate_hz = {}\n",
-        m.centre_px[0],
-        m.centre_px[1],
-        m.drum_radius_px,
+        circle.cx,
+        circle.cy,
+        circle.radius,
         1.0 / point.frame_interval_s
     );
     let _ = writeln!(

@@ -160,17 +160,13 @@ fn sidecar_circle(paths: &[PathBuf]) -> Option<DrumCircle> {
         std::fs::read(p.with_extension("json"))
             .ok()
             .and_then(|b| serde_json::from_slice::<FrameMeta>(&b).ok())
-            .map(|m| (m.centre_px, m.drum_radius_px))
+            .map(|m| DrumCircle::of_frame(&m))
     };
     let first = read(paths.first()?)?;
     paths
         .iter()
         .all(|p| read(p) == Some(first))
-        .then(|| DrumCircle {
-            cx: first.0[0],
-            cy: first.0[1],
-            radius: first.1,
-        })
+        .then_some(first)
 }
 
 /// Without a circle from the flags or the manifest, the frames' own (see [`sidecar_circle`]).

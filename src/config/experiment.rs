@@ -11,7 +11,8 @@
 //!
 //! [photos]
 //! folder = "photos"            # or: files = ["a.png", "b.png"]; relative to this file
-//! centre_px = [960.0, 540.0]   # optional with radius_px; absent: detect the rim
+//! centre_px = [960.0, 540.0]   # optional with radius_px; absent: detect the rim. Pixels, the
+//!                              # top-left pixel's middle at [0, 0] (as OpenCV, scikit-image)
 //! radius_px = 480.0
 //! bed = "light"                # light | dark | auto (default auto)
 //! rotation = "clockwise"       # clockwise | counterclockwise (default clockwise)
@@ -115,7 +116,8 @@ pub struct PhotosSection {
     pub files: Vec<PathBuf>,
     /// A folder of photos (all png/jpg/jpeg/tif/tiff files, sorted by name).
     pub folder: Option<PathBuf>,
-    /// Drum centre [x, y], pixels (with `radius_px`); absent: detect the rim.
+    /// Drum centre [x, y], pixels (with `radius_px`), the top-left pixel's middle at [0, 0];
+    /// absent: detect the rim.
     pub centre_px: Option<[f64; 2]>,
     /// Drum inner radius, pixels.
     pub radius_px: Option<f64>,

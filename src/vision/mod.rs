@@ -59,6 +59,11 @@ use serde::{Deserialize, Serialize};
 ///
 /// The radius is the inner radius of the drum shell (where particles touch it), i.e. the inner
 /// edge of the rim as seen in the photo.
+///
+/// Pixel coordinates: the middle of the pixel in column i and row j is at (i, j), as in OpenCV
+/// and scikit-image (and in the manifests' `centre_px`). The frames that `drumcal simulate`
+/// renders describe their circle in continuous coordinates, where that pixel spans [i, i + 1);
+/// [`DrumCircle::of_frame`] converts them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DrumCircle {
     /// Centre x, pixels (x to the right).
@@ -70,6 +75,15 @@ pub struct DrumCircle {
 }
 
 impl DrumCircle {
+    /// The circle of a rendered frame, from its metadata's continuous coordinates.
+    pub fn of_frame(meta: &crate::render::FrameMeta) -> DrumCircle {
+        DrumCircle {
+            cx: meta.centre_px[0] - 0.5,
+            cy: meta.centre_px[1] - 0.5,
+            radius: meta.drum_radius_px,
+        }
+    }
+
     /// True when the whole circle lies inside a `width` x `height` image (half a pixel of slack).
     pub fn fits_in(&self, width: u32, height: u32) -> bool {
         let slack = 0.5;

@@ -1,12 +1,25 @@
 //! Detecting the drum circle from the rim when the manifest does not give it.
 //!
-//! Edge points (Sobel gradient above half the 99.5th percentile of the gradient magnitude,
-//! after a light blur) -> RANSAC over circles through three points, counting only points whose
-//! gradient is radial (within 25 degrees) -> algebraic least-squares refinement on the inliers
-//! -> choice of the innermost concentric edge that goes round at least 3/4 of the circle (the inner
-//! edge of the rim, i.e. the shell's inner surface).
+//! 1. Edge points: Sobel gradient, after a light blur, of at least a quarter of the 99.5th
+//!    percentile of its magnitude (the bed's particle edges are often the strongest in the
+//!    photo, and a faint rim lies well below them).
+//! 2. RANSAC over circles through three points whose gradients are radial (within 25 degrees),
+//!    scored by the sectors of the circle (of 72) that hold inliers, then by the inliers (a rim
+//!    goes round, the bed's edges cover an arc at most); algebraic least squares on the
+//!    inliers.
+//! 3. The polar profile: the mean radial gradient in 1-px rings from 0.85 to 1.1 of that radius,
+//!    per sector; an edge of a sector is a local maximum of its profile above three times the
+//!    profile's lower quartile. Averaging along the arc finds a rim whose single pixels are too
+//!    faint for step 1.
+//! 4. The centre from the rim's outer edge, the outermost edge of every sector (the bed never
+//!    hides it): a circle fitted to the edges' sub-pixel radii without outliers, twice more to
+//!    the edge nearest it.
+//! 5. The radius of the shell's inner surface: the innermost ring, within 8 % inside the most
+//!    complete one, that holds an edge round at least half the circle (the bed may lie over the
+//!    rest of it), as the median of the sectors' edge radii. Some ring must go round at least
+//!    3/4 of the circle, or no rim was found.
 
-use image::GrayImage;
+use image::{GrayImage, ImageBuffer, Luma};
 use imageproc::filter::gaussian_blur_f32;
 use imageproc::gradients::{horizontal_sobel, vertical_sobel};
 use nalgebra::{DMatrix, DVector};
@@ -48,9 +61,23 @@ struct EdgePoint {
 const COS_RADIAL: f64 = 0.906; // cos 25 deg
 const SECTORS: usize = 72;
 
-fn edge_points(grey: &GrayImage) -> Vec<EdgePoint> {
+/// The image's Sobel gradients after a light blur (x, y).
+struct Gradients {
+    hx: ImageBuffer<Luma<i16>, Vec<i16>>,
+    hy: ImageBuffer<Luma<i16>, Vec<i16>>,
+}
+
+fn gradients(grey: &GrayImage) -> Gradients {
     let smooth = gaussian_blur_f32(grey, 1.0);
-    let (hx, hy) = (horizontal_sobel(&smooth), vertical_sobel(&smooth));
+    Gradients {
+        hx: horizontal_sobel(&smooth),
+        hy: vertical_sobel(&smooth),
+    }
+}
+
+/// The edge points that circle hypotheses are drawn from.
+fn edge_points(g: &Gradients) -> Vec<EdgePoint> {
+    let (hx, hy) = (&g.hx, &g.hy);
     let mags: Vec<f64> = hx
         .pixels()
         .zip(hy.pixels())
@@ -62,8 +89,10 @@ fn edge_points(grey: &GrayImage) -> Vec<EdgePoint> {
         .get(sorted.len() * 995 / 1000)
         .copied()
         .unwrap_or(0.0);
-    let level = (0.5 * p995).max(16.0);
-    let w = grey.width() as usize;
+    // Hypotheses come from edges down to a quarter of the strongest (the bed's, often), which
+    // keeps a faint rim.
+    let level = (0.25 * p995).max(16.0);
+    let w = hx.width() as usize;
     let mut pts: Vec<EdgePoint> = mags
         .iter()
         .enumerate()
@@ -81,6 +110,213 @@ fn edge_points(grey: &GrayImage) -> Vec<EdgePoint> {
         pts = pts.into_iter().step_by(step).collect();
     }
     pts
+}
+
+/// An edge in a sector's profile is a local maximum at least this many times the profile's
+/// lower quartile (the sector's background: the front plate outside the rim, as the bed may
+/// fill the inner part of the annulus)...
+const EDGE_OVER_BACKGROUND: f64 = 3.0;
+/// ... and at least this mean radial gradient (Sobel units: 4 per grey level of a sharp step).
+const EDGE_FLOOR: f64 = 16.0;
+
+/// The mean magnitude of the radial gradient in 1-px rings `lo..hi` round a centre, per ring
+/// and per sector of `SECTORS`.
+struct PolarProfile {
+    centre: (f64, f64),
+    lo: f64,
+    /// Per ring: per sector, the mean (None where the ring's sector lies outside the image).
+    mean: Vec<[Option<f64>; SECTORS]>,
+}
+
+impl PolarProfile {
+    fn new(g: &Gradients, centre: (f64, f64), lo: f64, hi: f64) -> PolarProfile {
+        let (cx, cy) = centre;
+        let lo = lo.max(1.0);
+        let nbins = (hi - lo).ceil().max(1.0) as usize;
+        let mut sum = vec![[(0.0f64, 0u32); SECTORS]; nbins];
+        let (w, h) = (g.hx.width(), g.hx.height());
+        let x0 = (cx - hi).floor().max(0.0) as u32;
+        let x1 = ((cx + hi).ceil().max(0.0) as u32).min(w);
+        let y0 = (cy - hi).floor().max(0.0) as u32;
+        let y1 = ((cy + hi).ceil().max(0.0) as u32).min(h);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let (dx, dy) = (f64::from(x) - cx, f64::from(y) - cy);
+                let d = dx.hypot(dy);
+                if d < lo || d >= lo + nbins as f64 {
+                    continue;
+                }
+                let (gx, gy) = (
+                    f64::from(g.hx.get_pixel(x, y)[0]),
+                    f64::from(g.hy.get_pixel(x, y)[0]),
+                );
+                let cell = &mut sum[(d - lo) as usize][sector_of(dx, dy)];
+                cell.0 += (gx * dx + gy * dy).abs() / d;
+                cell.1 += 1;
+            }
+        }
+        let mean = sum
+            .iter()
+            .map(|ring| ring.map(|(s, n)| (n > 0).then(|| s / f64::from(n))))
+            .collect();
+        PolarProfile { centre, lo, mean }
+    }
+
+    /// The radius of ring `i`'s middle, pixels.
+    fn radius_of(&self, i: usize) -> f64 {
+        self.lo + i as f64 + 0.5
+    }
+
+    /// The profile of sector `s` along the rings (0 where it lies outside the image).
+    fn sector(&self, s: usize) -> Vec<f64> {
+        self.mean
+            .iter()
+            .map(|ring| ring[s].unwrap_or(0.0))
+            .collect()
+    }
+
+    /// Whether each ring of each sector holds an edge: a local maximum of the sector's profile
+    /// above its background.
+    fn edges(&self) -> Vec<[bool; SECTORS]> {
+        let n = self.mean.len();
+        let mut edge = vec![[false; SECTORS]; n];
+        for s in 0..SECTORS {
+            let v = self.sector(s);
+            let mut known: Vec<f64> = self.mean.iter().filter_map(|ring| ring[s]).collect();
+            if known.is_empty() {
+                continue;
+            }
+            known.sort_by(f64::total_cmp);
+            let level = (EDGE_OVER_BACKGROUND * known[known.len() / 4]).max(EDGE_FLOOR);
+            for i in 0..n {
+                let left = if i > 0 { v[i - 1] } else { 0.0 };
+                let right = v.get(i + 1).copied().unwrap_or(0.0);
+                edge[i][s] = v[i] >= level && v[i] >= left && v[i] >= right;
+            }
+        }
+        edge
+    }
+
+    /// The sub-pixel radius (parabola through the ring and its neighbours) of every edge of
+    /// sector `s`, inside out.
+    fn edge_radii(&self, s: usize, edges: &[[bool; SECTORS]]) -> Vec<f64> {
+        let v = self.sector(s);
+        let n = v.len();
+        (1..n.saturating_sub(1))
+            .filter(|&i| edges[i][s])
+            .map(|i| {
+                let (a, b, c) = (v[i - 1], v[i], v[i + 1]);
+                let curv = a - 2.0 * b + c;
+                let shift = if curv < 0.0 {
+                    0.5 * (a - c) / curv
+                } else {
+                    0.0
+                };
+                self.radius_of(i) + shift.clamp(-0.5, 0.5)
+            })
+            .collect()
+    }
+
+    /// Per sector, the edge radius that `pick` chooses among the sector's edges (inside out).
+    fn picked_radii(&self, pick: impl Fn(&[f64]) -> Option<f64>) -> Vec<(usize, f64)> {
+        let edges = self.edges();
+        (0..SECTORS)
+            .filter_map(|s| pick(&self.edge_radii(s, &edges)).map(|r| (s, r)))
+            .collect()
+    }
+
+    /// [`PolarProfile::picked_radii`] as image points (at the sectors' middles).
+    fn edge_points(&self, pick: impl Fn(&[f64]) -> Option<f64>) -> Vec<(f64, f64)> {
+        let (cx, cy) = self.centre;
+        self.picked_radii(pick)
+            .into_iter()
+            .map(|(s, r)| {
+                let theta = (s as f64 + 0.5) / SECTORS as f64 * std::f64::consts::TAU
+                    - std::f64::consts::PI;
+                (cx + r * theta.cos(), cy + r * theta.sin())
+            })
+            .collect()
+    }
+}
+
+/// How far inside the rim's most complete edge its inner edge may lie, as a fraction of the
+/// radius (the rim's width: 2 % in the synthetic photos, 1-2 % in the rendered frames).
+const RIM_BAND: f64 = 0.08;
+
+/// The profile of rings `lo..hi` round `centre`, and per ring the sectors that hold an edge
+/// in a 3-px band round it.
+fn ring_coverage(
+    g: &Gradients,
+    centre: (f64, f64),
+    lo: f64,
+    hi: f64,
+) -> (PolarProfile, Vec<usize>) {
+    let profile = PolarProfile::new(g, centre, lo, hi);
+    let edge = profile.edges();
+    let n = edge.len();
+    let cover = (0..n)
+        .map(|i| {
+            (0..SECTORS)
+                .filter(|&s| (i.saturating_sub(1)..(i + 2).min(n)).any(|j| edge[j][s]))
+                .count()
+        })
+        .collect();
+    (profile, cover)
+}
+
+/// The centre of the rim's outer edge near `start`: in every sector the outermost edge of the
+/// annulus `lo..hi` (the rim's outer edge, which the bed never hides), a circle fitted to them
+/// without outliers, then twice more to the edge nearest that circle in every sector. The
+/// outermost edge is the same edge in every sector even when `start` is a few pixels off,
+/// which would make the nearest edge the inner one in some sectors and the outer in others.
+fn outer_edge_centre(g: &Gradients, start: (f64, f64), (lo, hi): (f64, f64)) -> Option<(f64, f64)> {
+    let profile = PolarProfile::new(g, start, lo, hi);
+    let points = profile.edge_points(|found| found.last().copied());
+    let mut c = fit_circle_xy(&points).and_then(|f| refit_without_outliers(&points, f))?;
+    for _ in 0..2 {
+        let profile = PolarProfile::new(g, (c.0, c.1), lo, hi);
+        let r = c.2;
+        let points = profile.edge_points(|found| nearest(found, r, 1.5));
+        match fit_circle_xy(&points).and_then(|f| refit_without_outliers(&points, f)) {
+            Some(f) => c = f,
+            None => break,
+        }
+    }
+    Some((c.0, c.1))
+}
+
+/// The radius among `found` nearest `r`, if within `reach`.
+fn nearest(found: &[f64], r: f64, reach: f64) -> Option<f64> {
+    found
+        .iter()
+        .copied()
+        .filter(|rr| (rr - r).abs() <= reach)
+        .min_by(|a, b| (a - r).abs().total_cmp(&(b - r).abs()))
+}
+
+/// The circle fitted again to the points within a pixel (or three median deviations) of the
+/// `first` fit (where the bed lies over the rim, its edge lies inside the circle); None with
+/// points in fewer than half the sectors.
+fn refit_without_outliers(
+    points: &[(f64, f64)],
+    first: (f64, f64, f64),
+) -> Option<(f64, f64, f64)> {
+    let (cx, cy, r) = first;
+    let off = |p: &(f64, f64)| ((p.0 - cx).hypot(p.1 - cy) - r).abs();
+    let mut dev: Vec<f64> = points.iter().map(off).collect();
+    dev.sort_by(f64::total_cmp);
+    let keep = (3.0 * dev.get(dev.len() / 2)?).max(1.0);
+    let kept: Vec<(f64, f64)> = points.iter().filter(|p| off(p) <= keep).copied().collect();
+    if kept.len() * 2 < SECTORS {
+        return None;
+    }
+    fit_circle_xy(&kept)
+}
+
+/// The sector of `SECTORS` that the direction (dx, dy) from the centre falls in.
+fn sector_of(dx: f64, dy: f64) -> usize {
+    ((dy.atan2(dx) + std::f64::consts::PI) / std::f64::consts::TAU * SECTORS as f64) as usize
+        % SECTORS
 }
 
 fn radial(p: &EdgePoint, cx: f64, cy: f64) -> bool {
@@ -104,17 +340,22 @@ fn circumcircle(a: &EdgePoint, b: &EdgePoint, c: &EdgePoint) -> Option<(f64, f64
     Some((ux, uy, (a.x - ux).hypot(a.y - uy)))
 }
 
-/// Algebraic (Kasa) least-squares circle `x^2 + y^2 + D x + E y + F = 0` through `pts`.
+/// Algebraic (Kasa) least-squares circle through edge points.
 fn fit_circle(pts: &[&EdgePoint]) -> Option<(f64, f64, f64)> {
+    fit_circle_xy(&pts.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>())
+}
+
+/// Algebraic (Kasa) least-squares circle `x^2 + y^2 + D x + E y + F = 0` through `pts`.
+fn fit_circle_xy(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
     if pts.len() < 3 {
         return None;
     }
     let a = DMatrix::from_fn(pts.len(), 3, |i, j| match j {
-        0 => pts[i].x,
-        1 => pts[i].y,
+        0 => pts[i].0,
+        1 => pts[i].1,
         _ => 1.0,
     });
-    let b = DVector::from_iterator(pts.len(), pts.iter().map(|p| -(p.x * p.x + p.y * p.y)));
+    let b = DVector::from_iterator(pts.len(), pts.iter().map(|p| -(p.0 * p.0 + p.1 * p.1)));
     let s = a.svd(true, true).solve(&b, 1e-12).ok()?;
     let (cx, cy) = (-s[0] / 2.0, -s[1] / 2.0);
     let r2 = cx * cx + cy * cy - s[2];
@@ -124,11 +365,12 @@ fn fit_circle(pts: &[&EdgePoint]) -> Option<(f64, f64, f64)> {
 /// Detect the drum's inner circle (centre and radius, pixels) from the rim.
 ///
 /// Fails with [`PhotoProblem::RimNotFound`] when no circle of at least
-/// `min_radius_frac * min(width, height)` fitting inside the image is supported by edge points
-/// around at least 3/4 of its circumference.
+/// `min_radius_frac * min(width, height)` fitting inside the image has an edge round at least
+/// 3/4 of its circumference (module documentation: the steps).
 pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCircle, PhotoProblem> {
     let (w, h) = (f64::from(grey.width()), f64::from(grey.height()));
-    let pts = edge_points(grey);
+    let grads = &gradients(grey);
+    let pts = edge_points(grads);
     if pts.len() < 30 {
         return Err(PhotoProblem::RimNotFound(format!(
             "only {} edge points",
@@ -141,7 +383,9 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
     };
     let score_set: Vec<&EdgePoint> = pts.iter().step_by(pts.len().div_ceil(6000)).collect();
     let mut rng = SplitMix64::new(opts.seed);
-    let mut best: Option<((f64, f64, f64), usize)> = None;
+    // The best hypothesis (centre x, y, radius) and its score.
+    type Scored = ((f64, f64, f64), (usize, usize));
+    let mut best: Option<Scored> = None;
     for _ in 0..opts.iterations {
         let (a, b, c) = (
             &pts[rng.below(pts.len())],
@@ -154,11 +398,18 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
         if !fits(cx, cy, r) || ![a, b, c].iter().all(|p| radial(p, cx, cy)) {
             continue;
         }
+        // Score: the sectors that hold inliers (a rim goes round; the edges of the bed and its
+        // particles cover an arc at most), then the inliers.
         let tol = 2.0 + 0.005 * r;
-        let score = score_set
-            .iter()
-            .filter(|p| ((p.x - cx).hypot(p.y - cy) - r).abs() < tol && radial(p, cx, cy))
-            .count();
+        let mut sectors = [false; SECTORS];
+        let mut inliers = 0;
+        for p in &score_set {
+            if ((p.x - cx).hypot(p.y - cy) - r).abs() < tol && radial(p, cx, cy) {
+                sectors[sector_of(p.x - cx, p.y - cy)] = true;
+                inliers += 1;
+            }
+        }
+        let score = (sectors.iter().filter(|&&s| s).count(), inliers);
         if best.is_none_or(|(_, s)| score > s) {
             best = Some(((cx, cy, r), score));
         }
@@ -178,41 +429,45 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
             (cx, cy, r) = c;
         }
     }
-    // Concentric edges near r (rim outer and inner edge): keep the innermost well-covered one.
+    // The centre from the rim's outer edge (the hypothesis' centre can be a pixel or two off,
+    // which smears the rings into each other), then the rings round it.
     let (lo, hi) = (0.85 * r, 1.1 * r);
-    let nbins = (hi - lo).ceil() as usize + 1;
-    let mut cover = vec![[false; SECTORS]; nbins];
-    for p in pts.iter().filter(|p| radial(p, cx, cy)) {
-        let d = (p.x - cx).hypot(p.y - cy);
-        if d >= lo && d < hi {
-            let sector = (((p.y - cy).atan2(p.x - cx) + std::f64::consts::PI)
-                / std::f64::consts::TAU
-                * SECTORS as f64) as usize
-                % SECTORS;
-            cover[(d - lo) as usize][sector] = true;
-        }
+    if let Some(c) = outer_edge_centre(grads, (cx, cy), (lo, hi)) {
+        (cx, cy) = c;
     }
-    // Coverage of a 3-px band around each bin.
-    let coverage = |i: usize| {
-        (0..SECTORS)
-            .filter(|&s| (i.saturating_sub(1)..(i + 2).min(nbins)).any(|j| cover[j][s]))
-            .count()
-    };
-    let Some(inner) = (0..nbins).find(|&i| coverage(i) * 4 >= 3 * SECTORS) else {
+    let (profile, cover) = ring_coverage(grads, (cx, cy), lo, hi);
+    if !cover.iter().any(|&c| c * 4 >= 3 * SECTORS) {
         return Err(PhotoProblem::RimNotFound(format!(
             "the best circle (centre {cx:.0},{cy:.0}, radius {r:.0} px) has edges round less than \
              three quarters of it"
         )));
-    };
-    let r_inner = lo + inner as f64 + 0.5;
-    let band: Vec<&EdgePoint> = pts
-        .iter()
-        .filter(|p| ((p.x - cx).hypot(p.y - cy) - r_inner).abs() < 2.0 && radial(p, cx, cy))
-        .collect();
-    if let Some((x, y, rr)) = fit_circle(&band).filter(|c| (c.2 - r_inner).abs() < 3.0) {
-        (cx, cy, r) = (x, y, rr);
-    } else {
-        r = r_inner;
     }
+    // The shell's inner surface: the innermost ring within `RIM_BAND` of the most complete one
+    // that is itself a ring (a peak of coverage) round at least half the circle (the bed may
+    // hide the rest); its radius is the median over the sectors, as the bed's edge lies inside
+    // it where the bed covers the rim.
+    let most = (0..cover.len())
+        .rev()
+        .max_by_key(|&i| cover[i])
+        .unwrap_or(0);
+    let band = profile.radius_of(most) * (1.0 - RIM_BAND);
+    let peak = |i: usize| {
+        cover[i] * 2 >= SECTORS
+            && (i == 0 || cover[i] >= cover[i - 1])
+            && cover.get(i + 1).is_none_or(|&c| cover[i] >= c)
+    };
+    let inner = (0..=most).find(|&i| profile.radius_of(i) >= band && peak(i));
+    let r_ring = profile.radius_of(inner.unwrap_or(most));
+    let mut radii: Vec<f64> = profile
+        .picked_radii(|found| nearest(found, r_ring, 2.0))
+        .into_iter()
+        .map(|e| e.1)
+        .collect();
+    radii.sort_by(f64::total_cmp);
+    r = if radii.len() * 4 >= SECTORS {
+        radii[radii.len() / 2]
+    } else {
+        r_ring
+    };
     Ok(DrumCircle { cx, cy, radius: r })
 }

@@ -9,7 +9,9 @@ use drumcal::drum::measure::{
 use drumcal::drum::outputs::scene;
 use drumcal::drum::{auto_dt, drum_world, fill};
 use drumcal::render::{FrontView, render_frame};
-use drumcal::vision::{DrumCircle, ReposeOptions, measure_repose_image};
+use drumcal::vision::{
+    DrumCircle, ReposeOptions, RimOptions, detect_drum_circle, measure_repose_image,
+};
 use nalgebra::Vector3;
 
 fn inside(g: &DrumGeometry, p: &Vector3<f64>, r: f64) -> bool {
@@ -72,12 +74,16 @@ fn plain_drum_settles_packs_and_rolls() {
     let (img, meta) = render_frame(&scene(&w, &g), &view, w.time, 0.0).unwrap();
     let grey = image::DynamicImage::ImageRgb8(img).to_luma8();
     let mut opts = ReposeOptions::default();
-    opts.photo.drum = Some(DrumCircle {
-        cx: meta.centre_px[0],
-        cy: meta.centre_px[1],
-        radius: meta.drum_radius_px,
-    });
+    opts.photo.drum = Some(DrumCircle::of_frame(&meta));
     let m = measure_repose_image(&grey, &opts).unwrap();
+    // The rim is found in the frame where the renderer drew it.
+    let found = detect_drum_circle(&grey, &RimOptions::default()).unwrap();
+    let drawn = DrumCircle::of_frame(&meta);
+    assert!(
+        (found.cx - drawn.cx).hypot(found.cy - drawn.cy) < 0.5
+            && (found.radius - drawn.radius).abs() < 0.5,
+        "detected {found:?}, drawn {drawn:?}"
+    );
     eprintln!(
         "surface angle: image {:.2} deg, front layer {:.2} deg, whole bed {:.2} deg",
         m.angle_deg, front.angle_deg, fit.angle_deg

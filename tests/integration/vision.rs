@@ -188,10 +188,10 @@ fn rim_is_detected_and_the_detected_circle_measures_the_same_angle() {
         );
         let c = detect_drum_circle(&grey(&img), &RimOptions::default()).unwrap();
         let err = (c.cx - 330.0).hypot(c.cy - 270.0);
-        // Within 1.5 % of the radius (3.6 px) for centre and radius, also under noise, blur,
+        // Within a pixel for centre and radius (0.4 % of the radius), also under noise, blur,
         // uneven light and reflections.
         assert!(
-            err < 3.6 && (c.radius - 240.0).abs() < 3.6,
+            err < 1.0 && (c.radius - 240.0).abs() < 1.0,
             "light {bed_light}: detected {c:?}"
         );
         let mut o = ReposeOptions::default();
@@ -199,6 +199,73 @@ fn rim_is_detected_and_the_detected_circle_measures_the_same_angle() {
         let m = measure_repose_image(&grey(&img), &o).unwrap();
         assert!((m.angle_deg - 32.0).abs() < 0.5, "{}", m.angle_deg);
     }
+}
+
+#[test]
+fn rim_is_detected_in_frames_with_lifters() {
+    let (scene, lifters, _) = lifter_setup();
+    for (i, t) in [0.0, 0.4, 1.1].into_iter().enumerate() {
+        let fx = Effects {
+            noise_sigma: 6.0,
+            blur_sigma: 0.7,
+            ..Default::default()
+        };
+        let img = lifter_frame(&scene, &lifters, t, &fx, i as u64);
+        let c = detect_drum_circle(&grey(&img), &RimOptions::default()).unwrap();
+        let truth = scene.circle;
+        assert!(
+            (c.cx - truth.cx).hypot(c.cy - truth.cy) < 1.0 && (c.radius - truth.radius).abs() < 1.0,
+            "t {t} s: detected {c:?}, drawn {truth:?}"
+        );
+    }
+}
+
+/// The embedded demo's photos (rendered by `drumcal simulate`, a faint rim, the bed lying over
+/// part of it): the rim is found in every one, within half a pixel of the manifest's circle,
+/// and the angles measured with it are those measured with the manifest's circle.
+#[test]
+fn rim_is_detected_in_every_demo_photo() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/demo");
+    let mut points = 0;
+    for entry in std::fs::read_dir(&root).unwrap() {
+        let dir = entry.unwrap().path();
+        let manifest =
+            drumcal::config::experiment::ExperimentManifest::load(&dir.join("manifest.toml"))
+                .unwrap();
+        let given = manifest.drum_circle().unwrap();
+        let mut photos: Vec<PathBuf> = std::fs::read_dir(dir.join("photos"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        photos.sort();
+        assert!(photos.len() >= 8, "{}", dir.display());
+        let (mut with_given, mut with_found) = (0.0, 0.0);
+        for photo in &photos {
+            let img = image::open(photo).unwrap().to_luma8();
+            let c = detect_drum_circle(&img, &RimOptions::default()).unwrap();
+            assert!(
+                (c.cx - given.cx).hypot(c.cy - given.cy) < 0.5
+                    && (c.radius - given.radius).abs() < 0.5,
+                "{}: detected {c:?}, manifest {given:?}",
+                photo.display()
+            );
+            let mut o = ReposeOptions::default();
+            o.photo.drum = Some(given);
+            with_given += measure_repose_image(&img, &o).unwrap().angle_deg;
+            o.photo.drum = Some(c);
+            with_found += measure_repose_image(&img, &o).unwrap().angle_deg;
+        }
+        let n = photos.len() as f64;
+        assert!(
+            (with_given - with_found).abs() / n < 0.1,
+            "{}: mean angle {:.3} deg with the manifest's circle, {:.3} with the detected one",
+            dir.display(),
+            with_given / n,
+            with_found / n
+        );
+        points += 1;
+    }
+    assert_eq!(points, 4);
 }
 
 fn write(img: &RgbImage, dir: &Path, name: &str) -> PathBuf {

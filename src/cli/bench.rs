@@ -228,6 +228,14 @@ struct ScalingReport {
     /// What the machine gives `threads` copies of a loop of register arithmetic (no memory
     /// traffic at all) over one copy alone: below `threads` when busy cores run slower.
     compute_speedup: f64,
+    /// Per copy: its time per chunk over the one-thread run's (a core that runs slower while
+    /// the other does not shows here, with nothing shared between the copies).
+    chunk_time_copies: Vec<f64>,
+    /// Per thread of the parallel run (the calling thread first): its time per chunk over the
+    /// one-thread run's, and its share of the chunks (the threads take chunks from each other,
+    /// so a slower one runs fewer).
+    chunk_time_parallel: Vec<f64>,
+    chunk_share_parallel: Vec<f64>,
 }
 
 /// Iterations per second of a chain of register arithmetic, for `seconds`.
@@ -296,11 +304,13 @@ fn on_one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> Result<T, CliError> {
 }
 
 /// One timed run: particle-timesteps per second, and work and wall time per step, s.
-#[derive(Clone, Copy)]
+#[derive(Clone)]
 struct Timed {
     rate: f64,
     work: f64,
     wall: f64,
+    /// Per thread (per copy, for the copies): time per chunk, s, and share of the chunks.
+    threads: Vec<(f64, f64)>,
 }
 
 /// A world of the case, warmed up, counting its chunk times from now on.
@@ -315,10 +325,16 @@ fn warmed(make: &impl Fn() -> Result<World, CliError>) -> Result<World, CliError
 fn timed(world: &mut World, seconds: f64) -> Result<Timed, CliError> {
     let (steps, wall) = run_for(world, seconds)?;
     let steps_f = steps.max(1) as f64;
+    let by_thread = world.work_by_thread();
+    let chunks = by_thread.iter().map(|t| t.1).sum::<u64>().max(1) as f64;
     Ok(Timed {
         rate: world.particles.len() as f64 * steps as f64 / wall,
         work: world.stage_times().work / steps_f,
         wall: wall / steps_f,
+        threads: by_thread
+            .iter()
+            .map(|&(s, n)| (s / n.max(1) as f64, n as f64 / chunks))
+            .collect(),
     })
 }
 
@@ -372,11 +388,13 @@ fn scaling(
             rate: runs.iter().map(|r| r.rate).sum(),
             work: runs.iter().map(|r| r.work).sum::<f64>() / threads as f64,
             wall: runs.iter().map(|r| r.wall).sum::<f64>() / threads as f64,
+            threads: runs.iter().flat_map(|r| r.threads.clone()).collect(),
         });
         steal_copies.extend(steal);
         let mut w = warmed(make)?;
         let (r, steal) = with_steal(|| timed(&mut w, secs));
-        parallel.push(r?);
+        let r = r?;
+        parallel.push(r);
         steal_parallel.extend(steal);
         compute.push(compute_speedup(threads, (0.25 * secs).min(1.0)));
         // Progress on stderr, also with --json (whose stdout is the one object).
@@ -394,6 +412,34 @@ fn scaling(
         |a: &[Timed], b: &[Timed]| median(a.iter().zip(b).map(|(x, y)| x.rate / y.rate).collect());
     let med = |v: &[Timed], f: fn(&Timed) -> f64| median(v.iter().map(f).collect());
     let opt_median = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
+    // Per thread (or copy) k, the median over the rounds of its time per chunk over the
+    // one-thread run's of the same round, and of its share of the chunks.
+    let per_thread = |runs: &[Timed], f: &dyn Fn(&Timed, usize) -> f64| -> Vec<f64> {
+        let k = runs.iter().map(|t| t.threads.len()).min().unwrap_or(0);
+        (0..k)
+            .map(|m| median(runs.iter().map(|t| f(t, m)).collect()))
+            .collect()
+    };
+    let one_chunk: Vec<f64> = one
+        .iter()
+        .map(|t| t.threads.first().map_or(f64::NAN, |x| x.0))
+        .collect();
+    let chunk_ratio = |runs: &[Timed]| {
+        let rounds: Vec<Timed> = runs
+            .iter()
+            .zip(&one_chunk)
+            .map(|(t, &base)| Timed {
+                threads: t.threads.iter().map(|x| (x.0 / base, x.1)).collect(),
+                ..t.clone()
+            })
+            .collect();
+        (
+            per_thread(&rounds, &|t, m| t.threads[m].0),
+            per_thread(&rounds, &|t, m| t.threads[m].1),
+        )
+    };
+    let (chunk_time_copies, _) = chunk_ratio(&copies);
+    let (chunk_time_parallel, chunk_share_parallel) = chunk_ratio(&parallel);
     let report = ScalingReport {
         case: args.case,
         particles,
@@ -419,6 +465,9 @@ fn scaling(
         steal_copies: opt_median(steal_copies),
         steal_parallel: opt_median(steal_parallel),
         compute_speedup: median(compute),
+        chunk_time_copies,
+        chunk_time_parallel,
+        chunk_share_parallel,
     };
     if args.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));
@@ -453,6 +502,25 @@ fn scaling(
         us(report.work_parallel),
         us(report.overhead_parallel),
         cores(report.steal_parallel)
+    );
+    let times = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.2}x"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let shares = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{:.0} %", 100.0 * x))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "  time per chunk against 1 thread alone: per copy {}; per thread of the {threads}-thread \
+         run {} ({} of the chunks)",
+        times(&report.chunk_time_copies),
+        times(&report.chunk_time_parallel),
+        shares(&report.chunk_share_parallel)
     );
     println!(
         "  for reference, {threads} copies of a loop of register arithmetic at once: {:.2}x one \

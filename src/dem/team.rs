@@ -118,10 +118,10 @@ impl Stage<'_> {
 #[derive(Debug)]
 pub struct WorkClock([Count; MAX_MEMBERS]);
 
-/// A counter alone on its cache line.
+/// One member's counters (ns inside chunks, chunks run), alone on their cache line.
 #[derive(Debug, Default)]
 #[repr(align(64))]
-struct Count(AtomicU64);
+struct Count(AtomicU64, AtomicU64);
 
 impl Default for WorkClock {
     fn default() -> Self {
@@ -132,7 +132,11 @@ impl Default for WorkClock {
 impl Clone for WorkClock {
     fn clone(&self) -> Self {
         WorkClock(std::array::from_fn(|m| {
-            Count(AtomicU64::new(self.0[m].0.load(Ordering::Relaxed)))
+            let c = &self.0[m];
+            Count(
+                AtomicU64::new(c.0.load(Ordering::Relaxed)),
+                AtomicU64::new(c.1.load(Ordering::Relaxed)),
+            )
         }))
     }
 }
@@ -141,9 +145,24 @@ impl WorkClock {
     /// Adds the time since `since` to member `me`'s count.
     #[inline]
     fn add(&self, me: usize, since: Instant) {
-        self.0[me]
+        let c = &self.0[me];
+        c.0.fetch_add(since.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        c.1.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Per member of the team (the leader first, then the helpers in the order they joined, up
+    /// to the last that ran a chunk): seconds inside chunks and chunks run.
+    pub fn by_member(&self) -> Vec<(f64, u64)> {
+        let all: Vec<(f64, u64)> = self
             .0
-            .fetch_add(since.elapsed().as_nanos() as u64, Ordering::Relaxed);
+            .iter()
+            .map(|c| {
+                let ns = c.0.load(Ordering::Relaxed);
+                (ns as f64 * 1e-9, c.1.load(Ordering::Relaxed))
+            })
+            .collect();
+        let used = all.iter().rposition(|m| m.1 > 0).map_or(0, |k| k + 1);
+        all[..used].to_vec()
     }
 
     /// Seconds counted so far, summed over the members.
@@ -370,6 +389,30 @@ mod tests {
             .num_threads(threads)
             .build()
             .expect("pool")
+    }
+
+    #[test]
+    fn the_work_clock_counts_every_chunk_once_for_the_member_that_ran_it() {
+        for threads in [1, 2, 3] {
+            let clock = WorkClock::default();
+            pool(threads).install(|| {
+                Team::with_timed(Some(&clock), |team| {
+                    for _ in 0..200 {
+                        team.for_each(37, &|k| {
+                            std::hint::black_box((0..50 * k).sum::<usize>());
+                        });
+                    }
+                })
+            });
+            let members = clock.by_member();
+            assert!(
+                !members.is_empty() && members.len() <= threads,
+                "{threads} threads: {members:?}"
+            );
+            assert_eq!(members.iter().map(|m| m.1).sum::<u64>(), 200 * 37);
+            let summed: f64 = members.iter().map(|m| m.0).sum();
+            assert!((summed - clock.seconds()).abs() < 1e-9, "{members:?}");
+        }
     }
 
     #[test]

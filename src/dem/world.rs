@@ -311,6 +311,14 @@ impl World {
         self.neighbours.renumber(&super::order::inverse(order));
     }
 
+    /// Per thread of the team (the calling thread first) since [`World::time_work`] was turned
+    /// on: seconds inside chunks and chunks run (empty when it is off).
+    pub fn work_by_thread(&self) -> Vec<(f64, u64)> {
+        self.work
+            .as_ref()
+            .map_or_else(Vec::new, WorkClock::by_member)
+    }
+
     /// Counts from now on the time spent inside the chunks of the parallel stages, summed over
     /// the threads (`StageTimes::work`; two clock reads per chunk of 64 particles), or stops.
     pub fn time_work(&mut self, on: bool) {

@@ -322,6 +322,24 @@ fn bench_json_and_its_scaling_mode() {
         get("work_parallel") > 0.0 && get("overhead_parallel") > 0.0,
         "{stdout}"
     );
+    // Per copy and per thread: a time per chunk against the one-thread run's, and the
+    // parallel run's threads' shares of the chunks add up to all of them.
+    let list = |k: &str| -> Vec<f64> {
+        let v = s[k].as_array().unwrap_or_else(|| panic!("{k} in {stdout}"));
+        v.iter().map(|x| x.as_f64().unwrap()).collect()
+    };
+    let copies_chunk = list("chunk_time_copies");
+    assert_eq!(copies_chunk.len(), 2, "{stdout}");
+    let (chunk, share) = (list("chunk_time_parallel"), list("chunk_share_parallel"));
+    assert!(
+        (1..=2).contains(&chunk.len()) && share.len() == chunk.len(),
+        "{stdout}"
+    );
+    assert!(
+        copies_chunk.iter().chain(&chunk).all(|&x| x > 0.0),
+        "{stdout}"
+    );
+    assert!((share.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{stdout}");
 
     // One thread has nothing to compare with; a bad --seconds or --rounds names itself.
     for (args, named) in [

@@ -240,7 +240,8 @@ impl PolarProfile {
 }
 
 /// How far inside the rim's most complete edge its inner edge may lie, as a fraction of the
-/// radius (the rim's width: 2 % in the synthetic photos, 1-2 % in the rendered frames).
+/// radius (the rim's width: 2 % in the synthetic photos; in the rendered frames 4 px, 2 % of
+/// the demo photos' 188 px).
 const RIM_BAND: f64 = 0.08;
 
 /// The profile of rings `lo..hi` round `centre`, and per ring the sectors that hold an edge

@@ -182,6 +182,29 @@ fn circle_from_frames(drum: &mut Option<DrumCircle>, paths: &[PathBuf]) {
     }
 }
 
+/// Without a given circle, says on stderr which circle the rim detection found in the photos
+/// (the medians, and the spread over the photos), so that it can be checked and given.
+fn report_detected(found: &[DrumCircle]) {
+    if found.is_empty() {
+        return;
+    }
+    let median_and_spread = |f: fn(&DrumCircle) -> f64| {
+        let mut v: Vec<f64> = found.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        (v[v.len() / 2], v[v.len() - 1] - v[0])
+    };
+    let (x, dx) = median_and_spread(|c| c.cx);
+    let (y, dy) = median_and_spread(|c| c.cy);
+    let (r, dr) = median_and_spread(|c| c.radius);
+    eprintln!(
+        "drum circle detected from the rim in {} photos: centre {x:.2},{y:.2}, radius {r:.2} px \
+         (medians; from the lowest to the highest {dx:.2}, {dy:.2} and {dr:.2} px); to give it: \
+         --drum-center {x:.2},{y:.2} --drum-radius {r:.2}, or centre_px and radius_px in the \
+         manifest",
+        found.len()
+    );
+}
+
 fn circle(a: &PhotoArgs) -> Option<DrumCircle> {
     match (a.drum_center, a.drum_radius) {
         (Some((cx, cy)), Some(radius)) => Some(DrumCircle { cx, cy, radius }),
@@ -233,6 +256,11 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                 None => measure_repose_batch(&paths, &opts),
             }
             .map_err(bad)?;
+            if opts.photo.drum.is_none() {
+                let found: Vec<DrumCircle> =
+                    batch.measurements.iter().map(|m| m.1.circle).collect();
+                report_detected(&found);
+            }
             if photo.json {
                 println!("{}", batch.to_json());
             } else {

@@ -1,6 +1,7 @@
 //! The binary end to end: exit codes, JSON shapes, errors that name the input.
 
 use super::{drumcal, simulate_in};
+use std::path::Path;
 
 use drumcal::vision::synthetic::{BedSurface, DrumScene, Effects, bed_photo};
 
@@ -435,6 +436,45 @@ fn measure_takes_the_drum_circle_from_rendered_frames() {
     let (_, _, stderr) = drumcal(&["measure", "repose", frames.to_str().unwrap()]);
     assert!(
         stderr.contains("drum circle from the frames' .json files") && !stderr.contains("rim"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn measure_without_a_circle_says_which_one_it_detected() {
+    // Two of the demo's photos, without their manifest: the rim is detected in each, and the
+    // command says where, in the form its flags take.
+    let photos =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/demo/repose_f15_5rpm/photos");
+    let a = photos.join("photo_000.jpg");
+    let b = photos.join("photo_001.jpg");
+    let (code, stdout, stderr) = drumcal(&[
+        "measure",
+        "repose",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["images"].as_array().unwrap().len(), 2, "{stdout}");
+    assert!(
+        stderr.contains("drum circle detected from the rim in 2 photos"),
+        "{stderr}"
+    );
+    // The flags it suggests give the manifest's circle (199.5, 199.5, 188) within half a pixel.
+    let flag = |name: &str| -> Vec<f64> {
+        let at = stderr
+            .find(name)
+            .unwrap_or_else(|| panic!("{name} in {stderr}"))
+            + name.len();
+        let word = stderr[at..].split_whitespace().next().unwrap();
+        let word = word.trim_end_matches(',');
+        word.split(',').map(|x| x.parse().unwrap()).collect()
+    };
+    let (centre, radius) = (flag("--drum-center "), flag("--drum-radius "));
+    assert!(
+        (centre[0] - 199.5).hypot(centre[1] - 199.5) < 0.5 && (radius[0] - 188.0).abs() < 0.5,
         "{stderr}"
     );
 }

@@ -304,7 +304,6 @@ fn on_one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> Result<T, CliError> {
 }
 
 /// One timed run: particle-timesteps per second, and work and wall time per step, s.
-#[derive(Clone)]
 struct Timed {
     rate: f64,
     work: f64,
@@ -393,8 +392,7 @@ fn scaling(
         steal_copies.extend(steal);
         let mut w = warmed(make)?;
         let (r, steal) = with_steal(|| timed(&mut w, secs));
-        let r = r?;
-        parallel.push(r);
+        parallel.push(r?);
         steal_parallel.extend(steal);
         compute.push(compute_speedup(threads, (0.25 * secs).min(1.0)));
         // Progress on stderr, also with --json (whose stdout is the one object).
@@ -412,34 +410,23 @@ fn scaling(
         |a: &[Timed], b: &[Timed]| median(a.iter().zip(b).map(|(x, y)| x.rate / y.rate).collect());
     let med = |v: &[Timed], f: fn(&Timed) -> f64| median(v.iter().map(f).collect());
     let opt_median = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
-    // Per thread (or copy) k, the median over the rounds of its time per chunk over the
-    // one-thread run's of the same round, and of its share of the chunks.
-    let per_thread = |runs: &[Timed], f: &dyn Fn(&Timed, usize) -> f64| -> Vec<f64> {
+    // Per thread (or copy) m, the medians over the rounds of its time per chunk over that
+    // round's one-thread run's, and of its share of the chunks.
+    let per_thread = |runs: &[Timed]| {
         let k = runs.iter().map(|t| t.threads.len()).min().unwrap_or(0);
-        (0..k)
-            .map(|m| median(runs.iter().map(|t| f(t, m)).collect()))
-            .collect()
-    };
-    let one_chunk: Vec<f64> = one
-        .iter()
-        .map(|t| t.threads.first().map_or(f64::NAN, |x| x.0))
-        .collect();
-    let chunk_ratio = |runs: &[Timed]| {
-        let rounds: Vec<Timed> = runs
-            .iter()
-            .zip(&one_chunk)
-            .map(|(t, &base)| Timed {
-                threads: t.threads.iter().map(|x| (x.0 / base, x.1)).collect(),
-                ..t.clone()
-            })
-            .collect();
+        let over_rounds = |f: &dyn Fn(&Timed, &Timed, usize) -> f64| -> Vec<f64> {
+            (0..k)
+                .map(|m| median(runs.iter().zip(&one).map(|(t, o)| f(t, o, m)).collect()))
+                .collect()
+        };
+        let alone = |o: &Timed| o.threads.first().map_or(f64::NAN, |x| x.0);
         (
-            per_thread(&rounds, &|t, m| t.threads[m].0),
-            per_thread(&rounds, &|t, m| t.threads[m].1),
+            over_rounds(&|t, o, m| t.threads[m].0 / alone(o)),
+            over_rounds(&|t, _, m| t.threads[m].1),
         )
     };
-    let (chunk_time_copies, _) = chunk_ratio(&copies);
-    let (chunk_time_parallel, chunk_share_parallel) = chunk_ratio(&parallel);
+    let (chunk_time_copies, _) = per_thread(&copies);
+    let (chunk_time_parallel, chunk_share_parallel) = per_thread(&parallel);
     let report = ScalingReport {
         case: args.case,
         particles,

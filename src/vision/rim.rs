@@ -249,8 +249,7 @@ const RIM_BAND: f64 = 0.08;
 fn ring_coverage(
     g: &Gradients,
     centre: (f64, f64),
-    lo: f64,
-    hi: f64,
+    (lo, hi): (f64, f64),
 ) -> (PolarProfile, Vec<usize>) {
     let profile = PolarProfile::new(g, centre, lo, hi);
     let edge = profile.edges();
@@ -436,7 +435,7 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
     if let Some(c) = outer_edge_centre(grads, (cx, cy), (lo, hi)) {
         (cx, cy) = c;
     }
-    let (profile, cover) = ring_coverage(grads, (cx, cy), lo, hi);
+    let (profile, cover) = ring_coverage(grads, (cx, cy), (lo, hi));
     if !cover.iter().any(|&c| c * 4 >= 3 * SECTORS) {
         return Err(PhotoProblem::RimNotFound(format!(
             "the best circle (centre {cx:.0},{cy:.0}, radius {r:.0} px) has edges round less than \
@@ -447,6 +446,7 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
     // that is itself a ring (a peak of coverage) round at least half the circle (the bed may
     // hide the rest); its radius is the median over the sectors, as the bed's edge lies inside
     // it where the bed covers the rim.
+    // (Of equally complete rings, the innermost: `max_by_key` keeps the last of the reversed.)
     let most = (0..cover.len())
         .rev()
         .max_by_key(|&i| cover[i])

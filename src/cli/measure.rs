@@ -360,6 +360,10 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                 opts.phase_deg
             );
             let batch = measure_discharge_sequence(&frames, &opts).map_err(bad)?;
+            if opts.photo.drum.is_none() {
+                let found: Vec<DrumCircle> = batch.frames.iter().map(|f| f.circle).collect();
+                report_detected(&found);
+            }
             if a.photo.json {
                 println!("{}", batch.to_json());
             } else {

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use image::GrayImage;
 use rayon::prelude::*;
 
+use super::DrumCircle;
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 use super::image_io::load_grey;
 use super::lifters::{AngleReference, LifterGeometry, pocket_occupancy};
@@ -163,6 +164,8 @@ pub struct FrameOccupancy {
     pub pocket_px: Vec<usize>,
     /// One particle's projected area, pixels at the analysis resolution.
     pub particle_px: f64,
+    /// Drum circle used (given or detected), photo pixels.
+    pub circle: DrumCircle,
 }
 
 /// Pocket occupancies of all lifters in one greyscale frame.
@@ -191,6 +194,7 @@ pub fn frame_occupancy(
         occupancy,
         pocket_px,
         particle_px: std::f64::consts::FRAC_PI_4 * d_px * d_px,
+        circle: drum.image_circle,
     })
 }
 

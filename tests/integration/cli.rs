@@ -137,6 +137,27 @@ fn measure_discharge_needs_its_drum_and_fails_when_no_lifter_discharges() {
         stderr.contains("no lifter was seen discharging") && stderr.contains("10 lifters"),
         "{stderr}"
     );
+    // Without the circle's flags the rim is detected, and the command says where (before it
+    // reports that nothing discharged).
+    let detect: Vec<&str> = with_drum
+        .iter()
+        .copied()
+        .filter(|a| !a.starts_with("--drum-") && *a != c.as_str() && *a != r.as_str())
+        .collect();
+    let (code, _, stderr) = drumcal(&detect);
+    assert_eq!(code, 1, "{stderr}");
+    let at = stderr
+        .find("--drum-center ")
+        .unwrap_or_else(|| panic!("no detected circle in {stderr}"));
+    let words: Vec<&str> = stderr[at..].split_whitespace().take(4).collect();
+    let centre: Vec<f64> = words[1].split(',').map(|x| x.parse().unwrap()).collect();
+    let radius: f64 = words[3].trim_end_matches(',').parse().unwrap();
+    assert!(
+        stderr.contains("drum circle detected from the rim in 1 photos")
+            && (centre[0] - scene.circle.cx).hypot(centre[1] - scene.circle.cy) < 1.0
+            && (radius - scene.circle.radius).abs() < 1.0,
+        "{stderr}"
+    );
     // A missing photo is bad input, named.
     let missing = dir.path().join("nope.png");
     let mut gone = with_drum.clone();

@@ -10,6 +10,9 @@ pub enum PhotoProblem {
     /// The file could not be opened or read.
     #[error("cannot read the file: {0}")]
     Unreadable(#[source] std::io::Error),
+    /// The file holds no bytes at all (a copy or a save that did not finish).
+    #[error("the file is empty (0 bytes); copy or save the photo again")]
+    EmptyFile,
     /// The file content is not an image format we decode (png, jpeg, tiff).
     #[error("not a supported image (png, jpeg or tiff): {0}")]
     UnknownFormat(String),

@@ -13,11 +13,15 @@ pub const PHOTO_EXTENSIONS: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
 /// Read an image file and convert it to 8-bit greyscale (Rec. 601 luma as done by `image`).
 ///
 /// The format is guessed from the content, not the extension. A file that cannot be opened is
-/// [`PhotoProblem::Unreadable`], unknown content [`PhotoProblem::UnknownFormat`], and a known
-/// format that fails to decode (e.g. a truncated PNG) [`PhotoProblem::Corrupt`].
+/// [`PhotoProblem::Unreadable`], one of 0 bytes [`PhotoProblem::EmptyFile`], unknown content
+/// [`PhotoProblem::UnknownFormat`], and a known format that fails to decode (e.g. a truncated
+/// PNG) [`PhotoProblem::Corrupt`].
 pub fn load_grey(path: &Path) -> Result<GrayImage, PhotoError> {
     let fail = |p| PhotoError::new(path, p);
     let bytes = std::fs::read(path).map_err(|e| fail(PhotoProblem::Unreadable(e)))?;
+    if bytes.is_empty() {
+        return Err(fail(PhotoProblem::EmptyFile));
+    }
     if image::guess_format(&bytes).ok() == Some(image::ImageFormat::Jpeg) {
         // JPEG straight to luma: the decoder skips the chroma planes and the colour conversion.
         // Strict: a truncated or damaged file is an error, never a half-grey picture.
@@ -44,6 +48,9 @@ pub fn load_grey(path: &Path) -> Result<GrayImage, PhotoError> {
 pub(crate) fn load_rgb_or_grey(path: &Path) -> Result<image::DynamicImage, PhotoError> {
     let fail = |p| PhotoError::new(path, p);
     let file = std::fs::File::open(path).map_err(|e| fail(PhotoProblem::Unreadable(e)))?;
+    if file.metadata().is_ok_and(|m| m.len() == 0) {
+        return Err(fail(PhotoProblem::EmptyFile));
+    }
     let reader = ImageReader::new(BufReader::new(file))
         .with_guessed_format()
         .map_err(|e| fail(PhotoProblem::Unreadable(e)))?;
@@ -115,6 +122,16 @@ mod tests {
         assert!(matches!(
             load_grey(&missing).unwrap_err().problem,
             PhotoProblem::Unreadable(_)
+        ));
+
+        let empty = dir.path().join("empty.png");
+        std::fs::write(&empty, b"").unwrap();
+        let err = load_grey(&empty).unwrap_err();
+        assert!(matches!(err.problem, PhotoProblem::EmptyFile), "{err}");
+        assert!(err.to_string().contains("empty.png") && err.to_string().contains("0 bytes"));
+        assert!(matches!(
+            load_rgb_or_grey(&empty).unwrap_err().problem,
+            PhotoProblem::EmptyFile
         ));
 
         let garbage = dir.path().join("garbage.png");

@@ -146,12 +146,7 @@ fn measure_discharge_needs_its_drum_and_fails_when_no_lifter_discharges() {
         .collect();
     let (code, _, stderr) = drumcal(&detect);
     assert_eq!(code, 1, "{stderr}");
-    let at = stderr
-        .find("--drum-center ")
-        .unwrap_or_else(|| panic!("no detected circle in {stderr}"));
-    let words: Vec<&str> = stderr[at..].split_whitespace().take(4).collect();
-    let centre: Vec<f64> = words[1].split(',').map(|x| x.parse().unwrap()).collect();
-    let radius: f64 = words[3].trim_end_matches(',').parse().unwrap();
+    let (centre, radius) = suggested_circle(&stderr);
     assert!(
         stderr.contains("drum circle detected from the rim in 1 photos")
             && (centre[0] - scene.circle.cx).hypot(centre[1] - scene.circle.cy) < 1.0
@@ -484,6 +479,16 @@ fn measure_without_a_circle_says_which_one_it_detected() {
         "{stderr}"
     );
     // The flags it suggests give the manifest's circle (199.5, 199.5, 188) within half a pixel.
+    let (centre, radius) = suggested_circle(&stderr);
+    assert!(
+        (centre[0] - 199.5).hypot(centre[1] - 199.5) < 0.5 && (radius - 188.0).abs() < 0.5,
+        "{stderr}"
+    );
+}
+
+/// The circle in the `--drum-center X,Y --drum-radius R` that `measure` suggests on stderr
+/// after detecting the rim.
+fn suggested_circle(stderr: &str) -> ([f64; 2], f64) {
     let flag = |name: &str| -> Vec<f64> {
         let at = stderr
             .find(name)
@@ -494,10 +499,7 @@ fn measure_without_a_circle_says_which_one_it_detected() {
         word.split(',').map(|x| x.parse().unwrap()).collect()
     };
     let (centre, radius) = (flag("--drum-center "), flag("--drum-radius "));
-    assert!(
-        (centre[0] - 199.5).hypot(centre[1] - 199.5) < 0.5 && (radius[0] - 188.0).abs() < 0.5,
-        "{stderr}"
-    );
+    ([centre[0], centre[1]], radius[0])
 }
 
 #[cfg(unix)]

@@ -218,6 +218,11 @@ fn report_failures(failures: &[PhotoError], total: usize) -> Result<(), CliError
     }
     if failures.is_empty() {
         Ok(())
+    } else if failures.len() == total {
+        Err(CliError::Failed(format!(
+            "none of the {total} photos could be measured (each is named above with the \
+             reason); nothing is reported"
+        )))
     } else {
         Err(CliError::Failed(format!(
             "{} of {total} photos could not be measured (named above); the others are reported",
@@ -263,7 +268,7 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             }
             if photo.json {
                 println!("{}", batch.to_json());
-            } else {
+            } else if !batch.report.images.is_empty() {
                 // The file column as wide as the longest name (at least 40).
                 let w = batch
                     .report
@@ -366,7 +371,7 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             }
             if a.photo.json {
                 println!("{}", batch.to_json());
-            } else {
+            } else if !batch.report.passes.is_empty() {
                 println!("{:>6} {:>10} {:>10}", "lifter", "revolution", "angle_deg");
                 for p in &batch.report.passes {
                     println!("{:>6} {:>10} {:>10.2}", p.lifter, p.revolution, p.angle_deg);

@@ -83,6 +83,27 @@ fn measure_repose_on_photos_with_a_bad_one() {
     assert_eq!(v["images"].as_array().unwrap().len(), 3);
     let mean = v["mean_deg"].as_f64().unwrap();
     assert!((mean - 30.0).abs() < 0.5, "{mean}");
+    // Only bad photos: the table is not printed empty, and the error says none was measured.
+    let bad = tempfile::tempdir().unwrap();
+    std::fs::write(bad.path().join("broken.png"), b"not a png").unwrap();
+    std::fs::write(bad.path().join("empty.png"), b"").unwrap();
+    let (code, stdout, stderr) = drumcal(&[
+        "measure",
+        "repose",
+        bad.path().to_str().unwrap(),
+        "--drum-center",
+        &c,
+        "--drum-radius",
+        &r,
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stdout.trim().is_empty(), "{stdout}");
+    assert!(
+        stderr.contains("broken.png")
+            && stderr.contains("empty.png")
+            && stderr.contains("none of the 2 photos could be measured"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -131,8 +152,9 @@ fn measure_discharge_needs_its_drum_and_fails_when_no_lifter_discharges() {
     // A plain drum's photo has no discharge: a failed measurement, not a success.
     let mut with_drum = args.to_vec();
     with_drum.extend(["--configuration", "10L+0I"]);
-    let (code, _, stderr) = drumcal(&with_drum);
+    let (code, stdout, stderr) = drumcal(&with_drum);
     assert_eq!(code, 1, "{stderr}");
+    assert!(stdout.trim().is_empty(), "no empty table: {stdout}");
     assert!(
         stderr.contains("no lifter was seen discharging") && stderr.contains("10 lifters"),
         "{stderr}"

@@ -47,6 +47,14 @@ pub enum AnalysisError {
         /// The underlying I/O error.
         source: std::io::Error,
     },
+    /// Reading a file an earlier analysis wrote failed.
+    #[error("cannot read {path}: {message}")]
+    Read {
+        /// The file being read.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// Drawing a plot failed.
     #[error("cannot draw plot {path}: {message}")]
     Plot {

@@ -16,7 +16,7 @@ pub mod trajectory;
 pub mod zones;
 
 pub use error::{AnalysisError, Result};
-pub use plots::{StudyPoint, plot_distribution, plot_eps_s, study_plots};
+pub use plots::{StudyPoint, plot_distribution, plot_eps_s, plot_eps_s_vs_time, study_plots};
 pub use porosity::{
     PorosityGrid, PorosityReport, particle_porosity, porosity_field, porosity_report,
 };

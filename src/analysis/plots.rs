@@ -292,6 +292,11 @@ pub struct StudyPoint {
     pub porosity_mean: f64,
     /// Temporal porosity distribution (10 intervals).
     pub distribution: [f64; DISTRIBUTION_BINS],
+    /// The mean particle porosity over the run: `(t / T, eps_s)` at every sample (empty when
+    /// the run's series is not at hand; such a point draws no curve in
+    /// [`plot_eps_s_vs_time`]).
+    #[serde(default)]
+    pub eps_s: Vec<(f64, f64)>,
 }
 
 /// Rows and columns of the panel grid for `n` panels: `cols = ceil(sqrt n)`,
@@ -373,17 +378,38 @@ struct Curve {
 
 const DASHES: [(u32, u32); 4] = [(10, 6), (4, 4), (14, 4), (2, 5)];
 
-fn draw_line_panel(
-    area: &Area<'_>,
-    title: &str,
-    y_desc: &str,
+const RPM_DESC: &str = "rotation speed [rpm]";
+
+/// The dash of moisture level `m` among the study's `wet` levels (solid when dry).
+fn moisture_dash(wet: &[f64], m: f64) -> Option<(u32, u32)> {
+    wet.iter()
+        .position(|w| same(*w, m))
+        .map(|k| DASHES[k % DASHES.len()])
+}
+
+/// The study's moisture levels and, of them, the wet ones.
+fn moisture_levels(points: &[StudyPoint]) -> (Vec<f64>, Vec<f64>) {
+    let all = distinct(points.iter().map(|p| p.moisture_percent));
+    let wet = all.iter().copied().filter(|m| !is_dry(*m)).collect();
+    (all, wet)
+}
+
+/// The axes of a line panel: descriptions and the y range (x is fitted to the curves).
+struct Axes<'s> {
+    x_desc: &'s str,
+    y_desc: &'s str,
     y_range: std::ops::Range<f64>,
-    curves: &[Curve],
-) -> DrawResult {
+    /// Whether each curve's points are marked (the study's few speeds are; a time series of
+    /// hundreds of samples is a line alone).
+    markers: bool,
+}
+
+fn draw_line_panel(area: &Area<'_>, title: &str, axes: &Axes<'_>, curves: &[Curve]) -> DrawResult {
     let xr = padded_range(
         curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)),
         1.0,
     );
+    let y_range = axes.y_range.clone();
     let mut chart = ChartBuilder::on(area)
         .caption(title, (FONT, 20))
         .margin(12)
@@ -392,8 +418,8 @@ fn draw_line_panel(
         .build_cartesian_2d(xr, y_range)?;
     chart
         .configure_mesh()
-        .x_desc("rotation speed [rpm]")
-        .y_desc(y_desc)
+        .x_desc(axes.x_desc)
+        .y_desc(axes.y_desc)
         .label_style((FONT, 13))
         .axis_desc_style((FONT, 15))
         .draw()?;
@@ -414,8 +440,10 @@ fn draw_line_panel(
                     DashedPathElement::new(vec![(x, y), (x + 24, y)], on.min(8), off, style)
                 }
             });
-        let colour = c.colour;
-        chart.draw_series(c.points.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
+        if axes.markers {
+            let colour = c.colour;
+            chart.draw_series(c.points.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
+        }
     }
     crate::plot::legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     Ok(())
@@ -435,7 +463,14 @@ fn check_points(points: &[StudyPoint]) -> Result<()> {
             p.tau_n,
             p.porosity_mean,
         ];
-        if !vals.iter().chain(&p.distribution).all(|v| v.is_finite()) {
+        let series = p.eps_s.iter().flat_map(|&(t, e)| [t, e]);
+        if !vals
+            .iter()
+            .chain(&p.distribution)
+            .copied()
+            .chain(series)
+            .all(f64::is_finite)
+        {
             return Err(AnalysisError::InvalidParameter {
                 name: "points",
                 reason: format!("study point {i} ({}) has a non-finite value", p.geometry),
@@ -461,13 +496,7 @@ pub fn plot_tau_n_vs_rpm(points: &[StudyPoint], path: &Path) -> Result<()> {
     check_points(points)?;
     let fills = distinct(points.iter().map(|p| p.fill_percent));
     let geoms = geometries(points);
-    let wet = distinct(
-        points
-            .iter()
-            .map(|p| p.moisture_percent)
-            .filter(|m| !is_dry(*m)),
-    );
-    let moistures = distinct(points.iter().map(|p| p.moisture_percent));
+    let (moistures, wet) = moisture_levels(points);
     draw_panels(path, fills.len(), |i, area| {
         let fill = fills[i];
         let mut curves = Vec::new();
@@ -480,10 +509,7 @@ pub fn plot_tau_n_vs_rpm(points: &[StudyPoint], path: &Path) -> Result<()> {
                 if pts.is_empty() {
                     continue;
                 }
-                let dash = wet
-                    .iter()
-                    .position(|w| same(*w, m))
-                    .map(|k| DASHES[k % DASHES.len()]);
+                let dash = moisture_dash(&wet, m);
                 curves.push(Curve {
                     label: format!("{geom}, {}", moisture_label(m)),
                     colour: PALETTE[g % PALETTE.len()],
@@ -492,13 +518,13 @@ pub fn plot_tau_n_vs_rpm(points: &[StudyPoint], path: &Path) -> Result<()> {
                 });
             }
         }
-        draw_line_panel(
-            area,
-            &format!("fill level {fill} %"),
-            "tau_N",
-            0.0..1.05,
-            &curves,
-        )
+        let axes = Axes {
+            x_desc: RPM_DESC,
+            y_desc: "tau_N",
+            y_range: 0.0..1.05,
+            markers: true,
+        };
+        draw_line_panel(area, &format!("fill level {fill} %"), &axes, &curves)
     })
 }
 
@@ -538,13 +564,68 @@ pub fn plot_porosity_vs_rpm(points: &[StudyPoint], path: &Path) -> Result<()> {
             }
         }
         let title = format!("moisture: {}", moisture_label(m));
-        draw_line_panel(
-            area,
-            &title,
-            "time-averaged porosity",
-            y_range.clone(),
-            &curves,
-        )
+        let axes = Axes {
+            x_desc: RPM_DESC,
+            y_desc: "time-averaged porosity",
+            y_range: y_range.clone(),
+            markers: true,
+        };
+        draw_line_panel(area, &title, &axes, &curves)
+    })
+}
+
+/// The mean particle porosity eps_s over normalised time t / T, one panel per operating
+/// point (fill level and speed, in that order), a curve per geometry and moisture: colour =
+/// geometry, solid = dry, dashed = wet (as in [`plot_tau_n_vs_rpm`]). Points with the same
+/// geometry, moisture, fill and speed draw one curve each (the first). Size
+/// [`figure_size`]`(operating points)`.
+pub fn plot_eps_s_vs_time(points: &[StudyPoint], path: &Path) -> Result<()> {
+    check_points(points)?;
+    let fills = distinct(points.iter().map(|p| p.fill_percent));
+    let rpms = distinct(points.iter().map(|p| p.rpm));
+    let panels: Vec<(f64, f64)> = fills
+        .iter()
+        .flat_map(|&f| rpms.iter().map(move |&r| (f, r)))
+        .filter(|&(f, r)| {
+            points
+                .iter()
+                .any(|p| same(p.fill_percent, f) && same(p.rpm, r))
+        })
+        .collect();
+    let geoms = geometries(points);
+    let (moistures, wet) = moisture_levels(points);
+    let y_range = padded_range(
+        points.iter().flat_map(|p| p.eps_s.iter().map(|e| e.1)),
+        0.05,
+    );
+    draw_panels(path, panels.len(), |i, area| {
+        let (fill, rpm) = panels[i];
+        let mut curves = Vec::new();
+        for (g, geom) in geoms.iter().enumerate() {
+            for &m in &moistures {
+                let first = points.iter().find(|p| {
+                    &p.geometry == geom
+                        && same(p.moisture_percent, m)
+                        && same(p.fill_percent, fill)
+                        && same(p.rpm, rpm)
+                        && !p.eps_s.is_empty()
+                });
+                let Some(p) = first else { continue };
+                curves.push(Curve {
+                    label: format!("{geom}, {}", moisture_label(m)),
+                    colour: PALETTE[g % PALETTE.len()],
+                    dash: moisture_dash(&wet, m),
+                    points: p.eps_s.clone(),
+                });
+            }
+        }
+        let axes = Axes {
+            x_desc: "t / T",
+            y_desc: "eps_s",
+            y_range: y_range.clone(),
+            markers: false,
+        };
+        draw_line_panel(area, &format!("fill {fill} %, {rpm} rpm"), &axes, &curves)
     })
 }
 
@@ -579,15 +660,17 @@ pub fn plot_distribution_by_geometry(points: &[StudyPoint], path: &Path) -> Resu
 }
 
 /// File names written by [`study_plots`], in order.
-pub const STUDY_PLOT_FILES: [&str; 3] = [
+pub const STUDY_PLOT_FILES: [&str; 4] = [
     "tau_n_vs_rpm.png",
     "porosity_vs_rpm.png",
     "porosity_distribution_by_geometry.png",
+    "eps_s_vs_time.png",
 ];
 
-/// Writes the three study-level plots into `dir` (created if missing) and
-/// returns their paths: [`plot_tau_n_vs_rpm`], [`plot_porosity_vs_rpm`] and
-/// [`plot_distribution_by_geometry`], named as in [`STUDY_PLOT_FILES`].
+/// Writes the four study-level plots of SPEC 5.5 into `dir` (created if missing) and
+/// returns their paths: [`plot_tau_n_vs_rpm`], [`plot_porosity_vs_rpm`],
+/// [`plot_distribution_by_geometry`] and [`plot_eps_s_vs_time`], named as in
+/// [`STUDY_PLOT_FILES`].
 pub fn study_plots(points: &[StudyPoint], dir: &Path) -> Result<Vec<PathBuf>> {
     check_points(points)?;
     std::fs::create_dir_all(dir).map_err(|source| AnalysisError::Io {
@@ -598,6 +681,7 @@ pub fn study_plots(points: &[StudyPoint], dir: &Path) -> Result<Vec<PathBuf>> {
     plot_tau_n_vs_rpm(points, &paths[0])?;
     plot_porosity_vs_rpm(points, &paths[1])?;
     plot_distribution_by_geometry(points, &paths[2])?;
+    plot_eps_s_vs_time(points, &paths[3])?;
     Ok(paths)
 }
 
@@ -641,6 +725,13 @@ pub(crate) mod tests {
                             tau_n: 0.3 + 0.01 * rpm + if m > 0.0 { 0.05 } else { 0.0 },
                             porosity_mean: 0.45 + 0.002 * rpm + 0.001 * fill,
                             distribution,
+                            eps_s: (0..200)
+                                .map(|k| {
+                                    let t = k as f64 / 100.0;
+                                    let g = if geom == "A" { 0.0 } else { 0.05 };
+                                    (t, 0.5 + g + 0.001 * rpm + 0.02 * (6.0 * t).sin())
+                                })
+                                .collect(),
                         });
                     }
                 }
@@ -678,12 +769,49 @@ pub(crate) mod tests {
         let dir = temp_dir("study").join("sub");
         let points = study();
         let paths = study_plots(&points, &dir).unwrap();
-        assert_eq!(paths.len(), 3);
+        assert_eq!(paths.len(), 4);
         assert_png(&paths[0], figure_size(3)); // 3 fill levels
         assert_png(&paths[1], figure_size(2)); // 2 moisture levels
         assert_png(&paths[2], figure_size(2)); // 2 geometries
+        assert_png(&paths[3], figure_size(9)); // 3 fill levels x 3 speeds
         assert_eq!(figure_size(3), (2 * PANEL_SIZE.0, 2 * PANEL_SIZE.1));
         std::fs::remove_dir_all(dir.parent().unwrap()).ok();
+    }
+
+    /// Pixels of `img` in panel (`row`, `col`) of the figure's grid with colour `c`.
+    fn panel_pixels(img: &image::RgbImage, row: u32, col: u32, c: RGBColor) -> usize {
+        let (w, h) = PANEL_SIZE;
+        (col * w..(col + 1) * w)
+            .flat_map(|x| (row * h..(row + 1) * h).map(move |y| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0 == [c.0, c.1, c.2])
+            .count()
+    }
+
+    #[test]
+    fn the_eps_s_figure_draws_a_curve_per_geometry_only_where_its_series_is() {
+        // Two geometries at one fill level and two speeds: geometry A's series at both, B's
+        // at 5 rpm only.
+        let mut points: Vec<StudyPoint> = study()
+            .into_iter()
+            .filter(|p| is_dry(p.moisture_percent) && same(p.fill_percent, 15.0) && p.rpm < 15.0)
+            .collect();
+        for p in &mut points {
+            if p.geometry == "B" && p.rpm > 5.0 {
+                p.eps_s.clear();
+            }
+        }
+        let dir = temp_dir("eps-s-study");
+        let path = dir.join("eps_s_vs_time.png");
+        plot_eps_s_vs_time(&points, &path).unwrap();
+        assert_png(&path, figure_size(2));
+        let img = image::open(&path).unwrap().to_rgb8();
+        // Panels in order (fill 15 %, 5 rpm), (fill 15 %, 10 rpm); colours by geometry.
+        let (a, b) = (PALETTE[0], PALETTE[1]);
+        assert!(panel_pixels(&img, 0, 0, a) > 200, "A at 5 rpm");
+        assert!(panel_pixels(&img, 0, 0, b) > 200, "B at 5 rpm");
+        assert!(panel_pixels(&img, 0, 1, a) > 200, "A at 10 rpm");
+        assert_eq!(panel_pixels(&img, 0, 1, b), 0, "no series, no curve");
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
@@ -695,6 +823,9 @@ pub(crate) mod tests {
         ));
         let mut p = study();
         p[3].tau_n = f64::NAN;
+        assert!(study_plots(&p, &dir).is_err());
+        let mut p = study();
+        p[5].eps_s[7].1 = f64::INFINITY;
         assert!(study_plots(&p, &dir).is_err());
         std::fs::remove_dir_all(&dir).ok();
     }

@@ -343,6 +343,25 @@ impl PorosityReport {
         body().map_err(io_err(path))
     }
 
+    /// Reads back the `(t_over_T, eps_s)` columns of a file [`PorosityReport::write_eps_s_csv`]
+    /// wrote.
+    pub fn read_eps_s_csv(path: &Path) -> Result<Vec<(f64, f64)>> {
+        #[derive(Deserialize)]
+        struct Row {
+            #[serde(rename = "t_over_T")]
+            t: f64,
+            eps_s: f64,
+        }
+        let read_err = |e: csv::Error| AnalysisError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let mut r = csv::Reader::from_path(path).map_err(read_err)?;
+        r.deserialize::<Row>()
+            .map(|row| row.map(|x| (x.t, x.eps_s)).map_err(read_err))
+            .collect()
+    }
+
     /// Writes the temporal distribution as CSV with columns
     /// `interval_lo,interval_hi,fraction`.
     pub fn write_distribution_csv(&self, path: &Path) -> Result<()> {

@@ -19,9 +19,9 @@ use clap::{Args, Parser};
 use serde::{Deserialize, Serialize};
 
 use super::CliError;
-use crate::analysis::StudyPoint;
 use crate::analysis::run::AnalysisSummary;
 use crate::analysis::study_plots;
+use crate::analysis::{PorosityReport, StudyPoint};
 use crate::config::material::MaterialFile;
 use crate::config::{read_toml, short};
 
@@ -146,8 +146,16 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     let mut grid = Vec::new();
     for given in &file.moisture {
         let m = located(given);
-        let mat = MaterialFile::resolve(&m)
-            .map_err(|e| bad(anyhow::anyhow!("{fname}: moisture {given:?}: {e}")))?;
+        let mat = MaterialFile::resolve(&m).map_err(|e| {
+            // A file that failed names itself; a name that is not a shipped material is this
+            // file's value.
+            let why = if e.file.starts_with('<') {
+                e.message
+            } else {
+                e.to_string()
+            };
+            bad(anyhow::anyhow!("{fname}: moisture {given:?}: {why}"))
+        })?;
         for &f in &file.fill {
             for &r in &file.rpm {
                 for g in &file.geometry {
@@ -266,6 +274,15 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .ok_or_else(|| CliError::Failed(format!("{}: unreadable", done.display())))?;
+        // A run whose series cannot be read draws no curve in the eps_s figure; the rest of
+        // the report is still written, and the study fails at the end, naming it.
+        let eps_s = PorosityReport::read_eps_s_csv(&rd.join("analysis/porosity_eps_s.csv"))
+            .unwrap_or_else(|e| {
+                let why = format!("{e}; run `drumcal analyze {}` again", rd.display());
+                eprintln!("run {}: {why}", r.name);
+                failed.push(format!("{}: {why}", r.name));
+                Vec::new()
+            });
         let mut dist = [0.0; 10];
         for (d, v) in dist.iter_mut().zip(&s.porosity_distribution) {
             *d = *v;
@@ -280,6 +297,7 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
                 tau_n: s.tau_n,
                 porosity_mean: s.porosity_mean,
                 distribution: dist,
+                eps_s,
             },
             s,
         ));
@@ -304,9 +322,10 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     if failed.is_empty() {
         Ok(())
     } else {
+        let n = failed.len();
+        let runs = if n == 1 { "run" } else { "runs" };
         Err(CliError::Failed(format!(
-            "{} runs failed: {}",
-            failed.len(),
+            "{n} {runs} failed: {}",
             failed.join("; ")
         )))
     }

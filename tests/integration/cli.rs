@@ -398,26 +398,31 @@ fn bench_json_and_its_scaling_mode() {
 fn study_checks_its_whole_grid_before_simulating() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
+    let dry = "moisture = [\"dry\"]";
     let cases = [
         // 1.04 % and 1 % were one folder ("F1") once: the second run got the first's results.
-        ("fill = [0.01, 0.0100001]", "share the run folder"),
-        ("fill = [0.1, 1.5]", "fill = 1.5"),
+        (dry, "fill = [0.01, 0.0100001]", "share the run folder"),
+        (dry, "fill = [0.1, 1.5]", "fill = 1.5"),
+        (
+            "moisture = [\"dry\", \"soggy\"]",
+            "fill = [0.1]",
+            "moisture \"soggy\": material = \"soggy\" is not a shipped material",
+        ),
     ];
-    for (k, (fill, expect)) in cases.iter().enumerate() {
+    for (k, (moisture, fill, expect)) in cases.iter().enumerate() {
         let p = dir.path().join(format!("s{k}.toml"));
         std::fs::write(
             &p,
-            format!(
-                "moisture = [\"dry\"]\n{fill}\nrpm = [60.0]\ngeometry = [\"0L+0I\"]\n\
-                 revolutions = 2\n"
-            ),
+            format!("{moisture}\n{fill}\nrpm = [60.0]\ngeometry = [\"0L+0I\"]\nrevolutions = 2\n"),
         )
         .unwrap();
         let (code, _, stderr) =
             drumcal(&["study", p.to_str().unwrap(), "--out", out.to_str().unwrap()]);
         assert_eq!(code, 2, "{stderr}");
         assert!(
-            stderr.contains(expect) && stderr.contains(&format!("s{k}.toml")),
+            stderr.contains(expect)
+                && stderr.contains(&format!("s{k}.toml"))
+                && !stderr.contains("<command line>"),
             "{stderr}"
         );
         assert!(!out.exists(), "nothing simulated, nothing written");
@@ -458,6 +463,32 @@ fn a_study_run_in_parts_reports_every_finished_run_of_its_grid() {
     );
     let both = study("40");
     assert_eq!(both.lines().count(), 3, "both finished runs: {both}");
+    // eps_s over t / T: a panel per operating point, read from each run's series.
+    let eps = image::open(out.join("parts/eps_s_vs_time.png")).unwrap();
+    assert_eq!(
+        (eps.width(), eps.height()),
+        drumcal::analysis::plots::figure_size(2)
+    );
+    // A run's series gone: the report is still written, and the study fails naming the file.
+    let series: Vec<_> = std::fs::read_dir(out.join("parts"))
+        .unwrap()
+        .map(|e| e.unwrap().path().join("analysis/porosity_eps_s.csv"))
+        .filter(|p| p.exists())
+        .collect();
+    assert_eq!(series.len(), 2, "{series:?}");
+    std::fs::remove_file(&series[0]).unwrap();
+    std::fs::remove_file(out.join("parts/summary.csv")).unwrap();
+    let (code, _, stderr) =
+        drumcal(&["study", p.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(
+        stderr.contains("1 run failed")
+            && stderr.contains("porosity_eps_s.csv")
+            && stderr.contains("drumcal analyze"),
+        "{stderr}"
+    );
+    let table = std::fs::read_to_string(out.join("parts/summary.csv")).unwrap();
+    assert_eq!(table.lines().count(), 3, "{table}");
 }
 
 #[test]

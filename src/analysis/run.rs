@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::plots::{plot_distribution, plot_eps_s};
 use super::porosity::porosity_report;
 use super::record::read_samples;
-use super::trajectory::{TrajectoryOptions, plot_trajectory};
+use super::trajectory::{TrajectoryOptions, plot_trajectory, write_trajectory_csv};
 use super::zones::{ZoneRule, analyze_residence};
 
 /// What `analyze --json` prints (and `analysis.json` holds).
@@ -45,7 +45,7 @@ impl Default for AnalyzeOptions {
 }
 
 /// The files [`analyze_run`] writes into `dir/analysis/` (a fresh `simulate` removes them).
-pub const ANALYSIS_FILES: [&str; 7] = [
+pub const ANALYSIS_FILES: [&str; 8] = [
     "porosity_eps_s.csv",
     "porosity_distribution.csv",
     "porosity_eps_s.png",
@@ -53,6 +53,7 @@ pub const ANALYSIS_FILES: [&str; 7] = [
     "zones.png",
     "residence.csv",
     "trajectory.png",
+    "trajectory.csv",
 ];
 
 /// Analyses the run in `dir`; writes into `dir/analysis/` and `dir/analysis.json`. Residence
@@ -112,6 +113,9 @@ pub fn analyze_run(
             t.revolutions_drawn
         );
     }
+    files.push(p);
+    let p = out.join("trajectory.csv");
+    write_trajectory_csv(&samples, drum, &t, &p)?;
     files.push(p);
     let summary = AnalysisSummary {
         tau_n: residence.tau_n,

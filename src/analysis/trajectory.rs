@@ -192,6 +192,41 @@ pub fn plot_trajectory(
     })
 }
 
+/// Writes the path that [`plot_trajectory`] drew (`plot`) as CSV, one row per sample:
+/// `time_s,t_over_T,x_m,y_m,z_m` of particle `plot.particle` (drum frame of the run: the axis
+/// along z, y up).
+pub fn write_trajectory_csv(
+    samples: &Samples,
+    drum: &DrumInfo,
+    plot: &TrajectoryPlot,
+    path: &Path,
+) -> Result<()> {
+    let io = |e: csv::Error| AnalysisError::Io {
+        path: path.to_path_buf(),
+        source: e.into(),
+    };
+    let mut w = csv::Writer::from_path(path).map_err(io)?;
+    w.write_record(["time_s", "t_over_T", "x_m", "y_m", "z_m"])
+        .map_err(io)?;
+    let t0 = samples.times[0];
+    for (s, &t) in samples.times.iter().enumerate().take(plot.n_samples) {
+        let x = samples.position(s, plot.particle);
+        // Positions as the samples hold them (single precision, shortest exact form).
+        let row = [
+            t.to_string(),
+            ((t - t0) / drum.period).to_string(),
+            x[0].to_string(),
+            x[1].to_string(),
+            x[2].to_string(),
+        ];
+        w.write_record(&row).map_err(io)?;
+    }
+    w.flush().map_err(|source| AnalysisError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::plots::tests::{assert_png, temp_dir};
@@ -252,6 +287,23 @@ mod tests {
         assert_eq!(plot.n_samples, 701);
         assert_eq!(plot.n_dots, 141);
         assert_png(&p, (800, 800));
+        // The path drawn, as data: the chosen particle's samples over the 7 revolutions.
+        let csv_path = dir.join("traj.csv");
+        write_trajectory_csv(&s, &drum(), &plot, &csv_path).unwrap();
+        let mut r = csv::Reader::from_path(&csv_path).unwrap();
+        assert_eq!(
+            r.headers().unwrap(),
+            vec!["time_s", "t_over_T", "x_m", "y_m", "z_m"]
+        );
+        let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+        assert_eq!(rows.len(), 701);
+        for k in [0, 350, 700] {
+            let f = |c: usize| rows[k][c].parse::<f64>().unwrap();
+            assert_eq!(f(0), s.times[k]);
+            assert!((f(1) - s.times[k] / 2.0).abs() < 1e-12);
+            let x: Vec<f32> = (2..5).map(|c| rows[k][c].parse().unwrap()).collect();
+            assert_eq!(x, s.position(k, plot.particle));
+        }
         std::fs::remove_dir_all(&dir).ok();
     }
 

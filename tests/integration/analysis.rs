@@ -52,6 +52,7 @@ fn simulate_then_analyze_gives_the_documented_json_and_files() {
     assert!(samples >= 210, "{samples} samples over 2.1 revolutions");
     for f in [
         "trajectory.png",
+        "trajectory.csv",
         "zones.png",
         "porosity_eps_s.png",
         "porosity_distribution.png",

@@ -576,8 +576,8 @@ pub fn plot_porosity_vs_rpm(points: &[StudyPoint], path: &Path) -> Result<()> {
 
 /// The mean particle porosity eps_s over normalised time t / T, one panel per operating
 /// point (fill level and speed, in that order), a curve per geometry and moisture: colour =
-/// geometry, solid = dry, dashed = wet (as in [`plot_tau_n_vs_rpm`]). Points with the same
-/// geometry, moisture, fill and speed draw one curve each (the first). Size
+/// geometry, solid = dry, dashed = wet (as in [`plot_tau_n_vs_rpm`]). Of several points with
+/// the same geometry, moisture, fill and speed, the first with a series draws the curve. Size
 /// [`figure_size`]`(operating points)`.
 pub fn plot_eps_s_vs_time(points: &[StudyPoint], path: &Path) -> Result<()> {
     check_points(points)?;

@@ -768,7 +768,7 @@ pub mod wall_row {
     pub const M_EFF: usize = 14;
     /// The particle's 1/I, 1/(kg m^2).
     pub const INV_INERTIA: usize = 15;
-    /// The pair's coefficients, as [`super::Coefficients`].
+    /// The pair's coefficients, in the order of `Coefficients`.
     pub const E_STAR: usize = 16;
     /// Normal damping coefficient.
     pub const ALPHA_N: usize = 17;

@@ -309,7 +309,7 @@ pub fn measure_repose_batch(
 }
 
 /// As [`measure_repose_batch`], also writing an overlay PNG per measured photo into `dir`
-/// (named by [`overlay_paths`](super::overlay::overlay_paths)).
+/// (named by [`overlay_paths`]).
 pub fn measure_repose_batch_with_overlays(
     paths: &[PathBuf],
     opts: &ReposeOptions,

@@ -114,6 +114,10 @@ pub struct SimulateArgs {
     /// Run `analyze` on the finished run (needs particle samples).
     #[arg(long)]
     pub analyze: bool,
+    /// Wall seconds between progress lines when stderr is not a terminal (a log file, a
+    /// batch job), where the progress bar is not drawn.
+    #[arg(long, default_value_t = 30.0)]
+    pub progress_interval: f64,
     /// Scenario overrides.
     #[command(flatten)]
     pub flags: ScenarioFlags,
@@ -178,9 +182,41 @@ pub fn progress_bar(steps: u64) -> ProgressBar {
     pb
 }
 
-/// Fills (or loads the cached bed), reporting settling progress on a spinner.
-pub fn settled(s: &Scenario, cache: &Path) -> Result<fill::SettledBed, CliError> {
+/// Progress as lines on stderr, at most one per `interval` of wall time, for when the bar is
+/// hidden (stderr not a terminal): a log shows how far a long run is.
+pub struct ProgressLog {
+    interval: std::time::Duration,
+    last: std::time::Instant,
+}
+
+impl ProgressLog {
+    /// Lines every `interval_s` wall seconds (the first after one interval); none when `bar`
+    /// is drawn.
+    pub fn new(bar: &ProgressBar, interval_s: f64) -> Option<ProgressLog> {
+        bar.is_hidden().then(|| ProgressLog {
+            interval: std::time::Duration::from_secs_f64(interval_s),
+            last: std::time::Instant::now(),
+        })
+    }
+
+    /// Prints `line()` if an interval has passed since the last line.
+    pub fn say(&mut self, line: impl FnOnce() -> String) {
+        if self.last.elapsed() >= self.interval {
+            self.last = std::time::Instant::now();
+            eprintln!("{}", line());
+        }
+    }
+}
+
+/// Fills (or loads the cached bed), reporting settling progress on a spinner, or as lines
+/// every `log_interval_s` when stderr is not a terminal.
+pub fn settled(
+    s: &Scenario,
+    cache: &Path,
+    log_interval_s: f64,
+) -> Result<fill::SettledBed, CliError> {
     let pb = ProgressBar::new_spinner();
+    let mut log = ProgressLog::new(&pb, log_interval_s);
     let bed = fill::settled_bed(
         &s.geometry,
         &s.material,
@@ -189,7 +225,11 @@ pub fn settled(s: &Scenario, cache: &Path) -> Result<fill::SettledBed, CliError>
         s.dt,
         Some(cache),
         |t| {
-            pb.set_message(format!("settling {} particles: t = {t:.2} s", s.particles));
+            let msg = format!("settling {} particles: t = {t:.2} s", s.particles);
+            if let Some(log) = log.as_mut() {
+                log.say(|| msg.clone());
+            }
+            pb.set_message(msg);
             pb.tick();
         },
     )
@@ -292,6 +332,18 @@ fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
 pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let s = scenario(args.scenario.as_deref(), &args.flags)
         .map_err(|e| CliError::BadInput(e.into()))?;
+    if !(args.checkpoint_interval.is_finite() && args.checkpoint_interval > 0.0) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--checkpoint-interval {} s must be positive",
+            args.checkpoint_interval
+        )));
+    }
+    if !(args.progress_interval.is_finite() && args.progress_interval >= 0.0) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--progress-interval {} s must be a number of seconds, 0 or more",
+            args.progress_interval
+        )));
+    }
     if args.analyze && s.output.sample_interval.unwrap_or(s.rpm) <= 0.0 {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "--analyze needs the particle samples, and this run takes none ({}): set \
@@ -316,18 +368,12 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     std::fs::create_dir_all(&out)
         .with_context(|| format!("cannot create the output folder {}", out.display()))
         .map_err(CliError::Other)?;
-    let bed = settled(&s, &args.cache)?;
+    let bed = settled(&s, &args.cache, args.progress_interval)?;
     let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
         .map_err(|e| CliError::Failed(e.to_string()))?;
     let io = |e: std::io::Error| {
         CliError::Other(anyhow::Error::new(e).context(format!("writing into {}", out.display())))
     };
-    if !(args.checkpoint_interval.is_finite() && args.checkpoint_interval > 0.0) {
-        return Err(CliError::BadInput(anyhow::anyhow!(
-            "--checkpoint-interval {} s must be positive",
-            args.checkpoint_interval
-        )));
-    }
     // The run's identity: the bed and everything that changes the trajectory or the outputs.
     let key = format!(
         "{:016x}",
@@ -460,6 +506,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let remaining = s.duration - world.time;
     let steps = (remaining / s.dt).round() as u64;
     let pb = progress_bar(steps);
+    let mut log = ProgressLog::new(&pb, args.progress_interval);
     let checkpointing = Checkpointing {
         path: &cp_path,
         interval: args.checkpoint_interval,
@@ -475,11 +522,21 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         |t, done| {
             pb.set_position(done);
             let rate = done as f64 / pb.elapsed().as_secs_f64().max(1e-9);
-            pb.set_message(format!(
+            let at = format!(
                 "t = {:.2}/{:.2} s, {rate:.0} steps/s",
                 t + s.duration - remaining,
                 s.duration
-            ));
+            );
+            if let Some(log) = log.as_mut() {
+                log.say(|| {
+                    format!(
+                        "simulate: {at}, {:.0} % of the steps, ETA {}",
+                        100.0 * done as f64 / steps.max(1) as f64,
+                        indicatif::HumanDuration(pb.eta())
+                    )
+                });
+            }
+            pb.set_message(at);
         },
     )
     .map_err(io)?;

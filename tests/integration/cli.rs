@@ -121,6 +121,15 @@ fn bad_scenario_input_exits_2_naming_the_field() {
         drumcal(&["simulate", "--drum", "0L+0I", "--fill", "0.1", "--rpm", "5"]);
     assert_eq!(code, 2);
     assert!(stderr.contains("revolutions or seconds"), "{stderr}");
+    let (code, _, stderr) = drumcal(&[
+        "simulate",
+        p.to_str().unwrap(),
+        "--drum",
+        "0L+0I",
+        "--progress-interval=-1",
+    ]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--progress-interval -1"), "{stderr}");
 }
 
 #[test]
@@ -216,7 +225,11 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
         assert_eq!(code, 0, "{stderr}");
         (out, stderr)
     };
-    let (a, _) = run("a", &[]);
+    let (a, quiet) = run("a", &[]);
+    assert!(
+        !quiet.contains("simulate: t ="),
+        "a short run logs no line: {quiet}"
+    );
     // As if killed after its last checkpoint (t = 0.24 s), before the end: no summary yet.
     // Resuming recomputes 0.24..0.3 s.
     std::fs::remove_file(a.join("summary.json")).unwrap();
@@ -226,7 +239,12 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
     assert!(stderr.contains("not a finished run"), "{stderr}");
     let (_, stderr) = run("a", &["--resume"]);
     assert!(stderr.contains("resuming at t = 0.24"), "{stderr}");
-    let (b, _) = run("b", &[]);
+    // Not on a terminal (as here), progress comes as lines, every --progress-interval s.
+    let (b, log) = run("b", &["--progress-interval", "0"]);
+    assert!(
+        log.contains("simulate: t = ") && log.contains("% of the steps, ETA"),
+        "{log}"
+    );
     let csv = |d: &std::path::Path| std::fs::read_to_string(d.join("timeseries.csv")).unwrap();
     let bin = |d: &std::path::Path| std::fs::read(d.join("samples.bin")).unwrap();
     assert_eq!(csv(&a), csv(&b), "resumed time series differs");

@@ -110,7 +110,7 @@ fn case_world(args: &BenchArgs) -> Result<impl Fn() -> Result<World, CliError>, 
         ..Default::default()
     };
     let s = scenario(None, &flags).map_err(|e| CliError::BadInput(e.into()))?;
-    let bed = settled(&s, &args.cache, 30.0)?;
+    let bed = settled(&s, &args.cache)?;
     let mut settings = WorldSettings::default();
     if let Some(k) = args.sort_interval {
         settings.sort_interval = (k > 0).then_some(k);

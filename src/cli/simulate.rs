@@ -116,7 +116,7 @@ pub struct SimulateArgs {
     pub analyze: bool,
     /// Wall seconds between progress lines when stderr is not a terminal (a log file, a
     /// batch job), where the progress bar is not drawn.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = PROGRESS_INTERVAL_S)]
     pub progress_interval: f64,
     /// Scenario overrides.
     #[command(flatten)]
@@ -208,9 +208,18 @@ impl ProgressLog {
     }
 }
 
+/// Wall seconds between progress lines when stderr is not a terminal, unless
+/// `--progress-interval` says otherwise.
+pub const PROGRESS_INTERVAL_S: f64 = 30.0;
+
 /// Fills (or loads the cached bed), reporting settling progress on a spinner, or as lines
-/// every `log_interval_s` when stderr is not a terminal.
-pub fn settled(
+/// every [`PROGRESS_INTERVAL_S`] when stderr is not a terminal.
+pub fn settled(s: &Scenario, cache: &Path) -> Result<fill::SettledBed, CliError> {
+    settled_logging(s, cache, PROGRESS_INTERVAL_S)
+}
+
+/// [`settled`], with lines every `log_interval_s` when stderr is not a terminal.
+pub fn settled_logging(
     s: &Scenario,
     cache: &Path,
     log_interval_s: f64,
@@ -368,7 +377,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     std::fs::create_dir_all(&out)
         .with_context(|| format!("cannot create the output folder {}", out.display()))
         .map_err(CliError::Other)?;
-    let bed = settled(&s, &args.cache, args.progress_interval)?;
+    let bed = settled_logging(&s, &args.cache, args.progress_interval)?;
     let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
         .map_err(|e| CliError::Failed(e.to_string()))?;
     let io = |e: std::io::Error| {

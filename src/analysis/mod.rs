@@ -1,4 +1,4 @@
-//! Analysis of drumcal DEM runs (SPEC section 5): bulk porosity
+//! Analysis of drumcal DEM runs (guide section 5): bulk porosity
 //! ([`porosity`]), central-zone residence time ([`zones`]), trajectory plots
 //! ([`trajectory`]) and porosity / study-level plots ([`plots`]).
 //!

@@ -1,4 +1,4 @@
-//! PNG plots of the porosity results and study-level plots (SPEC 5.3-5.5).
+//! PNG plots of the porosity results and study-level plots (guide 5.3-5.5).
 //!
 //! All plots are drawn with plotters into an RGB buffer and saved as PNG with
 //! `image`. Sizes are fixed and documented on each function so that callers and
@@ -667,7 +667,7 @@ pub const STUDY_PLOT_FILES: [&str; 4] = [
     "eps_s_vs_time.png",
 ];
 
-/// Writes the four study-level plots of SPEC 5.5 into `dir` (created if missing) and
+/// Writes the four study-level plots of guide 5.5 into `dir` (created if missing) and
 /// returns their paths: [`plot_tau_n_vs_rpm`], [`plot_porosity_vs_rpm`],
 /// [`plot_distribution_by_geometry`] and [`plot_eps_s_vs_time`], named as in
 /// [`STUDY_PLOT_FILES`].

@@ -1,4 +1,4 @@
-//! Bulk porosity at particle level (SPEC 5.3/5.4; Hoomans et al. 1996, Link et
+//! Bulk porosity at particle level (guide 5.3/5.4; Hoomans et al. 1996, Link et
 //! al. 2005).
 //!
 //! # Rules
@@ -23,7 +23,7 @@
 //! * **Time average.** The mean of `eps_s` over the samples of the 2nd
 //!   revolution, `t_0 + T <= t < t_0 + 2T` with `t_0 = times[0]`. The run must
 //!   cover that revolution completely (see [`Samples::covers_revolution`]).
-//! * **Temporal distribution (SPEC 5.4).** [0, 1] is split into 10 intervals
+//! * **Temporal distribution (guide 5.4).** [0, 1] is split into 10 intervals
 //!   `[k/10, (k+1)/10)`, the last one closed; values below 0 or above 1 are
 //!   counted in the first or last interval. For each particle, the fraction of
 //!   the samples of the same 2nd-revolution window it spends with `eps_i` in each

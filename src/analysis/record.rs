@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::error::AnalysisError;
 use super::samples::{DrumInfo, Samples};
 use crate::dem::World;
 use crate::drum::geometry::DrumGeometry;
@@ -167,22 +168,24 @@ impl Observer for SampleWriter {
 }
 
 /// Reads the samples of a run folder; errors name the file and what is wrong.
-pub fn read_samples(dir: &Path) -> anyhow::Result<(SampleHeader, Samples)> {
+pub fn read_samples(dir: &Path) -> Result<(SampleHeader, Samples), AnalysisError> {
     let hp = dir.join("samples.json");
     let text = std::fs::read_to_string(&hp).map_err(|e| {
-        anyhow::anyhow!(
-            "{}: cannot read ({e}); run `drumcal simulate` with [output] sample_interval > 0 \
-             into this folder first",
-            hp.display()
+        read_error(
+            &hp,
+            format!(
+                "{e}; run `drumcal simulate` with [output] sample_interval > 0 into this folder \
+                 first"
+            ),
         )
     })?;
     let header: SampleHeader = serde_json::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}: not a sample header: {e}", hp.display()))?;
+        .map_err(|e| read_error(&hp, format!("not a sample header: {e}")))?;
     let bp = dir.join("samples.bin");
     let mut bytes = Vec::new();
     File::open(&bp)
         .and_then(|mut f| f.read_to_end(&mut bytes))
-        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", bp.display()))?;
+        .map_err(|e| read_error(&bp, e.to_string()))?;
     let n = header.radii.len();
     let rb = record_bytes(n);
     let records = bytes.len() / rb;
@@ -195,26 +198,32 @@ pub fn read_samples(dir: &Path) -> anyhow::Result<(SampleHeader, Samples)> {
     if let Some(c) = counted
         && c != records as u64
     {
-        anyhow::bail!(
-            "{}: {records} samples, but the run's summary.json counts {c}: the file is \
-             truncated or of another run; simulate the run again",
-            bp.display()
-        );
+        return Err(read_error(
+            &bp,
+            format!(
+                "{records} samples, but the run's summary.json counts {c}: the file is \
+                 truncated or of another run; simulate the run again"
+            ),
+        ));
     }
     if bytes.len() % rb != 0 {
-        anyhow::bail!(
-            "{}: {} bytes, not a whole number of samples of {rb} bytes ({n} particles): the \
-             file is truncated or of another run; simulate the run again",
-            bp.display(),
-            bytes.len()
-        );
+        return Err(read_error(
+            &bp,
+            format!(
+                "{} bytes, not a whole number of samples of {rb} bytes ({n} particles): the \
+                 file is truncated or of another run; simulate the run again",
+                bytes.len()
+            ),
+        ));
     }
     if records < 2 {
-        anyhow::bail!(
-            "{}: {records} samples; the analyses need a run with many (at least 100 per \
-             revolution)",
-            bp.display()
-        );
+        return Err(read_error(
+            &bp,
+            format!(
+                "{records} samples; the analyses need a run with many (at least 100 per \
+                 revolution)"
+            ),
+        ));
     }
     let mut times = Vec::with_capacity(records);
     let mut positions = Vec::with_capacity(records * n);
@@ -226,6 +235,13 @@ pub fn read_samples(dir: &Path) -> anyhow::Result<(SampleHeader, Samples)> {
         }
     }
     let samples = Samples::new(times, header.radii.clone(), positions)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", bp.display()))?;
+        .map_err(|e| read_error(&bp, e.to_string()))?;
     Ok((header, samples))
+}
+
+fn read_error(path: &Path, message: String) -> AnalysisError {
+    AnalysisError::Read {
+        path: path.to_path_buf(),
+        message,
+    }
 }

@@ -1,4 +1,4 @@
-//! Trajectory plot of one randomly chosen particle (SPEC 5.1).
+//! Trajectory plot of one randomly chosen particle (guide 5.1).
 //!
 //! The particle is drawn with a seeded `Xoshiro256PlusPlus`, so the same seed
 //! and particle count always pick the same particle. Its path is projected on

@@ -1,4 +1,4 @@
-//! Central-zone residence time (SPEC 5.2).
+//! Central-zone residence time (guide 5.2).
 //!
 //! # Zone rule
 //! The **outer zone** is the lifter annulus, `R - outer_annulus < r < R` with

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 ///
 /// `points` is a polyline in world (x, y), metres, at the current drum rotation: consecutive
 /// points are joined by straight segments of width `thickness`. The shape matches the contact
-/// model of SPEC 1.5: every segment is a 2-D capsule (point-to-segment distance <= thickness/2),
+/// model of guide 1.5: every segment is a 2-D capsule (point-to-segment distance <= thickness/2),
 /// ends included.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Plate {

@@ -83,7 +83,7 @@ pub enum VtkError {
 /// point data `id` (u32), `radius` (m, active scalars), `diameter` (m), `velocity` (m/s,
 /// active vectors), `angular_velocity` (rad/s) and `material` (u16). `path` must end in `.vtp`.
 pub fn write_particles_vtp(path: &Path, frame: &ParticleFrame) -> Result<(), VtkError> {
-    check_particles(frame).map_err(|what| invalid(path, what))?;
+    check_particles(path, frame)?;
     let n = frame.ids.len();
     let point_data = vec![
         Attribute::generic("id", 1).with_data(frame.ids.clone()),
@@ -114,7 +114,7 @@ pub fn write_particles_vtp(path: &Path, frame: &ParticleFrame) -> Result<(), Vtk
 /// segment as a box of its thickness (4 side quads and 2 end quads) extruded over the length.
 /// Cell data `part` (u32) tells them apart, see [`PART_SHELL`]. `path` must end in `.vtp`.
 pub fn write_walls_vtp(path: &Path, walls: &WallGeometry) -> Result<(), VtkError> {
-    check_walls(walls).map_err(|what| invalid(path, what))?;
+    check_walls(path, walls)?;
     let mut mesh = Mesh::default();
     add_drum(&mut mesh, walls.drum_radius, walls.drum_length);
     for (k, plate) in walls.plates.iter().enumerate() {
@@ -192,8 +192,8 @@ fn invalid(path: &Path, what: String) -> VtkError {
     }
 }
 
-/// Equal array lengths, finite values and positive radii.
-fn check_particles(f: &ParticleFrame) -> Result<(), String> {
+/// Equal array lengths, finite values and positive radii; the error names `path` and the array.
+fn check_particles(path: &Path, f: &ParticleFrame) -> Result<(), VtkError> {
     let n = f.ids.len();
     let lengths = [
         ("positions", f.positions.len()),
@@ -203,7 +203,10 @@ fn check_particles(f: &ParticleFrame) -> Result<(), String> {
         ("materials", f.materials.len()),
     ];
     if let Some((name, len)) = lengths.iter().find(|(_, len)| *len != n) {
-        return Err(format!("{name} has {len} entries but ids has {n}"));
+        return Err(invalid(
+            path,
+            format!("{name} has {len} entries but ids has {n}"),
+        ));
     }
     let vectors = [
         ("positions", &f.positions),
@@ -212,30 +215,37 @@ fn check_particles(f: &ParticleFrame) -> Result<(), String> {
     ];
     for (name, values) in vectors {
         if let Some(i) = values.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
-            return Err(format!("{name}[{i}] is not finite: {:?}", values[i]));
+            return Err(invalid(
+                path,
+                format!("{name}[{i}] is not finite: {:?}", values[i]),
+            ));
         }
     }
     if let Some(i) = f.radii.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
-        return Err(format!(
-            "radii[{i}] must be finite and > 0 m, got {}",
-            f.radii[i]
+        return Err(invalid(
+            path,
+            format!("radii[{i}] must be finite and > 0 m, got {}", f.radii[i]),
         ));
     }
     Ok(())
 }
 
-fn check_walls(w: &WallGeometry) -> Result<(), String> {
+/// Positive finite drum sizes and drawable plates; the error names `path` and the value.
+fn check_walls(path: &Path, w: &WallGeometry) -> Result<(), VtkError> {
     for (name, value) in [
         ("drum_radius", w.drum_radius),
         ("drum_length", w.drum_length),
     ] {
         if !(value.is_finite() && value > 0.0) {
-            return Err(format!("{name} must be finite and > 0 m, got {value}"));
+            return Err(invalid(
+                path,
+                format!("{name} must be finite and > 0 m, got {value}"),
+            ));
         }
     }
     for (k, plate) in w.plates.iter().enumerate() {
         if let Some(problem) = plate.problem() {
-            return Err(format!("plate {k}: {problem}"));
+            return Err(invalid(path, format!("plate {k}: {problem}")));
         }
     }
     Ok(())

@@ -12,7 +12,7 @@ use super::view::{FrontView, Projection};
 ///
 /// Pixel coordinates are continuous: pixel (c, r) covers [c, c+1) x [r, r+1), so a pixel
 /// centre is at (c + 0.5, r + 0.5); `centre_px` = [column, row] of the drum axis. World +x
-/// points to the image's left and +y up (camera in front of the drum, SPEC 2).
+/// points to the image's left and +y up (camera in front of the drum, guide 2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameMeta {
     /// Pixels per metre.

@@ -1,4 +1,4 @@
-//! Front view of a simulated drum rendered like a camera photo (SPEC 2, 4.1).
+//! Front view of a simulated drum rendered like a camera photo (guide 2, 4.1).
 //!
 //! Orthographic view from the front (z < 0) through the front wall at z = 0, looking towards
 //! +z. World frame: drum axis along z, centre at (0, 0), gravity -y, metres. Seen from the

@@ -4,7 +4,7 @@
 //! top-left corner of the image; pixel (c, r) covers [c, c+1) x [r, r+1), so its centre is at
 //! (c + 0.5, r + 0.5). Rows grow downwards.
 //!
-//! Handedness (SPEC 2): the camera sits in front of the drum (z < 0) looking towards +z. Seen
+//! Handedness (guide 2): the camera sits in front of the drum (z < 0) looking towards +z. Seen
 //! from there with y up, world +x points to the viewer's LEFT. Hence
 //! u = cx - x * scale and v = cy - y * scale. The drum's positive rotation about +z then turns
 //! clockwise in the image and the bed rises on the left, as in the lab photos.

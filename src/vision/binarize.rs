@@ -7,6 +7,8 @@
 //! slices of the crop.
 
 use image::GrayImage;
+use imageproc::contrast::otsu_level;
+use imageproc::stats::histogram;
 use nalgebra::{Matrix4, Vector4};
 
 use super::error::PhotoProblem;
@@ -138,44 +140,54 @@ fn percentile_spread(hist: &[u64; 256]) -> u8 {
     level(0.99) - level(0.01)
 }
 
-/// Otsu's threshold of a histogram and its separability (between-class / total variance).
-/// Pixels with value > threshold form the light class.
-pub fn otsu(hist: &[u64; 256]) -> (u8, f64) {
-    let total: f64 = hist.iter().map(|&h| h as f64).sum();
-    let sum_all: f64 = hist
-        .iter()
-        .enumerate()
-        .map(|(i, &h)| i as f64 * h as f64)
-        .sum();
-    let mean = sum_all / total.max(1.0);
-    let var_total: f64 = hist
-        .iter()
-        .enumerate()
-        .map(|(i, &h)| h as f64 * (i as f64 - mean).powi(2))
-        .sum::<f64>()
-        / total.max(1.0);
-    let (mut best_t, mut best_var) = (0u8, -1.0);
-    let (mut w0, mut sum0) = (0.0, 0.0);
-    for (t, &h) in hist.iter().enumerate().take(255) {
-        w0 += h as f64;
-        sum0 += t as f64 * h as f64;
-        let w1 = total - w0;
-        if w0 == 0.0 || w1 == 0.0 {
-            continue;
-        }
-        let (m0, m1) = (sum0 / w0, (sum_all - sum0) / w1);
-        let between = w0 * w1 * (m0 - m1).powi(2) / (total * total);
-        if between > best_var {
-            best_var = between;
-            best_t = t as u8;
+/// Most pixels in the analysed disc for [`otsu`]: `imageproc::contrast::otsu_level` sums
+/// `level * count` in `u32`, which a single grey level of more pixels than this overflows.
+pub const MAX_OTSU_PIXELS: usize = (u32::MAX / 255) as usize;
+
+/// Otsu's threshold of the grey levels `values` and its separability (between-class over
+/// total variance); pixels with value > threshold form the light class. The threshold is
+/// `imageproc::contrast::otsu_level` of the values as a one-row image (the analysed disc is not
+/// a rectangle), the first of equal maxima; fails with [`PhotoProblem::DiscTooLarge`] above
+/// [`MAX_OTSU_PIXELS`] values.
+pub fn otsu(values: Vec<u8>) -> Result<(u8, f64), PhotoProblem> {
+    if values.len() > MAX_OTSU_PIXELS {
+        return Err(PhotoProblem::DiscTooLarge {
+            pixels: values.len(),
+            max: MAX_OTSU_PIXELS,
+        });
+    }
+    let row = GrayImage::from_raw(values.len() as u32, 1, values).expect("one row of values");
+    let level = otsu_level(&row);
+    let hist = histogram(&row).channels[0];
+    Ok((level, separability(&hist, level)))
+}
+
+/// Between-class over total variance of `hist` split into <= `level` and > `level` (0 for a
+/// single grey level).
+fn separability(hist: &[u32; 256], level: u8) -> f64 {
+    let (mut total, mut sum_all, mut w0, mut sum0) = (0.0, 0.0, 0.0, 0.0);
+    for (i, &h) in hist.iter().enumerate() {
+        let (h, v) = (f64::from(h), i as f64);
+        total += h;
+        sum_all += v * h;
+        if i <= usize::from(level) {
+            w0 += h;
+            sum0 += v * h;
         }
     }
-    let sep = if var_total > 0.0 {
-        best_var.max(0.0) / var_total
-    } else {
-        0.0
-    };
-    (best_t, sep)
+    let w1 = total - w0;
+    if w0 == 0.0 || w1 == 0.0 {
+        return 0.0;
+    }
+    let mean = sum_all / total;
+    let var_total = hist
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| f64::from(h) * (i as f64 - mean).powi(2))
+        .sum::<f64>()
+        / total;
+    let between = w0 * w1 * (sum0 / w0 - (sum_all - sum0) / w1).powi(2) / (total * total);
+    between / var_total
 }
 
 /// Binarize the drum interior of `grey` into bed / not bed.
@@ -225,38 +237,35 @@ pub fn binarize(
             })
     };
 
-    let mut hist = [0u64; 256];
-    for (_, _, row) in rows() {
-        for &v in row {
-            hist[v as usize] += 1;
-        }
-    }
-    let (raw_level, raw_separability) = otsu(&hist);
+    let disc: Vec<u8> = rows().flat_map(|(_, _, row)| row.iter().copied()).collect();
+    let (raw_level, raw_separability) = otsu(disc)?;
 
     // Per-column and per-row gain factors of the illumination model (1 without flattening).
     let (mut fx, mut fy) = (vec![1.0f32; wu], vec![1.0f32; h as usize]);
-    let (mut otsu_level, mut separability) = (raw_level, raw_separability);
+    let (mut auto_level, mut separability) = (raw_level, raw_separability);
+    let disc_len: usize = rows().map(|(_, _, row)| row.len()).sum();
     if settings.illumination == Illumination::Plane {
         // Alternate: classes from the current correction -> gradient fit -> new correction and
         // Otsu level. A few rounds converge even when the first split is poor.
         for _ in 0..4 {
-            let (b, c) = fit_plane_gradient(&img, &spans, &local, &fx, &fy, otsu_level);
+            let (b, c) = fit_plane_gradient(&img, &spans, &local, &fx, &fy, auto_level);
             for (x, f) in fx.iter_mut().enumerate() {
                 *f = (-(b * (x as f64 - local.cx) / local.radius)).exp() as f32;
             }
             for (y, f) in fy.iter_mut().enumerate() {
                 *f = (-(c * (y as f64 - local.cy) / local.radius)).exp() as f32;
             }
-            let mut hist = [0u64; 256];
+            let mut corrected = Vec::with_capacity(disc_len);
             for (y, a, row) in rows() {
                 let fyy = fy[y];
-                for (&v, &fxx) in row.iter().zip(&fx[a..]) {
-                    // Gains are positive: adding 0.5 and truncating rounds; `as` saturates.
-                    let c = (f32::from(v) * fxx * fyy + 0.5).min(255.0);
-                    hist[c as usize] += 1;
-                }
+                // Gains are positive: adding 0.5 and truncating rounds; `as` saturates.
+                corrected.extend(
+                    row.iter()
+                        .zip(&fx[a..])
+                        .map(|(&v, &fxx)| (f32::from(v) * fxx * fyy + 0.5).min(255.0) as u8),
+                );
             }
-            (otsu_level, separability) = otsu(&hist);
+            (auto_level, separability) = otsu(corrected)?;
         }
     }
     if separability < MIN_SEPARABILITY {
@@ -267,7 +276,7 @@ pub fn binarize(
     }
     let level = match settings.threshold {
         ThresholdMethod::Fixed(t) => t,
-        ThresholdMethod::Otsu => otsu_level,
+        ThresholdMethod::Otsu => auto_level,
     };
 
     // The light class, and the mean row of each class (for the automatic polarity).
@@ -373,12 +382,81 @@ mod tests {
 
     #[test]
     fn otsu_splits_two_levels_between_them() {
-        let mut hist = [0u64; 256];
-        hist[40] = 500;
-        hist[200] = 300;
-        let (t, sep) = otsu(&hist);
+        let mut values = vec![40u8; 500];
+        values.extend([200u8; 300]);
+        let (t, sep) = otsu(values).unwrap();
         assert!((40..200).contains(&t));
         assert!(sep > 0.99);
+        // One grey level: no split, no separability.
+        assert_eq!(otsu(vec![128u8; 50]).unwrap(), (0, 0.0));
+        assert_eq!(otsu(Vec::new()).unwrap(), (0, 0.0));
+    }
+
+    /// The histogram Otsu the imageproc call replaced (first maximum of the between-class
+    /// variance, classes <= t and > t), kept to check that the threshold and separability
+    /// are the same.
+    fn otsu_by_hand(values: &[u8]) -> (u8, f64) {
+        let mut hist = [0u64; 256];
+        for &v in values {
+            hist[v as usize] += 1;
+        }
+        let total = values.len() as f64;
+        let sum_all: f64 = values.iter().map(|&v| f64::from(v)).sum();
+        let mean = sum_all / total;
+        let var_total = values
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / total;
+        let (mut best_t, mut best_var) = (0u8, -1.0);
+        let (mut w0, mut sum0) = (0.0, 0.0);
+        for (t, &h) in hist.iter().enumerate().take(255) {
+            w0 += h as f64;
+            sum0 += t as f64 * h as f64;
+            let w1 = total - w0;
+            if w0 == 0.0 || w1 == 0.0 {
+                continue;
+            }
+            let between = w0 * w1 * (sum0 / w0 - (sum_all - sum0) / w1).powi(2) / (total * total);
+            if between > best_var {
+                (best_t, best_var) = (t as u8, between);
+            }
+        }
+        (best_t, best_var.max(0.0) / var_total)
+    }
+
+    #[test]
+    fn otsu_matches_the_hand_written_histogram_otsu() {
+        // Bimodal noisy levels of varied balance and spread, and a symmetric two-level case
+        // where every threshold between the levels ties (the first is taken by both).
+        let mut s = 7u64;
+        let mut next = || {
+            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (s >> 33) as u32
+        };
+        for case in 0..40u32 {
+            let n = 2000 + 97 * case as usize;
+            let (lo, hi) = (20 + case, 120 + 3 * case);
+            let split = 0.1 + 0.02 * f64::from(case);
+            let values: Vec<u8> = (0..n)
+                .map(|i| {
+                    let base = if (i as f64) < split * n as f64 {
+                        hi
+                    } else {
+                        lo
+                    };
+                    (base + next() % (10 + case)).min(255) as u8
+                })
+                .collect();
+            let (t, sep) = otsu(values.clone()).unwrap();
+            let (t0, sep0) = otsu_by_hand(&values);
+            assert_eq!(t, t0, "case {case}");
+            assert!((sep - sep0).abs() < 1e-12, "case {case}: {sep} vs {sep0}");
+        }
+        let mut values = vec![50u8; 100];
+        values.extend([150u8; 100]);
+        assert_eq!(otsu(values.clone()).unwrap().0, otsu_by_hand(&values).0);
+        assert_eq!(otsu(values).unwrap().0, 50);
     }
 
     /// Otsu, automatic polarity, no illumination correction, full resolution.

@@ -1,4 +1,4 @@
-//! The final discharge angle of lifters from a frame sequence (SPEC 4.2).
+//! The final discharge angle of lifters from a frame sequence (guide 4.2).
 //!
 //! Per frame: the same binarization and clean-up as the repose measurement, then for each
 //! lifter (placed from frame time x speed + phase) the occupancy of its pocket: the bed-class

@@ -47,6 +47,18 @@ pub enum PhotoProblem {
         /// Image height, pixels.
         height: u32,
     },
+    /// The analysed disc holds more pixels than the Otsu threshold can count.
+    #[error(
+        "the analysed drum disc holds {pixels} pixels, more than the {max} the Otsu threshold \
+         counts; analyse the drum at a reduced resolution (PhotoOptions::max_analysis_diameter_px, \
+         default 800)"
+    )]
+    DiscTooLarge {
+        /// Pixels in the analysed disc.
+        pixels: usize,
+        /// The most that can be counted.
+        max: usize,
+    },
     /// The drum rim could not be detected; give the drum centre and radius instead.
     #[error("drum rim not found ({0}); give the drum centre and radius explicitly")]
     RimNotFound(String),

@@ -25,7 +25,7 @@ pub enum AngleReference {
     Mounting,
 }
 
-/// Drum and lifter dimensions (metres), SPEC section 2.
+/// Drum and lifter dimensions (metres), guide section 2.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LifterGeometry {
     /// Inner drum radius R, m.

@@ -1,5 +1,5 @@
 //! Photo measurements of rotating drums: the dynamic angle of repose and the final discharge
-//! angle of lifters (SPEC section 4).
+//! angle of lifters (guide section 4).
 //!
 //! Lab photos and rendered simulation frames go through the same pipeline of small pure
 //! functions; this module knows nothing of the DEM engine.
@@ -30,7 +30,6 @@ mod error;
 pub mod fit;
 mod image_io;
 pub mod lifters;
-pub mod morphology;
 pub mod overlay;
 pub mod report;
 pub mod repose;

@@ -8,7 +8,7 @@ use imageproc::drawing::{draw_filled_rect_mut, draw_hollow_circle_mut, draw_line
 use imageproc::rect::Rect;
 
 use super::error::PhotoProblem;
-use super::repose::ReposeMeasurement;
+use super::report::ReposeMeasurement;
 
 /// Drum circle colour (blue).
 pub const CIRCLE_COLOUR: Rgb<u8> = Rgb([40, 120, 255]);

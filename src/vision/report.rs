@@ -1,6 +1,30 @@
-//! Serializable reports (the JSON the CLI prints) and their statistics.
+//! The measurement of one photo, the serializable reports (the JSON the CLI prints) and their
+//! statistics: plain data that the repose measurement fills and its overlay draws (a leaf of
+//! both, so that neither imports the other).
 
 use serde::Serialize;
+
+use super::DrumCircle;
+use super::fit::ImageLine;
+
+/// The repose measurement of one photo.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReposeMeasurement {
+    /// Drum circle used (given or detected), pixels.
+    pub circle: DrumCircle,
+    /// Repose angle, degrees (module sign convention).
+    pub angle_deg: f64,
+    /// The fitted line, image coordinates.
+    pub line: ImageLine,
+    /// Boundary points used by the fit, image pixels.
+    pub boundary: Vec<(f64, f64)>,
+    /// RMS perpendicular residual, pixels.
+    pub residual_px: f64,
+    /// Grey level of the threshold (after illumination correction).
+    pub threshold: u8,
+    /// Whether the bed was the light class.
+    pub bed_is_light: bool,
+}
 
 /// One photo's repose angle, as printed by `drumcal measure repose --json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -1,4 +1,4 @@
-//! The dynamic angle of repose of one photo and of a batch (SPEC 4.1).
+//! The dynamic angle of repose of one photo and of a batch (guide 4.1).
 //!
 //! Per photo: greyscale -> whole-image contrast check -> drum circle (given or detected) ->
 //! [`binarize`] (reduction to the analysis resolution, illumination flattening, Otsu or fixed
@@ -17,9 +17,10 @@ use super::binarize::{BinarizeSettings, BinaryDrum, binarize, check_contrast};
 pub use super::binarize::{Illumination, ThresholdMethod};
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 pub use super::fit::FitWindow;
-use super::fit::{ImageLine, fit_surface_line};
+use super::fit::fit_surface_line;
 use super::image_io::{load_grey, load_rgb_or_grey};
 use super::overlay::{overlay_paths, write_repose_overlay};
+pub use super::report::ReposeMeasurement;
 use super::report::{ImageAngle, ReposeReport, mean_and_std};
 use super::resample::{DEFAULT_MAX_ANALYSIS_DIAMETER_PX, MIN_ANALYSIS_DIAMETER_PX};
 use super::rim::{RimOptions, detect_drum_circle};
@@ -213,25 +214,6 @@ impl ReposeOptions {
             "use at least 2 points",
         )
     }
-}
-
-/// The repose measurement of one photo.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ReposeMeasurement {
-    /// Drum circle used (given or detected), pixels.
-    pub circle: DrumCircle,
-    /// Repose angle, degrees (module sign convention).
-    pub angle_deg: f64,
-    /// The fitted line, image coordinates.
-    pub line: ImageLine,
-    /// Boundary points used by the fit, image pixels.
-    pub boundary: Vec<(f64, f64)>,
-    /// RMS perpendicular residual, pixels.
-    pub residual_px: f64,
-    /// Grey level of the threshold (after illumination correction).
-    pub threshold: u8,
-    /// Whether the bed was the light class.
-    pub bed_is_light: bool,
 }
 
 /// Measure the repose angle of a greyscale image (a photo or a rendered simulation frame).

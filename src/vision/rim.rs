@@ -26,7 +26,8 @@ use nalgebra::{DMatrix, DVector};
 
 use super::DrumCircle;
 use super::error::PhotoProblem;
-use super::synthetic::SplitMix64;
+use super::synthetic::{Draws, SplitMix64};
+use rand_xoshiro::rand_core::SeedableRng;
 
 /// Rim detection settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -382,7 +383,7 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
         r >= r_min && cx - r >= -2.0 && cy - r >= -2.0 && cx + r <= w + 1.0 && cy + r <= h + 1.0
     };
     let score_set: Vec<&EdgePoint> = pts.iter().step_by(pts.len().div_ceil(6000)).collect();
-    let mut rng = SplitMix64::new(opts.seed);
+    let mut rng = SplitMix64::seed_from_u64(opts.seed);
     // The best hypothesis (centre x, y, radius) and its score.
     type Scored = ((f64, f64, f64), (usize, usize));
     let mut best: Option<Scored> = None;

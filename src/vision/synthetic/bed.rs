@@ -2,7 +2,7 @@
 
 use image::RgbImage;
 
-use super::{Canvas, DrumScene, Effects, SplitMix64, hex_lattice};
+use super::{Canvas, Draws, DrumScene, Effects, SeedableRng, SplitMix64, hex_lattice};
 use crate::vision::fit::{ImageLine, fit_line};
 use crate::vision::{DrumCircle, RotationSense};
 
@@ -139,7 +139,7 @@ pub fn bed_photo(
     effects: &Effects,
     seed: u64,
 ) -> (RgbImage, SurfaceTruth) {
-    let mut rng = SplitMix64::new(seed);
+    let mut rng = SplitMix64::seed_from_u64(seed);
     let truth = SurfaceTruth {
         circle: scene.circle,
         line: mean_line(scene, surface),

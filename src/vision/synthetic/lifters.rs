@@ -3,7 +3,7 @@
 use image::RgbImage;
 
 use super::bed::{SurfaceTruth, draw_bed, mean_line};
-use super::{BedSurface, Canvas, DrumScene, Effects, SplitMix64};
+use super::{BedSurface, Canvas, Draws, DrumScene, Effects, SeedableRng, SplitMix64};
 use crate::vision::LifterGeometry;
 
 /// Lifters and their (known) discharge behaviour.
@@ -46,7 +46,7 @@ pub fn lifter_frame(
     effects: &Effects,
     seed: u64,
 ) -> RgbImage {
-    let mut rng = SplitMix64::new(seed);
+    let mut rng = SplitMix64::seed_from_u64(seed);
     let c = scene.circle;
     let truth = SurfaceTruth {
         circle: c,

@@ -13,7 +13,8 @@ mod rng;
 
 pub use bed::{BedSurface, SurfaceTruth, bed_photo, fill_offset};
 pub use lifters::{LifterScene, lifter_frame, pocket_fill_fraction};
-pub use rng::SplitMix64;
+use rng::SeedableRng;
+pub use rng::{Draws, SplitMix64};
 
 use image::{ImageBuffer, Luma, RgbImage};
 use imageproc::filter::gaussian_blur_f32;

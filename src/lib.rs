@@ -1,6 +1,20 @@
-//! drumcal: DEM calibration of granular materials from rotating-drum photos.
+//! drumcal: fits DEM contact parameters of granular materials to photos of rotating drums, and
+//! runs the drum studies that use them.
 //!
-//! Layers, top to bottom: `cli` -> `verify` -> `dem`. See README.md and ../shared/SPEC.md.
+//! Layers, bottom to top (a layer uses only the layers below it):
+//! - `dem` (the engine: particles, contact law, walls, neighbour lists, the time step) and
+//!   `output` (VTK writers) use no other module of the crate;
+//! - `verify` (the analytic benchmarks) uses `dem`; `render` (front views of a drum) uses
+//!   `output`; `vision` (the photo pipeline) uses `render` only for a rendered frame's circle,
+//!   never the engine; `plot` is the shared plotting plumbing;
+//! - `config` (the input files) and `drum` (geometry, filling, settled-bed cache, run loop)
+//!   build on `dem`, `output`, `render` and `vision`;
+//! - `analysis` (drum studies) uses `dem`, `drum` and `plot`; `calibrate` (the fit) uses
+//!   `config`, `dem`, `drum`, `render`, `vision` and `plot`;
+//! - `cli` parses the commands and calls the modules above; `main.rs` maps errors to exit codes.
+//!
+//! The user's guide is README.md; the method (equations and choices, with the section numbers
+//! the code cites as "guide x.y") is docs/guide.md.
 
 pub mod analysis;
 pub mod calibrate;

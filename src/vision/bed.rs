@@ -3,13 +3,11 @@
 //! All three work at the analysis resolution of the [`BinaryDrum`] (see
 //! [`super::resample`]); the surface points come back in photo pixels.
 
-use image::{GrayImage, Luma};
-use imageproc::distance_transform::Norm;
-use imageproc::morphology::{close_mut, open_mut};
-use imageproc::region_labelling::{Connectivity, connected_components};
+use image::GrayImage;
 
 use super::binarize::BinaryDrum;
 use super::error::PhotoProblem;
+use super::morphology::{close, flood_fill, open};
 
 /// Smallest bed area accepted, as a fraction of the analysed disc area (a 10 % fill covers
 /// about 10 %; below 2 % there is no bed worth measuring).
@@ -17,14 +15,14 @@ pub const MIN_BED_FRACTION: f64 = 0.02;
 
 /// Morphological clean-up of the bed-class mask: an opening (removes specks and noise up to
 /// `radius_px`) then a closing (fills gaps between particles up to `radius_px`), both with the
-/// L1 (diamond) disc of `radius_px` (imageproc's distance-transform morphology; pixels outside
-/// the crop neither erode nor dilate); pixels outside the analysed disc stay cleared.
+/// L1 (diamond) structuring element; pixels outside the analysed disc stay cleared.
 /// `radius_px = 0` returns the mask unchanged.
 pub fn clean(drum: &BinaryDrum, radius_px: u8) -> GrayImage {
     let mut mask = drum.bed.clone();
     if radius_px > 0 {
-        open_mut(&mut mask, Norm::L1, radius_px);
-        close_mut(&mut mask, Norm::L1, radius_px);
+        let mut scratch = Vec::new();
+        open(&mut mask, radius_px, &mut scratch);
+        close(&mut mask, radius_px, &mut scratch);
         clear_outside(drum, &mut mask);
     }
     mask
@@ -44,30 +42,28 @@ fn clear_outside(drum: &BinaryDrum, mask: &mut GrayImage) {
     }
 }
 
+/// Marks of the flood fill in the working copy of the mask.
+const UNSEEN: u8 = 255;
+const SEEN: u8 = 1;
+const BED: u8 = 2;
+
 /// The bed: the largest 8-connected region of the cleaned mask that touches the bottom of the
 /// analysed disc (a pixel within 3 px of the disc edge in its lower half). Airborne particles
 /// and specks are dropped. Returns the bed as a 0/255 mask in crop coordinates.
 ///
-/// The regions are imageproc's connected components; among those with a pixel in the bottom
-/// band, the largest wins, the first met in row order on a tie.
+/// Each bed-class pixel of the bottom band not yet reached seeds a scanline flood fill that
+/// measures its region; the largest region is then filled again to mark it. Only regions
+/// resting on the bottom are ever visited.
 ///
 /// Fails with [`PhotoProblem::EmptyDrum`] when no region touches the bottom or the bed covers
 /// less than [`MIN_BED_FRACTION`] of the disc.
 pub fn find_bed(drum: &BinaryDrum, cleaned: &GrayImage) -> Result<GrayImage, PhotoProblem> {
-    let labels = connected_components(cleaned, Connectivity::Eight, Luma([0u8]));
-    let mut areas = Vec::<u64>::new();
-    for &l in labels.as_raw() {
-        let l = l as usize;
-        if l >= areas.len() {
-            areas.resize(l + 1, 0);
-        }
-        areas[l] += 1;
-    }
-    let w = cleaned.width() as usize;
+    let mut work = cleaned.clone();
+    let w = work.width() as usize;
     let (cx, cy, r) = (drum.circle.cx, drum.circle.cy, drum.inner_radius);
     let band = (r - 3.0).max(0.0).powi(2);
-    // The bed's label and area.
-    let mut best: Option<(u32, u64)> = None;
+    let mut stack = Vec::new();
+    let mut best: Option<((usize, usize), u64)> = None;
     let mut disc_area = 0u64;
     for (y, span) in drum.spans.iter().enumerate() {
         let Some((a, b)) = *span else { continue };
@@ -77,16 +73,15 @@ pub fn find_bed(drum: &BinaryDrum, cleaned: &GrayImage) -> Result<GrayImage, Pho
             continue;
         }
         for x in a as usize..=b as usize {
-            let l = labels.as_raw()[y * w + x];
-            if l != 0 && (x as f64 - cx).powi(2) + dy * dy >= band {
-                let area = areas[l as usize];
+            if work.as_raw()[y * w + x] == UNSEEN && (x as f64 - cx).powi(2) + dy * dy >= band {
+                let area = flood_fill(&mut work, (x, y), UNSEEN, SEEN, &mut stack);
                 if best.is_none_or(|(_, largest)| area > largest) {
-                    best = Some((l, area));
+                    best = Some(((x, y), area));
                 }
             }
         }
     }
-    let (label, area) = best.ok_or_else(|| {
+    let (seed, area) = best.ok_or_else(|| {
         PhotoProblem::EmptyDrum("no bed-coloured region rests on the drum bottom".into())
     })?;
     let fraction = area as f64 / disc_area.max(1) as f64;
@@ -97,12 +92,11 @@ pub fn find_bed(drum: &BinaryDrum, cleaned: &GrayImage) -> Result<GrayImage, Pho
             100.0 * MIN_BED_FRACTION
         )));
     }
-    let mask = labels
-        .as_raw()
-        .iter()
-        .map(|&l| if l == label { 255 } else { 0 })
-        .collect();
-    Ok(GrayImage::from_raw(cleaned.width(), cleaned.height(), mask).expect("same dimensions"))
+    flood_fill(&mut work, seed, SEEN, BED, &mut stack);
+    for p in work.iter_mut() {
+        *p = if *p == BED { 255 } else { 0 };
+    }
+    Ok(work)
 }
 
 /// Free-surface boundary points of the bed, in photo pixel coordinates.
@@ -147,6 +141,7 @@ mod tests {
     use super::*;
     use crate::vision::binarize::{BinarizeSettings, Illumination, ThresholdMethod, binarize};
     use crate::vision::{DrumCircle, Polarity};
+    use image::Luma;
 
     fn settings() -> BinarizeSettings {
         BinarizeSettings {
@@ -221,37 +216,6 @@ mod tests {
         let drum = binarize(&img, &circle, &settings()).unwrap();
         let err = find_bed(&drum, &clean(&drum, 1)).unwrap_err();
         assert!(matches!(err, PhotoProblem::EmptyDrum(_)));
-    }
-
-    fn count(m: &GrayImage) -> usize {
-        m.pixels().filter(|p| p[0] == 255).count()
-    }
-
-    #[test]
-    fn opening_removes_specks_and_closing_fills_gaps_like_the_l1_disc() {
-        // A 20x20 square, a 3x3 speck and a 1-px wide slit through the square.
-        let mut m = GrayImage::from_fn(40, 40, |x, y| {
-            let square = (5..25).contains(&x) && (5..25).contains(&y) && x != 15;
-            let speck = (30..33).contains(&x) && (30..33).contains(&y);
-            Luma([if square || speck { 255 } else { 0 }])
-        });
-        let mut closed = m.clone();
-        close_mut(&mut closed, Norm::L1, 1);
-        assert_eq!(closed.get_pixel(15, 10)[0], 255, "slit filled");
-        // Everything but the slit's two end pixels, which a diamond in the background still
-        // reaches from outside the square; the speck is unchanged.
-        assert_eq!(closed.get_pixel(15, 5)[0], 0);
-        assert_eq!(count(&closed), 400 - 2 + 9);
-        open_mut(&mut m, Norm::L1, 2);
-        assert_eq!(m.get_pixel(31, 31)[0], 0, "speck removed");
-        // The square halves (10 and 9 px wide) survive a radius-2 opening, minus the corners
-        // the diamond cannot reach (3 pixels per corner).
-        assert_eq!(m.get_pixel(10, 10)[0], 255);
-        assert_eq!(count(&m), 380 - 8 * 3);
-        // Pixels outside the image are neutral: a full image neither erodes nor shrinks.
-        let mut full = GrayImage::from_pixel(12, 9, Luma([255]));
-        open_mut(&mut full, Norm::L1, 3);
-        assert_eq!(count(&full), 12 * 9);
     }
 
     #[test]

@@ -30,6 +30,7 @@ mod error;
 pub mod fit;
 mod image_io;
 pub mod lifters;
+pub mod morphology;
 pub mod overlay;
 pub mod report;
 pub mod repose;

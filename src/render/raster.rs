@@ -7,6 +7,8 @@
 //! edge (a box-filter approximation), no supersampling.
 
 use image::RgbImage;
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rayon::prelude::*;
 
 use super::view::{FrontView, Shading};
@@ -306,12 +308,10 @@ pub(crate) fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (ap[0] - t * ab[0]).hypot(ap[1] - t * ab[1])
 }
 
-/// Deterministic pseudo-random value in [-1, 1) from a pixel position (splitmix64 hash).
+/// Deterministic pseudo-random value in [-1, 1) from a pixel position: the first output of
+/// SplitMix64 seeded with it (a hash; no state carried between pixels).
 fn pixel_noise(col: u64, row: u64) -> f64 {
-    let mut z = (row << 32 | col).wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
+    let z = SplitMix64::seed_from_u64(row << 32 | col).next_u64();
     (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
 }
 
@@ -390,6 +390,18 @@ mod tests {
     fn noise_is_deterministic_and_bounded() {
         let a = pixel_noise(3, 7);
         assert_eq!(a, pixel_noise(3, 7));
+        // The hand-written splitmix64 hash it replaced, so rendered frames (and the demo
+        // photos made from them) stay bit-identical.
+        let by_hand = |col: u64, row: u64| {
+            let mut z = (row << 32 | col).wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        for (c, r) in [(0, 0), (3, 7), (1919, 1079), (u32::MAX as u64, 12345)] {
+            assert_eq!(pixel_noise(c, r).to_bits(), by_hand(c, r).to_bits());
+        }
         assert_ne!(a, pixel_noise(7, 3));
         for i in 0..1000 {
             let n = pixel_noise(i, i * 3);

@@ -17,15 +17,15 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use drumcal::calibrate::config::{CalibrationFile, get_parameter, set_parameter};
+use drumcal::calibrate::config::{CalibrationFile, Parameter};
 use drumcal::calibrate::point;
 
 /// The truth the fit should find.
-const TRUTH: [(&str, f64); 4] = [
-    ("sliding_friction_pp", 0.41),
-    ("sliding_friction_pw", 0.55),
-    ("rolling_friction_pp", 3.2e-5),
-    ("rolling_friction_pw", 6.0e-5),
+const TRUTH: [(Parameter, f64); 4] = [
+    (Parameter::SlidingFrictionPp, 0.41),
+    (Parameter::SlidingFrictionPw, 0.55),
+    (Parameter::RollingFrictionPp, 3.2e-5),
+    (Parameter::RollingFrictionPw, 6.0e-5),
 ];
 /// Filling seed of the "lab" beds.
 const LAB_SEED: u64 = 1001;
@@ -88,7 +88,7 @@ fn generate(root: &Path) -> anyhow::Result<()> {
     let cal = file.resolve(&path)?;
     let mut truth = cal.material.clone();
     for (k, v) in TRUTH {
-        set_parameter(&mut truth, k, v);
+        k.set(&mut truth, v);
     }
     let sim = drumcal::calibrate::config::SimulationSpec {
         seed: LAB_SEED,
@@ -97,7 +97,7 @@ fn generate(root: &Path) -> anyhow::Result<()> {
     let mut measured = Vec::new();
     for p in &cal.points {
         let t0 = std::time::Instant::now();
-        let bed = point::bed(p, &truth, &sim, None).map_err(anyhow::Error::msg)?;
+        let bed = point::bed(p, &truth, &sim, None)?;
         let r = point::simulate(p, &truth, &truth, &bed, &sim, None);
         let (Some(a), Some(s)) = (r.angle_deg, r.std_deg) else {
             anyhow::bail!(
@@ -129,7 +129,7 @@ fn truth_floor(root: &Path) -> anyhow::Result<()> {
     let cal = drumcal::calibrate::config::Calibration::load(&path)?;
     let mut truth = cal.material.clone();
     for (k, v) in TRUTH {
-        set_parameter(&mut truth, k, v);
+        k.set(&mut truth, v);
     }
     let cache = root.join("results/cache");
     let mut sums = vec![0.0; cal.points.len()];
@@ -141,8 +141,7 @@ fn truth_floor(root: &Path) -> anyhow::Result<()> {
         };
         let mut errors = Vec::new();
         for (i, p) in cal.points.iter().enumerate() {
-            let bed =
-                point::bed(p, &cal.material, &sim, Some(&cache)).map_err(anyhow::Error::msg)?;
+            let bed = point::bed(p, &cal.material, &sim, Some(&cache))?;
             let r = point::simulate(p, &cal.material, &truth, &bed, &sim, None);
             let Some(a) = r.angle_deg else {
                 anyhow::bail!("{}: no angle at the truth: {:?}", p.name, r.error);
@@ -225,7 +224,7 @@ fn report(root: &Path, dir: &Path) -> anyhow::Result<()> {
     let fitted = drumcal::config::material::MaterialFile::load(&dir.join("material.toml"))?;
     let _ = root;
     for (k, v) in TRUTH {
-        let g = get_parameter(&fitted, k);
+        let g = k.get(&fitted);
         println!(
             "{k}: fitted {g:.4e}, truth {v:.4e} ({:+.0} %)",
             100.0 * (g / v - 1.0)

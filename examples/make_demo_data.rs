@@ -8,13 +8,13 @@
 
 use std::path::Path;
 
-use drumcal::calibrate::config::{CalibrationFile, set_parameter};
+use drumcal::calibrate::config::{CalibrationFile, Parameter};
 use drumcal::calibrate::synthetic::render_photos;
 
 /// The truth: what the calibration should find.
-const TRUTH: [(&str, f64); 2] = [
-    ("sliding_friction_pp", 0.41),
-    ("rolling_friction_pp", 3.2e-5),
+const TRUTH: [(Parameter, f64); 2] = [
+    (Parameter::SlidingFrictionPp, 0.41),
+    (Parameter::RollingFrictionPp, 3.2e-5),
 ];
 /// Filling seed of the "lab" beds (the calibration fills with its own seed).
 const LAB_SEED: u64 = 1001;
@@ -41,7 +41,7 @@ fn main() -> anyhow::Result<()> {
     let cal = file.resolve(&root.join("calibration/make_demo_data.toml"))?;
     let mut truth = cal.material.clone();
     for (k, v) in TRUTH {
-        set_parameter(&mut truth, k, v);
+        k.set(&mut truth, v);
     }
     for ((name, _, _), p) in points.iter().zip(&cal.points) {
         let dir = root.join("experiments/demo").join(name);

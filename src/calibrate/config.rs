@@ -47,48 +47,133 @@ use crate::config::material::MaterialFile;
 use crate::config::{ConfigError, read_toml, short};
 use crate::drum::geometry::{DrumGeometry, DrumSpec};
 
-/// The four contact parameters a calibration can fit (SPEC 4.3), plus the restitution
-/// coefficients that `[fixed]` may set.
-pub const FITTABLE: [&str; 4] = [
-    "sliding_friction_pp",
-    "sliding_friction_pw",
-    "rolling_friction_pp",
-    "rolling_friction_pw",
-];
+/// A contact parameter a calibration fits (`[parameters]`) or sets (`[fixed]`), by its key in
+/// the calibration file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(into = "&'static str")]
+pub enum Parameter {
+    /// Particle-particle sliding friction coefficient.
+    SlidingFrictionPp,
+    /// Particle-wall sliding friction coefficient.
+    SlidingFrictionPw,
+    /// Particle-particle rolling friction coefficient.
+    RollingFrictionPp,
+    /// Particle-wall rolling friction coefficient.
+    RollingFrictionPw,
+    /// Particle-particle coefficient of restitution (`[fixed]` only).
+    RestitutionPp,
+    /// Particle-wall coefficient of restitution (`[fixed]` only).
+    RestitutionPw,
+}
 
-/// Names `[fixed]` accepts.
-pub const FIXABLE: [&str; 6] = [
-    "sliding_friction_pp",
-    "sliding_friction_pw",
-    "rolling_friction_pp",
-    "rolling_friction_pw",
-    "restitution_pp",
-    "restitution_pw",
-];
+impl Parameter {
+    /// Every parameter, in the order the file format lists them.
+    pub const ALL: [Parameter; 6] = [
+        Parameter::SlidingFrictionPp,
+        Parameter::SlidingFrictionPw,
+        Parameter::RollingFrictionPp,
+        Parameter::RollingFrictionPw,
+        Parameter::RestitutionPp,
+        Parameter::RestitutionPw,
+    ];
 
-/// Sets parameter `name` on `material`.
-pub fn set_parameter(material: &mut MaterialFile, name: &str, value: f64) {
-    match name {
-        "sliding_friction_pp" => material.particle_particle.sliding_friction = value,
-        "sliding_friction_pw" => material.particle_wall.sliding_friction = value,
-        "rolling_friction_pp" => material.particle_particle.rolling.coefficient = value,
-        "rolling_friction_pw" => material.particle_wall.rolling.coefficient = value,
-        "restitution_pp" => material.particle_particle.restitution = value,
-        "restitution_pw" => material.particle_wall.restitution = value,
-        _ => unreachable!("parameter names are checked when the file is read"),
+    /// The four a calibration can fit (guide 4.3), in the order of the search space's
+    /// coordinates.
+    pub const FITTABLE: [Parameter; 4] = [
+        Parameter::SlidingFrictionPp,
+        Parameter::SlidingFrictionPw,
+        Parameter::RollingFrictionPp,
+        Parameter::RollingFrictionPw,
+    ];
+
+    /// Its key in the calibration file (and in the outputs).
+    pub fn name(self) -> &'static str {
+        match self {
+            Parameter::SlidingFrictionPp => "sliding_friction_pp",
+            Parameter::SlidingFrictionPw => "sliding_friction_pw",
+            Parameter::RollingFrictionPp => "rolling_friction_pp",
+            Parameter::RollingFrictionPw => "rolling_friction_pw",
+            Parameter::RestitutionPp => "restitution_pp",
+            Parameter::RestitutionPw => "restitution_pw",
+        }
+    }
+
+    /// Whether a calibration can fit it (restitution can only be fixed).
+    pub fn fittable(self) -> bool {
+        Parameter::FITTABLE.contains(&self)
+    }
+
+    /// Rolling friction spans decades: searched in log space unless the file says otherwise.
+    pub fn log_by_default(self) -> bool {
+        matches!(
+            self,
+            Parameter::RollingFrictionPp | Parameter::RollingFrictionPw
+        )
+    }
+
+    /// The field of `material` it names.
+    fn field(self, material: &mut MaterialFile) -> &mut f64 {
+        match self {
+            Parameter::SlidingFrictionPp => &mut material.particle_particle.sliding_friction,
+            Parameter::SlidingFrictionPw => &mut material.particle_wall.sliding_friction,
+            Parameter::RollingFrictionPp => &mut material.particle_particle.rolling.coefficient,
+            Parameter::RollingFrictionPw => &mut material.particle_wall.rolling.coefficient,
+            Parameter::RestitutionPp => &mut material.particle_particle.restitution,
+            Parameter::RestitutionPw => &mut material.particle_wall.restitution,
+        }
+    }
+
+    /// Sets it on `material`.
+    pub fn set(self, material: &mut MaterialFile, value: f64) {
+        *self.field(material) = value;
+    }
+
+    /// Its value in `material`.
+    pub fn get(self, material: &MaterialFile) -> f64 {
+        match self {
+            Parameter::SlidingFrictionPp => material.particle_particle.sliding_friction,
+            Parameter::SlidingFrictionPw => material.particle_wall.sliding_friction,
+            Parameter::RollingFrictionPp => material.particle_particle.rolling.coefficient,
+            Parameter::RollingFrictionPw => material.particle_wall.rolling.coefficient,
+            Parameter::RestitutionPp => material.particle_particle.restitution,
+            Parameter::RestitutionPw => material.particle_wall.restitution,
+        }
+    }
+
+    /// The names of `list`, comma separated (for error messages).
+    pub fn names(list: &[Parameter]) -> String {
+        list.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ")
     }
 }
 
-/// Reads parameter `name` of `material`.
-pub fn get_parameter(material: &MaterialFile, name: &str) -> f64 {
-    match name {
-        "sliding_friction_pp" => material.particle_particle.sliding_friction,
-        "sliding_friction_pw" => material.particle_wall.sliding_friction,
-        "rolling_friction_pp" => material.particle_particle.rolling.coefficient,
-        "rolling_friction_pw" => material.particle_wall.rolling.coefficient,
-        "restitution_pp" => material.particle_particle.restitution,
-        "restitution_pw" => material.particle_wall.restitution,
-        _ => unreachable!("parameter names are checked when the file is read"),
+impl std::fmt::Display for Parameter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl From<Parameter> for &'static str {
+    fn from(p: Parameter) -> Self {
+        p.name()
+    }
+}
+
+/// A name that is not a contact parameter.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{name:?} is not a contact parameter; use one of {}", Parameter::names(&Parameter::ALL))]
+pub struct UnknownParameter {
+    /// The name given.
+    pub name: String,
+}
+
+impl std::str::FromStr for Parameter {
+    type Err = UnknownParameter;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Parameter::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| UnknownParameter { name: s.into() })
     }
 }
 
@@ -120,9 +205,9 @@ pub struct MeasuredSpec {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Measurement {
-    /// Dynamic angle of repose (SPEC 4.1), plain drums.
+    /// Dynamic angle of repose (guide 4.1), plain drums.
     Repose,
-    /// Final discharge angle of the lifters (SPEC 4.2).
+    /// Final discharge angle of the lifters (guide 4.2).
     Discharge,
 }
 
@@ -183,6 +268,16 @@ pub enum Method {
     ParticleSwarm,
 }
 
+impl Method {
+    /// Its name in the file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::NelderMead => "nelder-mead",
+            Method::ParticleSwarm => "particle-swarm",
+        }
+    }
+}
+
 /// `[solver]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -233,6 +328,16 @@ pub struct SolverSpec {
     /// More beds for the confirmation (default 2).
     #[serde(default = "default_confirm_beds")]
     pub confirm_beds: usize,
+}
+
+impl SolverSpec {
+    /// The size of the initial design for `n` parameters: `initial_points`, else 2n + 1,
+    /// within n + 1 and the budget.
+    pub fn design_size(&self, n: usize) -> usize {
+        self.initial_points
+            .unwrap_or(2 * n + 1)
+            .clamp(n + 1, self.evaluations)
+    }
 }
 
 fn default_evaluations() -> usize {
@@ -309,7 +414,7 @@ pub struct SimulationSpec {
     /// Seed of the filling (common random numbers: the same for every evaluation).
     #[serde(default = "default_seed")]
     pub seed: u64,
-    /// Time step, s (default: automatic, SPEC 1.6).
+    /// Time step, s (default: automatic, guide 1.6).
     #[serde(default)]
     pub dt: Option<f64>,
     /// Largest impact speed for the automatic time step, m/s (default sqrt(2 g D)).
@@ -385,17 +490,24 @@ pub struct CalibrationFile {
     pub simulation: SimulationSpec,
 }
 
-/// One fitted parameter, validated.
+/// One fitted parameter, validated: its search range.
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Parameter {
-    /// One of [`FITTABLE`].
-    pub name: String,
+pub struct FittedParameter {
+    /// One of [`Parameter::FITTABLE`].
+    pub parameter: Parameter,
     /// Lower bound.
     pub min: f64,
     /// Upper bound.
     pub max: f64,
     /// Searched in log space.
     pub log: bool,
+}
+
+impl FittedParameter {
+    /// Its key in the file and the outputs.
+    pub fn name(&self) -> &'static str {
+        self.parameter.name()
+    }
 }
 
 /// One operating point, validated: what to simulate and what was measured.
@@ -440,8 +552,8 @@ pub struct Calibration {
     pub name: String,
     /// The starting material with `[fixed]` applied.
     pub material: MaterialFile,
-    /// Fitted parameters, in file order of [`FITTABLE`].
-    pub parameters: Vec<Parameter>,
+    /// Fitted parameters, in the order of [`Parameter::FITTABLE`].
+    pub parameters: Vec<FittedParameter>,
     /// The operating points.
     pub points: Vec<OperatingPoint>,
     /// Solver settings.
@@ -492,13 +604,10 @@ impl CalibrationFile {
             })?
         };
         for (k, &v) in &self.fixed {
-            if !FIXABLE.contains(&k.as_str()) {
-                return Err(err(format!(
-                    "[fixed] {k} is not a contact parameter; use one of {}",
-                    FIXABLE.join(", ")
-                )));
-            }
-            set_parameter(&mut material, k, v);
+            let p: Parameter = k
+                .parse()
+                .map_err(|e: UnknownParameter| err(format!("[fixed] {e}")))?;
+            p.set(&mut material, v);
         }
         material
             .validate(&fname)
@@ -506,11 +615,21 @@ impl CalibrationFile {
         if self.parameters.is_empty() {
             return Err(err(format!(
                 "[parameters] is empty: fit at least one of {}",
-                FITTABLE.join(", ")
+                Parameter::names(&Parameter::FITTABLE)
             )));
         }
+        for k in self.parameters.keys() {
+            let fittable = k.parse::<Parameter>().is_ok_and(Parameter::fittable);
+            if !fittable {
+                return Err(err(format!(
+                    "[parameters] {k} cannot be fitted; use one of {}",
+                    Parameter::names(&Parameter::FITTABLE)
+                )));
+            }
+        }
         let mut parameters = Vec::new();
-        for name in FITTABLE {
+        for p in Parameter::FITTABLE {
+            let name = p.name();
             let Some(b) = self.parameters.get(name) else {
                 continue;
             };
@@ -519,7 +638,7 @@ impl CalibrationFile {
                     "{name} is both fitted ([parameters]) and fixed ([fixed]); keep one"
                 )));
             }
-            let log = b.log.unwrap_or(name.starts_with("rolling"));
+            let log = b.log.unwrap_or(p.log_by_default());
             if !(b.min.is_finite() && b.max.is_finite() && b.min >= 0.0 && b.min < b.max) {
                 return Err(err(format!(
                     "[parameters] {name}: min = {}, max = {} must satisfy 0 <= min < max",
@@ -533,22 +652,12 @@ impl CalibrationFile {
                     b.min
                 )));
             }
-            parameters.push(Parameter {
-                name: name.into(),
+            parameters.push(FittedParameter {
+                parameter: p,
                 min: b.min,
                 max: b.max,
                 log,
             });
-        }
-        if let Some(k) = self
-            .parameters
-            .keys()
-            .find(|k| !FITTABLE.contains(&k.as_str()))
-        {
-            return Err(err(format!(
-                "[parameters] {k} cannot be fitted; use one of {}",
-                FITTABLE.join(", ")
-            )));
         }
         let s = &self.solver;
         if s.evaluations < parameters.len() + 2 {
@@ -871,5 +980,40 @@ fn measure_manifest(
             })?;
             Ok((mean, batch.report.std_deg, batch.report.passes.len()))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameters_parse_by_their_file_names_and_set_their_own_field() {
+        for p in Parameter::ALL {
+            assert_eq!(p.name().parse::<Parameter>(), Ok(p));
+            let mut m = MaterialFile::resolve("dry").unwrap();
+            p.set(&mut m, 0.123);
+            assert_eq!(p.get(&m), 0.123, "{p}");
+            // No other parameter moved.
+            let base = MaterialFile::resolve("dry").unwrap();
+            for q in Parameter::ALL.into_iter().filter(|&q| q != p) {
+                assert_eq!(q.get(&m), q.get(&base), "{p} moved {q}");
+            }
+        }
+        let e = "rolling".parse::<Parameter>().unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("\"rolling\" is not a contact parameter"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("restitution_pw"), "{e}");
+        assert_eq!(
+            Parameter::FITTABLE
+                .iter()
+                .filter(|p| p.log_by_default())
+                .count(),
+            2
+        );
+        assert!(!Parameter::RestitutionPp.fittable());
     }
 }

@@ -1,22 +1,21 @@
-//! The calibration objective as an argmin `CostFunction` over the unit cube: for a parameter
-//! vector, every operating point is simulated (in parallel) from its settled bed, measured with
-//! the photo pipeline, and scored by the mean absolute error in degrees. Failures are
-//! penalized and logged, never raised; the evaluation budget is enforced here.
+//! The calibration problem in argmin's shape: for a parameter vector (a point of the unit cube)
+//! every operating point is simulated (in parallel) from its settled bed, measured with the
+//! photo pipeline, and scored by the mean absolute error in degrees; failures are penalized,
+//! never raised. [`Problem`] only computes; the evaluation store is a caching layer over it
+//! ([`super::store::Cached`], the same [`Simulator`] trait), and the log, memo, budget and
+//! observers are the search's ([`super::search`]).
 
-use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
-use std::sync::Mutex;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use argmin::core::{CostFunction, Error};
-use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::Calibration;
 use super::point::{self, PointResult};
 use super::space::Space;
-use super::store::{Store, StoredPoint};
+use crate::config::material::MaterialFile;
 use crate::drum::fill::SettledBed;
 
 /// What an evaluation was for.
@@ -73,34 +72,6 @@ pub struct Evaluation {
     pub bed_seed: Option<u64>,
 }
 
-/// Prints a line above the progress bar, or on stderr when the bar is hidden (not a terminal).
-pub fn say(pb: &ProgressBar, msg: String) {
-    if pb.is_hidden() {
-        eprintln!("{msg}");
-    } else {
-        pb.println(msg);
-    }
-}
-
-/// The error that ends a solver run when the budget is spent.
-#[derive(Debug, thiserror::Error)]
-#[error("evaluation budget of {0} spent")]
-pub struct BudgetSpent(pub usize);
-
-/// The error that ends a solver run when the search has closed in on a point (see
-/// `[solver] x_tolerance`).
-#[derive(Debug, thiserror::Error)]
-#[error(
-    "converged: the last {window} evaluations lie within {tolerance} of the best point in \
-     every unit-cube coordinate"
-)]
-pub struct Converged {
-    /// Evaluations looked at.
-    pub window: usize,
-    /// The tolerance, unit-cube coordinates.
-    pub tolerance: f64,
-}
-
 /// Whether the last `window` of the evaluations `search` (in order) all lie within `tol` of
 /// the best of them (the first of equal scores) in every unit-cube coordinate; false while
 /// fewer than `window` were made, and with `tol` or `window` 0.
@@ -118,24 +89,6 @@ pub fn closed_in(search: &[&Evaluation], window: usize, tol: f64) -> bool {
             .zip(&best.unit)
             .all(|(a, b)| (a - b).abs() <= tol)
     })
-}
-
-/// Settled beds, one per operating point, each with its cache key.
-pub type Beds = Vec<(SettledBed, String)>;
-
-/// The objective; shared by reference with argmin.
-pub struct Objective<'a> {
-    /// The calibration.
-    pub cal: &'a Calibration,
-    /// Search space.
-    pub space: Space,
-    /// Bed sets: the search's first, then the confirmation's, with their fill seeds.
-    beds: Vec<(Option<u64>, Beds)>,
-    store: Store,
-    log: Mutex<Vec<Evaluation>>,
-    memo: Mutex<HashMap<Vec<u64>, f64>>,
-    log_file: Mutex<Option<std::fs::File>>,
-    progress: ProgressBar,
 }
 
 /// Score of simulated angles against the measurements: (score with penalties, plain MAE).
@@ -162,67 +115,137 @@ pub fn score(cal: &Calibration, angles: &[Option<f64>]) -> (f64, Option<f64>) {
     (num / den, (ok > 0).then(|| plain / ok as f64))
 }
 
-impl<'a> Objective<'a> {
-    /// The objective of `cal`, with settled `beds` (one per point, with its cache key), the
-    /// `store`, appending every evaluation to `log_path` (JSON lines).
-    pub fn new(
-        cal: &'a Calibration,
-        beds: Beds,
-        store: Store,
-        log_path: Option<&std::path::Path>,
-        progress: ProgressBar,
-    ) -> std::io::Result<Self> {
-        let log_file = match log_path {
-            Some(p) => Some(std::fs::File::create(p)?),
-            None => None,
+/// Settled beds, one per operating point, each with its cache key.
+pub type Beds = Vec<(SettledBed, String)>;
+
+/// A parameter vector ready to simulate.
+#[derive(Clone, Debug)]
+pub struct Trial {
+    /// Unit-cube coordinates, clamped into the cube.
+    pub unit: Vec<f64>,
+    /// Parameter values by name.
+    pub parameters: BTreeMap<String, f64>,
+    /// The starting material with the values set.
+    pub material: MaterialFile,
+}
+
+/// One operating point simulated (or looked up) at a trial.
+#[derive(Clone, Debug)]
+pub struct Simulated {
+    /// Angle, spread, samples, error.
+    pub result: PointResult,
+    /// Taken from the evaluation store, not simulated now.
+    pub reused: bool,
+    /// A warning for the user (an evaluation that could not be stored).
+    pub note: Option<String>,
+}
+
+/// Every operating point at one trial, scored.
+#[derive(Clone, Debug)]
+pub struct Measured {
+    /// The trial.
+    pub trial: Trial,
+    /// One per operating point.
+    pub points: Vec<Simulated>,
+    /// Weighted MAE with penalties, degrees.
+    pub score_deg: f64,
+    /// Plain MAE over the points that worked, degrees.
+    pub mae_deg: Option<f64>,
+    /// Wall time of the points computed now (0 when all were stored), s.
+    pub wall_s: f64,
+}
+
+impl Measured {
+    /// The log entry of this measurement of `cal`'s points: evaluation `index` (1-based), made
+    /// for `phase`, on beds filled with `bed_seed` (`None`: the search's).
+    pub fn into_evaluation(
+        self,
+        cal: &Calibration,
+        index: usize,
+        phase: Phase,
+        bed_seed: Option<u64>,
+    ) -> Evaluation {
+        let errors = cal
+            .points
+            .iter()
+            .zip(&self.points)
+            .filter_map(|(p, s)| s.result.error.as_ref().map(|e| format!("{}: {e}", p.name)))
+            .collect();
+        Evaluation {
+            index,
+            phase,
+            unit: self.trial.unit,
+            parameters: self.trial.parameters,
+            angles: self.points.iter().map(|s| s.result.angle_deg).collect(),
+            stds: self.points.iter().map(|s| s.result.std_deg).collect(),
+            samples: self.points.iter().map(|s| s.result.samples).collect(),
+            score_deg: self.score_deg,
+            mae_deg: self.mae_deg,
+            reused: self.points.iter().all(|s| s.reused),
+            wall_s: self.wall_s,
+            errors,
+            bed_seed,
+        }
+    }
+}
+
+/// Simulates operating points at trial parameter vectors: the problem itself, or a caching
+/// layer over it.
+pub trait Simulator: Sync {
+    /// The problem simulated.
+    fn problem(&self) -> &Problem<'_>;
+
+    /// Operating point `i` at `trial`, from bed set `set` (0: the search's).
+    fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated;
+
+    /// Every operating point at unit-cube point `u` (clamped into the cube) from bed set
+    /// `set`, in parallel, scored.
+    fn measure(&self, u: &[f64], set: usize) -> Measured {
+        let pb = self.problem();
+        let trial = pb.trial(u);
+        let t0 = Instant::now();
+        let points: Vec<Simulated> = (0..pb.cal.points.len())
+            .into_par_iter()
+            .map(|i| self.point(i, &trial, set))
+            .collect();
+        let angles: Vec<Option<f64>> = points.iter().map(|s| s.result.angle_deg).collect();
+        let (score_deg, mae_deg) = score(pb.cal, &angles);
+        let wall_s = if points.iter().all(|s| s.reused) {
+            0.0
+        } else {
+            t0.elapsed().as_secs_f64()
         };
-        Ok(Objective {
+        Measured {
+            trial,
+            points,
+            score_deg,
+            mae_deg,
+            wall_s,
+        }
+    }
+}
+
+/// The calibration problem: the operating points, the search space and the settled beds.
+pub struct Problem<'a> {
+    /// The calibration.
+    pub cal: &'a Calibration,
+    /// Search space.
+    pub space: Space,
+    /// Bed sets: the search's first, then the confirmation's, with their fill seeds.
+    beds: Vec<(Option<u64>, Beds)>,
+}
+
+impl<'a> Problem<'a> {
+    /// The problem of `cal` on the search's settled `beds` (one per point, with its cache key).
+    pub fn new(cal: &'a Calibration, beds: Beds) -> Self {
+        assert_eq!(beds.len(), cal.points.len(), "one bed per point");
+        Problem {
             cal,
             space: Space {
                 parameters: cal.parameters.clone(),
             },
             beds: vec![(None, beds)],
-            store,
-            log: Mutex::new(Vec::new()),
-            memo: Mutex::new(HashMap::new()),
-            log_file: Mutex::new(log_file),
-            progress,
-        })
-    }
-
-    /// Evaluations so far, in order.
-    pub fn evaluations(&self) -> Vec<Evaluation> {
-        self.log.lock().expect("log lock").clone()
-    }
-
-    /// Evaluations that count against the budget (design and solver).
-    pub fn budget_used(&self) -> usize {
-        self.log
-            .lock()
-            .expect("log lock")
-            .iter()
-            .filter(|e| e.phase.in_search())
-            .count()
-    }
-
-    /// The best evaluation so far (design and solver).
-    pub fn best(&self) -> Option<Evaluation> {
-        self.log
-            .lock()
-            .expect("log lock")
-            .iter()
-            .filter(|e| e.phase.in_search())
-            .min_by(|a, b| a.score_deg.total_cmp(&b.score_deg))
-            .cloned()
-    }
-
-    /// Whether the last `window` search evaluations all lie within `[solver] x_tolerance`
-    /// of the best search evaluation in every unit-cube coordinate (false while fewer were
-    /// made, or with the tolerance 0).
-    pub fn converged(&self, window: usize) -> bool {
-        let log = self.log.lock().expect("log lock");
-        let search: Vec<&Evaluation> = log.iter().filter(|e| e.phase.in_search()).collect();
-        closed_in(&search, window, self.cal.solver.x_tolerance)
+        }
     }
 
     /// Adds a set of beds (one per point, with its cache key) filled with `seed`; returns the
@@ -233,195 +256,72 @@ impl<'a> Objective<'a> {
         self.beds.len() - 1
     }
 
-    /// Evaluates unit-cube point `u` (clamped into the cube) on the search's beds: every
-    /// operating point from the store or simulated now. Distinct parameter vectors are
-    /// evaluated once per run.
-    pub fn evaluate(&self, u: &[f64], phase: Phase) -> Evaluation {
-        self.evaluate_on(u, phase, 0)
+    /// The bed of point `i` in set `set`, with its cache key.
+    pub fn bed(&self, set: usize, i: usize) -> (&SettledBed, &str) {
+        let (bed, key) = &self.beds[set].1[i];
+        (bed, key)
     }
 
-    /// [`Objective::evaluate`] on bed set `set` (0: the search's; see [`Objective::add_beds`]).
-    pub fn evaluate_on(&self, u: &[f64], phase: Phase, set: usize) -> Evaluation {
-        let (bed_seed, beds) = &self.beds[set];
+    /// Fill seed of bed set `set` when it is not the search's.
+    pub fn bed_seed(&self, set: usize) -> Option<u64> {
+        self.beds[set].0
+    }
+
+    /// The trial at unit-cube point `u` (clamped into the cube).
+    pub fn trial(&self, u: &[f64]) -> Trial {
         let values = self.space.values(u);
-        let trial = self.space.material(&self.cal.material, &values);
-        let parameters: BTreeMap<String, f64> = self
-            .space
-            .parameters
-            .iter()
-            .map(|p| p.name.clone())
-            .zip(values.iter().copied())
-            .collect();
-        let t0 = Instant::now();
-        let results: Vec<(PointResult, bool)> = self
-            .cal
-            .points
-            .par_iter()
-            .zip(beds)
-            .map(|(p, (bed, bed_key))| {
-                let key = Store::key(p, &trial, &self.cal.simulation, bed_key);
-                if let Some(s) = self.store.get(&key) {
-                    return (s.result, true);
-                }
-                let r = point::simulate(
-                    p,
-                    &self.cal.material,
-                    &trial,
-                    bed,
-                    &self.cal.simulation,
-                    None,
-                );
-                let stored = StoredPoint {
-                    key,
-                    point: p.name.clone(),
-                    parameters: parameters.clone(),
-                    result: r.clone(),
-                };
-                if let Err(e) = self.store.put(&stored) {
-                    say(
-                        &self.progress,
-                        format!("warning: could not store an evaluation: {e}"),
-                    );
-                }
-                (r, false)
-            })
-            .collect();
-        let angles: Vec<Option<f64>> = results.iter().map(|(r, _)| r.angle_deg).collect();
-        let (score_deg, mae_deg) = score(self.cal, &angles);
-        let errors = self
-            .cal
-            .points
-            .iter()
-            .zip(&results)
-            .filter_map(|(p, (r, _))| r.error.as_ref().map(|e| format!("{}: {e}", p.name)))
-            .collect::<Vec<_>>();
-        let mut log = self.log.lock().expect("log lock");
-        let e = Evaluation {
-            index: log.len() + 1,
-            phase,
+        Trial {
             unit: u.iter().map(|x| x.clamp(0.0, 1.0)).collect(),
-            parameters,
-            angles,
-            stds: results.iter().map(|(r, _)| r.std_deg).collect(),
-            samples: results.iter().map(|(r, _)| r.samples).collect(),
-            score_deg,
-            mae_deg,
-            reused: results.iter().all(|(_, reused)| *reused),
-            wall_s: if results.iter().all(|(_, r)| *r) {
-                0.0
-            } else {
-                t0.elapsed().as_secs_f64()
-            },
-            errors,
-            bed_seed: *bed_seed,
-        };
-        for err in &e.errors {
-            say(
-                &self.progress,
-                format!("evaluation {} penalized: {err}", e.index),
-            );
+            parameters: self
+                .space
+                .parameters
+                .iter()
+                .map(|p| p.name().to_string())
+                .zip(values.iter().copied())
+                .collect(),
+            material: self.space.material(&self.cal.material, &values),
         }
-        if let Some(f) = self.log_file.lock().expect("log file lock").as_mut() {
-            let _ = writeln!(f, "{}", serde_json::to_string(&e).expect("serialisable"));
-        }
-        log.push(e.clone());
-        drop(log);
-        if phase.in_search() {
-            self.progress.set_position(self.budget_used() as u64);
-            if let Some(b) = self.best() {
-                self.progress.set_message(format!(
-                    "best MAE {:.2} deg",
-                    b.mae_deg.unwrap_or(b.score_deg)
-                ));
-            }
-        }
-        if self.progress.is_hidden() {
-            // No bar (stderr is not a terminal: a log file, a batch job): a line each.
-            let best = self.best().map_or(f64::NAN, |b| b.score_deg);
-            eprintln!(
-                "{}: evaluation {} ({:?}{}): score {:.2} deg, best {best:.2} deg, {:.0} s{}",
-                self.cal.name,
-                e.index,
-                e.phase,
-                if phase.in_search() {
-                    format!(
-                        ", {}/{} of the budget",
-                        self.budget_used(),
-                        self.cal.solver.evaluations
-                    )
-                } else {
-                    String::new()
-                },
-                e.score_deg,
-                e.wall_s,
-                if e.reused { ", stored" } else { "" }
-            );
-        }
-        e
-    }
-
-    fn memo_key(&self, u: &[f64]) -> Vec<u64> {
-        self.space.values(u).iter().map(|v| v.to_bits()).collect()
     }
 }
 
-/// The objective by reference, as argmin takes it (the executor consumes its problem, and the
-/// log must outlive a run that ends by spending the budget), with the number of evaluations
-/// the convergence test looks at (`Objective::converged`).
-pub struct Cost<'o, 'a>(pub &'o Objective<'a>, pub usize);
+impl Simulator for Problem<'_> {
+    fn problem(&self) -> &Problem<'_> {
+        self
+    }
 
-impl CostFunction for Cost<'_, '_> {
+    fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated {
+        let (bed, _) = self.bed(set, i);
+        let result = point::simulate(
+            &self.cal.points[i],
+            &self.cal.material,
+            &trial.material,
+            bed,
+            &self.cal.simulation,
+            None,
+        );
+        Simulated {
+            result,
+            reused: false,
+            note: None,
+        }
+    }
+}
+
+/// The optimizer's cost at `u` with `sim`: the score on the search's beds plus a penalty of
+/// `penalty_deg` per unit distance outside the cube (the simulation runs at the clamped point),
+/// so the simplex stays inside the bounds.
+pub fn cost_of(sim: &impl Simulator, u: &[f64]) -> f64 {
+    let outside = Space::outside(u) * sim.problem().cal.solver.penalty_deg;
+    sim.measure(u, 0).score_deg + outside
+}
+
+impl CostFunction for Problem<'_> {
     type Param = Vec<f64>;
     type Output = f64;
 
-    /// Score at `u` plus a penalty of `penalty_deg` per unit distance outside the cube (the
-    /// simulation runs at the clamped point), so the simplex stays inside the bounds.
+    /// Simulates and scores every operating point at `u` ([`cost_of`]).
     fn cost(&self, u: &Self::Param) -> Result<f64, Error> {
-        let o = self.0;
-        let outside = Space::outside(u) * o.cal.solver.penalty_deg;
-        let key = o.memo_key(u);
-        if let Some(&s) = o.memo.lock().expect("memo lock").get(&key) {
-            return Ok(s + outside);
-        }
-        if o.budget_used() >= o.cal.solver.evaluations {
-            return Err(BudgetSpent(o.cal.solver.evaluations).into());
-        }
-        if o.converged(self.1) {
-            return Err(Converged {
-                window: self.1,
-                tolerance: o.cal.solver.x_tolerance,
-            }
-            .into());
-        }
-        let s = o.evaluate(u, Phase::Solver).score_deg;
-        o.memo.lock().expect("memo lock").insert(key, s);
-        Ok(s + outside)
-    }
-
-    /// A population (the particle swarm) is evaluated in order, one vector after the other:
-    /// the budget check, the memo of repeated vectors and the log order then do not depend on
-    /// which thread finishes first, so a calibration is reproducible. Each evaluation still
-    /// runs its operating points in parallel.
-    fn parallelize(&self) -> bool {
-        false
-    }
-}
-
-impl Objective<'_> {
-    /// Evaluates the initial design (counted in the budget, remembered for the solver).
-    pub fn evaluate_design(&self, points: &[Vec<f64>]) -> Vec<f64> {
-        points
-            .iter()
-            .map(|u| {
-                let key = self.memo_key(u);
-                if let Some(&s) = self.memo.lock().expect("memo lock").get(&key) {
-                    return s;
-                }
-                let s = self.evaluate(u, Phase::Design).score_deg;
-                self.memo.lock().expect("memo lock").insert(key, s);
-                s
-            })
-            .collect()
+        Ok(cost_of(self, u))
     }
 }
 

@@ -46,13 +46,23 @@ pub fn time_step(point: &OperatingPoint, base: &MaterialFile, sim: &SimulationSp
         .unwrap_or_else(|| auto_dt(&point.geometry, base, sim.max_impact_speed))
 }
 
+/// Why a point's settled bed could not be made.
+#[derive(Debug, thiserror::Error)]
+#[error("{point}: filling failed: {error}")]
+pub struct BedError {
+    /// The operating point.
+    pub point: String,
+    /// What the filling said (in the message, so it is not also a `source`).
+    pub error: crate::drum::fill::FillError,
+}
+
 /// The settled bed of a point (from the cache when present), filled with the starting material.
 pub fn bed(
     point: &OperatingPoint,
     base: &MaterialFile,
     sim: &SimulationSpec,
     cache: Option<&Path>,
-) -> Result<SettledBed, String> {
+) -> Result<SettledBed, BedError> {
     settled_bed(
         &point.geometry,
         base,
@@ -62,7 +72,10 @@ pub fn bed(
         cache,
         |_| {},
     )
-    .map_err(|e| format!("{}: filling failed: {e}", point.name))
+    .map_err(|error| BedError {
+        point: point.name.clone(),
+        error,
+    })
 }
 
 /// The front view used for simulated frames (square, `size` pixels).

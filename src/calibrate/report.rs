@@ -12,8 +12,162 @@ use serde::Serialize;
 use super::config::Calibration;
 use super::confirm::Confirmation;
 use super::objective::{Evaluation, Phase};
-use super::solve::{Outcome, SearchEnd};
 use super::space::Space;
+
+/// The outcome of a calibration (also written as `calibration.json`).
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// The calibration.
+    pub name: String,
+    /// Best evaluation.
+    pub best: Evaluation,
+    /// All evaluations in order.
+    pub evaluations: Vec<Evaluation>,
+    /// Sensitivity near the optimum.
+    pub sensitivity: Option<Sensitivity>,
+    /// The confirmation on more beds (`[solver] confirm_candidates > 0`); `best` is then its
+    /// chosen candidate with the angles averaged over the beds.
+    pub confirmation: Option<Confirmation>,
+    /// How the search ended.
+    pub stopped: SearchEnd,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+/// How a search ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SearchEnd {
+    /// The evaluations were spent.
+    Budget,
+    /// Its last evaluations closed in on its best point (`[solver] x_tolerance`).
+    Converged,
+    /// The optimizer's own test (Nelder–Mead: the simplex costs agreed within
+    /// `tolerance_deg`).
+    Tolerance,
+    /// The optimizer ran its most iterations.
+    Iterations,
+    /// The optimizer stopped with this error or reason.
+    Other(String),
+}
+
+impl SearchEnd {
+    /// The name `calibration.json` gives it (`search_stopped`).
+    pub fn name(&self) -> &str {
+        match self {
+            SearchEnd::Budget => "budget",
+            SearchEnd::Converged => "converged",
+            SearchEnd::Tolerance => "tolerance",
+            SearchEnd::Iterations => "iterations",
+            SearchEnd::Other(why) => why,
+        }
+    }
+}
+
+/// Why an output of a calibration could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file could not be written or removed.
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+    /// A CSV table could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The CSV writer's error.
+        source: csv::Error,
+    },
+    /// A plot could not be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
+
+fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
+    move |source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn csv_at(path: &Path) -> impl Fn(csv::Error) -> ReportError + '_ {
+    move |source| ReportError::Csv {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// What a calibration will run, printed before its first simulation: the material, the fitted
+/// parameters, the budget and method, and per operating point the drum, speed, particle count
+/// and simulated seconds.
+pub fn plan(cal: &Calibration) -> String {
+    let mut s = String::new();
+    let s_ = &cal.solver;
+    let fitted: Vec<String> = cal
+        .parameters
+        .iter()
+        .map(|p| {
+            format!(
+                "{} in [{}, {}]{}",
+                p.name(),
+                p.min,
+                p.max,
+                if p.log { " (log)" } else { "" }
+            )
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "{}: material {}, fitting {}",
+        cal.name,
+        cal.material.name,
+        fitted.join(", ")
+    );
+    let extra = if s_.confirm_candidates > 0 {
+        s_.confirm_candidates * s_.confirm_beds
+    } else {
+        0
+    } + if s_.sensitivity {
+        2 * cal.parameters.len()
+    } else {
+        0
+    };
+    let design = s_.design_size(cal.parameters.len());
+    let _ = writeln!(
+        s,
+        "  {} evaluations ({design} in the initial design), {}; up to {extra} more after the \
+         search (confirmation, sensitivity); each evaluation simulates every point",
+        s_.evaluations,
+        s_.method.name()
+    );
+    for (i, p) in cal.points.iter().enumerate() {
+        let g = &p.geometry;
+        let _ = writeln!(
+            s,
+            "  point {} \"{}\": {:?}, drum {} {:.0} mm x {:.0} mm, {} rpm, {} particles, {} s \
+             simulated ({} s warm-up + {} s measured, a frame every {} s)",
+            i + 1,
+            p.name,
+            p.kind,
+            g.name,
+            2000.0 * g.radius,
+            1000.0 * g.length,
+            p.rpm,
+            p.particles,
+            p.warmup_s + p.measure_s,
+            p.warmup_s,
+            p.measure_s,
+            p.frame_interval_s
+        );
+    }
+    s
+}
 
 /// The angle changes of one parameter moved across a step around the optimum.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -388,8 +542,9 @@ fn mean_std(x: &[Option<f64>]) -> String {
     format!("{m:.2} ± {sd:.2}")
 }
 
-fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow::Result<()> {
-    let mut w = csv::Writer::from_path(path)?;
+fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> Result<(), ReportError> {
+    let at = csv_at(path);
+    let mut w = csv::Writer::from_path(path).map_err(&at)?;
     w.write_record([
         "point",
         "plot",
@@ -403,7 +558,8 @@ fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow::Result<
         "simulated_deg",
         "simulated_std_deg",
         "abs_error_deg",
-    ])?;
+    ])
+    .map_err(&at)?;
     for (p, (a, sd)) in cal.points.iter().zip(best.angles.iter().zip(&best.stds)) {
         let f = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
         w.write_record([
@@ -419,16 +575,21 @@ fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow::Result<
             f(*a),
             f(*sd),
             f(a.map(|a| (a - p.measured_mean_deg).abs())),
-        ])?;
+        ])
+        .map_err(&at)?;
     }
-    w.flush()?;
-    Ok(())
+    w.flush().map_err(io_at(path))
 }
 
-fn evaluations_csv(cal: &Calibration, evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
-    let mut w = csv::Writer::from_path(path)?;
+fn evaluations_csv(
+    cal: &Calibration,
+    evals: &[Evaluation],
+    path: &Path,
+) -> Result<(), ReportError> {
+    let at = csv_at(path);
+    let mut w = csv::Writer::from_path(path).map_err(&at)?;
     let mut head = vec!["index".to_string(), "phase".into()];
-    head.extend(cal.parameters.iter().map(|p| p.name.clone()));
+    head.extend(cal.parameters.iter().map(|p| p.name().to_string()));
     head.extend([
         "score_deg".into(),
         "mae_deg".into(),
@@ -437,13 +598,13 @@ fn evaluations_csv(cal: &Calibration, evals: &[Evaluation], path: &Path) -> anyh
         "bed_seed".into(),
     ]);
     head.extend(cal.points.iter().map(|p| format!("angle:{}", p.name)));
-    w.write_record(&head)?;
+    w.write_record(&head).map_err(&at)?;
     for e in evals {
         let mut row = vec![e.index.to_string(), format!("{:?}", e.phase).to_lowercase()];
         row.extend(
             cal.parameters
                 .iter()
-                .map(|p| e.parameters[&p.name].to_string()),
+                .map(|p| e.parameters[p.name()].to_string()),
         );
         row.extend([
             e.score_deg.to_string(),
@@ -457,10 +618,9 @@ fn evaluations_csv(cal: &Calibration, evals: &[Evaluation], path: &Path) -> anyh
                 .iter()
                 .map(|a| a.map_or(String::new(), |v| v.to_string())),
         );
-        w.write_record(&row)?;
+        w.write_record(&row).map_err(&at)?;
     }
-    w.flush()?;
-    Ok(())
+    w.flush().map_err(io_at(path))
 }
 
 /// The sensitivity note as Markdown.
@@ -507,7 +667,7 @@ pub fn sensitivity_markdown(cal: &Calibration, s: &Sensitivity) -> String {
 type DrawResult<'a> = Result<(), Box<dyn std::error::Error + 'a>>;
 
 /// Measured angle (with error bars) and simulated angle over rpm, one panel per plot group.
-pub fn plot_angles(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow::Result<()> {
+pub fn plot_angles(cal: &Calibration, best: &Evaluation, path: &Path) -> Result<(), ReportError> {
     let mut groups: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
     for (i, p) in cal.points.iter().enumerate() {
         groups.entry(&p.plot).or_default().push(i);
@@ -586,7 +746,7 @@ pub fn plot_angles(cal: &Calibration, best: &Evaluation, path: &Path) -> anyhow:
 }
 
 /// The score of every evaluation and the running best.
-pub fn plot_objective(evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
+pub fn plot_objective(evals: &[Evaluation], path: &Path) -> Result<(), ReportError> {
     let used: Vec<&Evaluation> = evals.iter().filter(|e| e.phase.in_search()).collect();
     let n = used.len().max(1) as f64;
     let ymax = used
@@ -642,11 +802,11 @@ pub fn plot_objective(evals: &[Evaluation], path: &Path) -> anyhow::Result<()> {
 }
 
 /// The fitted material: `cal`'s with `best`'s parameters, named `<material>_calibrated`.
-fn write_material(cal: &Calibration, best: &Evaluation, p: &Path) -> anyhow::Result<()> {
+fn write_material(cal: &Calibration, best: &Evaluation, p: &Path) -> Result<(), ReportError> {
     let values: Vec<f64> = cal
         .parameters
         .iter()
-        .map(|q| best.parameters[&q.name])
+        .map(|q| best.parameters[q.name()])
         .collect();
     let space = Space {
         parameters: cal.parameters.clone(),
@@ -659,13 +819,12 @@ fn write_material(cal: &Calibration, best: &Evaluation, p: &Path) -> anyhow::Res
         cal.file.display(),
         cal.parameters
             .iter()
-            .map(|q| format!("{} = {}", q.name, best.parameters[&q.name]))
+            .map(|q| format!("{} = {}", q.name(), best.parameters[q.name()]))
             .collect::<Vec<_>>()
             .join(", "),
         opt(best.mae_deg, 2)
     );
-    std::fs::write(p, header + &fitted.to_toml())?;
-    Ok(())
+    std::fs::write(p, header + &fitted.to_toml()).map_err(io_at(p))
 }
 
 /// `text` as a Markdown table cell: its `|` escaped (a point named `a | b` stays one cell).
@@ -674,7 +833,7 @@ pub fn cell(text: &str) -> String {
 }
 
 /// Writes every output; returns the files.
-pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     let mut files = Vec::new();
     let best = &o.best;
     let reused = o.evaluations.iter().filter(|e| e.reused).count();
@@ -692,7 +851,8 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
         confirmation: o.confirmation.as_ref(),
     };
     let p = dir.join("calibration.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")?;
+    let text = serde_json::to_string_pretty(&json).expect("serialisable") + "\n";
+    std::fs::write(&p, text).map_err(io_at(&p))?;
     files.push(p);
     let p = dir.join("material.toml");
     if best.errors.is_empty() {
@@ -700,7 +860,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
         files.push(p);
     } else if p.exists() {
         // An earlier run's fit would read as this one's.
-        std::fs::remove_file(&p)?;
+        std::fs::remove_file(&p).map_err(io_at(&p))?;
     }
     let p = dir.join("mae.md");
     std::fs::write(
@@ -712,7 +872,8 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
             o.confirmation.as_ref(),
             &o.stopped,
         ),
-    )?;
+    )
+    .map_err(io_at(&p))?;
     files.push(p);
     let p = dir.join("mae.csv");
     mae_csv(cal, best, &p)?;
@@ -728,7 +889,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> anyhow::Result<V
     files.push(p);
     if let Some(s) = &o.sensitivity {
         let p = dir.join("sensitivity.md");
-        std::fs::write(&p, sensitivity_markdown(cal, s))?;
+        std::fs::write(&p, sensitivity_markdown(cal, s)).map_err(io_at(&p))?;
         files.push(p);
     }
     Ok(files)

@@ -1,10 +1,10 @@
 //! One calibration from start to report: settle the beds, evaluate the initial design, run the
-//! optimizer within the budget, probe the optimum for the sensitivity note, write the outputs.
+//! optimizer within the budget, confirm the best candidates on more beds, probe the optimum for
+//! the sensitivity note, write the outputs.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context as _;
 use argmin::core::{Executor, State, TerminationReason};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::{Particle, ParticleSwarm};
@@ -15,11 +15,13 @@ use rayon::prelude::*;
 
 use super::config::{Calibration, Method, SimulationSpec};
 use super::confirm::{self, Confirmation};
-use super::objective::{Beds, BudgetSpent, Converged, Cost, Evaluation, Objective, Phase, say};
-use super::point;
-use super::report::{self, Sensitivity, SensitivityRow};
+use super::objective::{Beds, Evaluation, Phase, Problem};
+use super::observe::{JsonLines, Progress, say};
+use super::point::{self, BedError};
+use super::report::{self, Outcome, ReportError, SearchEnd, Sensitivity, SensitivityRow};
+use super::search::{Budgeted, Limits, Record, Search, Stop};
 use super::space::{latin_hypercube, random_vector};
-use super::store::Store;
+use super::store::{Cached, Store};
 use crate::drum::fill::bed_key;
 
 /// Where a calibration writes and what it may reuse.
@@ -35,54 +37,67 @@ pub struct RunOptions {
     pub progress: bool,
 }
 
-/// The outcome of a calibration (also written as `calibration.json`).
-#[derive(Clone, Debug)]
-pub struct Outcome {
-    /// The calibration.
-    pub name: String,
-    /// Best evaluation.
-    pub best: Evaluation,
-    /// All evaluations in order.
-    pub evaluations: Vec<Evaluation>,
-    /// Sensitivity near the optimum.
-    pub sensitivity: Option<Sensitivity>,
-    /// The confirmation on more beds (`[solver] confirm_candidates > 0`); `best` is then its
-    /// chosen candidate with the angles averaged over the beds.
-    pub confirmation: Option<Confirmation>,
-    /// How the search ended.
-    pub stopped: SearchEnd,
-    /// Wall time, s.
-    pub wall_s: f64,
-    /// Files written.
-    pub files: Vec<PathBuf>,
+/// Why a calibration stopped or fitted nothing. Failed evaluations are not errors: they are
+/// penalized and reported.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    /// `--resume` with nothing stored.
+    #[error("--resume: no stored evaluations in {}; run without --resume to start", .0.display())]
+    NothingToResume(PathBuf),
+    /// A folder could not be made.
+    #[error("cannot create {what} {}: {source}", path.display())]
+    Folder {
+        /// Which folder.
+        what: &'static str,
+        /// Where.
+        path: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+    /// A settled bed could not be made.
+    #[error(transparent)]
+    Bed(#[from] BedError),
+    /// The optimizer could not be set up.
+    #[error("the optimizer could not be set up: {0}")]
+    Optimizer(String),
+    /// The search made no evaluation.
+    #[error("no evaluation was made")]
+    NoEvaluation,
+    /// The outputs could not be written.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    /// The best evaluation failed at some operating point: its reports are written, without a
+    /// fitted material.
+    #[error(
+        "no material fitted: the best evaluation, number {index}, failed at {failed} of {points} \
+         operating points (first: {first}), and every other one scored worse. Fix those points' \
+         settings and run again (stored evaluations are reused); every evaluation's errors are \
+         in {}",
+        log.display()
+    )]
+    NotFitted {
+        /// The best evaluation's number.
+        index: usize,
+        /// Points it failed at.
+        failed: usize,
+        /// Points in all.
+        points: usize,
+        /// The first failure, `point: message`.
+        first: String,
+        /// The JSONL log.
+        log: PathBuf,
+    },
 }
 
-/// How a search ended.
-#[derive(Clone, Debug, PartialEq)]
-pub enum SearchEnd {
-    /// The evaluations were spent.
-    Budget,
-    /// Its last evaluations closed in on its best point (`[solver] x_tolerance`).
-    Converged,
-    /// The optimizer's own test (Nelder–Mead: the simplex costs agreed within
-    /// `tolerance_deg`).
-    Tolerance,
-    /// The optimizer ran its most iterations.
-    Iterations,
-    /// The optimizer stopped with this error or reason.
-    Other(String),
-}
-
-impl SearchEnd {
-    /// The name `calibration.json` gives it (`search_stopped`).
-    pub fn name(&self) -> &str {
-        match self {
-            SearchEnd::Budget => "budget",
-            SearchEnd::Converged => "converged",
-            SearchEnd::Tolerance => "tolerance",
-            SearchEnd::Iterations => "iterations",
-            SearchEnd::Other(why) => why,
-        }
+/// The error of a folder or file `path` (`what`) that could not be made.
+fn folder<'p>(
+    what: &'static str,
+    path: &'p Path,
+) -> impl FnOnce(std::io::Error) -> CalibrateError + 'p {
+    move |source| CalibrateError::Folder {
+        what,
+        path: path.to_path_buf(),
+        source,
     }
 }
 
@@ -97,18 +112,15 @@ fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
 
 /// Runs `cal`; errors are about the setup (a bed that cannot be filled, an unwritable
 /// folder) — failed evaluations are penalized inside.
-pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome> {
+pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, CalibrateError> {
     let t0 = Instant::now();
-    let (stored, unreadable) = Store::count_in(&opts.out.join("evaluations"));
+    let evaluations_dir = opts.out.join("evaluations");
+    let (stored, unreadable) = Store::count_in(&evaluations_dir);
     if opts.resume && stored == 0 {
-        anyhow::bail!(
-            "--resume: no stored evaluations in {}; run without --resume to start",
-            opts.out.join("evaluations").display()
-        );
+        return Err(CalibrateError::NothingToResume(evaluations_dir));
     }
-    std::fs::create_dir_all(&opts.out)
-        .with_context(|| format!("cannot create the results folder {}", opts.out.display()))?;
-    let store = Store::open(&opts.out.join("evaluations"))?;
+    std::fs::create_dir_all(&opts.out).map_err(folder("the results folder", &opts.out))?;
+    let store = Store::open(&evaluations_dir).map_err(folder("the store", &evaluations_dir))?;
     let beds = settle_beds(cal, &cal.simulation, opts)?;
 
     let budget = cal.solver.evaluations;
@@ -123,7 +135,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
             format!(
                 "{}: {stored} stored point evaluations in {} are reused",
                 cal.name,
-                opts.out.join("evaluations").display()
+                evaluations_dir.display()
             ),
         );
     }
@@ -134,68 +146,62 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
                 "{}: {unreadable} files in {} are not readable evaluations (truncated or \
                  foreign); the points they held are computed again",
                 cal.name,
-                opts.out.join("evaluations").display()
+                evaluations_dir.display()
             ),
         );
     }
-    let mut obj = Objective::new(
-        cal,
-        beds,
-        store,
-        Some(&opts.out.join("evaluations.jsonl")),
-        pb.clone(),
-    )?;
-    let n = obj.space.dim();
-    let k = cal
-        .solver
-        .initial_points
-        .unwrap_or(2 * n + 1)
-        .clamp(n + 1, budget);
-    let design = latin_hypercube(k, n, cal.solver.seed);
-    let costs = obj.evaluate_design(&design);
-    let mut ranked: Vec<(f64, Vec<f64>)> = costs.into_iter().zip(design).collect();
-    ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
-
-    let result = match cal.solver.method {
-        Method::NelderMead => {
-            let simplex: Vec<Vec<f64>> = ranked.iter().take(n + 1).map(|r| r.1.clone()).collect();
-            let solver = NelderMead::new(simplex).with_sd_tolerance(cal.solver.tolerance_deg)?;
-            Executor::new(Cost(&obj, n + 1), solver)
-                .configure(|s| s.max_iters(budget as u64))
-                .ctrlc(false)
-                .run()
-                .map(|r| r.state().get_termination_reason().cloned())
-        }
-        Method::ParticleSwarm => {
-            let mut rng = Xoshiro256PlusPlus::seed_from_u64(cal.solver.seed ^ 0x5157);
-            let swarm: Vec<Particle<Vec<f64>, f64>> = ranked
-                .iter()
-                .map(|(c, u)| Particle::new(u.clone(), *c, random_vector(&mut rng, n, -0.25, 0.25)))
-                .collect();
-            let solver = ParticleSwarm::new((vec![0.0; n], vec![1.0; n]), k)
-                .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(cal.solver.seed));
-            Executor::new(Cost(&obj, k), solver)
-                .configure(|s| s.population(swarm).max_iters(budget as u64))
-                .ctrlc(false)
-                .run()
-                .map(|r| r.state().get_termination_reason().cloned())
-        }
+    let mut problem = Problem::new(cal, beds);
+    let n = problem.space.dim();
+    let k = cal.solver.design_size(n);
+    // The convergence test looks at the last simplex (n + 1) or the last swarm (k).
+    let window = match cal.solver.method {
+        Method::NelderMead => n + 1,
+        Method::ParticleSwarm => k,
     };
-    let stopped = match result {
+    let log_path = opts.out.join("evaluations.jsonl");
+    let record = Record::new(
+        problem.space.clone(),
+        Limits {
+            budget,
+            window,
+            x_tolerance: cal.solver.x_tolerance,
+        },
+    )
+    .observe(JsonLines::create(&log_path).map_err(folder("the log", &log_path))?)
+    .observe(Progress {
+        bar: pb.clone(),
+        name: cal.name.clone(),
+        budget,
+    });
+    let search_result = {
+        let cached = Cached::new(&problem, store.clone());
+        let design = latin_hypercube(k, n, cal.solver.seed);
+        let costs = record.evaluate_design(&cached, &design);
+        let mut ranked: Vec<(f64, Vec<f64>)> = costs.into_iter().zip(design).collect();
+        ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+        search(cal, &record, &cached, &ranked)
+    };
+    let stopped = match (record.stopped(), search_result) {
         // Whatever the solver says, a search that used its whole budget ended by it.
-        _ if obj.budget_used() >= budget => SearchEnd::Budget,
-        Ok(Some(TerminationReason::SolverConverged)) => SearchEnd::Tolerance,
-        Ok(Some(TerminationReason::MaxItersReached)) => SearchEnd::Iterations,
-        Ok(other) => SearchEnd::Other(format!("{other:?}")),
-        Err(e) if e.downcast_ref::<BudgetSpent>().is_some() => SearchEnd::Budget,
-        Err(e) if e.downcast_ref::<Converged>().is_some() => {
+        _ if record.budget_used() >= budget => SearchEnd::Budget,
+        (Some(Stop::Budget), _) => SearchEnd::Budget,
+        (Some(Stop::Converged), _) => {
             say(
                 &pb,
-                format!("{}: {e} after {} evaluations", cal.name, obj.budget_used()),
+                format!(
+                    "{}: converged: the last {window} evaluations lie within {} of the best \
+                     point in every unit-cube coordinate after {} evaluations",
+                    cal.name,
+                    cal.solver.x_tolerance,
+                    record.budget_used()
+                ),
             );
             SearchEnd::Converged
         }
-        Err(e) => {
+        (None, Ok(Some(TerminationReason::SolverConverged))) => SearchEnd::Tolerance,
+        (None, Ok(Some(TerminationReason::MaxItersReached))) => SearchEnd::Iterations,
+        (None, Ok(other)) => SearchEnd::Other(format!("{other:?}")),
+        (None, Err(e)) => {
             say(
                 &pb,
                 format!("optimizer stopped: {e}; reporting the best evaluation so far"),
@@ -204,9 +210,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         }
     };
     pb.finish_and_clear();
-    let search_best = obj
-        .best()
-        .ok_or_else(|| anyhow::anyhow!("no evaluation was made"))?;
+    let search_best = record.best().ok_or(CalibrateError::NoEvaluation)?;
     // Even the best evaluation failed at some point: nothing to fit, confirm or probe. The
     // reports are written (they show why), without a fitted material, and the run fails.
     let failed = !search_best.errors.is_empty();
@@ -215,11 +219,11 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
     let confirmed = match cal.solver.confirm_candidates {
         _ if failed => None,
         0 => None,
-        _ => match confirmation(&mut obj, opts) {
+        _ => match confirmation(&mut problem, &record, &store, opts) {
             Ok(c) => Some(c),
             Err(e) => {
                 eprintln!(
-                    "{}: confirmation skipped, reporting the search's best: {e:#}",
+                    "{}: confirmation skipped, reporting the search's best: {e}",
                     cal.name
                 );
                 None
@@ -228,7 +232,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
     };
     let (best, confirmation) = match confirmed {
         Some(c) => {
-            let chosen = obj
+            let chosen = record
                 .evaluations()
                 .into_iter()
                 .find(|e| e.index == c.chosen().evaluation)
@@ -237,9 +241,11 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         }
         None => (search_best, None),
     };
-    let sensitivity =
-        (cal.solver.sensitivity && !failed).then(|| sensitivity(&obj, &best, opts.progress));
-    let evaluations = obj.evaluations();
+    let sensitivity = (cal.solver.sensitivity && !failed).then(|| {
+        let cached = Cached::new(&problem, store.clone());
+        sensitivity(&record, &cached, &best, opts.progress)
+    });
+    let evaluations = record.evaluations();
     let best = match &confirmation {
         Some(c) => c.reported(&best),
         None => best,
@@ -255,30 +261,64 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> anyhow::Result<Outcome
         files: Vec::new(),
     };
     outcome.files = report::write_all(cal, &outcome, &opts.out)?;
-    if !outcome.best.errors.is_empty() {
-        return Err(not_fitted(cal, &outcome.best, opts));
+    if let Some(first) = outcome.best.errors.first() {
+        return Err(CalibrateError::NotFitted {
+            index: outcome.best.index,
+            failed: outcome.best.errors.len(),
+            points: cal.points.len(),
+            first: first.clone(),
+            log: log_path,
+        });
     }
     Ok(outcome)
 }
 
-/// The error of a calibration whose best evaluation `b` failed at some operating point (its
-/// reports are written, without a fitted material).
-fn not_fitted(cal: &Calibration, b: &Evaluation, opts: &RunOptions) -> anyhow::Error {
-    anyhow::anyhow!(
-        "no material fitted: the best evaluation, number {}, failed at {} of {} operating \
-         points (first: {}), and every other one scored worse. Fix those points' settings \
-         and run again (stored evaluations are reused); every evaluation's errors are in {}",
-        b.index,
-        b.errors.len(),
-        cal.points.len(),
-        b.errors[0],
-        opts.out.join("evaluations.jsonl").display()
-    )
+/// The optimizer from the `ranked` initial design (best first), within the budget and the
+/// convergence test of `record`: argmin's termination reason, or its error.
+fn search(
+    cal: &Calibration,
+    record: &Record,
+    cached: &Cached,
+    ranked: &[(f64, Vec<f64>)],
+) -> Result<Option<TerminationReason>, argmin::core::Error> {
+    let n = cal.parameters.len();
+    let k = ranked.len();
+    let budget = cal.solver.evaluations as u64;
+    let cost = Search::new(record, cached);
+    match cal.solver.method {
+        Method::NelderMead => {
+            let simplex: Vec<Vec<f64>> = ranked.iter().take(n + 1).map(|r| r.1.clone()).collect();
+            let solver = NelderMead::new(simplex).with_sd_tolerance(cal.solver.tolerance_deg)?;
+            Executor::new(cost, Budgeted::new(solver, record))
+                .configure(|s| s.max_iters(budget))
+                .ctrlc(false)
+                .run()
+                .map(|r| r.state().get_termination_reason().cloned())
+        }
+        Method::ParticleSwarm => {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(cal.solver.seed ^ 0x5157);
+            let swarm: Vec<Particle<Vec<f64>, f64>> = ranked
+                .iter()
+                .map(|(c, u)| Particle::new(u.clone(), *c, random_vector(&mut rng, n, -0.25, 0.25)))
+                .collect();
+            let solver = ParticleSwarm::new((vec![0.0; n], vec![1.0; n]), k)
+                .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(cal.solver.seed));
+            Executor::new(cost, Budgeted::new(solver, record))
+                .configure(|s| s.population(swarm).max_iters(budget))
+                .ctrlc(false)
+                .run()
+                .map(|r| r.state().get_termination_reason().cloned())
+        }
+    }
 }
 
 /// Settled beds of every point filled with `sim.seed`, with their cache keys (identical ones
 /// come from the cache after the first).
-fn settle_beds(cal: &Calibration, sim: &SimulationSpec, opts: &RunOptions) -> anyhow::Result<Beds> {
+fn settle_beds(
+    cal: &Calibration,
+    sim: &SimulationSpec,
+    opts: &RunOptions,
+) -> Result<Beds, BedError> {
     let pb = bar(
         cal.points.len() as u64,
         opts.progress,
@@ -304,17 +344,21 @@ fn settle_beds(cal: &Calibration, sim: &SimulationSpec, opts: &RunOptions) -> an
                 (b, k)
             })
         })
-        .collect::<Result<Vec<_>, String>>()
-        .map_err(anyhow::Error::msg)?;
+        .collect::<Result<Vec<_>, BedError>>()?;
     pb.finish_and_clear();
     Ok(beds)
 }
 
 /// Evaluates the best `confirm_candidates` of the search on `confirm_beds` more bed sets
 /// (fill seeds `seed + 1, ...`) and chooses the best on average ([`confirm`]).
-fn confirmation(obj: &mut Objective, opts: &RunOptions) -> anyhow::Result<Confirmation> {
-    let cal = obj.cal;
-    let cands = confirm::candidates(&obj.evaluations(), cal.solver.confirm_candidates);
+fn confirmation(
+    problem: &mut Problem,
+    record: &Record,
+    store: &Store,
+    opts: &RunOptions,
+) -> Result<Confirmation, BedError> {
+    let cal = problem.cal;
+    let cands = confirm::candidates(&record.evaluations(), cal.solver.confirm_candidates);
     let mut seeds = vec![cal.simulation.seed];
     let mut sets = Vec::new();
     for k in 1..=cal.solver.confirm_beds as u64 {
@@ -323,9 +367,10 @@ fn confirmation(obj: &mut Objective, opts: &RunOptions) -> anyhow::Result<Confir
             ..cal.simulation.clone()
         };
         let beds = settle_beds(cal, &sim, opts)?;
-        sets.push(obj.add_beds(sim.seed, beds));
+        sets.push(problem.add_beds(sim.seed, beds));
         seeds.push(sim.seed);
     }
+    let cached = Cached::new(problem, store.clone());
     let pb = bar(
         (cands.len() * sets.len()) as u64,
         opts.progress,
@@ -336,7 +381,7 @@ fn confirmation(obj: &mut Objective, opts: &RunOptions) -> anyhow::Result<Confir
         let others: Vec<Evaluation> = sets
             .iter()
             .map(|&set| {
-                let e = obj.evaluate_on(&c.unit, Phase::Confirm, set);
+                let e = record.evaluate(&cached, &c.unit, Phase::Confirm, set);
                 pb.inc(1);
                 e
             })
@@ -357,9 +402,10 @@ fn confirmation(obj: &mut Objective, opts: &RunOptions) -> anyhow::Result<Confir
 
 /// Central (or one-sided at a bound) differences of every simulated angle with respect to
 /// every fitted parameter, a `sensitivity_step` of its range around the optimum.
-fn sensitivity(obj: &Objective, best: &Evaluation, progress: bool) -> Sensitivity {
-    let cal = obj.cal;
-    let n = obj.space.dim();
+fn sensitivity(record: &Record, cached: &Cached, best: &Evaluation, progress: bool) -> Sensitivity {
+    let problem = super::objective::Simulator::problem(cached);
+    let cal = problem.cal;
+    let n = problem.space.dim();
     let h = cal.solver.sensitivity_step;
     let pb = bar(
         2 * n as u64,
@@ -372,12 +418,12 @@ fn sensitivity(obj: &Objective, best: &Evaluation, progress: bool) -> Sensitivit
         let mut hi = best.unit.clone();
         lo[j] = (lo[j] - h).max(0.0);
         hi[j] = (hi[j] + h).min(1.0);
-        let a = obj.evaluate(&lo, Phase::Sensitivity);
+        let a = record.evaluate(cached, &lo, Phase::Sensitivity, 0);
         pb.inc(1);
-        let b = obj.evaluate(&hi, Phase::Sensitivity);
+        let b = record.evaluate(cached, &hi, Phase::Sensitivity, 0);
         pb.inc(1);
-        let p = &obj.space.parameters[j];
-        let (vlo, vhi) = (a.parameters[&p.name], b.parameters[&p.name]);
+        let p = &problem.space.parameters[j];
+        let (vlo, vhi) = (a.parameters[p.name()], b.parameters[p.name()]);
         let changes: Vec<Option<f64>> = a
             .angles
             .iter()
@@ -388,7 +434,7 @@ fn sensitivity(obj: &Objective, best: &Evaluation, progress: bool) -> Sensitivit
             })
             .collect();
         rows.push(SensitivityRow {
-            parameter: p.name.clone(),
+            parameter: p.name().to_string(),
             low: vlo,
             high: vhi,
             angle_change_deg: changes,

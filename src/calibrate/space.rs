@@ -4,14 +4,14 @@
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 
-use super::config::{Parameter, set_parameter};
+use super::config::FittedParameter;
 use crate::config::material::MaterialFile;
 
 /// Unit-cube coordinates <-> parameter values.
 #[derive(Clone, Debug)]
 pub struct Space {
     /// The parameters, one per coordinate.
-    pub parameters: Vec<Parameter>,
+    pub parameters: Vec<FittedParameter>,
 }
 
 /// Rounds to 6 significant digits: parameter vectors closer than that are the same simulation
@@ -85,14 +85,26 @@ impl Space {
     pub fn material(&self, base: &MaterialFile, values: &[f64]) -> MaterialFile {
         let mut m = base.clone();
         for (p, &v) in self.parameters.iter().zip(values) {
-            set_parameter(&mut m, &p.name, v);
+            p.parameter.set(&mut m, v);
         }
         m
     }
 }
 
-fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+/// A uniform draw in [0, 1): the top 53 bits of the next output as the mantissa, the
+/// conversion rand's `StandardUniform` and the xoshiro authors use for `f64`.
+fn uniform(rng: &mut impl RngCore) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Shuffles `items` in place: Durstenfeld's Fisher–Yates, the index of each step drawn as the
+/// next output modulo the remaining length (the design's seeded stream, kept so a seed gives
+/// the same design as before).
+fn fisher_yates<T>(rng: &mut impl RngCore, items: &mut [T]) {
+    for i in (1..items.len()).rev() {
+        let r = (rng.next_u64() % (i as u64 + 1)) as usize;
+        items.swap(i, r);
+    }
 }
 
 /// A maximin Latin hypercube of `k` points in `[0, 1]^dim`: the best (largest smallest
@@ -106,10 +118,7 @@ pub fn latin_hypercube(k: usize, dim: usize, seed: u64) -> Vec<Vec<f64>> {
         let mut pts = vec![vec![0.0; dim]; k];
         for j in 0..dim {
             let mut perm: Vec<usize> = (0..k).collect();
-            for i in (1..k).rev() {
-                let r = (rng.next_u64() % (i as u64 + 1)) as usize;
-                perm.swap(i, r);
-            }
+            fisher_yates(&mut rng, &mut perm);
             for (i, p) in pts.iter_mut().enumerate() {
                 p[j] = (perm[i] as f64 + uniform(&mut rng)) / k as f64;
             }
@@ -141,6 +150,7 @@ pub fn random_vector(rng: &mut Xoshiro256PlusPlus, dim: usize, lo: f64, hi: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::calibrate::config::Parameter;
 
     #[test]
     fn latin_hypercube_has_one_point_per_stratum() {
@@ -160,14 +170,14 @@ mod tests {
     fn log_parameters_map_geometrically_and_round_trip() {
         let s = Space {
             parameters: vec![
-                Parameter {
-                    name: "sliding_friction_pp".into(),
+                FittedParameter {
+                    parameter: Parameter::SlidingFrictionPp,
                     min: 0.1,
                     max: 0.9,
                     log: false,
                 },
-                Parameter {
-                    name: "rolling_friction_pp".into(),
+                FittedParameter {
+                    parameter: Parameter::RollingFrictionPp,
                     min: 1e-6,
                     max: 1e-4,
                     log: true,

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::config::{OperatingPoint, SimulationSpec};
+use super::objective::{Problem, Simulated, Simulator, Trial};
 use super::point::PointResult;
 use crate::config::material::MaterialFile;
 use crate::drum::fill::stable_hash;
@@ -154,6 +155,61 @@ impl Store {
     }
 }
 
+/// The store as a caching layer over the problem: a point found under its key is taken from
+/// the store, any other is simulated by the problem and stored.
+pub struct Cached<'p, 'a> {
+    problem: &'p Problem<'a>,
+    store: Store,
+}
+
+impl<'p, 'a> Cached<'p, 'a> {
+    /// `problem` with the evaluations of `store`.
+    pub fn new(problem: &'p Problem<'a>, store: Store) -> Self {
+        Cached { problem, store }
+    }
+}
+
+impl Simulator for Cached<'_, '_> {
+    fn problem(&self) -> &Problem<'_> {
+        self.problem
+    }
+
+    fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated {
+        let cal = self.problem.cal;
+        let p = &cal.points[i];
+        let (_, bed_key) = self.problem.bed(set, i);
+        let key = Store::key(p, &trial.material, &cal.simulation, bed_key);
+        if let Some(s) = self.store.get(&key) {
+            return Simulated {
+                result: s.result,
+                reused: true,
+                note: None,
+            };
+        }
+        let mut sim = self.problem.point(i, trial, set);
+        let stored = StoredPoint {
+            key,
+            point: p.name.clone(),
+            parameters: trial.parameters.clone(),
+            result: sim.result.clone(),
+        };
+        if let Err(e) = self.store.put(&stored) {
+            sim.note = Some(format!("warning: could not store an evaluation: {e}"));
+        }
+        sim
+    }
+}
+
+impl argmin::core::CostFunction for Cached<'_, '_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    /// The problem's cost, each point from the store when it is there.
+    fn cost(&self, u: &Self::Param) -> Result<f64, argmin::core::Error> {
+        Ok(super::objective::cost_of(self, u))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,7 +231,7 @@ mod tests {
         let b = calibration(35.0);
         let key = |c: &crate::calibrate::Calibration, mu: f64| {
             let mut m = c.material.clone();
-            crate::calibrate::config::set_parameter(&mut m, "sliding_friction_pp", mu);
+            crate::calibrate::config::Parameter::SlidingFrictionPp.set(&mut m, mu);
             Store::key(&c.points[0], &m, &c.simulation, "bed")
         };
         assert_eq!(key(&a, 0.4), key(&a, 0.4));

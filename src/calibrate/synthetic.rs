@@ -34,7 +34,7 @@ pub fn render_photos(
         seed,
         ..sim.clone()
     };
-    let bed = point::bed(point, truth, &sim, None).map_err(anyhow::Error::msg)?;
+    let bed = point::bed(point, truth, &sim, None)?;
     let r = point::simulate(point, truth, truth, &bed, &sim, Some(&raw));
     if let Some(e) = r.error {
         anyhow::bail!("{}: the truth simulation failed: {e}", point.name);

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use crate::calibrate::config::Calibration;
+use crate::calibrate::config::{Calibration, Parameter};
 use crate::calibrate::solve::{RunOptions, calibrate, results_dir};
 use crate::calibrate::{Outcome, report};
 
@@ -101,6 +101,7 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             resume,
             progress: true,
         };
+        eprint!("{}", report::plan(&cal));
         eprintln!(
             "calibrating {} ({} points, {} parameters, budget {}) -> {} (interrupt it any \
              time: the same command continues from the stored evaluations)",
@@ -110,7 +111,7 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             cal.solver.evaluations,
             opts.out.display()
         );
-        let run = || calibrate(&cal, &opts);
+        let run = || calibrate(&cal, &opts).map_err(anyhow::Error::from);
         let r = match (threads, cal.simulation.threads) {
             (None, Some(n)) => rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
@@ -217,11 +218,11 @@ fn write_summary(
     outcomes: &[(Calibration, Outcome)],
     failures: &[String],
 ) -> anyhow::Result<Vec<String>> {
-    let mut names: Vec<String> = Vec::new();
+    let mut names: Vec<Parameter> = Vec::new();
     for (c, _) in outcomes {
         for p in &c.parameters {
-            if !names.contains(&p.name) {
-                names.push(p.name.clone());
+            if !names.contains(&p.parameter) {
+                names.push(p.parameter);
             }
         }
     }
@@ -235,7 +236,7 @@ fn write_summary(
     let csv_path = out.join("summary.csv");
     let mut w = csv::Writer::from_path(&csv_path)?;
     let mut head = vec!["calibration".to_string(), "material".into()];
-    head.extend(names.iter().cloned());
+    head.extend(names.iter().map(|n| n.name().to_string()));
     head.extend(["mae_deg".into(), "evaluations".into(), "wall_s".into()]);
     w.write_record(&head)?;
     for (c, o) in outcomes {
@@ -252,11 +253,12 @@ fn write_summary(
         );
         let mut row = vec![c.name.clone(), c.material.name.clone()];
         for n in &names {
-            let v = o.best.parameters.get(n).map_or_else(
-                || crate::calibrate::config::get_parameter(&c.material, n),
-                |v| *v,
-            );
-            let fixed = if o.best.parameters.contains_key(n) {
+            let v = o
+                .best
+                .parameters
+                .get(n.name())
+                .map_or_else(|| n.get(&c.material), |v| *v);
+            let fixed = if o.best.parameters.contains_key(n.name()) {
                 ""
             } else {
                 " (fixed)"

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use drumcal::calibrate::config::{Calibration, CalibrationFile, set_parameter};
+use drumcal::calibrate::config::{Calibration, CalibrationFile, Parameter};
 use drumcal::calibrate::synthetic::render_photos;
 
 use super::drumcal;
@@ -41,7 +41,7 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
     let gen_file: CalibrationFile = drumcal::config::parse_toml(&gen_text, "<gen>").unwrap();
     let gen_cal = gen_file.resolve(&root.join("gen.toml")).unwrap();
     let mut truth = gen_cal.material.clone();
-    set_parameter(&mut truth, "sliding_friction_pp", 0.45);
+    Parameter::SlidingFrictionPp.set(&mut truth, 0.45);
     let lab = root.join("experiments/p1");
     let manifest = render_photos(
         &gen_cal.points[0],
@@ -147,6 +147,15 @@ fn calibration_file_errors_name_the_field() {
         (
             format!("{base}[parameters]\nstiffness = {{ min = 0.1, max = 0.2 }}\n"),
             "stiffness cannot be fitted",
+        ),
+        (
+            format!(
+                "{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n\
+                 [fixed]\nrestitution = 0.5\n"
+            ),
+            "[fixed] \"restitution\" is not a contact parameter; use one of sliding_friction_pp, \
+             sliding_friction_pw, rolling_friction_pp, rolling_friction_pw, restitution_pp, \
+             restitution_pw",
         ),
         (
             format!("{base}[parameters]\nrolling_friction_pp = {{ min = 0.0, max = 1e-4 }}\n"),

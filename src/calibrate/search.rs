@@ -1,0 +1,300 @@
+//! The search around argmin's executor: the log of evaluations with its observers (the JSONL
+//! file and the progress, [`super::observe`]), the memo of repeated parameter vectors, and the
+//! evaluation budget and convergence test as a solver's `terminate()` ([`Budgeted`]).
+//!
+//! argmin's Nelder–Mead may ask for several costs in one iteration (a reflection, then a
+//! contraction or a shrink), and the budget counts evaluations, not iterations. Once the budget
+//! is spent (or the search has closed in) within an iteration, [`Search`] simulates nothing
+//! more: the costs it still gives are +inf, worse than any point, and [`Budgeted`] ends the run
+//! when the iteration returns.
+
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+use argmin::core::{
+    CostFunction, Error, KV, Problem as ArgminProblem, Solver, State, TerminationReason,
+    TerminationStatus,
+};
+
+use super::objective::{Evaluation, Phase, Simulator, closed_in};
+use super::space::Space;
+
+/// Told of every evaluation as it is logged, in order (design, solver, confirmation,
+/// sensitivity).
+pub trait Observer: Sync {
+    /// `e` was just appended to `log` (which ends with it).
+    fn evaluated(&self, e: &Evaluation, log: &[Evaluation]);
+
+    /// A warning about an evaluation (one that could not be stored).
+    fn note(&self, _message: &str) {}
+}
+
+/// Why the search stopped before its optimizer did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stop {
+    /// The evaluations were spent.
+    Budget,
+    /// Its last evaluations closed in on its best point (`[solver] x_tolerance`).
+    Converged,
+}
+
+/// Evaluations that count against the budget (design and solver) in `log`.
+pub fn budget_used(log: &[Evaluation]) -> usize {
+    log.iter().filter(|e| e.phase.in_search()).count()
+}
+
+/// The best evaluation of the search (design and solver; the first of equal scores).
+pub fn best(log: &[Evaluation]) -> Option<&Evaluation> {
+    log.iter()
+        .filter(|e| e.phase.in_search())
+        .min_by(|a, b| a.score_deg.total_cmp(&b.score_deg))
+}
+
+/// The limits of a search.
+#[derive(Clone, Debug)]
+pub struct Limits {
+    /// Evaluations, the initial design included.
+    pub budget: usize,
+    /// Evaluations the convergence test looks at.
+    pub window: usize,
+    /// The convergence test's tolerance, unit-cube coordinates (0: off).
+    pub x_tolerance: f64,
+}
+
+/// The log of a calibration's evaluations, the memo of the search, and the observers.
+pub struct Record<'o> {
+    space: Space,
+    limits: Limits,
+    log: Mutex<Vec<Evaluation>>,
+    memo: Mutex<HashMap<Vec<u64>, f64>>,
+    observers: Vec<Box<dyn Observer + 'o>>,
+    stopped: Mutex<Option<Stop>>,
+}
+
+impl<'o> Record<'o> {
+    /// An empty record for a search of `space` within `limits`.
+    pub fn new(space: Space, limits: Limits) -> Self {
+        Record {
+            space,
+            limits,
+            log: Mutex::new(Vec::new()),
+            memo: Mutex::new(HashMap::new()),
+            observers: Vec::new(),
+            stopped: Mutex::new(None),
+        }
+    }
+
+    /// Adds an observer of every evaluation.
+    pub fn observe(mut self, o: impl Observer + 'o) -> Self {
+        self.observers.push(Box::new(o));
+        self
+    }
+
+    /// The limits of the search.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Evaluations so far, in order.
+    pub fn evaluations(&self) -> Vec<Evaluation> {
+        self.log.lock().expect("log lock").clone()
+    }
+
+    /// Evaluations that count against the budget.
+    pub fn budget_used(&self) -> usize {
+        budget_used(&self.log.lock().expect("log lock"))
+    }
+
+    /// The best evaluation of the search so far.
+    pub fn best(&self) -> Option<Evaluation> {
+        best(&self.log.lock().expect("log lock")).cloned()
+    }
+
+    /// Why the search was stopped ([`Budgeted`]), if it was.
+    pub fn stopped(&self) -> Option<Stop> {
+        *self.stopped.lock().expect("stop lock")
+    }
+
+    /// Whether the search must make no more evaluations: its budget is spent, or its last
+    /// `window` evaluations all lie within `x_tolerance` of its best in every coordinate.
+    pub fn limit_reached(&self) -> Option<Stop> {
+        let log = self.log.lock().expect("log lock");
+        let search: Vec<&Evaluation> = log.iter().filter(|e| e.phase.in_search()).collect();
+        if search.len() >= self.limits.budget {
+            Some(Stop::Budget)
+        } else if closed_in(&search, self.limits.window, self.limits.x_tolerance) {
+            Some(Stop::Converged)
+        } else {
+            None
+        }
+    }
+
+    /// Measures `u` on bed set `set` with `sim`, logs it for `phase` and tells the observers
+    /// (no memo: the confirmation and sensitivity probes are logged every time).
+    pub fn evaluate(
+        &self,
+        sim: &impl Simulator,
+        u: &[f64],
+        phase: Phase,
+        set: usize,
+    ) -> Evaluation {
+        let m = sim.measure(u, set);
+        for n in m.points.iter().filter_map(|s| s.note.as_deref()) {
+            self.observers.iter().for_each(|o| o.note(n));
+        }
+        let mut log = self.log.lock().expect("log lock");
+        let bed_seed = sim.problem().bed_seed(set);
+        let e = m.into_evaluation(sim.problem().cal, log.len() + 1, phase, bed_seed);
+        log.push(e.clone());
+        for o in &self.observers {
+            o.evaluated(&e, &log);
+        }
+        e
+    }
+
+    fn memo_key(&self, u: &[f64]) -> Vec<u64> {
+        self.space.values(u).iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// The score of a parameter vector already evaluated in the search (same values after
+    /// rounding, `Space::values`).
+    fn recall(&self, u: &[f64]) -> Option<f64> {
+        self.memo
+            .lock()
+            .expect("memo lock")
+            .get(&self.memo_key(u))
+            .copied()
+    }
+
+    /// Evaluates `u` for the search (`phase` design or solver), or recalls its score.
+    fn search_score(&self, sim: &impl Simulator, u: &[f64], phase: Phase) -> f64 {
+        if let Some(s) = self.recall(u) {
+            return s;
+        }
+        let s = self.evaluate(sim, u, phase, 0).score_deg;
+        self.memo
+            .lock()
+            .expect("memo lock")
+            .insert(self.memo_key(u), s);
+        s
+    }
+
+    /// Evaluates the initial design, in order (counted in the budget, remembered for the
+    /// solver); returns the scores.
+    pub fn evaluate_design(&self, sim: &impl Simulator, points: &[Vec<f64>]) -> Vec<f64> {
+        points
+            .iter()
+            .map(|u| self.search_score(sim, u, Phase::Design))
+            .collect()
+    }
+}
+
+/// The cost function argmin runs: the memo, then (within the limits) an evaluation logged for
+/// the solver; +inf without simulating once a limit is reached.
+pub struct Search<'r, 'o, S> {
+    record: &'r Record<'o>,
+    sim: &'r S,
+}
+
+impl<'r, 'o, S: Simulator> Search<'r, 'o, S> {
+    /// The search of `sim`, logged in `record`.
+    pub fn new(record: &'r Record<'o>, sim: &'r S) -> Self {
+        Search { record, sim }
+    }
+}
+
+impl<S: Simulator> CostFunction for Search<'_, '_, S> {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    /// The score at `u` plus the penalty outside the cube ([`super::objective::cost_of`]).
+    fn cost(&self, u: &Self::Param) -> Result<f64, Error> {
+        let outside = Space::outside(u) * self.sim.problem().cal.solver.penalty_deg;
+        if let Some(s) = self.record.recall(u) {
+            return Ok(s + outside);
+        }
+        if let Some(stop) = self.record.limit_reached() {
+            // Ends the run when this iteration returns (`Budgeted::terminate`).
+            *self.record.stopped.lock().expect("stop lock") = Some(stop);
+            return Ok(f64::INFINITY);
+        }
+        Ok(self.record.search_score(self.sim, u, Phase::Solver) + outside)
+    }
+
+    /// A population (the particle swarm) is evaluated in order, one vector after the other:
+    /// the budget, the memo and the log order then do not depend on which thread finishes
+    /// first, so a calibration is reproducible. Each evaluation still runs its operating
+    /// points in parallel.
+    fn parallelize(&self) -> bool {
+        false
+    }
+}
+
+/// A solver whose run also ends when the search's budget is spent or the search has closed
+/// in ([`Record::limit_reached`]): checked before the solver's own test, like a budget that
+/// overrides whatever the solver says.
+pub struct Budgeted<'r, 'o, S> {
+    inner: S,
+    record: &'r Record<'o>,
+}
+
+impl<'r, 'o, S> Budgeted<'r, 'o, S> {
+    /// `inner` within the limits of `record`.
+    pub fn new(inner: S, record: &'r Record<'o>) -> Self {
+        Budgeted { inner, record }
+    }
+}
+
+/// The reason argmin reports for a search stopped by its limits.
+pub fn reason(stop: Stop) -> TerminationReason {
+    TerminationReason::SolverExit(
+        match stop {
+            Stop::Budget => "evaluation budget spent",
+            Stop::Converged => "converged (x_tolerance)",
+        }
+        .into(),
+    )
+}
+
+impl<O, I: State, S: Solver<O, I>> Solver<O, I> for Budgeted<'_, '_, S> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn init(&mut self, problem: &mut ArgminProblem<O>, state: I) -> Result<(I, Option<KV>), Error> {
+        self.inner.init(problem, state)
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut ArgminProblem<O>,
+        state: I,
+    ) -> Result<(I, Option<KV>), Error> {
+        self.inner.next_iter(problem, state)
+    }
+
+    /// A limit met within the last iteration, else the budget, the optimizer's own test and
+    /// convergence in x: the order in which they are met, since the optimizer's test runs
+    /// between its iterations and the convergence test before its next evaluation.
+    fn terminate(&mut self, state: &I) -> TerminationStatus {
+        if let Some(stop) = self.record.stopped() {
+            return TerminationStatus::Terminated(reason(stop));
+        }
+        let limit = self.record.limit_reached();
+        if limit == Some(Stop::Budget) {
+            *self.record.stopped.lock().expect("stop lock") = limit;
+            return TerminationStatus::Terminated(reason(Stop::Budget));
+        }
+        let own = self.inner.terminate(state);
+        if own.terminated() {
+            return own;
+        }
+        match limit {
+            Some(stop) => {
+                *self.record.stopped.lock().expect("stop lock") = Some(stop);
+                TerminationStatus::Terminated(reason(stop))
+            }
+            None => TerminationStatus::NotTerminated,
+        }
+    }
+}

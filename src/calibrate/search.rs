@@ -298,3 +298,139 @@ impl<O, I: State, S: Solver<O, I>> Solver<O, I> for Budgeted<'_, '_, S> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    use argmin::core::Executor;
+    use argmin::solver::neldermead::NelderMead;
+
+    use super::*;
+    use crate::calibrate::config::{Calibration, CalibrationFile};
+    use crate::calibrate::objective::{Problem, Simulated, Trial};
+    use crate::calibrate::point::PointResult;
+    use crate::drum::fill::SettledBed;
+
+    fn cal(evaluations: usize, x_tolerance: f64) -> Calibration {
+        let text = format!(
+            "material = \"dry\"\n[[experiment]]\nname = \"a\"\n\
+             drum = {{ configuration = \"0L+0I\", diameter = 0.2, length = 0.05 }}\n\
+             fill = 0.15\nrpm = 5\nmeasured = {{ mean_deg = 30.0 }}\n\
+             [parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n\
+             rolling_friction_pp = {{ min = 1e-6, max = 1e-4 }}\n\
+             [solver]\nevaluations = {evaluations}\nx_tolerance = {x_tolerance}\n"
+        );
+        let f: CalibrationFile = crate::config::parse_toml(&text, "<test>").unwrap();
+        f.resolve(std::path::Path::new("calibration/test.toml"))
+            .unwrap()
+    }
+
+    /// A drum whose angle is a smooth function of the unit coordinates (no simulation),
+    /// counting what it is asked to simulate.
+    struct Smooth<'a> {
+        problem: Problem<'a>,
+        simulated: AtomicUsize,
+    }
+
+    impl Simulator for Smooth<'_> {
+        fn problem(&self) -> &Problem<'_> {
+            &self.problem
+        }
+
+        fn point(&self, _i: usize, trial: &Trial, _set: usize) -> Simulated {
+            self.simulated.fetch_add(1, Ordering::Relaxed);
+            let (x, y) = (trial.unit[0] - 0.3, trial.unit[1] - 0.6);
+            Simulated {
+                result: PointResult {
+                    angle_deg: Some(30.0 + 20.0 * (x * x + y * y)),
+                    std_deg: Some(1.0),
+                    samples: 10,
+                    failed_frames: 0,
+                    wall_s: 0.0,
+                    error: None,
+                },
+                reused: false,
+                note: None,
+            }
+        }
+    }
+
+    fn bed() -> (SettledBed, String) {
+        let b = SettledBed {
+            key: "k".into(),
+            radii: Vec::new(),
+            positions: Vec::new(),
+            settle_time: 0.0,
+        };
+        (b, "k".into())
+    }
+
+    /// Runs the design and Nelder–Mead like `solve`; returns the record's stop, argmin's reason
+    /// and the points simulated.
+    fn run(cal: &Calibration) -> (Record<'static>, Option<TerminationReason>, usize) {
+        let sim = Smooth {
+            problem: Problem::new(cal, vec![bed()]),
+            simulated: AtomicUsize::new(0),
+        };
+        let record = Record::new(
+            sim.problem.space.clone(),
+            Limits {
+                budget: cal.solver.evaluations,
+                window: 3,
+                x_tolerance: cal.solver.x_tolerance,
+            },
+        );
+        let design = crate::calibrate::space::latin_hypercube(5, 2, 1);
+        let mut costs: Vec<(f64, Vec<f64>)> = record
+            .evaluate_design(&sim, &design)
+            .into_iter()
+            .zip(design)
+            .collect();
+        costs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // A repeated design point is recalled, not evaluated again.
+        record.evaluate_design(&sim, &[costs[0].1.clone()]);
+        assert_eq!(record.budget_used(), 5);
+        let simplex = costs.iter().take(3).map(|c| c.1.clone()).collect();
+        let solver = NelderMead::new(simplex).with_sd_tolerance(1e-12).unwrap();
+        let r = Executor::new(Search::new(&record, &sim), Budgeted::new(solver, &record))
+            .configure(|s| s.max_iters(1000))
+            .ctrlc(false)
+            .run()
+            .unwrap();
+        let reason = r.state().get_termination_reason().cloned();
+        let n = sim.simulated.load(Ordering::Relaxed);
+        (record, reason, n)
+    }
+
+    #[test]
+    fn the_budget_ends_the_run_at_exactly_its_evaluations() {
+        for budget in [6, 7, 11, 16] {
+            let cal = cal(budget, 0.0);
+            let (record, reason, simulated) = run(&cal);
+            assert_eq!(record.budget_used(), budget, "budget {budget}");
+            assert_eq!(simulated, budget, "no simulation past the budget");
+            assert_eq!(record.stopped(), Some(Stop::Budget));
+            assert_eq!(reason, Some(super::reason(Stop::Budget)));
+            let idx: Vec<usize> = record.evaluations().iter().map(|e| e.index).collect();
+            assert_eq!(idx, (1..=budget).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn a_search_closed_in_on_its_best_stops_before_its_budget() {
+        let cal = cal(200, 0.02);
+        let (record, reason, simulated) = run(&cal);
+        assert_eq!(record.stopped(), Some(Stop::Converged));
+        assert_eq!(reason, Some(super::reason(Stop::Converged)));
+        assert!(record.budget_used() < 200 && simulated == record.budget_used());
+        let log = record.evaluations();
+        let search: Vec<&Evaluation> = log.iter().collect();
+        assert!(closed_in(&search, 3, 0.02));
+        let b = record.best().unwrap();
+        assert!(
+            (b.unit[0] - 0.3).abs() < 0.05 && (b.unit[1] - 0.6).abs() < 0.05,
+            "{b:?}"
+        );
+    }
+}

@@ -7,9 +7,43 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::config::{Measurement, OperatingPoint, SimulationSpec};
-use super::point;
+use super::point::{self, BedError};
 use crate::config::material::MaterialFile;
 use crate::render::FrameMeta;
+
+/// Why synthetic photos could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum SyntheticError {
+    /// Only repose points have photos made this way.
+    #[error("{0}: synthetic photos are made for repose points only")]
+    NotRepose(String),
+    /// The truth's bed could not be filled.
+    #[error(transparent)]
+    Bed(#[from] BedError),
+    /// The truth simulation failed or rendered nothing.
+    #[error("{point}: the truth simulation failed: {message}")]
+    Truth {
+        /// The operating point.
+        point: String,
+        /// Why.
+        message: String,
+    },
+    /// A frame, photo or the manifest could not be read or written.
+    #[error("{}: {message}", path.display())]
+    File {
+        /// The file or folder.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+fn file_error<E: std::fmt::Display>(path: &Path) -> impl FnOnce(E) -> SyntheticError + '_ {
+    move |e| SyntheticError::File {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
 
 /// Renders the photos of `point` simulated with `truth` (bed filled with `truth` and `seed`)
 /// into `dir/photos/` as JPEG (`quality` 1-100: compression artefacts like a camera's) and
@@ -22,24 +56,27 @@ pub fn render_photos(
     dir: &Path,
     quality: u8,
     label: &str,
-) -> anyhow::Result<PathBuf> {
-    anyhow::ensure!(
-        point.kind == Measurement::Repose,
-        "synthetic photos are made for repose points only"
-    );
+) -> Result<PathBuf, SyntheticError> {
+    if point.kind != Measurement::Repose {
+        return Err(SyntheticError::NotRepose(point.name.clone()));
+    }
     let photos = dir.join("photos");
     let raw = dir.join("raw");
-    std::fs::create_dir_all(&photos)?;
+    std::fs::create_dir_all(&photos).map_err(file_error(&photos))?;
     let sim = SimulationSpec {
         seed,
         ..sim.clone()
     };
     let bed = point::bed(point, truth, &sim, None)?;
     let r = point::simulate(point, truth, truth, &bed, &sim, Some(&raw));
-    if let Some(e) = r.error {
-        anyhow::bail!("{}: the truth simulation failed: {e}", point.name);
+    if let Some(message) = r.error {
+        return Err(SyntheticError::Truth {
+            point: point.name.clone(),
+            message,
+        });
     }
-    let mut frames: Vec<PathBuf> = std::fs::read_dir(&raw)?
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(&raw)
+        .map_err(file_error(&raw))?
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "png"))
@@ -47,19 +84,23 @@ pub fn render_photos(
     frames.sort();
     let mut meta: Option<FrameMeta> = None;
     for (i, f) in frames.iter().enumerate() {
-        let img = image::open(f)?.to_rgb8();
+        let img = image::open(f).map_err(file_error(f))?.to_rgb8();
         let out = photos.join(format!("photo_{i:03}.jpg"));
-        let file = std::fs::File::create(&out)?;
+        let file = std::fs::File::create(&out).map_err(file_error(&out))?;
         let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(file, quality);
-        enc.encode_image(&img)?;
+        enc.encode_image(&img).map_err(file_error(&out))?;
         if meta.is_none() {
-            let m: FrameMeta =
-                serde_json::from_str(&std::fs::read_to_string(f.with_extension("json"))?)?;
+            let json = f.with_extension("json");
+            let text = std::fs::read_to_string(&json).map_err(file_error(&json))?;
+            let m: FrameMeta = serde_json::from_str(&text).map_err(file_error(&json))?;
             meta = Some(m);
         }
     }
-    std::fs::remove_dir_all(&raw)?;
-    let m = meta.ok_or_else(|| anyhow::anyhow!("{}: no frames were rendered", point.name))?;
+    std::fs::remove_dir_all(&raw).map_err(file_error(&raw))?;
+    let m = meta.ok_or_else(|| SyntheticError::Truth {
+        point: point.name.clone(),
+        message: "no frames were rendered".into(),
+    })?;
     let circle = crate::vision::DrumCircle::of_frame(&m);
     let mut s = String::new();
     let _ = writeln!(
@@ -103,6 +144,6 @@ pub fn render_photos(
         point.rpm
     );
     let manifest = dir.join("manifest.toml");
-    std::fs::write(&manifest, s)?;
+    std::fs::write(&manifest, s).map_err(file_error(&manifest))?;
     Ok(manifest)
 }

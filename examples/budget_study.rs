@@ -17,8 +17,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use drumcal::calibrate::config::{CalibrationFile, Parameter};
 use drumcal::calibrate::point;
+use drumcal::config::calibration::{CalibrationFile, Parameter};
 
 /// The truth the fit should find.
 const TRUTH: [(Parameter, f64); 4] = [
@@ -90,7 +90,7 @@ fn generate(root: &Path) -> anyhow::Result<()> {
     for (k, v) in TRUTH {
         k.set(&mut truth, v);
     }
-    let sim = drumcal::calibrate::config::SimulationSpec {
+    let sim = drumcal::config::calibration::SimulationSpec {
         seed: LAB_SEED,
         ..cal.simulation.clone()
     };
@@ -126,7 +126,7 @@ fn generate(root: &Path) -> anyhow::Result<()> {
 /// (the confirmation's measure at the truth).
 fn truth_floor(root: &Path) -> anyhow::Result<()> {
     let path = root.join("calibration/checks/budget_4param.toml");
-    let cal = drumcal::calibrate::config::Calibration::load(&path)?;
+    let cal = drumcal::config::calibration::Calibration::load(&path)?;
     let mut truth = cal.material.clone();
     for (k, v) in TRUTH {
         k.set(&mut truth, v);
@@ -135,7 +135,7 @@ fn truth_floor(root: &Path) -> anyhow::Result<()> {
     let mut sums = vec![0.0; cal.points.len()];
     let beds = 1 + cal.solver.confirm_beds * usize::from(cal.solver.confirm_candidates > 0);
     for k in 0..beds as u64 {
-        let sim = drumcal::calibrate::config::SimulationSpec {
+        let sim = drumcal::config::calibration::SimulationSpec {
             seed: cal.simulation.seed + k,
             ..cal.simulation.clone()
         };

@@ -8,8 +8,8 @@
 
 use std::path::Path;
 
-use drumcal::calibrate::config::{CalibrationFile, Parameter};
 use drumcal::calibrate::synthetic::render_photos;
+use drumcal::config::calibration::{CalibrationFile, Parameter};
 
 /// The truth: what the calibration should find.
 const TRUTH: [(Parameter, f64); 2] = [

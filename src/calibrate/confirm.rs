@@ -9,8 +9,8 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::config::Calibration;
 use super::objective::{Evaluation, score};
+use crate::config::calibration::Calibration;
 
 /// One candidate: its search evaluation combined with its evaluations on the other beds.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -138,8 +138,8 @@ impl Confirmation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::config::CalibrationFile;
     use crate::calibrate::objective::Phase;
+    use crate::config::calibration::CalibrationFile;
 
     fn cal() -> Calibration {
         let text = "material = \"dry\"\n\

@@ -1,8 +1,9 @@
 //! Calibration (guide 4.3): fit sliding and rolling friction so that simulated angles of repose
 //! and final discharge angles match the measured ones.
 //!
-//! - [`config`]: the calibration file and its operating points (manifests measured by the photo
-//!   pipeline, or angles given directly), and the contact [`config::Parameter`]s.
+//! The calibration file and its operating points (manifests measured by the photo pipeline, or
+//! angles given directly), and the contact parameters, are [`crate::config::calibration`].
+//!
 //! - [`point`]: one operating point at one parameter vector — the cached settled bed (common
 //!   random numbers), warm-up, rendered frames measured like the photos.
 //! - [`objective`]: the problem, an argmin `CostFunction` that only computes (MAE in degrees,
@@ -16,7 +17,6 @@
 //! - [`solve`]: design -> Nelder–Mead or particle swarm -> confirmation -> sensitivity ->
 //!   [`report`].
 
-pub mod config;
 pub mod confirm;
 pub mod objective;
 pub mod observe;
@@ -28,6 +28,6 @@ pub mod space;
 pub mod store;
 pub mod synthetic;
 
-pub use config::Calibration;
+pub use crate::config::calibration::Calibration;
 pub use report::Outcome;
 pub use solve::{CalibrateError, RunOptions, calibrate};

@@ -12,9 +12,9 @@ use argmin::core::{CostFunction, Error};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::config::Calibration;
 use super::point::{self, PointResult};
 use super::space::Space;
+use crate::config::calibration::Calibration;
 use crate::config::material::MaterialFile;
 use crate::drum::fill::SettledBed;
 

@@ -8,7 +8,7 @@ use std::time::Instant;
 use image::GrayImage;
 use serde::{Deserialize, Serialize};
 
-use super::config::{DischargeMeasure, Measurement, OperatingPoint, SimulationSpec};
+use crate::config::calibration::{DischargeMeasure, Measurement, OperatingPoint, SimulationSpec};
 use crate::config::material::MaterialFile;
 use crate::dem::World;
 use crate::drum::fill::{SettledBed, settled_bed};

@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::config::Calibration;
 use super::confirm::Confirmation;
 use super::objective::{Evaluation, Phase};
 use super::space::Space;
+use crate::config::calibration::Calibration;
 
 /// The outcome of a calibration (also written as `calibration.json`).
 #[derive(Clone, Debug)]

@@ -307,9 +307,9 @@ mod tests {
     use argmin::solver::neldermead::NelderMead;
 
     use super::*;
-    use crate::calibrate::config::{Calibration, CalibrationFile};
     use crate::calibrate::objective::{Problem, Simulated, Trial};
     use crate::calibrate::point::PointResult;
+    use crate::config::calibration::{Calibration, CalibrationFile};
     use crate::drum::fill::SettledBed;
 
     fn cal(evaluations: usize, x_tolerance: f64) -> Calibration {

@@ -13,7 +13,6 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::SeedableRng;
 use rayon::prelude::*;
 
-use super::config::{Calibration, Method, SimulationSpec};
 use super::confirm::{self, Confirmation};
 use super::objective::{Beds, Evaluation, Phase, Problem};
 use super::observe::{JsonLines, Progress, say};
@@ -22,6 +21,7 @@ use super::report::{self, Outcome, ReportError, SearchEnd, Sensitivity, Sensitiv
 use super::search::{Budgeted, Limits, Record, Search, Stop};
 use super::space::{latin_hypercube, random_vector};
 use super::store::{Cached, Store};
+use crate::config::calibration::{Calibration, Method, SimulationSpec};
 use crate::drum::fill::bed_key;
 
 /// Where a calibration writes and what it may reuse.

@@ -4,7 +4,7 @@
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 
-use super::config::FittedParameter;
+use crate::config::calibration::FittedParameter;
 use crate::config::material::MaterialFile;
 
 /// Unit-cube coordinates <-> parameter values.
@@ -150,7 +150,7 @@ pub fn random_vector(rng: &mut Xoshiro256PlusPlus, dim: usize, lo: f64, hi: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::config::Parameter;
+    use crate::config::calibration::Parameter;
 
     #[test]
     fn latin_hypercube_has_one_point_per_stratum() {

@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::config::{OperatingPoint, SimulationSpec};
 use super::objective::{Problem, Simulated, Simulator, Trial};
 use super::point::PointResult;
+use crate::config::calibration::{OperatingPoint, SimulationSpec};
 use crate::config::material::MaterialFile;
 use crate::drum::fill::stable_hash;
 
@@ -34,7 +34,7 @@ pub struct StoredPoint {
 #[derive(Serialize)]
 struct KeyInputs<'a> {
     version: u32,
-    kind: &'a super::config::Measurement,
+    kind: &'a crate::config::calibration::Measurement,
     geometry: &'a crate::drum::geometry::DrumGeometry,
     particles: usize,
     rpm: u64,
@@ -46,7 +46,7 @@ struct KeyInputs<'a> {
     seed: u64,
     dt: Option<u64>,
     max_impact_speed: Option<u64>,
-    discharge: &'a super::config::DischargeMeasure,
+    discharge: &'a crate::config::calibration::DischargeMeasure,
     bed: &'a str,
 }
 
@@ -220,7 +220,7 @@ mod tests {
              0.2, length = 0.05 }}\nfill = 0.15\nrpm = 10.0\nmeasured = {{ mean_deg = {measured} \
              }}\n[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n"
         );
-        let f: crate::calibrate::config::CalibrationFile =
+        let f: crate::config::calibration::CalibrationFile =
             crate::config::parse_toml(&text, "<test>").unwrap();
         f.resolve(Path::new("t.toml")).unwrap()
     }
@@ -231,7 +231,7 @@ mod tests {
         let b = calibration(35.0);
         let key = |c: &crate::calibrate::Calibration, mu: f64| {
             let mut m = c.material.clone();
-            crate::calibrate::config::Parameter::SlidingFrictionPp.set(&mut m, mu);
+            crate::config::calibration::Parameter::SlidingFrictionPp.set(&mut m, mu);
             Store::key(&c.points[0], &m, &c.simulation, "bed")
         };
         assert_eq!(key(&a, 0.4), key(&a, 0.4));

@@ -6,8 +6,8 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::config::{Measurement, OperatingPoint, SimulationSpec};
 use super::point::{self, BedError};
+use crate::config::calibration::{Measurement, OperatingPoint, SimulationSpec};
 use crate::config::material::MaterialFile;
 use crate::render::FrameMeta;
 

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use crate::calibrate::config::{Calibration, Parameter};
 use crate::calibrate::solve::{RunOptions, calibrate, results_dir};
 use crate::calibrate::{Outcome, report};
+use crate::config::calibration::{Calibration, Parameter};
 
 /// Arguments of `calibrate`.
 #[derive(Debug, Args)]

@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use drumcal::calibrate::config::{Calibration, CalibrationFile, Parameter};
 use drumcal::calibrate::synthetic::render_photos;
+use drumcal::config::calibration::{Calibration, CalibrationFile, Parameter};
 
 use super::drumcal;
 

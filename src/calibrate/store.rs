@@ -9,8 +9,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::config::{OperatingPoint, SimulationSpec};
+use super::objective::{Problem, Simulated, Simulator, Trial};
 use super::point::PointResult;
+use crate::config::calibration::{OperatingPoint, SimulationSpec};
 use crate::config::material::MaterialFile;
 use crate::drum::fill::stable_hash;
 
@@ -33,7 +34,7 @@ pub struct StoredPoint {
 #[derive(Serialize)]
 struct KeyInputs<'a> {
     version: u32,
-    kind: &'a super::config::Measurement,
+    kind: &'a crate::config::calibration::Measurement,
     geometry: &'a crate::drum::geometry::DrumGeometry,
     particles: usize,
     rpm: u64,
@@ -45,7 +46,7 @@ struct KeyInputs<'a> {
     seed: u64,
     dt: Option<u64>,
     max_impact_speed: Option<u64>,
-    discharge: &'a super::config::DischargeMeasure,
+    discharge: &'a crate::config::calibration::DischargeMeasure,
     bed: &'a str,
 }
 
@@ -154,6 +155,61 @@ impl Store {
     }
 }
 
+/// The store as a caching layer over the problem: a point found under its key is taken from
+/// the store, any other is simulated by the problem and stored.
+pub struct Cached<'p, 'a> {
+    problem: &'p Problem<'a>,
+    store: Store,
+}
+
+impl<'p, 'a> Cached<'p, 'a> {
+    /// `problem` with the evaluations of `store`.
+    pub fn new(problem: &'p Problem<'a>, store: Store) -> Self {
+        Cached { problem, store }
+    }
+}
+
+impl Simulator for Cached<'_, '_> {
+    fn problem(&self) -> &Problem<'_> {
+        self.problem
+    }
+
+    fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated {
+        let cal = self.problem.cal;
+        let p = &cal.points[i];
+        let (_, bed_key) = self.problem.bed(set, i);
+        let key = Store::key(p, &trial.material, &cal.simulation, bed_key);
+        if let Some(s) = self.store.get(&key) {
+            return Simulated {
+                result: s.result,
+                reused: true,
+                note: None,
+            };
+        }
+        let mut sim = self.problem.point(i, trial, set);
+        let stored = StoredPoint {
+            key,
+            point: p.name.clone(),
+            parameters: trial.parameters.clone(),
+            result: sim.result.clone(),
+        };
+        if let Err(e) = self.store.put(&stored) {
+            sim.note = Some(format!("warning: could not store an evaluation: {e}"));
+        }
+        sim
+    }
+}
+
+impl argmin::core::CostFunction for Cached<'_, '_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    /// The problem's cost, each point from the store when it is there.
+    fn cost(&self, u: &Self::Param) -> Result<f64, argmin::core::Error> {
+        Ok(super::objective::cost_of(self, u))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,7 +220,7 @@ mod tests {
              0.2, length = 0.05 }}\nfill = 0.15\nrpm = 10.0\nmeasured = {{ mean_deg = {measured} \
              }}\n[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n"
         );
-        let f: crate::calibrate::config::CalibrationFile =
+        let f: crate::config::calibration::CalibrationFile =
             crate::config::parse_toml(&text, "<test>").unwrap();
         f.resolve(Path::new("t.toml")).unwrap()
     }
@@ -175,7 +231,7 @@ mod tests {
         let b = calibration(35.0);
         let key = |c: &crate::calibrate::Calibration, mu: f64| {
             let mut m = c.material.clone();
-            crate::calibrate::config::set_parameter(&mut m, "sliding_friction_pp", mu);
+            crate::config::calibration::Parameter::SlidingFrictionPp.set(&mut m, mu);
             Store::key(&c.points[0], &m, &c.simulation, "bed")
         };
         assert_eq!(key(&a, 0.4), key(&a, 0.4));

@@ -30,12 +30,12 @@ const TRUTH: [(&str, f64); 4] = [
 /// Filling seed of the "lab" beds.
 const LAB_SEED: u64 = 1001;
 
-const PLAIN: &str = "drum = { configuration = \"0L+0I\", diameter = 0.2, length = 0.05 }";
-const LIFTERS: &str = "drum = { configuration = \"4L+0I\", diameter = 0.2, length = 0.04, lifters = [\
-    {angle_deg = 270.0, radial_leg = 0.03, tip_leg = 0.025}, \
-    {angle_deg = 0.0, radial_leg = 0.03, tip_leg = 0.025}, \
-    {angle_deg = 90.0, radial_leg = 0.03, tip_leg = 0.025}, \
-    {angle_deg = 180.0, radial_leg = 0.03, tip_leg = 0.025}] }";
+const PLAIN: &str = "drum = { configuration = \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }";
+const LIFTERS: &str = "drum = { configuration = \"4L+0I\", diameter_m = 0.2, length_m = 0.04, lifters = [\
+    {angle_deg = 270.0, radial_leg_m = 0.03, tip_leg_m = 0.025}, \
+    {angle_deg = 0.0, radial_leg_m = 0.03, tip_leg_m = 0.025}, \
+    {angle_deg = 90.0, radial_leg_m = 0.03, tip_leg_m = 0.025}, \
+    {angle_deg = 180.0, radial_leg_m = 0.03, tip_leg_m = 0.025}] }";
 
 fn experiments(measured: &[(f64, f64)]) -> String {
     let repose = [(0.15, 5.0), (0.15, 15.0)];

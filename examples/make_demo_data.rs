@@ -30,7 +30,7 @@ fn main() -> anyhow::Result<()> {
     let mut text = String::from("material = \"materials/beech_dry.toml\"\n");
     for (_, fill, rpm) in points {
         text += &format!(
-            "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter = 0.2, length = 0.05 }}\n\
+            "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }}\n\
              fill = {fill}\nrpm = {rpm}\nmeasured = {{ mean_deg = 0.0 }}\n"
         );
     }

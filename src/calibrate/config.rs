@@ -7,12 +7,12 @@
 //!
 //! [[experiment]]                              # one per operating point
 //! manifest = "../experiments/demo/repose_10rpm/manifest.toml"   # photos measured by drumcal
-//! drum = { configuration = "0L+0I", diameter = 0.2, length = 0.05 }  # optional override
+//! drum = { length_m = 0.05 }                 # optional: changes these keys of the manifest's drum
 //! fill = 0.15                                 # or particles = N; default from the manifest
 //!
 //! [[experiment]]                              # or the measured angle given directly
 //! kind = "repose"                             # repose | discharge (default by the drum)
-//! drum = { configuration = "0L+0I" }
+//! drum = { configuration = "0L+0I", diameter_m = 0.2, length_m = 0.05 }
 //! fill = 0.10
 //! rpm = 5.0
 //! measured = { mean_deg = 24.1, std_deg = 0.9 }
@@ -42,10 +42,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::drum::{DrumSpec, DrumSpecError};
 use crate::config::experiment::ExperimentManifest;
 use crate::config::material::MaterialFile;
 use crate::config::{ConfigError, read_toml, short};
-use crate::drum::geometry::{DrumGeometry, DrumSpec};
+use crate::drum::geometry::DrumGeometry;
 
 /// The four contact parameters a calibration can fit (SPEC 4.3), plus the restitution
 /// coefficients that `[fixed]` may set.
@@ -139,7 +140,8 @@ pub struct ExperimentSpec {
     /// Repose or discharge (default: repose without lifters, discharge with).
     #[serde(default)]
     pub kind: Option<Measurement>,
-    /// The simulated drum (default: the manifest's configuration and diameter).
+    /// The simulated drum: the manifest's `[drum]` with the keys given here changed (without a
+    /// manifest, the whole drum: diameter_m and length_m are required).
     #[serde(default)]
     pub drum: Option<DrumSpec>,
     /// Fill level as a fraction (default: the manifest's fill_percent / 100).
@@ -682,21 +684,26 @@ fn resolve_point(
         None => None,
     };
     let spec = match (&e.drum, &manifest) {
-        (Some(d), _) => d.clone(),
-        (None, Some(m)) => DrumSpec {
-            configuration: Some(m.drum.configuration.clone()),
-            diameter: m.drum.diameter_m,
-            plate_thickness: m.drum.plate_thickness_m,
-            lifter_phase_deg: m.photos.lifter1_phase_deg,
-            ..DrumSpec::default()
-        },
+        (Some(d), Some(m)) => d.over(&m.drum_spec()),
+        (Some(d), None) => d.clone(),
+        (None, Some(m)) => m.drum_spec(),
         (None, None) => {
             return Err(err(
-                "no drum: give `drum = { configuration = \"0L+0I\" }` or a manifest".into(),
+                "no drum: give a manifest or `drum = { configuration = \"0L+0I\", diameter_m \
+                 = 0.2, length_m = 0.05 }`"
+                    .into(),
             ));
         }
     };
-    let geometry = DrumGeometry::from_spec(&spec, fname).map_err(|x| err(x.message))?;
+    // A missing size is never defaulted: the drum sets the particle count.
+    let geometry = spec.geometry().map_err(|x| match (x, &manifest) {
+        (DrumSpecError::Missing { key, what }, Some(m)) => err(format!(
+            "the drum has no {key}: give {what}, in the [drum] of the manifest {} or in this \
+             experiment's drum = {{ ... }}",
+            m.file.display()
+        )),
+        (x, _) => err(x.to_string()),
+    })?;
     let kind = e.kind.unwrap_or(if geometry.lifters.is_empty() {
         Measurement::Repose
     } else {

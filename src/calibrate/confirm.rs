@@ -143,9 +143,9 @@ mod tests {
 
     fn cal() -> Calibration {
         let text = "material = \"dry\"\n\
-            [[experiment]]\nname = \"a\"\ndrum = { configuration = \"0L+0I\", diameter = 0.2, length = 0.05 }\n\
+            [[experiment]]\nname = \"a\"\ndrum = { configuration = \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }\n\
             fill = 0.15\nrpm = 5\nmeasured = { mean_deg = 30.0 }\n\
-            [[experiment]]\nname = \"b\"\ndrum = { configuration = \"0L+0I\", diameter = 0.2, length = 0.05 }\n\
+            [[experiment]]\nname = \"b\"\ndrum = { configuration = \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }\n\
             fill = 0.15\nrpm = 15\nmeasured = { mean_deg = 40.0 }\n\
             [parameters]\nsliding_friction_pp = { min = 0.1, max = 0.8 }\n";
         let f: CalibrationFile = crate::config::parse_toml(text, "<test>").unwrap();

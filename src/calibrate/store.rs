@@ -160,8 +160,8 @@ mod tests {
 
     fn calibration(measured: f64) -> crate::calibrate::Calibration {
         let text = format!(
-            "material = \"dry\"\n[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter = \
-             0.2, length = 0.05 }}\nfill = 0.15\nrpm = 10.0\nmeasured = {{ mean_deg = {measured} \
+            "material = \"dry\"\n[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = \
+             0.2, length_m = 0.05 }}\nfill = 0.15\nrpm = 10.0\nmeasured = {{ mean_deg = {measured} \
              }}\n[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n"
         );
         let f: crate::calibrate::config::CalibrationFile =

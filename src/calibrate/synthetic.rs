@@ -70,9 +70,10 @@ pub fn render_photos(
     let g = &point.geometry;
     let _ = write!(
         s,
-        "[drum]\nconfiguration = \"{}\"\ndiameter_m = {}\n",
+        "[drum]\nconfiguration = \"{}\"\ndiameter_m = {}\nlength_m = {}\n",
         g.name,
-        2.0 * g.radius
+        2.0 * g.radius,
+        g.length
     );
     if let Some(l) = g.lifters.first() {
         let _ = write!(

@@ -306,9 +306,9 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     if let Some(m) = m {
                         o.photo = m.repose_options().photo;
                         o.speed_rpm = m.operating_point.speed_rpm;
-                        o.phase_deg = m.photos.lifter1_phase_deg;
+                        o.phase_deg = m.drum_spec().lifter_phase_deg.unwrap_or_default();
                     }
-                    let diameter = a.diameter.or(m.as_ref().map(|m| m.drum.diameter_m));
+                    let diameter = a.diameter.or(m.as_ref().and_then(|m| m.drum.diameter_m));
                     o.geometry = lifter_geometry(c, diameter.unwrap_or(0.5))?;
                     o
                 }
@@ -406,13 +406,14 @@ fn lifter_geometry(c: &str, diameter: f64) -> Result<LifterGeometry, CliError> {
             "--diameter {diameter}: give the inner drum diameter in metres (> 0)"
         )));
     }
-    let spec = crate::drum::geometry::DrumSpec {
-        configuration: Some(c.to_string()),
+    let g = crate::drum::geometry::DrumGeometry::configuration(
+        c,
         diameter,
-        ..Default::default()
-    };
-    let g = crate::drum::geometry::DrumGeometry::from_spec(&spec, "--configuration")
-        .map_err(|e| bad(anyhow::anyhow!("{e}")))?;
+        crate::drum::geometry::STUDY_LENGTH,
+        0.0,
+        crate::drum::geometry::DEFAULT_CROSS_PHASE,
+    )
+    .map_err(|e| bad(anyhow::anyhow!("--configuration: {e}")))?;
     let Some(l) = g.lifters.first() else {
         return Err(bad(anyhow::anyhow!(
             "--configuration {c}: a discharge measurement needs a drum with lifters"

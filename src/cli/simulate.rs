@@ -55,9 +55,7 @@ impl ScenarioFlags {
     /// Applies the flags on top of a scenario file.
     pub fn apply(&self, f: &mut ScenarioFile) {
         if let Some(d) = &self.drum {
-            f.drum.configuration = Some(d.clone());
-            f.drum.lifters = None;
-            f.drum.crosses = None;
+            f.drum = crate::config::drum::DrumSpec::named(d).over(&f.drum);
         }
         if let Some(m) = &self.material {
             f.material.name = m.clone();

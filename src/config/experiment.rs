@@ -1,11 +1,12 @@
 //! Experiment manifest: one TOML file per operating point (issue 4).
 //!
 //! ```toml
-//! [drum]
+//! [drum]                       # the whole drum, as in every file (config::drum)
 //! configuration = "10L+0I"     # "0L+0I", "10L+0I", "10L+1I", "10L+4I" (or "custom")
-//! diameter_m = 0.5
-//! lifters = 10
-//! radial_leg_m = 0.05
+//! diameter_m = 0.5             # required
+//! length_m = 0.15              # required: the calibration simulates this drum
+//! lifters = 10                 # optional, must match the configuration
+//! radial_leg_m = 0.05          # optional, default 0.2 x radius
 //! tip_leg_m = 0.05
 //! plate_thickness_m = 0.002    # optional, default 0.002
 //!
@@ -33,6 +34,9 @@
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+
+use super::drum::{DrumSpec, DrumSpecError};
+use crate::drum::geometry::DrumGeometry;
 
 use crate::vision::{
     DischargeOptions, DrumCircle, Frame, LifterGeometry, Polarity, ReposeOptions, RotationSense,
@@ -71,6 +75,14 @@ pub enum ManifestError {
         /// What would fix it.
         hint: &'static str,
     },
+    /// The `[drum]` is incomplete or impossible (the message names the key).
+    #[error("manifest {}: {cause}", file.display())]
+    Drum {
+        /// The manifest.
+        file: PathBuf,
+        /// What is wrong with the drum.
+        cause: DrumSpecError,
+    },
     /// The photo folder could not be listed.
     #[error("manifest {}: photos: {cause}", file.display())]
     Photos {
@@ -79,32 +91,6 @@ pub enum ManifestError {
         /// The photo error (in the message only, as for `Read`).
         cause: Box<crate::vision::PhotoError>,
     },
-}
-
-/// `[drum]`: geometry.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DrumSection {
-    /// Configuration name, e.g. "0L+0I" or "10L+0I".
-    pub configuration: String,
-    /// Inner drum diameter, m.
-    pub diameter_m: f64,
-    /// Number of lifters (0 for a plain drum).
-    #[serde(default)]
-    pub lifters: usize,
-    /// Radial leg length, m.
-    #[serde(default)]
-    pub radial_leg_m: f64,
-    /// Tip leg length, m.
-    #[serde(default)]
-    pub tip_leg_m: f64,
-    /// Plate thickness, m (default 0.002).
-    #[serde(default = "default_plate")]
-    pub plate_thickness_m: f64,
-}
-
-fn default_plate() -> f64 {
-    0.002
 }
 
 /// `[photos]`: where the photos are and how to read them.
@@ -164,8 +150,8 @@ pub struct Measured {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentManifest {
-    /// Drum geometry.
-    pub drum: DrumSection,
+    /// The drum (diameter and length required).
+    pub drum: DrumSpec,
     /// Photos.
     pub photos: PhotosSection,
     /// Operating point.
@@ -217,58 +203,7 @@ impl ExperimentManifest {
     }
 
     fn validate(&self) -> Result<(), ManifestError> {
-        let d = &self.drum;
-        match crate::drum::geometry::parse_configuration(&d.configuration) {
-            Some((_, 0 | 1 | 4)) => {}
-            None if d.configuration == "custom" => {}
-            _ => {
-                return Err(self.invalid(
-                    "drum.configuration",
-                    format!("{:?}", d.configuration),
-                    "give nL+mI with m internals 0, 1 or 4 (0L+0I, 10L+0I, 10L+1I, 10L+4I), \
-                     or \"custom\"",
-                ));
-            }
-        }
-        if let Some((n, _)) = crate::drum::geometry::parse_configuration(&d.configuration)
-            && n != d.lifters
-        {
-            return Err(self.invalid(
-                "drum.lifters",
-                format!("{} with configuration {:?}", d.lifters, d.configuration),
-                "give as many lifters as the configuration names (lifters = 0 for 0L)",
-            ));
-        }
-        if !(d.diameter_m > 0.0 && d.diameter_m.is_finite()) {
-            return Err(self.invalid(
-                "drum.diameter_m",
-                d.diameter_m,
-                "give the inner drum diameter in metres (> 0), e.g. 0.5",
-            ));
-        }
-        if d.lifters > 0 {
-            if !(d.radial_leg_m > 0.0 && d.radial_leg_m < d.diameter_m / 2.0) {
-                return Err(self.invalid(
-                    "drum.radial_leg_m",
-                    d.radial_leg_m,
-                    "give the radial leg in metres, > 0 and below the radius",
-                ));
-            }
-            if d.tip_leg_m <= 0.0 {
-                return Err(self.invalid(
-                    "drum.tip_leg_m",
-                    d.tip_leg_m,
-                    "give the tip leg length in metres (> 0)",
-                ));
-            }
-        }
-        if d.plate_thickness_m < 0.0 {
-            return Err(self.invalid(
-                "drum.plate_thickness_m",
-                d.plate_thickness_m,
-                "use a thickness >= 0 m",
-            ));
-        }
+        self.drum_geometry()?;
         let p = &self.photos;
         if p.files.is_empty() == p.folder.is_none() {
             return Err(self.invalid(
@@ -383,6 +318,38 @@ impl ExperimentManifest {
         Ok(())
     }
 
+    /// The manifest's drum table, its lifter phase taken from `photos.lifter1_phase_deg`
+    /// unless `[drum]` gives `lifter_phase_deg`.
+    pub fn drum_spec(&self) -> DrumSpec {
+        DrumSpec {
+            lifter_phase_deg: Some(
+                self.drum
+                    .lifter_phase_deg
+                    .unwrap_or(self.photos.lifter1_phase_deg),
+            ),
+            ..self.drum.clone()
+        }
+    }
+
+    /// The drum the photos show.
+    pub fn drum_geometry(&self) -> Result<DrumGeometry, ManifestError> {
+        let drum_err = |cause| ManifestError::Drum {
+            file: self.file.clone(),
+            cause,
+        };
+        if let Some(p) = self.drum.lifter_phase_deg
+            && p != self.photos.lifter1_phase_deg
+            && self.photos.lifter1_phase_deg != 0.0
+        {
+            return Err(drum_err(DrumSpecError::Conflict(format!(
+                "lifter_phase_deg = {p} and [photos] lifter1_phase_deg = {}: give the phase \
+                 once",
+                self.photos.lifter1_phase_deg
+            ))));
+        }
+        self.drum_spec().geometry().map_err(drum_err)
+    }
+
     fn resolve(&self, p: &Path) -> PathBuf {
         if p.is_absolute() {
             p.to_path_buf()
@@ -441,26 +408,27 @@ impl ExperimentManifest {
 
     /// Discharge options from the manifest.
     pub fn discharge_options(&self) -> Result<DischargeOptions, ManifestError> {
-        if self.drum.lifters == 0 {
+        let g = self.drum_geometry()?;
+        let Some(lifter) = g.lifters.first() else {
             return Err(self.invalid(
                 "drum.lifters",
                 0,
                 "a discharge measurement needs a drum with lifters",
             ));
-        }
+        };
         let mut o = DischargeOptions {
             photo: self.repose_options().photo,
             ..Default::default()
         };
         o.geometry = LifterGeometry {
-            drum_radius_m: self.drum.diameter_m / 2.0,
-            count: self.drum.lifters,
-            radial_leg_m: self.drum.radial_leg_m,
-            tip_leg_m: self.drum.tip_leg_m,
-            plate_thickness_m: self.drum.plate_thickness_m,
+            drum_radius_m: g.radius,
+            count: g.lifters.len(),
+            radial_leg_m: lifter.radial_leg,
+            tip_leg_m: lifter.tip_leg,
+            plate_thickness_m: g.plate_thickness,
         };
         o.speed_rpm = self.operating_point.speed_rpm;
-        o.phase_deg = self.photos.lifter1_phase_deg;
+        o.phase_deg = self.drum_spec().lifter_phase_deg.unwrap_or_default();
         Ok(o)
     }
 
@@ -501,6 +469,7 @@ mod tests {
 [drum]
 configuration = "10L+0I"
 diameter_m = 0.5
+length_m = 0.15
 lifters = 10
 radial_leg_m = 0.05
 tip_leg_m = 0.05
@@ -592,8 +561,10 @@ angle_std_deg = 2.0
         let once = "No such file or directory";
         assert_eq!(e.matches(once).count(), 1, "the cause once: {e}");
         for (from, to, field) in [
-            ("\"10L+0I\"", "\"3L+9I\"", "drum.configuration"),
-            ("lifters = 10", "lifters = 4", "drum.lifters"),
+            ("\"10L+0I\"", "\"3L+9I\"", "[drum] configuration"),
+            ("lifters = 10", "lifters = 4", "[drum] lifters = 4"),
+            ("length_m = 0.15\n", "", "[drum] length_m is missing"),
+            ("diameter_m = 0.5", "diameter = 0.5", "diameter_m"),
             ("[0.0, 0.1]", "[0.2, 0.1]", "photos.frame_times_s"),
             ("[0.0, 0.1]", "[-1.0, 0.1]", "photos.frame_times_s"),
             (

@@ -1,76 +1,18 @@
 //! Material files: particle and wall bulk properties, the size histogram, and the
-//! particle–particle and particle–wall contact coefficients (SPEC 3).
+//! particle–particle and particle–wall contact coefficients (guide 3).
 
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
-
 use super::{ConfigError, parse_toml, read_toml};
-use crate::dem::{Interaction, Material, PairTable};
 
 /// The dry beech material shipped with drumcal.
 pub const BEECH_DRY: &str = include_str!("../../calibration/materials/beech_dry.toml");
 /// The wet beech material shipped with drumcal.
 pub const BEECH_WET: &str = include_str!("../../calibration/materials/beech_wet.toml");
 
-/// Bulk properties of the particles or the wall.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BulkSpec {
-    /// Name in output and errors.
-    pub name: String,
-    /// Density, kg/m^3.
-    pub density: f64,
-    /// Young's modulus used by the simulation, Pa.
-    pub youngs_modulus: f64,
-    /// Measured Young's modulus, Pa (reference only; not used by the simulation).
-    #[serde(default)]
-    pub youngs_modulus_real: Option<f64>,
-    /// Poisson's ratio.
-    pub poisson_ratio: f64,
-    /// Diameter classes, mm (particles only).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub size_classes_mm: Vec<f64>,
-    /// Number fraction of each class (particles only); normalised to sum 1.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub size_fractions: Vec<f64>,
-}
-
-impl BulkSpec {
-    /// The engine's bulk material (simulation modulus).
-    pub fn material(&self) -> Material {
-        Material {
-            name: self.name.clone(),
-            density: self.density,
-            youngs_modulus: self.youngs_modulus,
-            poisson_ratio: self.poisson_ratio,
-        }
-    }
-}
-
-/// A material file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MaterialFile {
-    /// Name, e.g. `beech_dry`.
-    pub name: String,
-    /// Moisture content, percent.
-    #[serde(default)]
-    pub moisture_percent: f64,
-    /// Particle bulk properties and size histogram.
-    pub particle: BulkSpec,
-    /// Wall bulk properties.
-    pub wall: BulkSpec,
-    /// Particle–particle coefficients.
-    pub particle_particle: Interaction,
-    /// Particle–wall coefficients.
-    pub particle_wall: Interaction,
-}
-
-/// Index of the particle material in the pair table built by `MaterialFile::pair_table`.
-pub const PARTICLE: usize = 0;
-/// Index of the wall material.
-pub const WALL: usize = 1;
+/// The material file's fields are the drum's material: particle and wall bulk properties
+/// (`[particle]`, `[wall]`) and the two interactions. This module reads and validates them.
+pub use crate::drum::material::{Bulk as BulkSpec, DrumMaterial as MaterialFile, PARTICLE, WALL};
 
 impl MaterialFile {
     /// A shipped material: `dry`/`beech_dry` or `wet`/`beech_wet`.
@@ -162,50 +104,6 @@ impl MaterialFile {
             return Err(err("[particle] size_fractions sum to zero".into()));
         }
         Ok(())
-    }
-
-    /// The pair table: particle material at `PARTICLE`, wall at `WALL`.
-    pub fn pair_table(&self) -> PairTable {
-        PairTable::new(
-            vec![self.particle.material(), self.wall.material()],
-            &[
-                (PARTICLE, PARTICLE, self.particle_particle),
-                (PARTICLE, WALL, self.particle_wall),
-            ],
-        )
-        .expect("validated material")
-    }
-
-    /// Size classes as (diameter m, number fraction normalised to 1).
-    pub fn size_distribution(&self) -> Vec<(f64, f64)> {
-        let total: f64 = self.particle.size_fractions.iter().sum();
-        self.particle
-            .size_classes_mm
-            .iter()
-            .zip(&self.particle.size_fractions)
-            .map(|(d, f)| (d * 1e-3, f / total))
-            .collect()
-    }
-
-    /// Number-weighted mean particle volume, m^3.
-    pub fn mean_particle_volume(&self) -> f64 {
-        self.size_distribution()
-            .iter()
-            .map(|(d, f)| f * std::f64::consts::PI / 6.0 * d.powi(3))
-            .sum()
-    }
-
-    /// Diameter of the mean particle volume, m (the nominal diameter of the analyses).
-    pub fn mean_diameter(&self) -> f64 {
-        (6.0 * self.mean_particle_volume() / std::f64::consts::PI).cbrt()
-    }
-
-    /// Largest and smallest diameter, m.
-    pub fn diameter_range(&self) -> (f64, f64) {
-        let d = self.size_distribution();
-        let min = d.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
-        let max = d.iter().map(|x| x.0).fold(0.0, f64::max);
-        (min, max)
     }
 
     /// The material as TOML text (e.g. a calibrated material to use in later runs).

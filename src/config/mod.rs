@@ -1,6 +1,7 @@
 //! Input files: materials and scenarios (TOML, serde). Every error names the file, the field
 //! and the value, and says what would fix it.
 
+pub mod drum;
 pub mod experiment;
 pub mod material;
 pub mod scenario;

@@ -1,8 +1,8 @@
 //! Scenario files: one drum run (drum, material, operating point, run length, outputs).
 //!
 //! ```toml
-//! [drum]
-//! configuration = "10L+1I"      # or explicit [[drum.lifters]] / [[drum.crosses]]
+//! [drum]                        # see config::drum (default: the study's 500 x 150 mm drum)
+//! configuration = "10L+1I"
 //! [material]
 //! name = "dry"                  # dry | wet | path/to/material.toml
 //! [operating]
@@ -19,9 +19,10 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::drum::DrumSpec;
 use super::material::MaterialFile;
 use super::{ConfigError, read_toml};
-use crate::drum::geometry::{DrumGeometry, DrumSpec};
+use crate::drum::geometry::DrumGeometry;
 
 fn default_packing() -> f64 {
     0.6
@@ -41,7 +42,7 @@ pub struct MaterialRef {
     #[serde(default = "default_material")]
     pub name: String,
     /// Simulation Young's modulus for particles and walls, Pa (overrides the material file; the
-    /// stiffness study of SPEC 1.6 compares 1e7 and 1e8).
+    /// stiffness study of guide 1.6 compares 1e7 and 1e8).
     #[serde(default)]
     pub youngs_modulus: Option<f64>,
 }
@@ -65,7 +66,7 @@ pub struct OperatingSpec {
     /// Explicit particle count (instead of `fill`).
     #[serde(default)]
     pub particles: Option<usize>,
-    /// Bulk packing fraction used to turn `fill` into a count (SPEC 2: 0.6).
+    /// Bulk packing fraction used to turn `fill` into a count (guide 2: 0.6).
     #[serde(default)]
     pub packing_fraction: Option<f64>,
     /// Drum speed, rpm.
@@ -83,7 +84,7 @@ pub struct RunSpec {
     /// Run length in seconds (instead of `revolutions`).
     #[serde(default)]
     pub seconds: Option<f64>,
-    /// Time step, s (default: automatic, SPEC 1.6).
+    /// Time step, s (default: automatic, guide 1.6).
     #[serde(default)]
     pub dt: Option<f64>,
     /// Largest expected impact speed for the automatic step, m/s (default sqrt(2 g D)).
@@ -182,7 +183,7 @@ impl ScenarioFile {
     /// Validates and resolves; `file` names the scenario and `dir` resolves relative paths.
     pub fn resolve(&self, file: &str, dir: &Path) -> Result<Scenario, ConfigError> {
         let err = |m: String| ConfigError::new(file, m);
-        let geometry = DrumGeometry::from_spec(&self.drum, file)?;
+        let geometry = (self.drum.or_study_size().geometry()).map_err(|e| err(e.to_string()))?;
         let mname = &self.material.name;
         let mut material = if mname.ends_with(".toml") {
             MaterialFile::load(&dir.join(mname))?
@@ -350,7 +351,7 @@ mod tests {
     #[test]
     fn plain_drum_at_ten_percent() {
         let s = resolve("[operating]\nfill = 0.10\nrpm = 5\n[run]\nrevolutions = 1\n").unwrap();
-        // SPEC 2: about 3478 dry particles (9.9 mm nominal; the histogram shifts it a little).
+        // guide 2: about 3478 dry particles (9.9 mm nominal; the histogram shifts it a little).
         assert!(
             (s.particles as f64 - 3478.0).abs() < 100.0,
             "{}",

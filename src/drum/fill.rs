@@ -15,7 +15,7 @@ use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use super::geometry::DrumGeometry;
-use crate::config::material::{MaterialFile, PARTICLE, WALL};
+use super::material::{Bulk, DrumMaterial, PARTICLE, WALL};
 use crate::dem::{Particles, SimError, World, WorldSettings};
 
 /// Version of the filling procedure; part of the cache key, bump it when filling changes
@@ -32,10 +32,10 @@ fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
 }
 
 /// Number of particles for fill level `fill` (bulk volume over drum volume) at packing fraction
-/// `packing`: N = F V_drum phi / V_p,mean (SPEC 2).
+/// `packing`: N = F V_drum phi / V_p,mean (guide 2).
 pub fn particle_count(
     geometry: &DrumGeometry,
-    material: &MaterialFile,
+    material: &DrumMaterial,
     fill: f64,
     packing: f64,
 ) -> usize {
@@ -43,7 +43,7 @@ pub fn particle_count(
 }
 
 /// The free lattice sites of the filling, lowest first (ties in a fixed order: x, then z).
-fn lattice_sites(geometry: &DrumGeometry, material: &MaterialFile) -> Vec<Vector3<f64>> {
+fn lattice_sites(geometry: &DrumGeometry, material: &DrumMaterial) -> Vec<Vector3<f64>> {
     let (_, dmax) = material.diameter_range();
     let spacing = 1.02 * dmax;
     let clear = 0.5 * dmax * 1.01;
@@ -71,17 +71,17 @@ fn lattice_sites(geometry: &DrumGeometry, material: &MaterialFile) -> Vec<Vector
 }
 
 /// Most particles the filling can place in this drum.
-pub fn capacity(geometry: &DrumGeometry, material: &MaterialFile) -> usize {
+pub fn capacity(geometry: &DrumGeometry, material: &DrumMaterial) -> usize {
     lattice_sites(geometry, material).len()
 }
 
 /// Places `n` particles (radii from the histogram) on free lattice sites, lowest first.
 pub fn place(
     geometry: &DrumGeometry,
-    material: &MaterialFile,
+    material: &DrumMaterial,
     n: usize,
     seed: u64,
-) -> Result<Particles, String> {
+) -> Result<Particles, FillError> {
     let table = material.pair_table();
     let dist = material.size_distribution();
     let (_, dmax) = material.diameter_range();
@@ -89,11 +89,10 @@ pub fn place(
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let sites = lattice_sites(geometry, material);
     if sites.len() < n {
-        return Err(format!(
-            "{n} particles do not fit in the drum: at most {} can be placed (lower the fill \
-             level or the particle count)",
-            sites.len()
-        ));
+        return Err(FillError::DoesNotFit {
+            particles: n,
+            capacity: sites.len(),
+        });
     }
     let mut p = Particles::default();
     for site in sites.into_iter().take(n) {
@@ -131,8 +130,8 @@ pub struct SettledBed {
 struct BedKey<'a> {
     version: u32,
     geometry: &'a DrumGeometry,
-    particle: &'a crate::config::material::BulkSpec,
-    wall: &'a crate::config::material::BulkSpec,
+    particle: &'a Bulk,
+    wall: &'a Bulk,
     pp: &'a crate::dem::Interaction,
     pw: &'a crate::dem::Interaction,
     n: usize,
@@ -153,7 +152,7 @@ pub fn stable_hash(bytes: &[u8]) -> u64 {
 /// Cache key of the settled bed for these inputs.
 pub fn bed_key(
     geometry: &DrumGeometry,
-    material: &MaterialFile,
+    material: &DrumMaterial,
     n: usize,
     seed: u64,
     dt: f64,
@@ -177,7 +176,7 @@ pub fn bed_key(
 /// called with the simulated settling time so far.
 pub fn settled_bed(
     geometry: &DrumGeometry,
-    material: &MaterialFile,
+    material: &DrumMaterial,
     n: usize,
     seed: u64,
     dt: f64,
@@ -194,7 +193,7 @@ pub fn settled_bed(
     {
         return Ok(bed);
     }
-    let particles = place(geometry, material, n, seed).map_err(FillError::Fill)?;
+    let particles = place(geometry, material, n, seed)?;
     let walls = geometry.walls(WALL, 0.0);
     let gravity = Vector3::new(0.0, -9.81, 0.0);
     let mut world = World::new(
@@ -217,10 +216,7 @@ pub fn settled_bed(
             break;
         }
         if world.time > MAX_SETTLE_TIME {
-            return Err(FillError::Fill(format!(
-                "the bed did not settle within {MAX_SETTLE_TIME} s (mean kinetic energy still \
-                 above {threshold:.2e} J per particle): check the material and the time step"
-            )));
+            return Err(FillError::NotSettled { threshold });
         }
     }
     // Number the particles along a space-filling (Morton) curve of the settled bed, so that
@@ -273,7 +269,7 @@ fn morton(x: u32, y: u32, z: u32) -> u32 {
 
 impl SettledBed {
     /// The bed as particles of `material`, at rest.
-    pub fn particles(&self, material: &MaterialFile) -> Particles {
+    pub fn particles(&self, material: &DrumMaterial) -> Particles {
         let table = material.pair_table();
         let mut p = Particles::default();
         for (r, x) in self.radii.iter().zip(&self.positions) {
@@ -286,9 +282,26 @@ impl SettledBed {
 /// Errors of filling.
 #[derive(Debug, thiserror::Error)]
 pub enum FillError {
-    /// The particles do not fit or do not settle.
-    #[error("filling the drum: {0}")]
-    Fill(String),
+    /// More particles than the filling lattice has free sites.
+    #[error(
+        "filling the drum: {particles} particles do not fit in the drum: at most {capacity} can \
+         be placed (lower the fill level or the particle count)"
+    )]
+    DoesNotFit {
+        /// Particles asked for.
+        particles: usize,
+        /// Free lattice sites.
+        capacity: usize,
+    },
+    /// The bed still moves after [`MAX_SETTLE_TIME`].
+    #[error(
+        "filling the drum: the bed did not settle within {MAX_SETTLE_TIME} s (mean kinetic \
+         energy still above {threshold:.2e} J per particle): check the material and the time step"
+    )]
+    NotSettled {
+        /// The kinetic energy per particle that counts as settled, J.
+        threshold: f64,
+    },
     /// The settling simulation failed.
     #[error("settling the bed: {0}")]
     Sim(SimError),

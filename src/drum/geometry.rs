@@ -1,4 +1,4 @@
-//! Drum geometry (SPEC 2): shell, end walls, L-shaped lifters and cross-shaped internals, all
+//! Drum geometry (guide 2): shell, end walls, L-shaped lifters and cross-shaped internals, all
 //! extruded along the drum axis z and turning with the drum.
 //!
 //! Angles follow the study: 0 at 9 o'clock seen from the front, increasing clockwise. Seen from
@@ -9,30 +9,25 @@
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::ConfigError;
 use crate::dem::{Motion, Shape, Wall};
 
-fn default_diameter() -> f64 {
-    0.5
-}
-fn default_length() -> f64 {
-    0.15
-}
-fn default_thickness() -> f64 {
-    0.002
-}
-fn default_cross_phase() -> f64 {
-    18.0
-}
-fn default_arms() -> usize {
-    4
-}
+/// Inner diameter of the study's drum, m.
+pub const STUDY_DIAMETER: f64 = 0.5;
+/// Length of the study's drum, m.
+pub const STUDY_LENGTH: f64 = 0.15;
+/// Plate thickness of lifters and crosses when none is given, m (the study does not give it).
+pub const DEFAULT_PLATE_THICKNESS: f64 = 0.002;
+/// Phase of the crosses after lifter 1 when none is given, degrees (not given by the study:
+/// midway between two of ten lifters).
+pub const DEFAULT_CROSS_PHASE: f64 = 18.0;
+/// Leg length of a named configuration's lifters as a fraction of the radius (50 mm in the
+/// 500 mm drum).
+pub const LIFTER_LEG_OF_RADIUS: f64 = 0.2;
 
 /// One L-shaped lifter: a radial leg from the shell inwards, then a tip leg perpendicular to it
 /// pointing in the direction of rotation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LifterSpec {
+pub struct Lifter {
     /// Mounting angle of the radial leg at t = 0, degrees (study convention).
     pub angle_deg: f64,
     /// Radial leg length from the shell inwards, m.
@@ -43,8 +38,7 @@ pub struct LifterSpec {
 
 /// One cross-shaped internal: `arms` arms of equal length from its centre.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CrossSpec {
+pub struct Cross {
     /// Centre x at t = 0, m.
     pub x: f64,
     /// Centre y at t = 0, m.
@@ -54,55 +48,107 @@ pub struct CrossSpec {
     /// Angle of the first arm, degrees (study convention).
     pub orientation_deg: f64,
     /// Number of arms, evenly spaced (4 for a cross).
-    #[serde(default = "default_arms")]
     pub arms: usize,
 }
 
-/// The `[drum]` table of a scenario: a named configuration and/or explicit internals.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DrumSpec {
-    /// `0L+0I`, `10L+0I`, `10L+1I`, `10L+4I` (or `nL+mI` with m in 0, 1, 4); explicit
-    /// `lifters`/`crosses` replace what the name gives.
-    #[serde(default)]
-    pub configuration: Option<String>,
-    /// Inner diameter, m.
-    #[serde(default = "default_diameter")]
-    pub diameter: f64,
-    /// Length along the axis, m.
-    #[serde(default = "default_length")]
-    pub length: f64,
-    /// Thickness of lifter and cross plates, m (not given by the study; 2 mm).
-    #[serde(default = "default_thickness")]
-    pub plate_thickness: f64,
-    /// Angle of lifter 1 at t = 0, degrees.
-    #[serde(default)]
-    pub lifter_phase_deg: f64,
-    /// Angular phase of the crosses relative to lifter 1, degrees (not given by the study:
-    /// 18 = midway between two lifters when there are 10).
-    #[serde(default = "default_cross_phase")]
-    pub cross_phase_deg: f64,
-    /// Explicit lifters (replace those of the configuration).
-    #[serde(default)]
-    pub lifters: Option<Vec<LifterSpec>>,
-    /// Explicit crosses (replace those of the configuration).
-    #[serde(default)]
-    pub crosses: Option<Vec<CrossSpec>>,
+/// An impossible drum; the message names the `[drum]` key (as the input files spell it).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GeometryError {
+    /// A size that must be positive (or >= 0) is not.
+    #[error("[drum] {key} = {value} m must be {rule} and finite")]
+    Size {
+        /// The key, e.g. `diameter_m`.
+        key: &'static str,
+        /// The value.
+        value: f64,
+        /// `positive` or `>= 0`.
+        rule: &'static str,
+    },
+    /// A configuration name that is not `nL+mI` with a known layout of internals.
+    #[error("[drum] configuration = \"{name}\": {why}")]
+    Configuration {
+        /// The name given.
+        name: String,
+        /// What is wrong and the fix.
+        why: String,
+    },
+    /// A lifter or cross that does not fit, or internals that overlap.
+    #[error("[drum] {0}")]
+    Internals(String),
 }
 
-impl Default for DrumSpec {
-    fn default() -> Self {
-        DrumSpec {
-            configuration: Some("0L+0I".into()),
-            diameter: default_diameter(),
-            length: default_length(),
-            plate_thickness: default_thickness(),
-            lifter_phase_deg: 0.0,
-            cross_phase_deg: default_cross_phase(),
-            lifters: None,
-            crosses: None,
-        }
+/// Lifters and internals of a configuration name `nL+mI`, if it is of that form.
+pub fn parse_configuration(name: &str) -> Option<(usize, usize)> {
+    let (l, i) = name.split_once('+')?;
+    let l = l.strip_suffix('L')?.parse().ok()?;
+    let i = i.strip_suffix('I')?.parse().ok()?;
+    Some((l, i))
+}
+
+/// `count` lifters evenly spaced from `phase_deg`, with legs `radial_leg` and `tip_leg` m.
+pub fn even_lifters(count: usize, phase_deg: f64, radial_leg: f64, tip_leg: f64) -> Vec<Lifter> {
+    (0..count)
+        .map(|k| Lifter {
+            angle_deg: phase_deg + 360.0 * k as f64 / count as f64,
+            radial_leg,
+            tip_leg,
+        })
+        .collect()
+}
+
+/// The crosses of the study's layouts of `count` internals (0, 1 or 4) in a drum of `radius`,
+/// the first arm at `phase_deg`; `None` for another count.
+pub fn study_crosses(count: usize, radius: f64, phase_deg: f64) -> Option<Vec<Cross>> {
+    match count {
+        0 => Some(vec![]),
+        1 => Some(vec![Cross {
+            x: 0.0,
+            y: 0.0,
+            arm_length: 0.6 * radius, // 150 mm
+            orientation_deg: phase_deg,
+            arms: 4,
+        }]),
+        4 => Some(
+            (0..4)
+                .map(|k| {
+                    let a = phase_deg + 90.0 * k as f64;
+                    let c = polar(a, 0.48 * radius); // 120 mm
+                    Cross {
+                        x: c.x,
+                        y: c.y,
+                        arm_length: 0.28 * radius, // 70 mm
+                        orientation_deg: a,
+                        arms: 4,
+                    }
+                })
+                .collect(),
+        ),
+        _ => None,
     }
+}
+
+/// Lifters and crosses of configuration `name` (`nL+mI`) in a drum of `radius` m.
+pub fn study_layout(
+    name: &str,
+    radius: f64,
+    lifter_phase_deg: f64,
+    cross_phase_deg: f64,
+) -> Result<(Vec<Lifter>, Vec<Cross>), GeometryError> {
+    let bad = |why: String| GeometryError::Configuration {
+        name: name.into(),
+        why,
+    };
+    let (nl, ni) = parse_configuration(name)
+        .ok_or_else(|| bad("not of the form nL+mI: use 0L+0I, 10L+0I, 10L+1I or 10L+4I".into()))?;
+    let leg = LIFTER_LEG_OF_RADIUS * radius;
+    let lifters = even_lifters(nl, lifter_phase_deg, leg, leg);
+    let crosses =
+        study_crosses(ni, radius, lifter_phase_deg + cross_phase_deg).ok_or_else(|| {
+            bad(format!(
+                "{ni} internals is not a known layout (0, 1 or 4); list them under [[drum.crosses]]"
+            ))
+        })?;
+    Ok((lifters, crosses))
 }
 
 /// A validated drum.
@@ -117,9 +163,9 @@ pub struct DrumGeometry {
     /// Plate thickness, m.
     pub plate_thickness: f64,
     /// Lifters.
-    pub lifters: Vec<LifterSpec>,
+    pub lifters: Vec<Lifter>,
     /// Crosses.
-    pub crosses: Vec<CrossSpec>,
+    pub crosses: Vec<Cross>,
 }
 
 /// A plate polyline in the cross-section, m, with its thickness.
@@ -131,14 +177,6 @@ pub struct PlateLine {
     pub points: Vec<Vector2<f64>>,
     /// Which internal it belongs to (plates of one cross may meet).
     pub group: usize,
-}
-
-/// Lifters and internals of a configuration name `nL+mI`, if it is of that form.
-pub(crate) fn parse_configuration(name: &str) -> Option<(usize, usize)> {
-    let (l, i) = name.split_once('+')?;
-    let l = l.strip_suffix('L')?.parse().ok()?;
-    let i = i.strip_suffix('I')?.parse().ok()?;
-    Some((l, i))
 }
 
 fn polar(angle_deg: f64, r: f64) -> Vector2<f64> {
@@ -153,7 +191,11 @@ fn segment_distance(a0: Vector2<f64>, a1: Vector2<f64>, b0: Vector2<f64>, b1: Ve
     };
     let (d1, d2) = (cross(a0, a1, b0), cross(a0, a1, b1));
     let (d3, d4) = (cross(b0, b1, a0), cross(b0, b1, a1));
-    if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+    // Rounding leaves collinear segments (opposite lifters at an oblique phase) with tiny
+    // crossed signs: below this they count as collinear and the distances decide.
+    let eps = 1e-9 * ((a1 - a0).norm() + (b1 - b0).norm()).powi(2);
+    let crossed = |p: f64, q: f64| p.abs() > eps && q.abs() > eps && p * q < 0.0;
+    if crossed(d1, d2) && crossed(d3, d4) {
         return 0.0;
     }
     let point_seg = |p: Vector2<f64>, s0: Vector2<f64>, s1: Vector2<f64>| {
@@ -168,113 +210,81 @@ fn segment_distance(a0: Vector2<f64>, a1: Vector2<f64>, b0: Vector2<f64>, b1: Ve
 }
 
 impl DrumGeometry {
-    /// Expands and validates a drum table; `file` names the scenario in errors.
-    pub fn from_spec(spec: &DrumSpec, file: &str) -> Result<Self, ConfigError> {
-        let err = |m: String| ConfigError::new(file, m);
-        if !(spec.diameter.is_finite() && spec.diameter > 0.0) {
-            return Err(err(format!(
-                "[drum] diameter = {} m must be positive and finite",
-                spec.diameter
-            )));
-        }
-        if !(spec.length.is_finite() && spec.length > 0.0) {
-            return Err(err(format!(
-                "[drum] length = {} m must be positive and finite",
-                spec.length
-            )));
-        }
-        if !(spec.plate_thickness.is_finite() && spec.plate_thickness >= 0.0) {
-            return Err(err(format!(
-                "[drum] plate_thickness = {} m must be >= 0 and finite",
-                spec.plate_thickness
-            )));
-        }
-        let radius = spec.diameter / 2.0;
-        let (mut lifters, mut crosses, mut name) = (Vec::new(), Vec::new(), "custom".to_string());
-        if let Some(c) = &spec.configuration {
-            let (nl, ni) = parse_configuration(c).ok_or_else(|| {
-                err(format!(
-                    "[drum] configuration = \"{c}\" is not of the form nL+mI: use 0L+0I, \
-                     10L+0I, 10L+1I or 10L+4I"
-                ))
-            })?;
-            name = c.clone();
-            let leg = 0.2 * radius; // 50 mm in the 500 mm drum
-            lifters = (0..nl)
-                .map(|k| LifterSpec {
-                    angle_deg: spec.lifter_phase_deg + 360.0 * k as f64 / nl as f64,
-                    radial_leg: leg,
-                    tip_leg: leg,
-                })
-                .collect();
-            let phase = spec.lifter_phase_deg + spec.cross_phase_deg;
-            crosses = match ni {
-                0 => vec![],
-                1 => vec![CrossSpec {
-                    x: 0.0,
-                    y: 0.0,
-                    arm_length: 0.6 * radius, // 150 mm
-                    orientation_deg: phase,
-                    arms: 4,
-                }],
-                4 => (0..4)
-                    .map(|k| {
-                        let a = phase + 90.0 * k as f64;
-                        let c = polar(a, 0.48 * radius); // 120 mm
-                        CrossSpec {
-                            x: c.x,
-                            y: c.y,
-                            arm_length: 0.28 * radius, // 70 mm
-                            orientation_deg: a,
-                            arms: 4,
-                        }
-                    })
-                    .collect(),
-                other => {
-                    return Err(err(format!(
-                        "[drum] configuration = \"{c}\": {other} internals is not a known \
-                         layout (0, 1 or 4); list them under [[drum.crosses]]"
-                    )));
-                }
-            };
-        }
-        if let Some(l) = &spec.lifters {
-            lifters = l.clone();
-            name = "custom".into();
-        }
-        if let Some(c) = &spec.crosses {
-            crosses = c.clone();
-            name = "custom".into();
-        }
+    /// A validated drum of `radius` and `length` m with these internals.
+    pub fn new(
+        name: impl Into<String>,
+        radius: f64,
+        length: f64,
+        plate_thickness: f64,
+        lifters: Vec<Lifter>,
+        crosses: Vec<Cross>,
+    ) -> Result<Self, GeometryError> {
+        let size = |key, value: f64, positive: bool| {
+            let ok = value.is_finite() && if positive { value > 0.0 } else { value >= 0.0 };
+            match ok {
+                true => Ok(()),
+                false => Err(GeometryError::Size {
+                    key,
+                    value,
+                    rule: if positive { "positive" } else { ">= 0" },
+                }),
+            }
+        };
+        size("diameter_m", 2.0 * radius, true)?;
+        size("length_m", length, true)?;
+        size("plate_thickness_m", plate_thickness, false)?;
         let g = DrumGeometry {
-            name,
+            name: name.into(),
             radius,
-            length: spec.length,
-            plate_thickness: spec.plate_thickness,
+            length,
+            plate_thickness,
             lifters,
             crosses,
         };
-        g.validate(file)?;
+        g.validate()?;
         Ok(g)
     }
 
-    /// One of the named configurations in the 500 mm x 150 mm drum.
-    pub fn named(configuration: &str) -> Result<Self, ConfigError> {
-        let spec = DrumSpec {
-            configuration: Some(configuration.into()),
-            ..DrumSpec::default()
-        };
-        Self::from_spec(&spec, "<command line>")
+    /// A named configuration `nL+mI` (internals 0, 1 or 4, as the study's drums) in a drum of
+    /// `diameter` x `length` m: lifters with legs 0.2 of the radius from `lifter_phase_deg`,
+    /// crosses at `cross_phase_deg` after lifter 1, plates of the default thickness.
+    pub fn configuration(
+        name: &str,
+        diameter: f64,
+        length: f64,
+        lifter_phase_deg: f64,
+        cross_phase_deg: f64,
+    ) -> Result<Self, GeometryError> {
+        let radius = 0.5 * diameter;
+        let (lifters, crosses) = study_layout(name, radius, lifter_phase_deg, cross_phase_deg)?;
+        Self::new(
+            name,
+            radius,
+            length,
+            DEFAULT_PLATE_THICKNESS,
+            lifters,
+            crosses,
+        )
     }
 
-    fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let err = |m: String| ConfigError::new(file, m);
+    /// One of the named configurations in the study's 500 mm x 150 mm drum.
+    pub fn named(configuration: &str) -> Result<Self, GeometryError> {
+        Self::configuration(
+            configuration,
+            STUDY_DIAMETER,
+            STUDY_LENGTH,
+            0.0,
+            DEFAULT_CROSS_PHASE,
+        )
+    }
+
+    fn validate(&self) -> Result<(), GeometryError> {
+        let err = GeometryError::Internals;
         let half = 0.5 * self.plate_thickness;
         for (k, l) in self.lifters.iter().enumerate() {
             if !(l.radial_leg > 0.0 && l.radial_leg < self.radius - half) {
                 return Err(err(format!(
-                    "[drum] lifter {}: radial_leg = {} m must lie between 0 and the drum radius \
-                     {} m",
+                    "lifter {}: radial_leg_m = {} must lie between 0 and the drum radius {} m",
                     k + 1,
                     l.radial_leg,
                     self.radius
@@ -282,7 +292,7 @@ impl DrumGeometry {
             }
             if l.tip_leg.is_nan() || l.tip_leg < 0.0 {
                 return Err(err(format!(
-                    "[drum] lifter {}: tip_leg = {} m must be >= 0",
+                    "lifter {}: tip_leg_m = {} must be >= 0",
                     k + 1,
                     l.tip_leg
                 )));
@@ -291,7 +301,7 @@ impl DrumGeometry {
         for (k, c) in self.crosses.iter().enumerate() {
             if c.arms == 0 || c.arm_length.is_nan() || c.arm_length <= 0.0 {
                 return Err(err(format!(
-                    "[drum] cross {}: needs arms >= 1 and arm_length > 0 (got {} arms of {} m)",
+                    "cross {}: needs arms >= 1 and arm_length_m > 0 (got {} arms of {} m)",
                     k + 1,
                     c.arms,
                     c.arm_length
@@ -307,7 +317,7 @@ impl DrumGeometry {
                 .find(|q| q.norm() + half > self.radius)
             {
                 return Err(err(format!(
-                    "[drum] {} reaches radius {:.4} m, outside the drum (radius {} m): shorten it",
+                    "{} reaches radius {:.4} m, outside the drum (radius {} m): shorten it",
                     p.name,
                     q.norm(),
                     self.radius
@@ -324,8 +334,8 @@ impl DrumGeometry {
                     for sb in pb.points.windows(2) {
                         if segment_distance(sa[0], sa[1], sb[0], sb[1]) < self.plate_thickness {
                             return Err(err(format!(
-                                "[drum] {} and {} overlap: change their angles, sizes or the \
-                                 cross phase",
+                                "{} and {} overlap: change their angles, sizes or the cross \
+                                 phase",
                                 pa.name, pb.name
                             )));
                         }
@@ -489,54 +499,50 @@ mod tests {
     }
 
     #[test]
-    fn impossible_geometry_is_an_error_naming_the_field() {
-        let spec = DrumSpec {
-            lifters: Some(vec![LifterSpec {
-                angle_deg: 0.0,
-                radial_leg: 0.3,
-                tip_leg: 0.05,
-            }]),
-            ..DrumSpec::default()
+    fn impossible_geometry_is_an_error_naming_the_key() {
+        let lifter = Lifter {
+            angle_deg: 0.0,
+            radial_leg: 0.3,
+            tip_leg: 0.05,
         };
-        let e = DrumGeometry::from_spec(&spec, "s.toml")
+        let e = DrumGeometry::new("x", 0.25, 0.15, 0.002, vec![lifter], vec![])
             .unwrap_err()
             .to_string();
-        assert!(
-            e.contains("s.toml") && e.contains("radial_leg = 0.3"),
-            "{e}"
-        );
-        let spec = DrumSpec {
-            crosses: Some(vec![
-                CrossSpec {
-                    x: 0.0,
-                    y: 0.0,
-                    arm_length: 0.1,
-                    orientation_deg: 0.0,
-                    arms: 4,
-                },
-                CrossSpec {
-                    x: 0.05,
-                    y: 0.0,
-                    arm_length: 0.1,
-                    orientation_deg: 45.0,
-                    arms: 4,
-                },
-            ]),
-            ..DrumSpec::default()
+        assert!(e.contains("radial_leg_m = 0.3"), "{e}");
+        let cross = |x, o| Cross {
+            x,
+            y: 0.0,
+            arm_length: 0.1,
+            orientation_deg: o,
+            arms: 4,
         };
-        let e = DrumGeometry::from_spec(&spec, "s.toml")
-            .unwrap_err()
-            .to_string();
+        let e = DrumGeometry::new(
+            "x",
+            0.25,
+            0.15,
+            0.002,
+            vec![],
+            vec![cross(0.0, 0.0), cross(0.05, 45.0)],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("overlap"), "{e}");
-        let spec = DrumSpec {
-            diameter: -0.5,
-            ..DrumSpec::default()
-        };
-        assert!(
-            DrumGeometry::from_spec(&spec, "s.toml")
-                .unwrap_err()
-                .to_string()
-                .contains("diameter = -0.5")
+        let e = DrumGeometry::configuration("0L+0I", -0.5, 0.15, 0.0, 18.0).unwrap_err();
+        assert!(e.to_string().contains("diameter_m = -0.5"), "{e}");
+        let e = DrumGeometry::configuration("0L+0I", 0.5, 0.0, 0.0, 18.0).unwrap_err();
+        assert!(e.to_string().contains("length_m = 0"), "{e}");
+    }
+
+    #[test]
+    fn opposite_lifters_at_an_oblique_phase_do_not_overlap() {
+        for phase in [12.0, 33.3, 47.0] {
+            let g = DrumGeometry::configuration("10L+0I", 0.5, 0.15, phase, 18.0);
+            assert!(g.is_ok(), "phase {phase}: {g:?}");
+        }
+        let a = |x: f64, y: f64| Vector2::new(x, y);
+        assert_eq!(
+            segment_distance(a(-1.0, 0.0), a(1.0, 0.0), a(0.0, -1.0), a(0.0, 1.0)),
+            0.0
         );
     }
 

@@ -2,25 +2,26 @@
 
 pub mod fill;
 pub mod geometry;
+pub mod material;
 pub mod measure;
 pub mod outputs;
 pub mod run;
 
 use nalgebra::Vector3;
 
-use crate::config::material::{MaterialFile, WALL};
 use crate::dem::timestep;
 use crate::dem::{PairParams, SimError, World, WorldSettings};
 use geometry::DrumGeometry;
+use material::{DrumMaterial, WALL};
 
 /// Gravity, m/s^2 (along -y).
 pub const GRAVITY: f64 = 9.81;
 
-/// The automatic time step for a drum (SPEC 1.6): min(0.2 T_R, t_c(v_max)/20) with the smallest
+/// The automatic time step for a drum (guide 1.6): min(0.2 T_R, t_c(v_max)/20) with the smallest
 /// particle and `max_impact_speed` (default sqrt(2 g D), a fall across the drum).
 pub fn auto_dt(
     geometry: &DrumGeometry,
-    material: &MaterialFile,
+    material: &DrumMaterial,
     max_impact_speed: Option<f64>,
 ) -> f64 {
     let (dmin, _) = material.diameter_range();
@@ -40,7 +41,7 @@ pub fn angular_velocity(rpm: f64) -> f64 {
 /// A world of the drum turning at `rpm`, starting from the bed `bed`.
 pub fn drum_world(
     geometry: &DrumGeometry,
-    material: &MaterialFile,
+    material: &DrumMaterial,
     bed: &fill::SettledBed,
     rpm: f64,
     dt: f64,
@@ -51,7 +52,7 @@ pub fn drum_world(
 /// The same with the engine's tunables given (`WorldSettings`).
 pub fn drum_world_with(
     geometry: &DrumGeometry,
-    material: &MaterialFile,
+    material: &DrumMaterial,
     bed: &fill::SettledBed,
     rpm: f64,
     dt: f64,

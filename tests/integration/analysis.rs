@@ -8,10 +8,10 @@ fn simulate_then_analyze_gives_the_documented_json_and_files() {
     // 120 particles in a small flighted drum at 40 rpm (1.5 s per revolution), 2.1 revolutions.
     let (out, code, stderr) = simulate_in(
         dir.path(),
-        "[drum]\nconfiguration = \"4L+0I\"\ndiameter = 0.2\nlength = 0.04\nlifters = [\
-         {angle_deg = 0.0, radial_leg = 0.025, tip_leg = 0.02}, {angle_deg = 90.0, radial_leg = \
-         0.025, tip_leg = 0.02}, {angle_deg = 180.0, radial_leg = 0.025, tip_leg = 0.02}, \
-         {angle_deg = 270.0, radial_leg = 0.025, tip_leg = 0.02}]\n[operating]\nparticles = 120\n\
+        "[drum]\nconfiguration = \"4L+0I\"\ndiameter_m = 0.2\nlength_m = 0.04\nlifters = [\
+         {angle_deg = 0.0, radial_leg_m = 0.025, tip_leg_m = 0.02}, {angle_deg = 90.0, radial_leg_m = \
+         0.025, tip_leg_m = 0.02}, {angle_deg = 180.0, radial_leg_m = 0.025, tip_leg_m = 0.02}, \
+         {angle_deg = 270.0, radial_leg_m = 0.025, tip_leg_m = 0.02}]\n[operating]\nparticles = 120\n\
          rpm = 40.0\n[run]\nrevolutions = 2.1\n[output]\nsnapshot_interval = 0.0\n\
          frame_interval = 0.0\ntimeseries_interval = 0.05\nframe_size = 400\n",
     );

@@ -25,7 +25,7 @@ fn calibrate(root: &Path, files: &[&str], extra: &[&str]) -> (i32, String, Strin
 }
 
 /// A small plain drum (150 mm, 40 mm long) and short runs.
-const DRUM: &str = "drum = { configuration = \"0L+0I\", diameter = 0.15, length = 0.04 }";
+const DRUM: &str = "drum = { configuration = \"0L+0I\", diameter_m = 0.15, length_m = 0.04 }";
 const SIM: &str = "[simulation]\nwarmup_s = 0.6\nmeasure_s = 1.0\nframe_interval_s = 0.1\n\
                    frame_size = 300\nseed = 3\n";
 
@@ -364,7 +364,7 @@ fn a_point_that_cannot_be_measured_is_penalized_and_logged_and_only_failures_fit
     std::fs::write(
         &p,
         "name = \"pen\"\nmaterial = \"dry\"\n[[experiment]]\nkind = \"discharge\"\ndrum = { \
-         configuration = \"4L+0I\", diameter = 0.15, length = 0.04 }\nparticles = 60\nrpm = \
+         configuration = \"4L+0I\", diameter_m = 0.15, length_m = 0.04 }\nparticles = 60\nrpm = \
          12.0\nmeasured = { mean_deg = 120.0 }\nwarmup_s = 0.05\nmeasure_s = 0.1\n\
          frame_interval_s = 0.05\n[parameters]\nsliding_friction_pw = { min = 0.2, max = 0.7 }\n\
          [solver]\nevaluations = 3\nsensitivity = false\npenalty_deg = 90.0\n[simulation]\n\

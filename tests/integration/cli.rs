@@ -202,7 +202,7 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
     let scen = dir.path().join("small.toml");
     std::fs::write(
         &scen,
-        "[drum]\nconfiguration = \"4L+0I\"\ndiameter = 0.12\nlength = 0.03\n\
+        "[drum]\nconfiguration = \"4L+0I\"\ndiameter_m = 0.12\nlength_m = 0.03\n\
          [operating]\nparticles = 40\nrpm = 30\n[run]\nseconds = 0.3\n\
          [output]\nsnapshot_interval = 0.1\nframe_interval = 0.1\ntimeseries_interval = 0.01\nframe_size = 64\n",
     )
@@ -514,7 +514,7 @@ fn measure_takes_the_drum_circle_from_rendered_frames() {
     let dir = tempfile::tempdir().unwrap();
     let (out, code, stderr) = simulate_in(
         dir.path(),
-        "[drum]\nconfiguration = \"0L+0I\"\ndiameter = 0.2\nlength = 0.04\n\
+        "[drum]\nconfiguration = \"0L+0I\"\ndiameter_m = 0.2\nlength_m = 0.04\n\
          [operating]\nparticles = 300\nrpm = 20\n[run]\nseconds = 0.6\n\
          [output]\nsnapshot_interval = 0.0\nframe_interval = 0.3\nframe_size = 300\n",
     );

@@ -98,15 +98,7 @@ fn plain_drum_settles_packs_and_rolls() {
 
 #[test]
 fn cached_bed_is_reused_and_keyed_by_inputs() {
-    let g = DrumGeometry::from_spec(
-        &drumcal::drum::geometry::DrumSpec {
-            diameter: 0.12,
-            length: 0.04,
-            ..Default::default()
-        },
-        "test",
-    )
-    .unwrap();
+    let g = DrumGeometry::configuration("0L+0I", 0.12, 0.04, 0.0, 18.0).unwrap();
     let m = MaterialFile::builtin("dry").unwrap();
     let dt = auto_dt(&g, &m, None);
     let dir = tempfile::tempdir().unwrap();
@@ -125,7 +117,7 @@ fn cached_bed_is_reused_and_keyed_by_inputs() {
     );
     // Too many particles is an error that says how many fit.
     let e = fill::place(&g, &m, 100_000, 1).unwrap_err();
-    assert!(e.contains("at most"), "{e}");
+    assert!(e.to_string().contains("at most"), "{e}");
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! `drumcal analyze RUN_DIR [--json]`: trajectories, central-zone residence time and bulk
-//! porosity of a finished `simulate` run (SPEC 5).
+//! porosity of a finished `simulate` run (guide 5).
 
 use std::path::PathBuf;
 
@@ -7,7 +7,7 @@ use clap::Args;
 
 use super::CliError;
 use crate::analysis::ZoneRule;
-use crate::analysis::run::{AnalyzeOptions, analyze_run};
+use crate::analysis::run::{AnalysisSummary, AnalyzeOptions, analyze_run};
 
 /// Arguments of `analyze`.
 #[derive(Debug, Args)]
@@ -34,7 +34,7 @@ pub fn run_command(args: AnalyzeArgs) -> Result<(), CliError> {
         )));
     }
     // (A folder without samples gets read_samples' own message.)
-    if args.run.join("samples.json").exists() && !super::simulate::finished(&args.run) {
+    if args.run.join("samples.json").exists() && !crate::drum::session::finished(&args.run) {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "{}: not a finished run (its summary.json is missing, says it failed or is \
              incomplete); finish it first (`drumcal simulate ... --out {} --resume`)",
@@ -53,14 +53,19 @@ pub fn run_command(args: AnalyzeArgs) -> Result<(), CliError> {
     if args.json {
         println!("{}", serde_json::to_string(&summary).expect("serialisable"));
     } else {
-        eprintln!(
-            "tau_N {:.3}, sigma {:.3}, sigma/tau_N {:.3}, time-averaged porosity (2nd \
-             revolution) {:.3}",
-            summary.tau_n, summary.sigma, summary.sigma_over_tau_n, summary.porosity_mean
-        );
-        for f in files {
-            eprintln!("  wrote {}", f.display());
-        }
+        print_summary(&summary, &files);
     }
     Ok(())
+}
+
+/// The analysis in a line, and the files written, on stderr.
+pub fn print_summary(summary: &AnalysisSummary, files: &[PathBuf]) {
+    eprintln!(
+        "tau_N {:.3}, sigma {:.3}, sigma/tau_N {:.3}, time-averaged porosity (2nd revolution) \
+         {:.3}",
+        summary.tau_n, summary.sigma, summary.sigma_over_tau_n, summary.porosity_mean
+    );
+    for f in files {
+        eprintln!("  wrote {}", f.display());
+    }
 }

@@ -32,10 +32,10 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value = "plain")]
     pub case: Case,
     /// Wall-clock seconds to measure (after a warm-up of 1 s).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub seconds: f64,
     /// Time step, s (default automatic), e.g. to compare codes at one dt.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]

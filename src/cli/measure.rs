@@ -65,13 +65,13 @@ pub struct DischargeArgs {
     #[command(flatten)]
     pub photo: PhotoArgs,
     /// Drum speed, rpm (overrides the manifest).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub rpm: Option<f64>,
     /// Angle of lifter 1 at t = 0, degrees (overrides the manifest).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub phase_deg: Option<f64>,
     /// Frame rate, Hz: frame i at i / rate (overrides the manifest).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub frame_rate: Option<f64>,
     /// Drum configuration nL+mI, e.g. 10L+0I: n lifters evenly spaced with legs of 0.2 of
     /// the radius, as the study's drums (required without a manifest; overrides it).
@@ -79,7 +79,7 @@ pub struct DischargeArgs {
     pub configuration: Option<String>,
     /// Inner drum diameter, m, with --configuration (default: the manifest's, else 0.5, the
     /// study's drum).
-    #[arg(long, requires = "configuration")]
+    #[arg(long, requires = "configuration", allow_negative_numbers = true)]
     pub diameter: Option<f64>,
 }
 

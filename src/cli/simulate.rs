@@ -9,11 +9,12 @@ use serde::Serialize;
 
 use super::CliError;
 use crate::analysis::record::{SampleHeader, SampleWriter, drum_info};
+use crate::analysis::run::ANALYSIS_FILES;
 use crate::config::ConfigError;
-use crate::config::scenario::{Scenario, ScenarioFile};
+use crate::config::scenario::{Overrides, Scenario};
 use crate::drum::outputs::{Frames, VtkSnapshots};
 use crate::drum::run::{Checkpointing, Observer, RunCheckpoint, RunReport, TimeSeries, run};
-use crate::drum::{drum_world, fill};
+use crate::drum::{drum_world, fill, session};
 use crate::render::FrontView;
 
 /// Common scenario fields that flags can set or override.
@@ -26,67 +27,45 @@ pub struct ScenarioFlags {
     #[arg(long)]
     pub material: Option<String>,
     /// Fill level (bulk volume / drum volume, e.g. 0.10).
-    #[arg(long, conflicts_with = "particles")]
+    #[arg(long, conflicts_with = "particles", allow_negative_numbers = true)]
     pub fill: Option<f64>,
     /// Explicit particle count.
     #[arg(long)]
     pub particles: Option<usize>,
     /// Drum speed, rpm.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub rpm: Option<f64>,
     /// Run length in revolutions.
-    #[arg(long, conflicts_with = "seconds")]
+    #[arg(long, conflicts_with = "seconds", allow_negative_numbers = true)]
     pub revolutions: Option<f64>,
     /// Run length in seconds.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub seconds: Option<f64>,
     /// Filling seed.
     #[arg(long)]
     pub seed: Option<u64>,
     /// Time step, s (default automatic).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
     /// Simulation Young's modulus of particles and walls, Pa (default: the material's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub youngs_modulus: Option<f64>,
 }
 
 impl ScenarioFlags {
-    /// Applies the flags on top of a scenario file.
-    pub fn apply(&self, f: &mut ScenarioFile) {
-        if let Some(d) = &self.drum {
-            f.drum = crate::config::drum::DrumSpec::named(d).over(&f.drum);
-        }
-        if let Some(m) = &self.material {
-            f.material.name = m.clone();
-        }
-        if let Some(x) = self.fill {
-            f.operating.fill = Some(x);
-            f.operating.particles = None;
-        }
-        if let Some(n) = self.particles {
-            f.operating.particles = Some(n);
-            f.operating.fill = None;
-        }
-        if let Some(r) = self.rpm {
-            f.operating.rpm = Some(r);
-        }
-        if let Some(r) = self.revolutions {
-            f.run.revolutions = Some(r);
-            f.run.seconds = None;
-        }
-        if let Some(s) = self.seconds {
-            f.run.seconds = Some(s);
-            f.run.revolutions = None;
-        }
-        if let Some(s) = self.seed {
-            f.run.seed = Some(s);
-        }
-        if let Some(dt) = self.dt {
-            f.run.dt = Some(dt);
-        }
-        if let Some(e) = self.youngs_modulus {
-            f.material.youngs_modulus = Some(e);
+    /// The flags as the library's scenario overrides.
+    pub fn overrides(&self) -> Overrides {
+        Overrides {
+            drum: self.drum.clone(),
+            material: self.material.clone(),
+            fill: self.fill,
+            particles: self.particles,
+            rpm: self.rpm,
+            revolutions: self.revolutions,
+            seconds: self.seconds,
+            seed: self.seed,
+            dt: self.dt,
+            youngs_modulus: self.youngs_modulus,
         }
     }
 }
@@ -107,14 +86,14 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub resume: bool,
     /// Simulated seconds between checkpoints.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub checkpoint_interval: f64,
     /// Run `analyze` on the finished run (needs particle samples).
     #[arg(long)]
     pub analyze: bool,
     /// Wall seconds between progress lines when stderr is not a terminal (a log file, a
     /// batch job), where the progress bar is not drawn.
-    #[arg(long, default_value_t = PROGRESS_INTERVAL_S)]
+    #[arg(long, default_value_t = PROGRESS_INTERVAL_S, allow_negative_numbers = true)]
     pub progress_interval: f64,
     /// Scenario overrides.
     #[command(flatten)]
@@ -123,20 +102,7 @@ pub struct SimulateArgs {
 
 /// Loads the scenario file (if any), applies the flags and validates.
 pub fn scenario(path: Option<&Path>, flags: &ScenarioFlags) -> Result<Scenario, ConfigError> {
-    let (mut file, name, dir) = match path {
-        Some(p) => (
-            ScenarioFile::load(p)?,
-            p.display().to_string(),
-            p.parent().map(Path::to_path_buf).unwrap_or_default(),
-        ),
-        None => (
-            ScenarioFile::default(),
-            "<command line>".to_string(),
-            PathBuf::from("."),
-        ),
-    };
-    flags.apply(&mut file);
-    file.resolve(&name, &dir)
+    Scenario::load(path, &flags.overrides())
 }
 
 #[derive(Serialize)]
@@ -247,91 +213,10 @@ pub fn settled_logging(
 
 /// `analyze` on the run in `out`, with its defaults.
 fn analyze_run(out: &Path) -> Result<(), CliError> {
-    super::analyze::run_command(super::analyze::AnalyzeArgs {
-        run: out.to_path_buf(),
-        json: false,
-        seed: 1,
-        threshold: crate::analysis::ZoneRule::default().threshold,
-    })
-}
-
-/// `out/summary.json`, if readable.
-fn summary_of(out: &Path) -> Option<serde_json::Value> {
-    std::fs::read(out.join("summary.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-}
-
-/// Whether `out/summary.json` is that of a finished run of the inputs `key`.
-fn completed(out: &Path, key: &str) -> bool {
-    summary_of(out)
-        .is_some_and(|v| v["run_key"] == key && v["error"].is_null() && v["complete"] == true)
-}
-
-/// Whether the run in `out` reached its end without error (its `summary.json` says so; one
-/// written before `complete` existed counts when it has no error).
-pub fn finished(out: &Path) -> bool {
-    summary_of(out).is_some_and(|v| v["error"].is_null() && v["complete"] != false)
-}
-
-/// Removes `out/analysis.json` and the files of `out/analysis/`: they describe another run,
-/// or a shorter part of this one.
-fn clear_analysis(out: &Path) -> std::io::Result<()> {
-    remove_if_there(&out.join("analysis.json"))?;
-    for f in crate::analysis::run::ANALYSIS_FILES {
-        remove_if_there(&out.join("analysis").join(f))?;
-    }
-    // The folder too, when nothing else is in it (an error only says it is not empty).
-    let _ = std::fs::remove_dir(out.join("analysis"));
-    Ok(())
-}
-
-fn remove_if_there(p: &Path) -> std::io::Result<()> {
-    match std::fs::remove_file(p) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
-        _ => Ok(()),
-    }
-}
-
-/// Removes the files a run writes into `out` (only those: the folder may hold others).
-fn clear_run_outputs(out: &Path) -> std::io::Result<()> {
-    let files = [
-        "checkpoint.json",
-        "checkpoint.json.tmp",
-        "summary.json",
-        "timeseries.csv",
-        "samples.json",
-        "samples.bin",
-    ];
-    for f in files {
-        remove_if_there(&out.join(f))?;
-    }
-    clear_analysis(out)?;
-    // Numbered snapshots and frames, and their collections.
-    let ours = |name: &str| {
-        let numbered = |prefix: &str, ext: &[&str]| {
-            name.strip_prefix(prefix).is_some_and(|rest| {
-                rest.split_once('.').is_some_and(|(n, e)| {
-                    !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) && ext.contains(&e)
-                })
-            })
-        };
-        numbered("particles_", &["vtp"])
-            || numbered("walls_", &["vtp"])
-            || numbered("frame_", &["png", "json"])
-            || name == "particles.pvd"
-            || name == "walls.pvd"
-    };
-    for sub in ["vtk", "frames"] {
-        let Ok(entries) = std::fs::read_dir(out.join(sub)) else {
-            continue;
-        };
-        for e in entries.flatten() {
-            if e.file_name().to_str().is_some_and(ours) {
-                remove_if_there(&e.path())?;
-            }
-        }
-    }
+    let opts = crate::analysis::run::AnalyzeOptions::default();
+    let (summary, files) =
+        crate::analysis::run::analyze_run(out, &opts).map_err(|e| CliError::BadInput(e.into()))?;
+    super::analyze::print_summary(&summary, &files);
     Ok(())
 }
 
@@ -375,6 +260,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     std::fs::create_dir_all(&out)
         .with_context(|| format!("cannot create the output folder {}", out.display()))
         .map_err(CliError::Other)?;
+    eprintln!("simulate: {}", s.plan());
     let bed = settled_logging(&s, &args.cache, args.progress_interval)?;
     let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
         .map_err(|e| CliError::Failed(e.to_string()))?;
@@ -382,22 +268,10 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         CliError::Other(anyhow::Error::new(e).context(format!("writing into {}", out.display())))
     };
     // The run's identity: the bed and everything that changes the trajectory or the outputs.
-    let key = format!(
-        "{:016x}",
-        fill::stable_hash(
-            format!(
-                "{}|{}|{}|{}|{:?}",
-                fill::bed_key(&s.geometry, &s.material, s.particles, s.seed, s.dt),
-                s.rpm.to_bits(),
-                s.duration.to_bits(),
-                s.dt.to_bits(),
-                s.output
-            )
-            .as_bytes()
-        )
-    );
+    let bed_key = fill::bed_key(&s.geometry, &s.material, s.particles, s.seed, s.dt);
+    let key = session::run_key(&bed_key, s.rpm, s.duration, s.dt, &s.output);
     let cp_path = out.join("checkpoint.json");
-    if args.resume && completed(&out, &key) {
+    if args.resume && session::completed(&out, &key) {
         eprintln!(
             "the run in {} is complete (its summary.json has these inputs and no error): \
              nothing to resume",
@@ -409,21 +283,9 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         return Ok(());
     }
     let resumed: Option<RunCheckpoint> = if args.resume {
-        match std::fs::read_to_string(&cp_path) {
-            Ok(text) => {
-                let cp: RunCheckpoint = serde_json::from_str(&text).map_err(|e| {
-                    CliError::BadInput(anyhow::anyhow!(
-                        "{}: not a readable checkpoint ({e}); remove it to start afresh",
-                        cp_path.display()
-                    ))
-                })?;
-                if cp.key != key {
-                    return Err(CliError::BadInput(anyhow::anyhow!(
-                        "{} belongs to a run with other inputs; use another --out or start \
-                         afresh without --resume",
-                        cp_path.display()
-                    )));
-                }
+        let cp = session::checkpoint(&out, &key).map_err(|e| CliError::BadInput(e.into()))?;
+        match &cp {
+            Some(cp) => {
                 world
                     .restore(&cp.world)
                     .map_err(|e| CliError::BadInput(e.into()))?;
@@ -432,22 +294,19 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
                     world.time,
                     cp_path.display()
                 );
-                Some(cp)
             }
-            Err(_) => {
-                eprintln!("no checkpoint in {}: starting afresh", out.display());
-                None
-            }
+            None => eprintln!("no checkpoint in {}: starting afresh", out.display()),
         }
+        cp
     } else {
         None
     };
     match resumed {
         // A fresh run: what an earlier run left in the folder would mix with this one's
         // outputs (and its checkpoint would be resumed later).
-        None => clear_run_outputs(&out).map_err(io)?,
+        None => session::clear_run_outputs(&out, &ANALYSIS_FILES).map_err(io)?,
         // An analysis of the part before the interruption is not this run's.
-        Some(_) => clear_analysis(&out).map_err(io)?,
+        Some(_) => session::clear_analysis(&out, &ANALYSIS_FILES).map_err(io)?,
     }
     let series_interval = s.output.timeseries_interval.max(s.dt);
     let mut series = match &resumed {

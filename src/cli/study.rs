@@ -226,7 +226,7 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
         let done = rd.join("analysis.json");
         if !complete(&rd, r, &file) {
             if done.exists() {
-                let why = if super::simulate::finished(&rd) {
+                let why = if crate::drum::session::finished(&rd) {
                     "its scenario.toml differs from this study's (changed inputs): simulating \
                      it again"
                 } else {
@@ -360,7 +360,7 @@ fn scenario_text(r: &Run, file: &StudyFile) -> String {
 /// Whether run `r` in `rd` is analysed, from the scenario this study gives it now.
 fn complete(rd: &Path, r: &Run, file: &StudyFile) -> bool {
     rd.join("analysis.json").exists()
-        && super::simulate::finished(rd)
+        && crate::drum::session::finished(rd)
         && std::fs::read_to_string(rd.join("scenario.toml"))
             .is_ok_and(|t| t == scenario_text(r, file))
 }

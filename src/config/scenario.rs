@@ -174,6 +174,140 @@ pub struct Scenario {
     pub output: OutputSpec,
 }
 
+/// Values given on the command line (or by a program) over a scenario file's.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Overrides {
+    /// Drum configuration name (drops the file's explicit lifters and crosses).
+    pub drum: Option<String>,
+    /// Material: `dry`, `wet` or a material TOML path.
+    pub material: Option<String>,
+    /// Fill level (fraction).
+    pub fill: Option<f64>,
+    /// Particle count.
+    pub particles: Option<usize>,
+    /// Drum speed, rpm.
+    pub rpm: Option<f64>,
+    /// Run length, revolutions.
+    pub revolutions: Option<f64>,
+    /// Run length, s.
+    pub seconds: Option<f64>,
+    /// Filling seed.
+    pub seed: Option<u64>,
+    /// Time step, s.
+    pub dt: Option<f64>,
+    /// Simulation Young's modulus of particles and walls, Pa.
+    pub youngs_modulus: Option<f64>,
+}
+
+impl Overrides {
+    /// Checks each value, naming it as the flag `--NAME` that gives it.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |m: String| Err(ConfigError::new("<command line>", m));
+        if let Some(f) = self.fill
+            && !(f > 0.0 && f < 1.0)
+        {
+            return bad(format!(
+                "--fill {f}: give the fill level as a fraction in (0, 1) of the drum volume, \
+                 e.g. --fill 0.10 for 10 %"
+            ));
+        }
+        if let Some(r) = self.rpm
+            && !(r.is_finite() && r >= 0.0)
+        {
+            return bad(format!(
+                "--rpm {r}: give the drum speed in rpm, >= 0 (e.g. --rpm 5)"
+            ));
+        }
+        for (flag, v, unit) in [
+            ("--revolutions", self.revolutions, "revolutions"),
+            ("--seconds", self.seconds, "s"),
+            ("--dt", self.dt, "s"),
+            ("--youngs-modulus", self.youngs_modulus, "Pa"),
+        ] {
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return bad(format!("{flag} {v}: give a positive number ({unit})"));
+            }
+        }
+        if self.particles == Some(0) {
+            return bad("--particles 0: give at least 1 particle".into());
+        }
+        Ok(())
+    }
+
+    /// Applies the values on top of a scenario file.
+    pub fn apply(&self, f: &mut ScenarioFile) {
+        if let Some(d) = &self.drum {
+            f.drum = DrumSpec::named(d).over(&f.drum);
+        }
+        if let Some(m) = &self.material {
+            f.material.name = m.clone();
+        }
+        if let Some(x) = self.fill {
+            f.operating.fill = Some(x);
+            f.operating.particles = None;
+        }
+        if let Some(n) = self.particles {
+            f.operating.particles = Some(n);
+            f.operating.fill = None;
+        }
+        if let Some(r) = self.rpm {
+            f.operating.rpm = Some(r);
+        }
+        if let Some(r) = self.revolutions {
+            f.run.revolutions = Some(r);
+            f.run.seconds = None;
+        }
+        if let Some(s) = self.seconds {
+            f.run.seconds = Some(s);
+            f.run.revolutions = None;
+        }
+        if let Some(s) = self.seed {
+            f.run.seed = Some(s);
+        }
+        if let Some(dt) = self.dt {
+            f.run.dt = Some(dt);
+        }
+        if let Some(e) = self.youngs_modulus {
+            f.material.youngs_modulus = Some(e);
+        }
+    }
+}
+
+impl Scenario {
+    /// The scenario of `path` (none: the defaults) with `overrides` applied, validated.
+    pub fn load(path: Option<&Path>, overrides: &Overrides) -> Result<Scenario, ConfigError> {
+        overrides.validate()?;
+        let (mut file, name, dir) = match path {
+            Some(p) => (
+                ScenarioFile::load(p)?,
+                p.display().to_string(),
+                p.parent().map(Path::to_path_buf).unwrap_or_default(),
+            ),
+            None => (
+                ScenarioFile::default(),
+                "<command line>".to_string(),
+                std::path::PathBuf::from("."),
+            ),
+        };
+        overrides.apply(&mut file);
+        file.resolve(&name, &dir)
+    }
+
+    /// What the run will simulate, in one line (printed before the first step).
+    pub fn plan(&self) -> crate::drum::plan::Plan<'_> {
+        crate::drum::plan::Plan {
+            geometry: &self.geometry,
+            material: &self.material,
+            particles: self.particles,
+            rpm: self.rpm,
+            simulated_s: self.duration,
+            dt: Some(self.dt),
+        }
+    }
+}
+
 impl ScenarioFile {
     /// Reads a scenario file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {

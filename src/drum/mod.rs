@@ -5,7 +5,9 @@ pub mod geometry;
 pub mod material;
 pub mod measure;
 pub mod outputs;
+pub mod plan;
 pub mod run;
+pub mod session;
 
 use nalgebra::Vector3;
 

@@ -5,11 +5,39 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::AnalysisError;
 use super::plots::{plot_distribution, plot_eps_s};
 use super::porosity::porosity_report;
 use super::record::read_samples;
 use super::trajectory::{TrajectoryOptions, plot_trajectory, write_trajectory_csv};
 use super::zones::{ZoneRule, analyze_residence};
+
+/// Errors of [`analyze_run`], each naming the run folder's file or the analysis step.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The run's samples cannot be read (the message names the file and the fix).
+    #[error("{0}")]
+    Samples(String),
+    /// An analysis step failed.
+    #[error(transparent)]
+    Analysis(#[from] AnalysisError),
+    /// Writing into the run folder failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The io error.
+        source: std::io::Error,
+    },
+    /// Writing a CSV file failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The csv error.
+        source: csv::Error,
+    },
+}
 
 /// What `analyze --json` prints (and `analysis.json` holds).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -62,11 +90,14 @@ pub const ANALYSIS_FILES: [&str; 8] = [
 pub fn analyze_run(
     dir: &Path,
     opts: &AnalyzeOptions,
-) -> anyhow::Result<(AnalysisSummary, Vec<PathBuf>)> {
-    let (header, samples) = read_samples(dir)?;
+) -> Result<(AnalysisSummary, Vec<PathBuf>), RunError> {
+    let (header, samples) = read_samples(dir).map_err(|e| RunError::Samples(format!("{e:#}")))?;
     let drum = &header.drum;
     let out = dir.join("analysis");
-    std::fs::create_dir_all(&out)?;
+    std::fs::create_dir_all(&out).map_err(|source| RunError::Io {
+        path: out.clone(),
+        source,
+    })?;
     let mut files = Vec::new();
     let porosity = porosity_report(&samples, drum)?;
     let p = out.join("porosity_eps_s.csv");
@@ -88,14 +119,18 @@ pub fn analyze_run(
     zones.write_png(&p)?;
     files.push(p);
     let p = out.join("residence.csv");
-    {
-        let mut w = csv::Writer::from_path(&p)?;
-        w.write_record(["particle", "tau_n"])?;
-        for (i, t) in residence.per_particle.iter().enumerate() {
-            w.write_record([i.to_string(), t.to_string()])?;
-        }
-        w.flush()?;
+    let csv_err = |source| RunError::Csv {
+        path: p.clone(),
+        source,
+    };
+    let mut w = csv::Writer::from_path(&p).map_err(csv_err)?;
+    w.write_record(["particle", "tau_n"]).map_err(csv_err)?;
+    for (i, t) in residence.per_particle.iter().enumerate() {
+        w.write_record([i.to_string(), t.to_string()])
+            .map_err(csv_err)?;
     }
+    w.flush().map_err(|e| csv_err(e.into()))?;
+    drop(w);
     files.push(p);
     let p = out.join("trajectory.png");
     let t = plot_trajectory(
@@ -125,7 +160,11 @@ pub fn analyze_run(
         porosity_distribution: porosity.distribution.to_vec(),
     };
     let p = dir.join("analysis.json");
-    std::fs::write(&p, serde_json::to_string(&summary)? + "\n")?;
+    let json = serde_json::to_string(&summary).expect("serialisable") + "\n";
+    std::fs::write(&p, json).map_err(|source| RunError::Io {
+        path: p.clone(),
+        source,
+    })?;
     files.push(p);
     Ok((summary, files))
 }

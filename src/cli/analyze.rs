@@ -49,7 +49,8 @@ pub fn run_command(args: AnalyzeArgs) -> Result<(), CliError> {
             ..ZoneRule::default()
         },
     };
-    let (summary, files) = analyze_run(&args.run, &opts).map_err(CliError::BadInput)?;
+    let (summary, files) =
+        analyze_run(&args.run, &opts).map_err(|e| CliError::BadInput(e.into()))?;
     if args.json {
         println!("{}", serde_json::to_string(&summary).expect("serialisable"));
     } else {

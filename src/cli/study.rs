@@ -1,77 +1,20 @@
-//! `drumcal study STUDY.toml`: a grid of drum runs (SPEC 5.5: 2 moistures x 3 fill levels x 4
-//! speeds x 4 geometries = 96 by default), each simulated and analysed into its own folder,
-//! runs already complete skipped; then study-level tables and plots.
-//!
-//! ```toml
-//! name = "study"                                  # results go to OUT/NAME
-//! moisture = ["dry", "wet"]                       # material names or files
-//! fill = [0.10, 0.15, 0.20]
-//! rpm = [3.0, 5.0, 10.0, 15.0]
-//! geometry = ["0L+0I", "10L+0I", "10L+1I", "10L+4I"]
-//! revolutions = 7.0                               # 7 for the trajectories; >= 2 for porosity
-//! seed = 1
-//! ```
+//! `drumcal study STUDY.toml`: a grid of drum runs (guide 5.5; the file: `config::study`), each
+//! simulated and analysed into its own folder, runs already complete skipped; then study-level
+//! tables and plots.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use clap::{Args, Parser};
-use serde::{Deserialize, Serialize};
 
 use super::CliError;
 use crate::analysis::run::AnalysisSummary;
 use crate::analysis::study_plots;
 use crate::analysis::{PorosityReport, StudyPoint};
 use crate::config::material::MaterialFile;
-use crate::config::{read_toml, short};
+use crate::config::short;
 
-fn default_moisture() -> Vec<String> {
-    vec!["dry".into(), "wet".into()]
-}
-fn default_fill() -> Vec<f64> {
-    vec![0.10, 0.15, 0.20]
-}
-fn default_rpm() -> Vec<f64> {
-    vec![3.0, 5.0, 10.0, 15.0]
-}
-fn default_geometry() -> Vec<String> {
-    ["0L+0I", "10L+0I", "10L+1I", "10L+4I"]
-        .map(String::from)
-        .to_vec()
-}
-fn default_revolutions() -> f64 {
-    7.0
-}
-fn default_seed() -> u64 {
-    1
-}
-
-/// The study file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StudyFile {
-    /// Results folder name (default: the file stem).
-    #[serde(default)]
-    pub name: Option<String>,
-    /// Materials (one per moisture level).
-    #[serde(default = "default_moisture")]
-    pub moisture: Vec<String>,
-    /// Fill levels (fractions).
-    #[serde(default = "default_fill")]
-    pub fill: Vec<f64>,
-    /// Drum speeds, rpm.
-    #[serde(default = "default_rpm")]
-    pub rpm: Vec<f64>,
-    /// Drum configurations.
-    #[serde(default = "default_geometry")]
-    pub geometry: Vec<String>,
-    /// Revolutions per run.
-    #[serde(default = "default_revolutions")]
-    pub revolutions: f64,
-    /// Filling seed.
-    #[serde(default = "default_seed")]
-    pub seed: u64,
-}
+pub use crate::config::study::StudyFile;
 
 /// Arguments of `study`.
 #[derive(Debug, Args)]
@@ -114,15 +57,8 @@ fn keep<T: PartialEq>(only: &[T], v: &T) -> bool {
 /// Runs the command.
 pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     let bad = |e: anyhow::Error| CliError::BadInput(e);
-    let file: StudyFile = read_toml(&args.file).map_err(|e| bad(e.into()))?;
+    let file = StudyFile::load(&args.file).map_err(|e| bad(e.into()))?;
     let fname = args.file.display().to_string();
-    if !(file.revolutions >= 2.0 && file.revolutions.is_finite()) {
-        return Err(bad(anyhow::anyhow!(
-            "{fname}: revolutions = {}: the porosity average needs the whole 2nd revolution; \
-             give at least 2 (7 for the trajectories)",
-            file.revolutions
-        )));
-    }
     let name = file.name.clone().unwrap_or_else(|| {
         args.file
             .file_stem()

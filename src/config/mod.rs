@@ -5,6 +5,7 @@ pub mod drum;
 pub mod experiment;
 pub mod material;
 pub mod scenario;
+pub mod study;
 
 use std::path::Path;
 

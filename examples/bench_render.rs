@@ -1,7 +1,7 @@
 //! Times the front-view renderer on a 1000 x 1000 frame of about 3500 particles.
 //!
 //! Run with `cargo run --release -j 1 --example bench_render`. Two scenes:
-//! - `fill`: 3478 particles (F = 10 %, SPEC 2) on a cubic lattice through the whole drum
+//! - `fill`: 3478 particles (F = 10 %, guide 2) on a cubic lattice through the whole drum
 //!   length under a 30 degree free surface, with 10 lifters and a central cross; only the
 //!   layers near the front wall pass the depth limit;
 //! - `front`: 3500 particles in the two layers nearest the front wall (worst case: every

@@ -11,8 +11,8 @@
 use std::path::Path;
 use std::time::Instant;
 
-use drumcal::cli::simulate::{ScenarioFlags, scenario, settled};
-use drumcal::drum::drum_world;
+use drumcal::config::scenario::{Overrides, Scenario};
+use drumcal::drum::{drum_world, fill};
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -41,7 +41,7 @@ fn main() -> Result<(), Error> {
         .num_threads(threads)
         .build()?;
     pool.install(|| -> Result<(), Error> {
-        let flags = ScenarioFlags {
+        let flags = Overrides {
             drum: Some("0L+0I".into()),
             material: Some("dry".into()),
             fill: Some(0.10),
@@ -49,8 +49,9 @@ fn main() -> Result<(), Error> {
             revolutions: Some(1.0),
             ..Default::default()
         };
-        let s = scenario(None, &flags)?;
-        let bed = settled(&s, Path::new("results/cache")).map_err(|e| e.to_string())?;
+        let s = Scenario::load(None, &flags)?;
+        let cache = Path::new("results/cache");
+        let bed = fill::settled_bed(&s.geometry, &s.material, s.particles, s.seed, s.dt, Some(cache), |_| {})?;
         let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)?;
         // Untimed steps first (`--warm W`), e.g. to time a rolling bed as `bench` does.
         if let Some(k) = args.iter().position(|a| a == "--warm") {

@@ -121,6 +121,7 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     }
     // Every grid point gets its own folder, and every run's scenario is valid, before
     // anything is simulated (a bad value would otherwise show only when its turn came).
+    let mut plans = Vec::new();
     for (k, r) in all.iter().enumerate() {
         if let Some(q) = all[..k].iter().find(|q| q.name == r.name) {
             return Err(bad(anyhow::anyhow!(
@@ -139,18 +140,34 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
         }
         let text = scenario_text(r, &file);
         let label = "its scenario";
-        crate::config::parse_toml::<crate::config::scenario::ScenarioFile>(&text, label)
-            .and_then(|f| f.resolve(label, Path::new(".")))
-            .map_err(|e| {
-                bad(anyhow::anyhow!(
-                    "{fname}: the run (moisture {:?}, fill {}, rpm {}, geometry {:?}) is \
+        let scenario =
+            crate::config::parse_toml::<crate::config::scenario::ScenarioFile>(&text, label)
+                .and_then(|f| f.resolve(label, Path::new(".")))
+                .map_err(|e| {
+                    bad(anyhow::anyhow!(
+                        "{fname}: the run (moisture {:?}, fill {}, rpm {}, geometry {:?}) is \
                      impossible: {e}",
-                    r.material,
-                    r.fill,
-                    r.rpm,
-                    r.geometry
-                ))
-            })?;
+                        r.material,
+                        r.fill,
+                        r.rpm,
+                        r.geometry
+                    ))
+                })?;
+        plans.push(scenario);
+    }
+    // What will be simulated, before the first run starts.
+    let todo: Vec<usize> = (0..all.len())
+        .filter(|&k| grid[k].1 && !complete(&dir.join(&all[k].name), all[k], &file))
+        .collect();
+    eprintln!(
+        "study {name}: {} runs in the grid, {} selected, {} to simulate{}",
+        all.len(),
+        runs.len(),
+        todo.len(),
+        if todo.is_empty() { "" } else { ":" }
+    );
+    for &k in &todo {
+        eprintln!("  {}: {}", all[k].name, plans[k].plan());
     }
     std::fs::create_dir_all(&dir).map_err(|e| CliError::Other(e.into()))?;
     let t0 = std::time::Instant::now();

@@ -1,5 +1,5 @@
 //! Direct geometric measurements on particle positions: the free-surface angle of a rolling bed
-//! and the packing fraction of a region (the cross-checks of the image pipeline, SPEC 4.1).
+//! and the packing fraction of a region (the cross-checks of the image pipeline, guide 4.1).
 
 use nalgebra::Vector3;
 
@@ -150,7 +150,7 @@ pub fn packing_fraction(
     solid / vol
 }
 
-/// Particles held by one lifter (SPEC 4.2: in simulations the final discharge angle is the
+/// Particles held by one lifter (guide 4.2: in simulations the final discharge angle is the
 /// tip angle at which this count drops to zero).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LifterHoldup {

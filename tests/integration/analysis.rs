@@ -1,4 +1,4 @@
-//! simulate writes particle samples; analyze turns them into the SPEC 5 figures.
+//! simulate writes particle samples; analyze turns them into the guide 5 figures.
 
 use super::{drumcal, simulate_in};
 

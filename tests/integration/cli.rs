@@ -107,6 +107,56 @@ fn measure_repose_on_photos_with_a_bad_one() {
 }
 
 #[test]
+fn a_negative_flag_value_is_named_not_taken_for_a_flag() {
+    for (flag, value, says) in [
+        (
+            "--fill",
+            "-0.1",
+            "--fill -0.1: give the fill level as a fraction in (0, 1)",
+        ),
+        ("--rpm", "-5", "--rpm -5: give the drum speed in rpm"),
+        ("--seconds", "-1", "--seconds -1: give a positive number"),
+    ] {
+        let mut args = vec!["simulate", "--drum", "0L+0I", "--fill", "0.1", "--rpm", "5"];
+        args.extend(["--seconds", "1"]);
+        let k = args.iter().position(|a| *a == flag).unwrap();
+        args[k + 1] = value;
+        let (code, _, stderr) = drumcal(&args);
+        assert_eq!(code, 2, "{flag} {value}: {stderr}");
+        assert!(
+            stderr.contains(says) && !stderr.contains("unexpected argument"),
+            "{stderr}"
+        );
+    }
+}
+
+#[test]
+fn a_manifest_without_a_drum_length_is_an_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("m.toml");
+    std::fs::write(
+        &m,
+        "[drum]\nconfiguration = \"0L+0I\"\ndiameter_m = 0.2\n[photos]\nfiles = [\"a.png\"]\n\
+         [operating_point]\nmaterial = \"beech\"\nmoisture_percent = 0\nfill_percent = 15\n\
+         speed_rpm = 5\n[measured]\nangle_mean_deg = 30.0\n",
+    )
+    .unwrap();
+    let c = dir.path().join("c.toml");
+    std::fs::write(
+        &c,
+        "material = \"dry\"\n[[experiment]]\nmanifest = \"m.toml\"\n[parameters]\n\
+         sliding_friction_pp = { min = 0.1, max = 0.8 }\n",
+    )
+    .unwrap();
+    let (code, _, stderr) = drumcal(&["calibrate", c.to_str().unwrap()]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("m.toml") && stderr.contains("length_m is missing"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn bad_scenario_input_exits_2_naming_the_field() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("s.toml");

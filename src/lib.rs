@@ -11,5 +11,6 @@ pub mod drum;
 pub mod output;
 pub mod plot;
 pub mod render;
+pub mod study;
 pub mod verify;
 pub mod vision;

@@ -86,7 +86,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub resume: bool,
     /// Simulated seconds between checkpoints.
-    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = CHECKPOINT_INTERVAL_S, allow_negative_numbers = true)]
     pub checkpoint_interval: f64,
     /// Run `analyze` on the finished run (needs particle samples).
     #[arg(long)]
@@ -171,6 +171,9 @@ impl ProgressLog {
         }
     }
 }
+
+/// Simulated seconds between checkpoints unless `--checkpoint-interval` says otherwise.
+pub const CHECKPOINT_INTERVAL_S: f64 = 0.5;
 
 /// Wall seconds between progress lines when stderr is not a terminal, unless
 /// `--progress-interval` says otherwise.

@@ -2,10 +2,9 @@
 //! simulated and analysed into its own folder, runs already complete skipped; then study-level
 //! tables and plots.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use clap::{Args, Parser};
+use clap::Args;
 
 use super::CliError;
 use crate::analysis::run::AnalysisSummary;
@@ -13,6 +12,7 @@ use crate::analysis::study_plots;
 use crate::analysis::{PorosityReport, StudyPoint};
 use crate::config::material::MaterialFile;
 use crate::config::short;
+use crate::study::{Run, complete, scenario_text, summary_markdown, write_csv};
 
 pub use crate::config::study::StudyFile;
 
@@ -39,15 +39,6 @@ pub struct StudyArgs {
     /// Settled-bed cache folder.
     #[arg(long, default_value = "results/cache")]
     pub cache: PathBuf,
-}
-
-struct Run {
-    name: String,
-    material: String,
-    moisture_percent: f64,
-    fill: f64,
-    rpm: f64,
-    geometry: String,
 }
 
 fn keep<T: PartialEq>(only: &[T], v: &T) -> bool {
@@ -260,7 +251,7 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
         let files = study_plots(&sp, &dir).map_err(|e| CliError::Other(e.into()))?;
         let md = summary_markdown(&name, &points);
         std::fs::write(dir.join("summary.md"), md).map_err(|e| CliError::Other(e.into()))?;
-        write_csv(&dir.join("summary.csv"), &points).map_err(CliError::Other)?;
+        write_csv(&dir.join("summary.csv"), &points).map_err(|e| CliError::Other(e.into()))?;
         eprintln!(
             "study {name}: {} finished runs of {} in the grid ({} run now) in {:.0} s; wrote \
              {}/summary.md, summary.csv and {} plots",
@@ -284,40 +275,6 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     }
 }
 
-/// The scenario file of run `r`.
-fn scenario_text(r: &Run, file: &StudyFile) -> String {
-    let material = if Path::new(&r.material).exists() {
-        std::fs::canonicalize(&r.material).map_or(r.material.clone(), |p| p.display().to_string())
-    } else {
-        r.material.clone()
-    };
-    // A material file's contents are part of the run (a run of an edited file is not the
-    // same run): a comment with their hash.
-    let contents = std::fs::read(&material).map_or_else(
-        |_| String::new(),
-        |b| {
-            format!(
-                "# material file contents: {:016x}\n",
-                crate::drum::fill::stable_hash(&b)
-            )
-        },
-    );
-    format!(
-        "{contents}[drum]\nconfiguration = \"{}\"\n\n[material]\nname = {:?}\n\n[operating]\nfill = {}\n\
-         rpm = {}\n\n[run]\nrevolutions = {}\nseed = {}\n\n[output]\nsnapshot_interval = 0.0\n\
-         frame_interval = 0.0\ntimeseries_interval = 0.05\nframe_size = 800\n",
-        r.geometry, material, r.fill, r.rpm, file.revolutions, file.seed
-    )
-}
-
-/// Whether run `r` in `rd` is analysed, from the scenario this study gives it now.
-fn complete(rd: &Path, r: &Run, file: &StudyFile) -> bool {
-    rd.join("analysis.json").exists()
-        && crate::drum::session::finished(rd)
-        && std::fs::read_to_string(rd.join("scenario.toml"))
-            .is_ok_and(|t| t == scenario_text(r, file))
-}
-
 fn simulate_and_analyze(
     r: &Run,
     rd: &Path,
@@ -327,101 +284,18 @@ fn simulate_and_analyze(
     std::fs::create_dir_all(rd).map_err(|e| CliError::Other(e.into()))?;
     let scenario = rd.join("scenario.toml");
     let text = scenario_text(r, file);
-    // A checkpoint continues only the same scenario (simulate refuses another's).
+    // Whether the folder holds this scenario already (then its checkpoint may continue).
     let same = std::fs::read_to_string(&scenario).is_ok_and(|t| t == text);
     std::fs::write(&scenario, text).map_err(|e| CliError::Other(e.into()))?;
-    let mut argv: Vec<String> = [
-        "drumcal",
-        "simulate",
-        &scenario.display().to_string(),
-        "--out",
-        &rd.display().to_string(),
-        "--cache",
-        &cache.display().to_string(),
-        "--analyze",
-    ]
-    .map(String::from)
-    .to_vec();
-    if same && rd.join("checkpoint.json").exists() {
-        argv.push("--resume".into());
-    }
-    let cli = super::Cli::try_parse_from(&argv).map_err(|e| CliError::Other(e.into()))?;
-    match cli.command {
-        super::Command::Simulate(a) => super::simulate::run_command(a),
-        _ => unreachable!("parsed a simulate command"),
-    }
-}
-
-fn summary_markdown(name: &str, points: &[(&Run, StudyPoint, AnalysisSummary)]) -> String {
-    let mut s = format!(
-        "# Study {name}\n\n| geometry | material | fill (%) | rpm | tau_N | sigma | sigma/tau_N | \
-         porosity (2nd rev.) |\n|---|---|---|---|---|---|---|---|\n"
-    );
-    for (r, p, a) in points {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
-            r.geometry,
-            r.material,
-            short(p.fill_percent),
-            r.rpm,
-            a.tau_n,
-            a.sigma,
-            a.sigma_over_tau_n,
-            a.porosity_mean
-        );
-    }
-    s
-}
-
-fn write_csv(path: &Path, points: &[(&Run, StudyPoint, AnalysisSummary)]) -> anyhow::Result<()> {
-    let mut w = csv::Writer::from_path(path)?;
-    let mut head: Vec<String> = [
-        "geometry",
-        "material",
-        "moisture_percent",
-        "fill_percent",
-        "rpm",
-        "tau_n",
-        "sigma",
-        "sigma_over_tau_n",
-        "porosity_mean",
-    ]
-    .map(String::from)
-    .to_vec();
-    head.extend(
-        (0..10).map(|i| format!("dist_{:.1}_{:.1}", i as f64 / 10.0, (i + 1) as f64 / 10.0)),
-    );
-    w.write_record(&head)?;
-    for (r, p, a) in points {
-        let mut row = vec![
-            r.geometry.clone(),
-            r.material.clone(),
-            p.moisture_percent.to_string(),
-            p.fill_percent.to_string(),
-            r.rpm.to_string(),
-            a.tau_n.to_string(),
-            a.sigma.to_string(),
-            a.sigma_over_tau_n.to_string(),
-            a.porosity_mean.to_string(),
-        ];
-        row.extend(a.porosity_distribution.iter().map(|v| v.to_string()));
-        w.write_record(&row)?;
-    }
-    w.flush()?;
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn run_folders_keep_what_tells_grid_points_apart() {
-        assert_eq!(short(0.1 * 100.0), "10");
-        assert_eq!(short(1.04), "1.04");
-        assert_eq!(short(12.5), "12.5");
-        assert_eq!(short(5.0), "5");
-        assert_ne!(short(0.12 * 100.0), short(0.125 * 100.0));
-    }
+    // A checkpoint is resumed only for the same scenario (simulate refuses another's).
+    super::simulate::run_command(super::simulate::SimulateArgs {
+        scenario: Some(scenario),
+        out: Some(rd.to_path_buf()),
+        cache: cache.to_path_buf(),
+        resume: same && rd.join("checkpoint.json").exists(),
+        checkpoint_interval: super::simulate::CHECKPOINT_INTERVAL_S,
+        analyze: true,
+        progress_interval: super::simulate::PROGRESS_INTERVAL_S,
+        flags: super::simulate::ScenarioFlags::default(),
+    })
 }

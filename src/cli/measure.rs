@@ -65,13 +65,13 @@ pub struct DischargeArgs {
     #[command(flatten)]
     pub photo: PhotoArgs,
     /// Drum speed, rpm (overrides the manifest).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub rpm: Option<f64>,
     /// Angle of lifter 1 at t = 0, degrees (overrides the manifest).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub phase_deg: Option<f64>,
     /// Frame rate, Hz: frame i at i / rate (overrides the manifest).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub frame_rate: Option<f64>,
     /// Drum configuration nL+mI, e.g. 10L+0I: n lifters evenly spaced with legs of 0.2 of
     /// the radius, as the study's drums (required without a manifest; overrides it).
@@ -79,7 +79,7 @@ pub struct DischargeArgs {
     pub configuration: Option<String>,
     /// Inner drum diameter, m, with --configuration (default: the manifest's, else 0.5, the
     /// study's drum).
-    #[arg(long, requires = "configuration")]
+    #[arg(long, requires = "configuration", allow_negative_numbers = true)]
     pub diameter: Option<f64>,
 }
 
@@ -306,9 +306,9 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     if let Some(m) = m {
                         o.photo = m.repose_options().photo;
                         o.speed_rpm = m.operating_point.speed_rpm;
-                        o.phase_deg = m.photos.lifter1_phase_deg;
+                        o.phase_deg = m.drum_spec().lifter_phase_deg.unwrap_or_default();
                     }
-                    let diameter = a.diameter.or(m.as_ref().map(|m| m.drum.diameter_m));
+                    let diameter = a.diameter.or(m.as_ref().and_then(|m| m.drum.diameter_m));
                     o.geometry = lifter_geometry(c, diameter.unwrap_or(0.5))?;
                     o
                 }
@@ -406,13 +406,14 @@ fn lifter_geometry(c: &str, diameter: f64) -> Result<LifterGeometry, CliError> {
             "--diameter {diameter}: give the inner drum diameter in metres (> 0)"
         )));
     }
-    let spec = crate::drum::geometry::DrumSpec {
-        configuration: Some(c.to_string()),
+    let g = crate::drum::geometry::DrumGeometry::configuration(
+        c,
         diameter,
-        ..Default::default()
-    };
-    let g = crate::drum::geometry::DrumGeometry::from_spec(&spec, "--configuration")
-        .map_err(|e| bad(anyhow::anyhow!("{e}")))?;
+        crate::drum::geometry::STUDY_LENGTH,
+        0.0,
+        crate::drum::geometry::DEFAULT_CROSS_PHASE,
+    )
+    .map_err(|e| bad(anyhow::anyhow!("--configuration: {e}")))?;
     let Some(l) = g.lifters.first() else {
         return Err(bad(anyhow::anyhow!(
             "--configuration {c}: a discharge measurement needs a drum with lifters"

@@ -2,9 +2,11 @@
 //! and the value, and says what would fix it.
 
 pub mod calibration;
+pub mod drum;
 pub mod experiment;
 pub mod material;
 pub mod scenario;
+pub mod study;
 
 use std::path::Path;
 

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use drumcal::calibrate::config::CalibrationFile;
+use drumcal::config::calibration::CalibrationFile;
 use drumcal::config::experiment::ExperimentManifest;
 use drumcal::config::material::MaterialFile;
 use drumcal::config::parse_toml;

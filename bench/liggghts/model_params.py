@@ -9,7 +9,7 @@ hard-coded values in plain_drum.in cannot drift from the material file).
 Mapping (details in README.md):
 
 * Young's modulus and Poisson ratio: copied. LIGGGHTS' Y* and G* are the same formulas as
-  drumcal's E* and G* (SPEC 1.1), so k_n = 4/3 E* sqrt(R* d) and k_t = 8 G* sqrt(R* d) agree.
+  drumcal's E* and G* (docs/guide.md 1.1), so k_n = 4/3 E* sqrt(R* d) and k_t = 8 G* sqrt(R* d) agree.
 * Restitution: drumcal damps with eta_n = alpha_n sqrt(m* k_n), k_n = 4/3 E* sqrt(R* d), and solves
   alpha_n(e) from the Hertz-Tsuji collision ODE. LIGGGHTS hertz damps with
   gamma_n = 2 sqrt(5/6) |beta| sqrt(m* S_n), S_n = 2 E* sqrt(R* d), beta = ln e / sqrt(ln^2 e + pi^2)

@@ -1,8 +1,8 @@
 //! The particle–particle contact law alone, without the drum: `N` touching pairs (two beech
-//! spheres of 4 mm, overlap 20 um, random directions, velocities and spins) run through the
-//! compiler's lane kernel (`pair_kernel`, built for AVX2) and, where the CPU has AVX2, the
-//! intrinsics kernel (`pair_kernel_avx2`), four pairs at a time, as the pair stage calls them.
-//! Prints the nanoseconds per contact of each, three rounds alternated.
+//! spheres of 4 mm, overlap 20 um, random directions, velocities and spins) run through each
+//! kernel's pair law (`dem::simd`: the portable lanes, and the AVX2 registers where the CPU
+//! has AVX2), four pairs at a time, as the pair stage calls them. Prints the nanoseconds per
+//! contact of each, three rounds alternated.
 //!
 //! `cargo run --release --example law_micro -- [N] [--shuffle]` (default 64 pairs, whose
 //! data stay in L1; `--shuffle` puts the pairs in random order, so that each group reads its
@@ -11,9 +11,9 @@
 
 use std::time::Instant;
 
-use drumcal::dem::forces::PairSlot;
 use drumcal::dem::neighbours::PairStatic;
-use drumcal::dem::pair_kernel::{self, LANES, Uniform};
+use drumcal::dem::pair::{PairSlot, SlotWriter, Uniform};
+use drumcal::dem::simd::{Body, Isa, Kernel, LANES, PairGroup, dispatch};
 use drumcal::dem::{Interaction, Material, PairTable, Particles, Rolling, RollingUnit};
 use nalgebra::Vector3;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -82,76 +82,36 @@ fn case(n: usize, shuffle: bool) -> Case {
     }
 }
 
-/// `reps` passes of the lane kernel over all pairs; returns the touching contacts met (a check
-/// that the kernels did the work).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn lanes_avx2(c: &Case, springs: &mut [Vector3<f64>], slots: &mut [PairSlot], reps: usize) -> f64 {
-    let params = Uniform(c.table.get(0, 0));
-    let m = c.pairs.len();
-    let mut sum = 0.0;
-    for _ in 0..reps {
-        for g in (0..m).step_by(LANES) {
-            let ks: [usize; LANES] = std::array::from_fn(|l| g + l);
-            pair_kernel::candidate_pairs(
-                &c.p,
-                params,
-                &c.pairs,
-                &c.statics,
-                springs,
-                &ks,
-                LANES,
-                DT,
-                |k, touching, a, b, _| {
-                    slots[2 * k] = a;
-                    slots[2 * k + 1] = b;
-                    sum += f64::from(u8::from(touching));
-                },
-            );
-        }
-    }
-    sum
-}
-
-/// The same through the intrinsics kernel.
-///
-/// # Safety
-/// The CPU has AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn intrinsics(
-    c: &Case,
-    springs: &mut [Vector3<f64>],
-    slots: &mut [PairSlot],
+/// `reps` passes of a kernel's pair law over all pairs, as a stage body.
+struct Passes<'a> {
+    c: &'a Case,
+    springs: &'a mut [Vector3<f64>],
+    out: &'a SlotWriter,
     reps: usize,
-) -> f64 {
-    use drumcal::dem::pair_kernel_avx2::{Out, WIDE, candidate_pairs};
-    use std::arch::x86_64::_mm256_setzero_pd;
-    let params = Uniform(c.table.get(0, 0));
-    let m = c.pairs.len();
-    let mut sum = 0.0;
-    let mut out = Out {
-        slots: slots.as_mut_ptr(),
-        len: slots.len(),
-        slot_of: &c.slot_of,
-        placed: |_, touching| sum += f64::from(u8::from(touching)),
-        deepest: _mm256_setzero_pd(),
-    };
-    for _ in 0..reps {
-        for g in (0..m).step_by(WIDE) {
-            let ks: [usize; WIDE] = std::array::from_fn(|l| g + l);
-            // SAFETY: AVX2 (the caller's promise); `out.slots` holds 2 m slots.
-            unsafe {
-                candidate_pairs(
-                    &c.p, params, &c.pairs, &c.statics, springs, &ks, WIDE, DT, &mut out,
-                )
-            };
-        }
-    }
-    sum
 }
 
-type Kernel = fn(&Case, &mut [Vector3<f64>], &mut [PairSlot], usize) -> f64;
+impl Body for Passes<'_> {
+    /// The touching contacts met (a check that the kernel did the work).
+    type Out = f64;
+    fn run<I: Isa>(self, isa: I) -> f64 {
+        let c = self.c;
+        let params = Uniform(c.table.get(0, 0));
+        let group = PairGroup {
+            p: &c.p,
+            pairs: &c.pairs,
+            statics: &c.statics,
+            slot_of: &c.slot_of,
+            dt: DT,
+        };
+        let cands: Vec<u32> = (0..c.pairs.len() as u32).collect();
+        let mut sum = 0.0;
+        for _ in 0..self.reps {
+            let placed = |_, touching| sum += f64::from(u8::from(touching));
+            isa.pair_laws(&group, params, self.springs, &cands, self.out, placed);
+        }
+        sum
+    }
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -164,37 +124,33 @@ fn main() {
         * LANES;
     let shuffle = args.iter().any(|a| a == "--shuffle");
     let c = case(n, shuffle);
-    #[cfg(target_arch = "x86_64")]
-    {
-        if !std::arch::is_x86_feature_detected!("avx2") {
-            eprintln!("this CPU has no AVX2: nothing to compare");
-            return;
-        }
-        let kernels: [(&str, Kernel); 2] = [
-            // SAFETY: the CPU has AVX2 (checked above).
-            ("lane kernel", |c, s, o, r| unsafe {
-                lanes_avx2(c, s, o, r)
-            }),
-            ("intrinsics kernel", |c, s, o, r| unsafe {
-                intrinsics(c, s, o, r)
-            }),
-        ];
-        let reps = (20_000_000 / n).max(1);
-        println!(
-            "{n} touching pairs{}, {reps} passes each:",
-            if shuffle { " in random order" } else { "" }
-        );
-        for round in 1..=3 {
-            for (name, kernel) in kernels {
-                let mut springs = vec![Vector3::zeros(); n];
-                let mut slots = vec![PairSlot::default(); 2 * n];
-                let t0 = Instant::now();
-                let sum = kernel(&c, &mut springs, &mut slots, reps);
-                let ns = t0.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64;
-                println!("  round {round}: {name:17} {ns:6.2} ns per contact (check {sum:.6e})");
-            }
+    let mut kernels = vec![Kernel::Portable];
+    if Kernel::detect() == Kernel::Avx2 {
+        kernels.push(Kernel::Avx2);
+    } else {
+        eprintln!("this CPU has no AVX2: the portable kernel only");
+    }
+    let reps = (20_000_000 / n).max(1);
+    println!(
+        "{n} touching pairs{}, {reps} passes each:",
+        if shuffle { " in random order" } else { "" }
+    );
+    for round in 1..=3 {
+        for &kernel in &kernels {
+            let mut springs = vec![Vector3::zeros(); n];
+            let mut slots = vec![PairSlot::default(); 2 * n];
+            let out = SlotWriter::new(&mut slots);
+            let t0 = Instant::now();
+            let body = Passes {
+                c: &c,
+                springs: &mut springs,
+                out: &out,
+                reps,
+            };
+            let sum = dispatch(kernel, body);
+            let ns = t0.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64;
+            let name = kernel.name();
+            println!("  round {round}: {name:22} {ns:6.2} ns per contact (check {sum:.6e})");
         }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    eprintln!("the intrinsics kernel is x86-64 only: nothing to compare ({n} pairs)");
 }

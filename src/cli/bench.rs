@@ -170,7 +170,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         pct(t1.neighbours, t0.neighbours),
         peak_memory_mb().unwrap_or(f64::NAN),
         steal.map_or("unknown".to_string(), |c| format!("{c:.2}")),
-        crate::dem::forces::pair_law_name()
+        crate::dem::simd::pair_law_name()
     );
     if args.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));

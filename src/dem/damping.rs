@@ -1,4 +1,4 @@
-//! Normal damping coefficient from the coefficient of restitution (SPEC 1.2).
+//! Normal damping coefficient from the coefficient of restitution (guide 1.2).
 //!
 //! The normal force is `F_n = k_n delta - alpha sqrt(m* k_n) v_n` with the secant Hertz stiffness
 //! `k_n = 4/3 E* sqrt(R* delta)`, clipped at zero. Writing `K = 4/3 E* sqrt(R*)`, one head-on

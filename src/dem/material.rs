@@ -1,4 +1,4 @@
-//! Materials and the per-pair parameter table (SPEC 1.1–1.4).
+//! Materials and the per-pair parameter table (guide 1.1–1.4).
 //!
 //! Bulk properties (`Material`) belong to one material; contact coefficients (`Interaction`)
 //! belong to a pair of materials. `PairTable` combines both once, before the run, into
@@ -53,7 +53,7 @@ impl Material {
     }
 }
 
-/// How the rolling-friction coefficient is to be read (SPEC 1.4).
+/// How the rolling-friction coefficient is to be read (guide 1.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum RollingUnit {

@@ -1,16 +1,15 @@
 //! The DEM engine: soft spheres, Hertz–Mindlin contacts with constant-torque rolling resistance,
-//! rotating rigid walls, velocity-Verlet stepping (SPEC 1).
+//! rotating rigid walls, velocity-Verlet stepping (guide 1).
 
 pub mod contact;
 pub mod damping;
-pub mod forces;
 pub mod material;
 pub mod neighbours;
 pub mod order;
-pub mod pair_kernel;
-#[cfg(target_arch = "x86_64")]
-pub mod pair_kernel_avx2;
+pub mod pair;
 pub mod particles;
+pub mod simd;
+pub mod stage;
 pub mod team;
 pub mod timestep;
 pub mod walls;
@@ -18,5 +17,6 @@ pub mod world;
 
 pub use material::{Interaction, Material, PairParams, PairTable, Rolling, RollingUnit};
 pub use particles::Particles;
+pub use simd::Kernel;
 pub use walls::{Motion, Shape, Wall};
 pub use world::{Checkpoint, Energy, SimError, StageTimes, World, WorldSettings};

@@ -54,7 +54,7 @@ pub struct Neighbours {
     /// 0..2 * pairs, so every slot is written by exactly one pair.
     pub slot_of: Vec<[u32; 2]>,
     /// The pair stage's evaluation lists. The pairs of one chunk of the stage (a contiguous
-    /// range `lo..hi` of `pairs`, see `forces::pair_forces`) are listed, by their index in
+    /// range `lo..hi` of `pairs`, see `stage::pairs::pair_forces`) are listed, by their index in
     /// the chunk, in `eval_order[lo..hi]`: first the `near_len[c]` pairs that touched at the
     /// last step (they go straight to the contact law, which tests the contact itself), then
     /// those that were apart (tested first, cheaply; their slots and springs already hold
@@ -134,7 +134,7 @@ impl Neighbours {
     pub fn build_on(&mut self, team: &Team, particles: &Particles, walls: &[Wall]) {
         self.build_pairs(team, particles);
         self.build_walls(team, particles, walls);
-        self.single_material = super::pair_kernel::single_material(particles);
+        self.single_material = super::pair::single_material(particles);
         self.min_radius = particles.min_radius();
         self.reference.clear();
         self.reference.extend_from_slice(&particles.position);
@@ -378,7 +378,7 @@ mod tests {
     /// One material, sliding friction 0.3, no rolling resistance (the lists do not depend on
     /// the coefficients).
     fn table() -> PairTable {
-        crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0)
+        crate::dem::simd::portable::tests::table(0.3, 0.0, 0.0)
     }
 
     #[test]

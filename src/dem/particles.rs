@@ -1,4 +1,4 @@
-//! Spheres in struct-of-arrays storage (SPEC 1).
+//! Spheres in struct-of-arrays storage (guide 1).
 
 use nalgebra::Vector3;
 
@@ -138,7 +138,7 @@ mod tests {
 
     #[test]
     fn a_permutation_moves_every_array_and_ids_find_the_particles_again() {
-        let table = crate::dem::pair_kernel::tests::table(0.3, 0.0, 0.0);
+        let table = crate::dem::simd::portable::tests::table(0.3, 0.0, 0.0);
         let mut p = Particles::default();
         for k in 0..5 {
             p.push(

@@ -1,4 +1,4 @@
-//! Automatic time step (SPEC 1.6): a fraction of the Rayleigh time, checked against the Hertz
+//! Automatic time step (guide 1.6): a fraction of the Rayleigh time, checked against the Hertz
 //! contact duration at the largest expected impact speed.
 
 use super::material::{Material, PairParams};

@@ -1,4 +1,4 @@
-//! Rigid walls with a prescribed rotation (SPEC 1.5).
+//! Rigid walls with a prescribed rotation (guide 1.5).
 //!
 //! A wall is a shape given in its body frame plus a `Motion`: a rotation about an axis parallel
 //! to z. Contacts are found in the body frame and turned back into the world frame. Shapes are

@@ -6,7 +6,10 @@ use nalgebra::Vector3;
 use thiserror::Error;
 
 use super::contact::hertz_energy;
-use super::forces::{self, GATHER_CHUNK, GatherInput, PairSlot, WallHistory};
+use super::pair::PairSlot;
+use super::simd::Kernel;
+use super::stage::gather::{self, GatherInput, WallHistory};
+use super::stage::{GATHER_CHUNK, integrate, pairs};
 use super::material::PairTable;
 use super::neighbours::Neighbours;
 use super::particles::Particles;
@@ -53,6 +56,9 @@ pub struct WorldSettings {
     /// 6 s of rolling without renumbering. A world of fewer than `SORT_MIN_PARTICLES` is
     /// never renumbered (it fits in the caches and is not shared out between threads).
     pub sort_interval: Option<u64>,
+    /// Which build of the force stages runs (`Kernel::detect()`, the best the CPU has, by
+    /// default; every kernel gives the same bits).
+    pub kernel: Kernel,
 }
 
 /// Fewest particles for which a world renumbers its particles in space order.
@@ -64,6 +70,7 @@ impl Default for WorldSettings {
             skin: None,
             max_overlap_ratio: 0.3,
             sort_interval: Some(1000),
+            kernel: Kernel::detect(),
         }
     }
 }
@@ -269,7 +276,7 @@ impl World {
             let t0 = Instant::now();
             // Half kick with the last forces, then drift; tells how far particles moved.
             let reference = self.neighbours.reference();
-            let mut moved = forces::kick_drift(&mut self.particles, reference, self.dt, team);
+            let mut moved = integrate::kick_drift(&mut self.particles, reference, self.dt, team);
             self.times.kick_drift += t0.elapsed().as_secs_f64();
             for s in 0..steps {
                 moved = self.finish_step(moved, s + 1 < steps, team)?;
@@ -332,7 +339,7 @@ impl World {
     fn finish_step(&mut self, moved: f64, fuse_next: bool, team: &Team) -> Result<f64, SimError> {
         let dt = self.dt;
         let t1 = Instant::now();
-        // Prescribed wall motion to the end of the step.
+        // Walls: prescribed motion to the end of the step.
         for w in &mut self.walls {
             w.motion.advance(dt);
         }
@@ -355,10 +362,12 @@ impl World {
         }
         self.time += dt;
         self.step_index += 1;
-        // Contact forces at the new positions, then the closing half kick.
+        // Pairs, then gather: contact forces at the new positions, the closing half kick.
         self.forces(dt, 0.5 * dt, fuse_next, team)
     }
 
+    /// The force stages at the current positions, then the closing half kick of `half_kick`
+    /// (0: forces only); with `fuse_next` also the next step's opening kick and drift.
     fn forces(
         &mut self,
         dt: f64,
@@ -367,13 +376,14 @@ impl World {
         team: &Team,
     ) -> Result<f64, SimError> {
         let t0 = Instant::now();
-        // Pairs: geometry + law, one independent slot each.
-        let pair_deepest = forces::pair_forces(
+        // Pairs: geometry + law, one independent slot per pair side.
+        let pair_deepest = pairs::pair_forces(
             &self.particles,
             &self.table,
             &mut self.neighbours,
             &mut self.slots,
             dt,
+            self.settings.kernel,
             team,
         );
         let t1 = Instant::now();
@@ -390,9 +400,10 @@ impl World {
             max_overlap_ratio: self.settings.max_overlap_ratio,
             pair_deepest,
             fuse_next,
+            kernel: self.settings.kernel,
         };
         let (fault, moved) =
-            forces::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input, team);
+            gather::gather_walls_kick(&mut self.particles, &mut self.wall_history, &input, team);
         self.times.gather_walls += t1.elapsed().as_secs_f64();
         match fault {
             None => Ok(moved),

@@ -1,4 +1,4 @@
-//! Chung & Ooi (2011) benchmark tests 1–8 at particle-impact level (SPEC 6).
+//! Chung & Ooi (2011) benchmark tests 1–8 at particle-impact level (guide 6).
 //!
 //! References are computed here from Hertz theory (`HertzImpact`) and from the rigid-body
 //! impulse solution (`analytic::sliding_impact`); no reference number is typed in. The wall in

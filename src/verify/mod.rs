@@ -1,4 +1,4 @@
-//! The verification suite (SPEC 6): analytic and benchmark checks of the engine, shared by the
+//! The verification suite (guide 6): analytic and benchmark checks of the engine, shared by the
 //! `drumcal verify` command and the test suite.
 
 pub mod analytic;

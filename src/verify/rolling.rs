@@ -1,5 +1,5 @@
 //! Rolling resistance (Ai et al. 2011, constant torque type A), sliding on an incline, and
-//! energy conservation in a closed box (SPEC 6).
+//! energy conservation in a closed box (guide 6).
 
 use nalgebra::Vector3;
 

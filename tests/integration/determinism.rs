@@ -1,8 +1,8 @@
 //! Same input and seed give bit-identical states at any thread count, and the blow-up guard.
 
 use drumcal::dem::{
-    Interaction, Material, Motion, PairTable, Particles, Rolling, RollingUnit, Shape, SimError,
-    Wall, World, WorldSettings,
+    Interaction, Kernel, Material, Motion, PairTable, Particles, Rolling, RollingUnit, Shape,
+    SimError, Wall, World, WorldSettings,
 };
 use nalgebra::{Vector2, Vector3};
 
@@ -196,16 +196,19 @@ fn steps_in_one_call_equal_single_steps_bit_for_bit() {
 
 #[test]
 fn the_avx2_and_the_baseline_force_stages_agree_bit_for_bit() {
-    // Pair and gather stages (walls, lifters and fused kicks included) with and without their
-    // AVX2 builds. On a CPU without AVX2 both runs take the baseline and agree trivially.
-    let run = |avx2: bool| {
-        drumcal::dem::forces::allow_avx2(avx2);
-        let mut w = drum_world(1e7, 2e-5);
+    // Pair and gather stages (walls, lifters and fused kicks included) with the AVX2 and the
+    // portable kernels. On a CPU without AVX2 both runs take the portable one and agree
+    // trivially.
+    let run = |kernel: Kernel| {
+        let settings = WorldSettings {
+            kernel,
+            ..WorldSettings::default()
+        };
+        let mut w = drum_world_with(1e7, 2e-5, settings);
         w.run(10_000).unwrap();
-        drumcal::dem::forces::allow_avx2(true);
         w
     };
-    let (a, b) = (run(true), run(false));
+    let (a, b) = (run(Kernel::Avx2), run(Kernel::Portable));
     let (pairs, walls) = a.contact_count();
     assert!(
         pairs > 500 && walls > 20,
@@ -267,7 +270,7 @@ fn checkpoint_and_restore_continue_bit_identically() {
 fn wall_contacts_in_lanes_agree_with_the_scalar_ones_when_a_chunk_has_many() {
     // A layer of spheres pressed between a floor and a ceiling, sliding and spinning: two
     // wall contacts each, so every chunk of 64 particles fills the lanes' batch of wall
-    // contacts more than once. With and without the AVX2 builds: the same bits.
+    // contacts more than once. With the AVX2 and the portable kernels: the same bits.
     let wood = Material {
         name: "wood".into(),
         density: 727.0,
@@ -315,23 +318,24 @@ fn wall_contacts_in_lanes_agree_with_the_scalar_ones_when_a_chunk_has_many() {
         p.velocity[k] = Vector3::new(0.05 * s, -0.03 * s, 0.0);
         p.angular_velocity[k] = Vector3::new(3.0 * s, 1.0, -2.0 * s);
     }
-    let run = |avx2: bool| {
-        drumcal::dem::forces::allow_avx2(avx2);
+    let run = |kernel: Kernel| {
+        let settings = WorldSettings {
+            kernel,
+            ..WorldSettings::default()
+        };
         let mut w = World::new(
             p.clone(),
             walls.clone(),
             table.clone(),
             Vector3::new(0.3, 0.0, -9.81),
             1e-5,
-            WorldSettings::default(),
+            settings,
         )
         .unwrap();
-        let result = w.run(3000);
-        drumcal::dem::forces::allow_avx2(true);
-        result.unwrap();
+        w.run(3000).unwrap();
         w
     };
-    let (a, b) = (run(true), run(false));
+    let (a, b) = (run(Kernel::Avx2), run(Kernel::Portable));
     let walls_touched = a.contact_count().1;
     assert!(walls_touched > 700, "{walls_touched} wall contacts");
     assert!(bits(&a.particles.position) == bits(&b.particles.position));

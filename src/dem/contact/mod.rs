@@ -1,8 +1,13 @@
-//! The contact law: normal -> tangential -> rolling, composed in `resolve`.
+//! The contact law, written once over a lane type: normal -> tangential -> rolling, composed
+//! in [`law`].
 //!
-//! Each part lives in its own module with its equations. The normal part returns a typed
-//! `NormalOutput` that the tangential and rolling parts take as an argument; no part writes
-//! state another part reads, except the tangential spring history owned by the contact.
+//! Each part lives in its own module with its equations (guide 1.2-1.4). The normal part
+//! returns a typed [`NormalOutput`] that the tangential and rolling parts take as an argument;
+//! no part writes state another part reads, except the tangential spring history owned by the
+//! contact. The law is generic over [`Real`]: [`resolve`] runs it on one contact (`f64`, the
+//! reference of the verification suite); the pair and wall kernels of `dem::simd` run it on
+//! four contacts at once. A branch of the one contact is a select of both computed sides, so
+//! every instantiation gives the same bits.
 
 pub mod normal;
 pub mod rolling;
@@ -10,7 +15,8 @@ pub mod tangential;
 
 use nalgebra::Vector3;
 
-use crate::dem::material::PairParams;
+use crate::dem::material::{PairParams, RollingUnit};
+use crate::dem::simd::{Real, V3};
 pub use normal::{NormalOutput, hertz_energy, hertz_normal};
 
 /// Geometry and inertia of one contact between particle i and a partner j (particle or wall).
@@ -45,6 +51,106 @@ pub struct ContactForce {
     pub normal_force: f64,
 }
 
+/// `ContactPoint` per lane.
+#[derive(Clone, Copy)]
+pub struct Contact<R> {
+    /// Unit normal towards i.
+    pub n: V3<R>,
+    /// Relative velocity at the contact point, m/s.
+    pub v_rel: V3<R>,
+    /// Relative angular velocity, rad/s.
+    pub w_rel: V3<R>,
+    /// Overlap, m.
+    pub overlap: R,
+    /// Effective radius, m.
+    pub r_eff: R,
+    /// Effective mass, kg.
+    pub m_eff: R,
+    /// 1/I_i + 1/I_j, 1/(kg m^2).
+    pub inv_inertia_sum: R,
+}
+
+/// `PairParams` per lane; `per_radius` is -1 where the rolling coefficient is per radius, 0
+/// where it is in metres.
+#[derive(Clone, Copy)]
+pub struct Coefficients<R> {
+    /// Effective Young's modulus E*, Pa.
+    pub e_star: R,
+    /// Normal damping coefficient.
+    pub alpha_n: R,
+    /// Coulomb sliding friction.
+    pub sliding_friction: R,
+    /// Rolling coefficient as given.
+    pub rolling_coefficient: R,
+    /// -1 per radius, 0 in metres.
+    pub per_radius: R,
+    /// Effective shear modulus G*, Pa.
+    pub g_star: R,
+    /// Tangential damping ratio.
+    pub tangential_damping: R,
+}
+
+impl<R: Real> Coefficients<R> {
+    /// Lane `l` from `params(l)`.
+    #[inline(always)]
+    pub fn gather<'a>(params: impl Fn(usize) -> &'a PairParams) -> Coefficients<R> {
+        let get = |f: fn(&PairParams) -> f64| R::from_fn(|l| f(params(l)));
+        Coefficients {
+            e_star: get(|q| q.e_star),
+            alpha_n: get(|q| q.alpha_n),
+            sliding_friction: get(|q| q.sliding_friction),
+            rolling_coefficient: get(|q| q.rolling_coefficient),
+            per_radius: get(|q| match q.rolling_unit {
+                RollingUnit::Radius => -1.0,
+                RollingUnit::Metres => 0.0,
+            }),
+            g_star: get(|q| q.g_star),
+            tangential_damping: get(|q| q.tangential_damping),
+        }
+    }
+
+    /// Every lane from `p`.
+    #[inline(always)]
+    pub fn of(p: &PairParams) -> Coefficients<R> {
+        Coefficients::gather(|_| p)
+    }
+}
+
+/// What the law gives per lane.
+#[derive(Clone, Copy)]
+pub struct Law<R> {
+    /// Force on i, N.
+    pub force: V3<R>,
+    /// Tangential force on i, N (part of `force`).
+    pub tangential: V3<R>,
+    /// Rolling torque on i, N m.
+    pub rolling: V3<R>,
+    /// The updated tangential spring, m.
+    pub spring: V3<R>,
+    /// Normal force magnitude, N.
+    pub normal_force: R,
+}
+
+/// The contact law on contacts `c` with coefficients `k` and last springs `spring`: split of
+/// the relative velocity, Hertz normal with damping, tangential spring with Coulomb cut,
+/// constant-torque rolling.
+#[inline(always)]
+pub fn law<R: Real>(c: &Contact<R>, k: &Coefficients<R>, spring: V3<R>, dt: f64) -> Law<R> {
+    let v_n = c.v_rel.dot(c.n);
+    let v_t = c.v_rel - c.n.scale(v_n);
+    let normal = hertz_normal(k, c.r_eff, c.m_eff, c.overlap, v_n);
+    let rolling = rolling::constant_torque(k, &normal, c.r_eff, c.w_rel, c.inv_inertia_sum, dt);
+    let (tangential, spring) =
+        tangential::spring_coulomb(k, &normal, c.m_eff, spring, c.n, v_t, dt);
+    Law {
+        force: c.n.scale(normal.force) + tangential,
+        tangential,
+        rolling,
+        spring,
+        normal_force: normal.force,
+    }
+}
+
 /// Evaluates the contact law for one contact, updating its tangential history `spring`.
 #[inline(always)]
 pub fn resolve(
@@ -53,15 +159,109 @@ pub fn resolve(
     spring: &mut Vector3<f64>,
     dt: f64,
 ) -> ContactForce {
-    let v_n = c.v_rel.dot(&c.normal);
-    let v_t = c.v_rel - c.normal * v_n;
-    let normal = hertz_normal(p, c.r_eff, c.m_eff, c.overlap, v_n);
-    let tangential = tangential::spring_coulomb(p, &normal, c.m_eff, spring, &c.normal, &v_t, dt);
-    let rolling = rolling::constant_torque(p, &normal, c.r_eff, &c.w_rel, c.inv_inertia_sum, dt);
+    let contact = Contact {
+        n: c.normal.into(),
+        v_rel: c.v_rel.into(),
+        w_rel: c.w_rel.into(),
+        overlap: c.overlap,
+        r_eff: c.r_eff,
+        m_eff: c.m_eff,
+        inv_inertia_sum: c.inv_inertia_sum,
+    };
+    let out = law::<f64>(&contact, &Coefficients::of(p), (*spring).into(), dt);
+    *spring = out.spring.into();
     ContactForce {
-        force: c.normal * normal.force + tangential,
-        tangential,
-        rolling,
-        normal_force: normal.force,
+        force: out.force.into(),
+        tangential: out.tangential.into(),
+        rolling: out.rolling.into(),
+        normal_force: out.normal_force,
+    }
+}
+
+/// Two particles per lane, as the pair kernels read them.
+#[derive(Clone, Copy)]
+pub struct PairLanes<R> {
+    /// Positions of i and j, m.
+    pub xi: V3<R>,
+    /// See `xi`.
+    pub xj: V3<R>,
+    /// Velocities, m/s.
+    pub vi: V3<R>,
+    /// See `vi`.
+    pub vj: V3<R>,
+    /// Angular velocities, rad/s.
+    pub wi: V3<R>,
+    /// See `wi`.
+    pub wj: V3<R>,
+    /// Radii, m.
+    pub ri: R,
+    /// See `ri`.
+    pub rj: R,
+    /// Effective radius, mass and 1/I_i + 1/I_j of the pair.
+    pub r_eff: R,
+    /// See `r_eff`.
+    pub m_eff: R,
+    /// See `r_eff`.
+    pub inv_inertia_sum: R,
+}
+
+/// What a pair's law gives: its spring and the forces and torques on its two particles, each
+/// zero in the lanes whose pair is apart; whether it touches; its overlap (negative apart).
+#[derive(Clone, Copy)]
+pub struct PairResult<R: Real> {
+    /// The new spring, m.
+    pub spring: V3<R>,
+    /// Force on i, N (j gets the opposite).
+    pub force: V3<R>,
+    /// Torque on i, N m.
+    pub torque_i: V3<R>,
+    /// Torque on j, N m.
+    pub torque_j: V3<R>,
+    /// The pair touches.
+    pub touches: R::Mask,
+    /// Sum of radii minus distance, m.
+    pub overlap: R,
+}
+
+/// The contact geometry of two particles, then [`law`], then the torques on each: a pair
+/// touches when its centres are closer than the sum of its radii.
+#[inline(always)]
+pub fn pair<R: Real>(
+    q: &PairLanes<R>,
+    k: &Coefficients<R>,
+    spring: V3<R>,
+    dt: f64,
+) -> PairResult<R> {
+    let d = q.xi - q.xj;
+    let d2 = d.dot(d);
+    let dist = d2.sqrt();
+    let n = d.scale(R::splat(1.0) / dist);
+    let surface = q.wi.scale(q.ri) + q.wj.scale(q.rj);
+    let v_rel = q.vi - q.vj - surface.cross(n);
+    let w_rel = q.wi - q.wj;
+    let sum = q.ri + q.rj;
+    let touches = d2.lt(sum * sum);
+    let overlap = sum - dist;
+    let c = Contact {
+        n,
+        v_rel,
+        w_rel,
+        overlap,
+        r_eff: q.r_eff,
+        m_eff: q.m_eff,
+        inv_inertia_sum: q.inv_inertia_sum,
+    };
+    let out = law(&c, k, spring, dt);
+    let lever = n.cross(out.tangential);
+    let torque_i = out.rolling - lever.scale(q.ri);
+    let torque_j = -out.rolling - lever.scale(q.rj);
+    // An apart lane's values are not numbers: zeros instead, by selects (not branches).
+    PairResult {
+        spring: out.spring.keep(touches),
+        force: out.force.keep(touches),
+        torque_i: torque_i.keep(touches),
+        torque_j: torque_j.keep(touches),
+        touches,
+        overlap,
     }
 }

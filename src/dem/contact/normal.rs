@@ -1,4 +1,4 @@
-//! Normal part: Hertz elasticity with Tsuji-type viscous damping (SPEC 1.2).
+//! Normal part: Hertz elasticity with Tsuji-type viscous damping (guide 1.2).
 //!
 //! ```text
 //! F_n   = k_n delta - eta_n v_n            (along n, towards particle i; clipped at >= 0)
@@ -8,39 +8,43 @@
 //! Hertz, H. (1882); Tsuji, Tanaka & Ishida (1992), Powder Technol. 71:239. `alpha_n` is solved
 //! from the restitution in `dem::damping`, so one head-on collision reproduces `e`.
 
+use super::Coefficients;
 use crate::dem::material::PairParams;
+use crate::dem::simd::Real;
 
 /// What the normal part hands on to the tangential and rolling parts.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct NormalOutput {
+pub struct NormalOutput<R> {
     /// Total normal force magnitude after clipping, N (>= 0).
-    pub force: f64,
+    pub force: R,
     /// Elastic part of the normal force, N.
-    pub elastic: f64,
+    pub elastic: R,
     /// sqrt(R* delta), m: shared with the tangential stiffness.
-    pub sqrt_r_delta: f64,
+    pub sqrt_r_delta: R,
 }
 
 /// Hertz normal force for overlap `overlap` (m, > 0) and normal relative velocity `v_n`
 /// (m/s, negative while approaching), effective radius `r_eff` (m) and mass `m_eff` (kg).
 #[inline(always)]
-pub fn hertz_normal(
-    p: &PairParams,
-    r_eff: f64,
-    m_eff: f64,
-    overlap: f64,
-    v_n: f64,
-) -> NormalOutput {
+pub fn hertz_normal<R: Real>(
+    k: &Coefficients<R>,
+    r_eff: R,
+    m_eff: R,
+    overlap: R,
+    v_n: R,
+) -> NormalOutput<R> {
+    let zero = R::splat(0.0);
     let sqrt_r_delta = (r_eff * overlap).sqrt();
-    let k_n = (4.0 / 3.0) * p.e_star * sqrt_r_delta;
+    let k_n = R::splat(4.0 / 3.0) * k.e_star * sqrt_r_delta;
     let elastic = k_n * overlap;
-    let damping = if p.alpha_n > 0.0 {
-        p.alpha_n * (m_eff * k_n).sqrt() * v_n
-    } else {
-        0.0
-    };
+    // No damping where alpha_n = 0 (its root is then not a number for a zero k_n).
+    let damping = R::select(
+        k.alpha_n.gt(zero),
+        k.alpha_n * (m_eff * k_n).sqrt() * v_n,
+        zero,
+    );
     NormalOutput {
-        force: (elastic - damping).max(0.0),
+        force: (elastic - damping).max(zero),
         elastic,
         sqrt_r_delta,
     }

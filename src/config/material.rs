@@ -124,8 +124,10 @@ impl MaterialFile {
             .map_err(|m| err(format!("[wall] {m}")))?;
         self.particle_particle
             .validate("particle_particle")
-            .map_err(err)?;
-        self.particle_wall.validate("particle_wall").map_err(err)?;
+            .map_err(|e| err(e.to_string()))?;
+        self.particle_wall
+            .validate("particle_wall")
+            .map_err(|e| err(e.to_string()))?;
         let p = &self.particle;
         if p.size_classes_mm.is_empty() {
             return Err(err(

@@ -5,8 +5,77 @@
 //! `PairParams` for every ordered pair, walls included, so the contact kernel only looks up.
 
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 use super::damping::alpha_for_restitution;
+
+/// A material, an interaction or the pair table is not usable; each names the value and what
+/// would fix it.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum MaterialError {
+    /// A bulk property is out of its range.
+    #[error("material '{material}': {field} = {value}{unit} {requirement}")]
+    Material {
+        /// The material's name.
+        material: String,
+        /// The field, as spelled in files.
+        field: &'static str,
+        /// The value given.
+        value: f64,
+        /// Its unit, with a leading space (empty when dimensionless).
+        unit: &'static str,
+        /// What it must be.
+        requirement: &'static str,
+    },
+    /// A contact coefficient is out of its range.
+    #[error("interaction {pair}: {field} = {value} {requirement}")]
+    Interaction {
+        /// The material pair, e.g. `particle_particle` or `beech-steel`.
+        pair: String,
+        /// The field, as spelled in files.
+        field: &'static str,
+        /// The value given.
+        value: f64,
+        /// What it must be.
+        requirement: &'static str,
+    },
+    /// An interaction refers to a material that is not in the table.
+    #[error(
+        "interaction ({a}, {b}) refers to a material index beyond the {n} materials: use \
+         indices 0 to {last}",
+        last = n.saturating_sub(1)
+    )]
+    MaterialIndex {
+        /// First material index.
+        a: usize,
+        /// Second material index.
+        b: usize,
+        /// Number of materials.
+        n: usize,
+    },
+    /// Two rigid materials meet: their contact would be infinitely stiff.
+    #[error(
+        "materials '{a}' and '{b}' are both rigid (youngs_modulus = inf) and can meet: give one \
+         of them a finite youngs_modulus"
+    )]
+    BothRigid {
+        /// First material's name.
+        a: String,
+        /// Second material's name.
+        b: String,
+    },
+    /// A pair that meets has no coefficients.
+    #[error(
+        "no interaction given for materials '{a}' and '{b}': add restitution, \
+         sliding_friction and rolling for this pair"
+    )]
+    MissingPair {
+        /// First material's name.
+        a: String,
+        /// Second material's name.
+        b: String,
+    },
+}
 
 /// Bulk elastic properties of one material.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -28,28 +97,47 @@ impl Material {
         self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
     }
 
-    /// Checks the values; the error names the field, the value and the valid range.
-    pub fn validate(&self) -> Result<(), String> {
-        let m = &self.name;
+    /// Checks the values; the error names the field, the value and the valid range. A
+    /// `youngs_modulus` of +infinity (`inf` in TOML) is a rigid body: its share of E* and G*
+    /// is zero (`PairParams::new`), as for a rigid wall; NaN is refused.
+    pub fn validate(&self) -> Result<(), MaterialError> {
+        let bad = |field, value, unit, requirement| MaterialError::Material {
+            material: self.name.clone(),
+            field,
+            value,
+            unit,
+            requirement,
+        };
         if !(self.density.is_finite() && self.density > 0.0) {
-            return Err(format!(
-                "material '{m}': density = {} kg/m^3 must be positive",
-                self.density
+            return Err(bad(
+                "density",
+                self.density,
+                " kg/m^3",
+                "must be positive",
             ));
         }
-        if !(self.youngs_modulus.is_finite() && self.youngs_modulus > 0.0) {
-            return Err(format!(
-                "material '{m}': youngs_modulus = {} Pa must be positive",
-                self.youngs_modulus
+        if self.youngs_modulus.is_nan() || self.youngs_modulus <= 0.0 {
+            return Err(bad(
+                "youngs_modulus",
+                self.youngs_modulus,
+                " Pa",
+                "must be positive (inf for a rigid body)",
             ));
         }
         if !(self.poisson_ratio > -1.0 && self.poisson_ratio < 0.5) {
-            return Err(format!(
-                "material '{m}': poisson_ratio = {} must lie in (-1, 0.5)",
-                self.poisson_ratio
+            return Err(bad(
+                "poisson_ratio",
+                self.poisson_ratio,
+                "",
+                "must lie in (-1, 0.5)",
             ));
         }
         Ok(())
+    }
+
+    /// Whether the material is rigid (infinite Young's modulus).
+    pub fn is_rigid(&self) -> bool {
+        self.youngs_modulus == f64::INFINITY
     }
 }
 
@@ -101,29 +189,36 @@ pub struct Interaction {
 
 impl Interaction {
     /// Checks the values; the error names the field and the value.
-    pub fn validate(&self, pair: &str) -> Result<(), String> {
+    pub fn validate(&self, pair: &str) -> Result<(), MaterialError> {
+        let bad = |field, value, requirement| MaterialError::Interaction {
+            pair: pair.to_string(),
+            field,
+            value,
+            requirement,
+        };
         if !(self.restitution > 1e-3 && self.restitution <= 1.0) {
-            return Err(format!(
-                "interaction {pair}: restitution = {} must lie in (0.001, 1]",
-                self.restitution
+            return Err(bad(
+                "restitution",
+                self.restitution,
+                "must lie in (0.001, 1]",
             ));
         }
+        let at_least_zero = "must be a finite number >= 0";
         if !(self.sliding_friction.is_finite() && self.sliding_friction >= 0.0) {
-            return Err(format!(
-                "interaction {pair}: sliding_friction = {} must be >= 0",
-                self.sliding_friction
-            ));
+            return Err(bad("sliding_friction", self.sliding_friction, at_least_zero));
         }
         if !(self.rolling.coefficient.is_finite() && self.rolling.coefficient >= 0.0) {
-            return Err(format!(
-                "interaction {pair}: rolling.coefficient = {} must be >= 0",
-                self.rolling.coefficient
+            return Err(bad(
+                "rolling.coefficient",
+                self.rolling.coefficient,
+                at_least_zero,
             ));
         }
         if !(self.tangential_damping.is_finite() && self.tangential_damping >= 0.0) {
-            return Err(format!(
-                "interaction {pair}: tangential_damping = {} must be >= 0",
-                self.tangential_damping
+            return Err(bad(
+                "tangential_damping",
+                self.tangential_damping,
+                at_least_zero,
             ));
         }
         Ok(())
@@ -152,7 +247,9 @@ pub struct PairParams {
 }
 
 impl PairParams {
-    /// Combines two materials and their interaction.
+    /// Combines two materials and their interaction. A rigid material (`youngs_modulus` =
+    /// inf) adds nothing to the sums: against it E* = E/(1-nu^2) and G* = G/(2-nu) of the
+    /// other alone (two rigid materials would give infinite stiffnesses: no time step fits).
     pub fn new(a: &Material, b: &Material, i: &Interaction) -> Self {
         let e_star = 1.0
             / ((1.0 - a.poisson_ratio.powi(2)) / a.youngs_modulus
@@ -196,7 +293,7 @@ impl PairTable {
     pub fn new(
         materials: Vec<Material>,
         interactions: &[(usize, usize, Interaction)],
-    ) -> Result<Self, String> {
+    ) -> Result<Self, MaterialError> {
         for m in &materials {
             m.validate()?;
         }
@@ -204,9 +301,7 @@ impl PairTable {
         let mut params: Vec<Option<PairParams>> = vec![None; n * n];
         for &(a, b, ref inter) in interactions {
             if a >= n || b >= n {
-                return Err(format!(
-                    "interaction ({a}, {b}) refers to a material index beyond the {n} materials"
-                ));
+                return Err(MaterialError::MaterialIndex { a, b, n });
             }
             let label = format!("{}-{}", materials[a].name, materials[b].name);
             inter.validate(&label)?;
@@ -243,14 +338,17 @@ impl PairTable {
         &self.params[a * self.materials.len() + b]
     }
 
-    /// Errors when the pair (a, b) has no interaction coefficients.
-    pub fn check_pair(&self, a: usize, b: usize) -> Result<(), String> {
+    /// Errors when the pair (a, b) has no interaction coefficients, or both are rigid.
+    pub fn check_pair(&self, a: usize, b: usize) -> Result<(), MaterialError> {
+        let (ma, mb) = (&self.materials[a], &self.materials[b]);
+        let names = || (ma.name.clone(), mb.name.clone());
         if self.get(a, b).e_star.is_nan() {
-            return Err(format!(
-                "no interaction given for materials '{}' and '{}': add restitution, \
-                 sliding_friction and rolling for this pair",
-                self.materials[a].name, self.materials[b].name
-            ));
+            let (a, b) = names();
+            return Err(MaterialError::MissingPair { a, b });
+        }
+        if ma.is_rigid() && mb.is_rigid() {
+            let (a, b) = names();
+            return Err(MaterialError::BothRigid { a, b });
         }
         Ok(())
     }
@@ -287,7 +385,7 @@ mod tests {
     #[test]
     fn missing_pair_is_reported_by_name() {
         let t = PairTable::new(vec![mat(1e7, 0.3), mat(1e8, 0.3)], &[]).unwrap();
-        let err = t.check_pair(0, 1).unwrap_err();
+        let err = t.check_pair(0, 1).unwrap_err().to_string();
         assert!(err.contains("no interaction"), "{err}");
     }
 
@@ -295,13 +393,52 @@ mod tests {
     fn bad_values_name_the_field() {
         let mut m = mat(1e7, 0.3);
         m.poisson_ratio = 0.7;
-        assert!(m.validate().unwrap_err().contains("poisson_ratio"));
+        let err = m.validate().unwrap_err();
+        assert!(err.to_string().contains("poisson_ratio = 0.7"), "{err}");
+        assert!(matches!(
+            err,
+            MaterialError::Material {
+                field: "poisson_ratio",
+                ..
+            }
+        ));
+        m.poisson_ratio = 0.3;
+        m.youngs_modulus = f64::NAN;
+        let err = m.validate().unwrap_err().to_string();
+        assert!(err.contains("youngs_modulus = NaN Pa"), "{err}");
         let i = Interaction {
             restitution: 1.5,
             sliding_friction: 0.3,
             rolling: Rolling::NONE,
             tangential_damping: 0.0,
         };
-        assert!(i.validate("a-b").unwrap_err().contains("restitution = 1.5"));
+        let err = i.validate("a-b").unwrap_err().to_string();
+        assert!(err.contains("restitution = 1.5"), "{err}");
+    }
+
+    /// A rigid partner (E = inf, as the verification's rigid plane) leaves the other's share
+    /// alone: E* = E/(1-nu^2), G* = G/(2-nu), finite; two rigid materials that meet are refused
+    /// instead of giving infinite stiffnesses.
+    #[test]
+    fn a_rigid_partner_gives_the_moduli_of_the_other_alone() {
+        let m = mat(7e10, 0.3);
+        let mut wall = mat(f64::INFINITY, 0.25);
+        wall.name = "rigid".into();
+        assert!(wall.validate().is_ok() && wall.is_rigid() && !m.is_rigid());
+        let i = Interaction {
+            restitution: 1.0,
+            sliding_friction: 0.3,
+            rolling: Rolling::NONE,
+            tangential_damping: 0.0,
+        };
+        let p = PairParams::new(&m, &wall, &i);
+        let e = 7e10 / (1.0 - 0.3 * 0.3);
+        let g = 7e10 / (2.0 * 1.3) / (2.0 - 0.3);
+        assert!((p.e_star / e - 1.0).abs() < 1e-15, "{} vs {e}", p.e_star);
+        assert!((p.g_star / g - 1.0).abs() < 1e-15, "{} vs {g}", p.g_star);
+        let t = PairTable::new(vec![m, wall], &[(0, 1, i), (1, 1, i)]).unwrap();
+        assert!(t.check_pair(0, 1).is_ok());
+        let err = t.check_pair(1, 1).unwrap_err().to_string();
+        assert!(err.contains("both rigid"), "{err}");
     }
 }

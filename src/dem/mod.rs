@@ -15,8 +15,10 @@ pub mod timestep;
 pub mod walls;
 pub mod world;
 
-pub use material::{Interaction, Material, PairParams, PairTable, Rolling, RollingUnit};
+pub use material::{
+    Interaction, Material, MaterialError, PairParams, PairTable, Rolling, RollingUnit,
+};
 pub use particles::Particles;
 pub use simd::Kernel;
-pub use walls::{Motion, Shape, Wall};
+pub use walls::{Motion, Shape, Wall, WallError};
 pub use world::{Checkpoint, Energy, SimError, StageTimes, World, WorldSettings};

@@ -7,6 +7,52 @@
 //! (features = triangles) and is the next shape to add.
 
 use nalgebra::{Vector2, Vector3};
+use thiserror::Error;
+
+/// A wall's geometry is not usable; each names the wall, the value and what would fix it.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum WallError {
+    /// A cylinder's radius is not positive.
+    #[error("wall '{wall}': cylinder radius = {radius} m must be positive")]
+    CylinderRadius {
+        /// The wall's name.
+        wall: String,
+        /// The radius given, m.
+        radius: f64,
+    },
+    /// A plane's normal is not a unit vector.
+    #[error("wall '{wall}': plane normal has length {length}, must be a unit vector")]
+    PlaneNormal {
+        /// The wall's name.
+        wall: String,
+        /// The normal's length.
+        length: f64,
+    },
+    /// A polyline has fewer than two points.
+    #[error("wall '{wall}': a polyline needs at least two points, it has {points}")]
+    PolylinePoints {
+        /// The wall's name.
+        wall: String,
+        /// Points given.
+        points: usize,
+    },
+    /// A polyline's thickness is negative or not a number.
+    #[error("wall '{wall}': thickness = {thickness} m must be >= 0")]
+    Thickness {
+        /// The wall's name.
+        wall: String,
+        /// The thickness given, m.
+        thickness: f64,
+    },
+    /// Two consecutive points of a polyline coincide.
+    #[error("wall '{wall}': polyline has a zero-length segment at point {index}: remove the repeated point")]
+    ZeroSegment {
+        /// The wall's name.
+        wall: String,
+        /// Index of the repeated point.
+        index: usize,
+    },
+}
 
 /// Most wall contacts one particle may have at once.
 pub const MAX_WALL_CONTACTS: usize = 8;
@@ -158,31 +204,38 @@ fn project(a: &Vector2<f64>, b: &Vector2<f64>, p: &Vector2<f64>) -> (f64, Vector
 
 impl Wall {
     /// Checks the geometry; the error names the wall and the value.
-    pub fn validate(&self) -> Result<(), String> {
-        let n = &self.name;
+    pub fn validate(&self) -> Result<(), WallError> {
+        let wall = self.name.clone();
         match &self.shape {
             Shape::Cylinder { radius, .. }
                 if radius.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) =>
             {
-                Err(format!(
-                    "wall '{n}': cylinder radius = {radius} m must be positive"
-                ))
+                Err(WallError::CylinderRadius {
+                    wall,
+                    radius: *radius,
+                })
             }
-            Shape::Plane { normal, .. } if (normal.norm() - 1.0).abs() > 1e-9 => Err(format!(
-                "wall '{n}': plane normal has length {}, must be a unit vector",
-                normal.norm()
-            )),
+            Shape::Plane { normal, .. } if normal.norm().is_nan() || (normal.norm() - 1.0).abs() > 1e-9 => {
+                Err(WallError::PlaneNormal {
+                    wall,
+                    length: normal.norm(),
+                })
+            }
             Shape::Polyline { points, thickness } => {
                 if points.len() < 2 {
-                    return Err(format!("wall '{n}': a polyline needs at least two points"));
+                    return Err(WallError::PolylinePoints {
+                        wall,
+                        points: points.len(),
+                    });
                 }
                 if !thickness.is_finite() || *thickness < 0.0 {
-                    return Err(format!(
-                        "wall '{n}': thickness = {thickness} m must be >= 0"
-                    ));
+                    return Err(WallError::Thickness {
+                        wall,
+                        thickness: *thickness,
+                    });
                 }
-                if points.windows(2).any(|w| (w[1] - w[0]).norm() == 0.0) {
-                    return Err(format!("wall '{n}': polyline has a zero-length segment"));
+                if let Some(k) = points.windows(2).position(|w| (w[1] - w[0]).norm() == 0.0) {
+                    return Err(WallError::ZeroSegment { wall, index: k + 1 });
                 }
                 Ok(())
             }

@@ -195,7 +195,7 @@ impl World {
         used.sort_unstable();
         used.dedup();
         for w in &walls {
-            w.validate().map_err(SimError::Setup)?;
+            w.validate().map_err(|e| SimError::Setup(e.to_string()))?;
             if w.material >= nmat {
                 return Err(SimError::Setup(format!(
                     "wall '{}' has material index {} but there are {nmat} materials",
@@ -210,7 +210,9 @@ impl World {
                 )));
             }
             for &b in used.iter().chain(walls.iter().map(|w| &w.material)) {
-                table.check_pair(a, b).map_err(SimError::Setup)?;
+                table
+                    .check_pair(a, b)
+                    .map_err(|e| SimError::Setup(e.to_string()))?;
             }
         }
         if walls.len() > u16::MAX as usize {
@@ -259,8 +261,19 @@ impl World {
         self.run(1)
     }
 
-    /// Runs `steps` steps of velocity Verlet, stopping at the first error. Between two steps
-    /// of one call the closing half kick of the one and the opening half kick and drift of the
+    /// Runs `steps` steps of velocity Verlet, stopping at the first error. A step is these
+    /// stages (`dem::stage` for the parallel ones), each one named call:
+    ///
+    /// 1. kick and drift (`integrate::kick_drift`): opening half kick with the last forces,
+    ///    then drift (for the first step of a call; the others have it fused into the gather);
+    /// 2. walls: prescribed wall motion to the end of the step;
+    /// 3. order and neighbours (`update_neighbours`): renumbering in space order every
+    ///    `sort_interval` steps, Verlet lists rebuilt past half the skin;
+    /// 4. pairs (`pairs::pair_forces`): each candidate pair's law into its two slots;
+    /// 5. gather (`gather::gather_walls_kick`): per particle its slots, walls and gravity, the
+    ///    closing half kick and the blow-up guard.
+    ///
+    /// Between two steps of one call the closing half kick of the one and the opening half kick and drift of the
     /// next share one pass over the particles (the same arithmetic as separate steps, so the
     /// results are bit-identical to `steps` calls of [`World::step`]); the state is
     /// synchronised (positions and velocities at one time) when it returns without error.
@@ -334,20 +347,28 @@ impl World {
     }
 
     /// The rest of a step after the drift by up to `moved` since the last neighbour build:
-    /// wall motion, neighbour lists, forces and the closing half kick (with `fuse_next`, also
-    /// the next step's opening kick and drift, returning its `moved`).
+    /// the stages below, in order (with `fuse_next`, the gather also does the next step's
+    /// opening kick and drift, and returns its `moved`).
     fn finish_step(&mut self, moved: f64, fuse_next: bool, team: &Team) -> Result<f64, SimError> {
         let dt = self.dt;
-        let t1 = Instant::now();
         // Walls: prescribed motion to the end of the step.
         for w in &mut self.walls {
             w.motion.advance(dt);
         }
-        // Now and then the particles are renumbered in space order (at step indices fixed in
-        // advance, so that a resumed run does it where the uninterrupted one did; not at step
-        // 0, as the world was renumbered when it was made); the lists
-        // are then built again. Otherwise Verlet lists: rebuild only past half the skin;
-        // springs carried over.
+        // Order and neighbours: renumbering now and then, Verlet lists past half the skin.
+        self.update_neighbours(moved, team);
+        self.time += dt;
+        self.step_index += 1;
+        // Pairs, then gather: contact forces at the new positions, the closing half kick.
+        self.forces(dt, 0.5 * dt, fuse_next, team)
+    }
+
+    /// Now and then the particles are renumbered in space order (at step indices fixed in
+    /// advance, so that a resumed run does it where the uninterrupted one did; not at step 0,
+    /// as the world was renumbered when it was made); the lists are then built again.
+    /// Otherwise Verlet lists: rebuilt only past half the skin, springs carried over.
+    fn update_neighbours(&mut self, moved: f64, team: &Team) {
+        let t0 = Instant::now();
         let sort_now = self.sorts()
             && self
                 .settings
@@ -358,12 +379,8 @@ impl World {
         }
         if sort_now || self.neighbours.needs_rebuild(moved, &self.walls) {
             self.neighbours.build_on(team, &self.particles, &self.walls);
-            self.times.neighbours += t1.elapsed().as_secs_f64();
+            self.times.neighbours += t0.elapsed().as_secs_f64();
         }
-        self.time += dt;
-        self.step_index += 1;
-        // Pairs, then gather: contact forces at the new positions, the closing half kick.
-        self.forces(dt, 0.5 * dt, fuse_next, team)
     }
 
     /// The force stages at the current positions, then the closing half kick of `half_kick`

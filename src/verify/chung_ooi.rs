@@ -3,7 +3,10 @@
 //! References are computed here from Hertz theory (`HertzImpact`) and from the rigid-body
 //! impulse solution (`analytic::sliding_impact`); no reference number is typed in. The wall in
 //! the sphere–plane tests is made of the sphere's material, and Hertz theory is evaluated with
-//! the same pair modulus E*, so the reference is exact for the modelled pair.
+//! the same pair modulus E*, so the reference is exact for the modelled pair. Test 2 also runs
+//! as the benchmark has it, against a rigid plane (`co2_*_rigid`: the wall's Young's modulus is
+//! infinite, so E* = E/(1-nu^2) and G* = G/(2-nu) of the sphere alone, R* = R, m* = m), its
+//! reference E* worked out here from the sphere's E and nu, not taken from the engine.
 
 use nalgebra::Vector3;
 
@@ -83,7 +86,18 @@ fn mass(m: &Material, r: f64) -> f64 {
     m.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
 }
 
-/// Head-on elastic or damped impact; returns the record and the Hertz reference.
+/// The material `m` made rigid (infinite Young's modulus; the same density and Poisson's
+/// ratio), as the benchmark's plane.
+pub fn rigid(m: &Material) -> Material {
+    Material {
+        name: format!("rigid {}", m.name),
+        youngs_modulus: f64::INFINITY,
+        ..m.clone()
+    }
+}
+
+/// Head-on elastic or damped impact against a partner of the sphere's material; returns the
+/// record and the Hertz reference.
 fn normal_impact(
     m: &Material,
     inter: Interaction,
@@ -91,7 +105,21 @@ fn normal_impact(
     speed: f64,
     partner: Partner,
 ) -> (ImpactRecord, HertzImpact) {
-    let pair = PairParams::new(m, m, &inter);
+    let e_star = PairParams::new(m, m, &inter).e_star;
+    normal_impact_on(m, m, e_star, inter, radius, speed, partner)
+}
+
+/// Head-on impact of a sphere of `m` on a partner of `wall`, with the Hertz reference of the
+/// pair modulus `e_star`.
+fn normal_impact_on(
+    m: &Material,
+    wall: &Material,
+    e_star: f64,
+    inter: Interaction,
+    radius: f64,
+    speed: f64,
+    partner: Partner,
+) -> (ImpactRecord, HertzImpact) {
     let gap = 1e-4 * radius;
     let (spheres, r_eff, m_eff, rel) = match partner {
         Partner::Plane => (
@@ -120,24 +148,34 @@ fn normal_impact(
             2.0 * speed,
         ),
     };
-    let hertz = HertzImpact::new(pair.e_star, r_eff, m_eff, rel);
+    let hertz = HertzImpact::new(e_star, r_eff, m_eff, rel);
     let dt = hertz.duration / STEPS_PER_CONTACT;
-    let world = impact_world(m, m, inter, &spheres, partner, dt);
+    let world = impact_world(m, wall, inter, &spheres, partner, dt);
     let steps = (4.0 * STEPS_PER_CONTACT) as u64 + (gap / rel / dt) as u64;
     (collide(world, partner, steps), hertz)
 }
 
-/// Tests 1 and 2: elastic normal impacts against Hertz theory (1 %).
+/// Tests 1 and 2: elastic normal impacts against Hertz theory (1 %). Test 2 twice: against a
+/// plane of the sphere's material, and against a rigid plane (`_rigid`, the benchmark's).
 pub fn elastic_normal() -> Vec<Check> {
     let mut out = Vec::new();
     let cases = [
-        ("co1_glass", glass(), 0.01, 10.0, Partner::Sphere),
-        ("co1_limestone", limestone(), 0.01, 10.0, Partner::Sphere),
-        ("co2_al_alloy", al_alloy(), 0.1, 0.2, Partner::Plane),
-        ("co2_mg_alloy", mg_alloy(), 0.1, 0.2, Partner::Plane),
+        ("co1_glass", glass(), 0.01, 10.0, Partner::Sphere, false),
+        ("co1_limestone", limestone(), 0.01, 10.0, Partner::Sphere, false),
+        ("co2_al_alloy", al_alloy(), 0.1, 0.2, Partner::Plane, false),
+        ("co2_mg_alloy", mg_alloy(), 0.1, 0.2, Partner::Plane, false),
+        ("co2_al_alloy_rigid", al_alloy(), 0.1, 0.2, Partner::Plane, true),
+        ("co2_mg_alloy_rigid", mg_alloy(), 0.1, 0.2, Partner::Plane, true),
     ];
-    for (name, m, r, v, partner) in cases {
-        let (rec, h) = normal_impact(&m, interaction(1.0, 0.0), r, v, partner);
+    for (name, m, r, v, partner, rigid_wall) in cases {
+        let inter = interaction(1.0, 0.0);
+        let (rec, h) = if rigid_wall {
+            // E* of a sphere on a rigid plane: 1/E* = (1 - nu^2)/E + 0.
+            let e_star = m.youngs_modulus / (1.0 - m.poisson_ratio * m.poisson_ratio);
+            normal_impact_on(&m, &rigid(&m), e_star, inter, r, v, partner)
+        } else {
+            normal_impact(&m, inter, r, v, partner)
+        };
         out.push(Check::relative(
             name,
             "max overlap (m)",

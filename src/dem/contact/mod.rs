@@ -94,18 +94,17 @@ impl<R: Real> Coefficients<R> {
     /// Lane `l` from `params(l)`.
     #[inline(always)]
     pub fn gather<'a>(params: impl Fn(usize) -> &'a PairParams) -> Coefficients<R> {
-        let get = |f: fn(&PairParams) -> f64| R::from_fn(|l| f(params(l)));
         Coefficients {
-            e_star: get(|q| q.e_star),
-            alpha_n: get(|q| q.alpha_n),
-            sliding_friction: get(|q| q.sliding_friction),
-            rolling_coefficient: get(|q| q.rolling_coefficient),
-            per_radius: get(|q| match q.rolling_unit {
+            e_star: R::from_fn(|l| params(l).e_star),
+            alpha_n: R::from_fn(|l| params(l).alpha_n),
+            sliding_friction: R::from_fn(|l| params(l).sliding_friction),
+            rolling_coefficient: R::from_fn(|l| params(l).rolling_coefficient),
+            per_radius: R::from_fn(|l| match params(l).rolling_unit {
                 RollingUnit::Radius => -1.0,
                 RollingUnit::Metres => 0.0,
             }),
-            g_star: get(|q| q.g_star),
-            tangential_damping: get(|q| q.tangential_damping),
+            g_star: R::from_fn(|l| params(l).g_star),
+            tangential_damping: R::from_fn(|l| params(l).tangential_damping),
         }
     }
 

@@ -71,6 +71,18 @@ impl Real for D {
         // SAFETY: see above.
         D(unsafe { _mm256_set_pd(f(3), f(2), f(1), f(0)) })
     }
+    #[inline(always)]
+    fn load(s: &[f64]) -> D {
+        assert!(s.len() >= LANES, "four lanes");
+        // SAFETY: four f64 (checked). AVX2: see above.
+        D(unsafe { _mm256_loadu_pd(s.as_ptr()) })
+    }
+    #[inline(always)]
+    fn store(self, s: &mut [f64]) {
+        assert!(s.len() >= LANES, "four lanes");
+        // SAFETY: as `load`.
+        unsafe { _mm256_storeu_pd(s.as_mut_ptr(), self.0) }
+    }
     /// Lane `l` (a constant after inlining).
     #[inline(always)]
     fn lane(self, l: usize) -> f64 {
@@ -147,25 +159,31 @@ fn bits(m: __m256d) -> u32 {
     unsafe { _mm256_movemask_pd(m) as u32 }
 }
 
-/// The vectors `a[at[l]]`: x and y as two two-lane loads unpacked, z lane by lane.
+/// `[a.x, a.y, b.x, b.y]`.
 #[inline(always)]
-fn load(a: &[Vector3<f64>], at: [usize; LANES]) -> V3<D> {
-    let v = at.map(|k| &a[k]);
+fn xy_of(a: &Vector3<f64>, b: &Vector3<f64>) -> __m256d {
     // SAFETY: a Vector3<f64> is three consecutive f64 (asserted size, nalgebra's column-major
     // array storage); the loads read its first two. AVX2: see above.
     unsafe {
-        let pair = |a: &Vector3<f64>, b: &Vector3<f64>| {
-            _mm256_insertf128_pd::<1>(
-                _mm256_castpd128_pd256(_mm_loadu_pd(a.as_ptr())),
-                _mm_loadu_pd(b.as_ptr()),
-            )
-        };
-        let (q0, q1) = (pair(v[0], v[2]), pair(v[1], v[3]));
-        V3 {
-            x: D(_mm256_unpacklo_pd(q0, q1)),
-            y: D(_mm256_unpackhi_pd(q0, q1)),
-            z: D::from_fn(|l| v[l].z),
-        }
+        _mm256_insertf128_pd::<1>(
+            _mm256_castpd128_pd256(_mm_loadu_pd(a.as_ptr())),
+            _mm_loadu_pd(b.as_ptr()),
+        )
+    }
+}
+
+/// The vectors `a[at[l]]`: x and y as two two-lane loads unpacked, z lane by lane. (No
+/// closures with intrinsics in this module: a closure's body is compiled without AVX2.)
+#[inline(always)]
+fn load(a: &[Vector3<f64>], at: [usize; LANES]) -> V3<D> {
+    let v = [&a[at[0]], &a[at[1]], &a[at[2]], &a[at[3]]];
+    let (q0, q1) = (xy_of(v[0], v[2]), xy_of(v[1], v[3]));
+    // SAFETY: see above.
+    let (x, y) = unsafe { (_mm256_unpacklo_pd(q0, q1), _mm256_unpackhi_pd(q0, q1)) };
+    V3 {
+        x: D(x),
+        y: D(y),
+        z: D::from_fn(|l| v[l].z),
     }
 }
 
@@ -309,19 +327,7 @@ impl Isa for Avx2 {
 
     #[inline(always)]
     fn wall_laws(self, batch: &mut WallLanes, dt: f64) {
-        batch.laws::<D>(
-            dt,
-            |row| {
-                assert!(row.len() >= LANES);
-                // SAFETY: four f64 of the row (checked). AVX2: see above.
-                D(unsafe { _mm256_loadu_pd(row.as_ptr()) })
-            },
-            |v, row| {
-                assert!(row.len() >= LANES);
-                // SAFETY: as the load.
-                unsafe { _mm256_storeu_pd(row.as_mut_ptr(), v.0) }
-            },
-        );
+        batch.laws::<D>(dt);
     }
 
     /// Force and torque x of a slot in one four-lane add, torque y and z in one two-lane add

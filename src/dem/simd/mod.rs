@@ -41,6 +41,10 @@ pub trait Real:
     fn from_fn(f: impl Fn(usize) -> f64) -> Self;
     /// Lane `l`.
     fn lane(self, l: usize) -> f64;
+    /// The first `LANES` values of `s` (panics when shorter).
+    fn load(s: &[f64]) -> Self;
+    /// Writes the lanes to the first `LANES` values of `s` (panics when shorter).
+    fn store(self, s: &mut [f64]);
     /// Square root per lane.
     fn sqrt(self) -> Self;
     /// `if self > o { self } else { o }` per lane (`maxpd`: `o` where either is NaN).
@@ -78,6 +82,14 @@ impl Real for f64 {
     #[inline(always)]
     fn lane(self, _: usize) -> f64 {
         self
+    }
+    #[inline(always)]
+    fn load(s: &[f64]) -> f64 {
+        s[0]
+    }
+    #[inline(always)]
+    fn store(self, s: &mut [f64]) {
+        s[0] = self;
     }
     #[inline(always)]
     fn sqrt(self) -> f64 {
@@ -163,16 +175,6 @@ impl<R: Real> V3<R> {
     #[inline(always)]
     pub fn zero() -> V3<R> {
         V3::splat(&Vector3::zeros())
-    }
-
-    /// Each component through `f`.
-    #[inline(always)]
-    pub fn map(self, f: impl Fn(R) -> R) -> V3<R> {
-        V3 {
-            x: f(self.x),
-            y: f(self.y),
-            z: f(self.z),
-        }
     }
 
     /// Component times a per-lane scalar (nalgebra's `v * s`).
@@ -516,16 +518,12 @@ impl WallLanes {
         Vector3::new(self.q[row][k], self.q[row + 1][k], self.q[row + 2][k])
     }
 
-    /// The law over the batch with lanes `R` (`load`/`store` move `R::LANES` consecutive
-    /// f64 of a row): each contact's force, torque, new spring and overlap ratio into its
-    /// column. The lanes of a last, short group repeat its last contact.
+    /// The law over the batch with lanes `R`: each contact's force, torque, new spring and
+    /// overlap ratio into its column. The lanes of a last, short group repeat its last contact.
+    /// (No closures here: the AVX2 instantiation must inline into the function compiled for
+    /// AVX2, and a closure's body is a function of its own, compiled without it.)
     #[inline(always)]
-    pub(crate) fn laws<R: Real>(
-        &mut self,
-        dt: f64,
-        load: impl Fn(&[f64]) -> R,
-        store: impl Fn(R, &mut [f64]),
-    ) {
+    pub(crate) fn laws<R: Real>(&mut self, dt: f64) {
         use super::contact::{Coefficients, Contact, law};
         use wall_row::*;
         let len = self.len;
@@ -541,44 +539,51 @@ impl WallLanes {
         }
         let q = &mut self.q;
         for g in (0..len).step_by(w) {
-            let at = |r: usize| load(&q[r][g..g + w]);
-            let vector = |r: usize| V3 {
-                x: at(r),
-                y: at(r + 1),
-                z: at(r + 2),
-            };
             let c = Contact {
-                n: vector(NORMAL),
-                v_rel: vector(V_REL),
-                w_rel: vector(W_REL),
-                overlap: at(OVERLAP),
-                r_eff: at(R_EFF),
-                m_eff: at(M_EFF),
-                inv_inertia_sum: at(INV_INERTIA),
+                n: column3(q, NORMAL, g),
+                v_rel: column3(q, V_REL, g),
+                w_rel: column3(q, W_REL, g),
+                overlap: R::load(&q[OVERLAP][g..]),
+                r_eff: R::load(&q[R_EFF][g..]),
+                m_eff: R::load(&q[M_EFF][g..]),
+                inv_inertia_sum: R::load(&q[INV_INERTIA][g..]),
             };
             let k = Coefficients {
-                e_star: at(E_STAR),
-                alpha_n: at(ALPHA_N),
-                sliding_friction: at(SLIDING_FRICTION),
-                rolling_coefficient: at(ROLLING_COEFFICIENT),
-                per_radius: at(PER_RADIUS),
-                g_star: at(G_STAR),
-                tangential_damping: at(TANGENTIAL_DAMPING),
+                e_star: R::load(&q[E_STAR][g..]),
+                alpha_n: R::load(&q[ALPHA_N][g..]),
+                sliding_friction: R::load(&q[SLIDING_FRICTION][g..]),
+                rolling_coefficient: R::load(&q[ROLLING_COEFFICIENT][g..]),
+                per_radius: R::load(&q[PER_RADIUS][g..]),
+                g_star: R::load(&q[G_STAR][g..]),
+                tangential_damping: R::load(&q[TANGENTIAL_DAMPING][g..]),
             };
-            let out = law(&c, &k, vector(SPRING), dt);
+            let out = law(&c, &k, column3(q, SPRING, g), dt);
             let torque = out.rolling - c.n.cross(out.tangential).scale(c.r_eff);
             let ratio = c.overlap / c.r_eff;
-            let mut put = |r: usize, v: V3<R>| {
-                store(v.x, &mut q[r][g..g + w]);
-                store(v.y, &mut q[r + 1][g..g + w]);
-                store(v.z, &mut q[r + 2][g..g + w]);
-            };
-            put(SPRING, out.spring);
-            put(FORCE, out.force);
-            put(TORQUE, torque);
-            store(ratio, &mut q[RATIO][g..g + w]);
+            put3(q, SPRING, g, out.spring);
+            put3(q, FORCE, g, out.force);
+            put3(q, TORQUE, g, torque);
+            ratio.store(&mut q[RATIO][g..]);
         }
     }
+}
+
+/// Rows `row..row + 3` of a batch from column `g`, as lanes.
+#[inline(always)]
+fn column3<R: Real>(q: &[[f64; WALL_BATCH]; wall_row::ROWS], row: usize, g: usize) -> V3<R> {
+    V3 {
+        x: R::load(&q[row][g..]),
+        y: R::load(&q[row + 1][g..]),
+        z: R::load(&q[row + 2][g..]),
+    }
+}
+
+/// Writes `v` to rows `row..row + 3` of a batch from column `g`.
+#[inline(always)]
+fn put3<R: Real>(q: &mut [[f64; WALL_BATCH]; wall_row::ROWS], row: usize, g: usize, v: V3<R>) {
+    v.x.store(&mut q[row][g..]);
+    v.y.store(&mut q[row + 1][g..]);
+    v.z.store(&mut q[row + 2][g..]);
 }
 
 #[cfg(test)]

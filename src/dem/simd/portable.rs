@@ -60,6 +60,14 @@ impl Real for F64x4 {
         self.0[l]
     }
     #[inline(always)]
+    fn load(s: &[f64]) -> F64x4 {
+        F64x4(s[..LANES].try_into().expect("four lanes"))
+    }
+    #[inline(always)]
+    fn store(self, s: &mut [f64]) {
+        s[..LANES].copy_from_slice(&self.0);
+    }
+    #[inline(always)]
     fn sqrt(self) -> F64x4 {
         F64x4(self.0.map(f64::sqrt))
     }
@@ -229,11 +237,7 @@ impl Isa for Portable {
 
     #[inline(always)]
     fn wall_laws(self, batch: &mut WallLanes, dt: f64) {
-        batch.laws::<F64x4>(
-            dt,
-            |row| F64x4(std::array::from_fn(|l| row[l])),
-            |v, row| row[..LANES].copy_from_slice(&v.0),
-        );
+        batch.laws::<F64x4>(dt);
     }
 
     /// Six independent sums the compiler packs two or four wide, where `Vector3` additions

@@ -182,14 +182,20 @@ struct GatherPass<'a, 's> {
     shared: &'a GatherShared<'a>,
     lo: usize,
     share: GatherShare<'s>,
+    batch: &'s mut WallLanes,
 }
 
 impl Body for GatherPass<'_, '_> {
     type Out = (Option<Fault>, f64);
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) -> (Option<Fault>, f64) {
-        let GatherPass { shared, lo, share } = self;
-        WALL_LANES.with_borrow_mut(|batch| shared.run(isa, lo, share, batch))
+        let GatherPass {
+            shared,
+            lo,
+            share,
+            batch,
+        } = self;
+        shared.run(isa, lo, share, batch)
     }
 }
 
@@ -551,12 +557,17 @@ pub fn gather_walls_kick(
                 position: pos.range(lo, ch),
             }
         };
-        let pass = GatherPass {
-            shared: &shared,
-            lo,
-            share,
-        };
-        let (f, m) = simd::dispatch(inp.kernel, pass);
+        // The thread's batch taken outside the dispatch: a closure inside it would be compiled
+        // without the kernel's instruction set.
+        let (f, m) = WALL_LANES.with_borrow_mut(|batch| {
+            let pass = GatherPass {
+                shared: &shared,
+                lo,
+                share,
+                batch,
+            };
+            simd::dispatch(inp.kernel, pass)
+        });
         moved.put(m);
         if f.is_some() {
             let mut first_fault = fault.lock().unwrap_or_else(|e| e.into_inner());

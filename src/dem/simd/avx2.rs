@@ -83,6 +83,21 @@ impl Real for D {
         // SAFETY: as `load`.
         unsafe { _mm256_storeu_pd(s.as_mut_ptr(), self.0) }
     }
+    /// x and y as two two-lane loads unpacked, z lane by lane. (No closures with intrinsics
+    /// in this module, and no functions passed as values: their bodies are compiled without
+    /// AVX2, out of line.)
+    #[inline(always)]
+    fn gather3(a: &[Vector3<f64>], at: &[usize]) -> V3<D> {
+        let v = [&a[at[0]], &a[at[1]], &a[at[2]], &a[at[3]]];
+        let (q0, q1) = (xy_of(v[0], v[2]), xy_of(v[1], v[3]));
+        // SAFETY: see above.
+        let (x, y) = unsafe { (_mm256_unpacklo_pd(q0, q1), _mm256_unpackhi_pd(q0, q1)) };
+        V3 {
+            x: D(x),
+            y: D(y),
+            z: D::from_fn(|l| v[l].z),
+        }
+    }
     /// Lane `l` (a constant after inlining).
     #[inline(always)]
     fn lane(self, l: usize) -> f64 {
@@ -169,21 +184,6 @@ fn xy_of(a: &Vector3<f64>, b: &Vector3<f64>) -> __m256d {
             _mm256_castpd128_pd256(_mm_loadu_pd(a.as_ptr())),
             _mm_loadu_pd(b.as_ptr()),
         )
-    }
-}
-
-/// The vectors `a[at[l]]`: x and y as two two-lane loads unpacked, z lane by lane. (No
-/// closures with intrinsics in this module: a closure's body is compiled without AVX2.)
-#[inline(always)]
-fn load(a: &[Vector3<f64>], at: [usize; LANES]) -> V3<D> {
-    let v = [&a[at[0]], &a[at[1]], &a[at[2]], &a[at[3]]];
-    let (q0, q1) = (xy_of(v[0], v[2]), xy_of(v[1], v[3]));
-    // SAFETY: see above.
-    let (x, y) = unsafe { (_mm256_unpacklo_pd(q0, q1), _mm256_unpackhi_pd(q0, q1)) };
-    V3 {
-        x: D(x),
-        y: D(y),
-        z: D::from_fn(|l| v[l].z),
     }
 }
 
@@ -291,8 +291,8 @@ impl Isa for Avx2 {
             let count = g.len();
             let ks: [usize; LANES] = std::array::from_fn(|l| g[l.min(count - 1)] as usize);
             let (lanes, coefficients, ks) =
-                load_group::<D>(group.p, params, group.pairs, group.statics, &ks, load);
-            let spring = load(springs, ks);
+                load_group::<D>(group.p, params, group.pairs, group.statics, &ks);
+            let spring = D::gather3(springs, &ks);
             let r = pair(&lanes, &coefficients, spring, group.dt);
             let side_i = Slots::new(r.force, r.torque_i);
             let side_j = Slots::new(-r.force, r.torque_j);

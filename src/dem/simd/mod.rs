@@ -45,6 +45,11 @@ pub trait Real:
     fn load(s: &[f64]) -> Self;
     /// Writes the lanes to the first `LANES` values of `s` (panics when shorter).
     fn store(self, s: &mut [f64]);
+    /// The vectors `a[at[l]]` of the lanes (`at` has `LANES` indices, checked).
+    #[inline(always)]
+    fn gather3(a: &[Vector3<f64>], at: &[usize]) -> V3<Self> {
+        V3::from_fn(|l| a[at[l]])
+    }
     /// Square root per lane.
     fn sqrt(self) -> Self;
     /// `if self > o { self } else { o }` per lane (`maxpd`: `o` where either is NaN).

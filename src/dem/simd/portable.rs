@@ -7,7 +7,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use nalgebra::Vector3;
 
-use super::{Isa, PairGroup, Real, V3, WallLanes};
+use super::{Isa, PairGroup, Real, WallLanes};
 use crate::dem::contact::{Coefficients, PairLanes, pair};
 use crate::dem::neighbours::PairStatic;
 use crate::dem::pair::{PairSlot, ParamSource, SlotWriter, checked_group};
@@ -109,8 +109,8 @@ impl Real for F64x4 {
     }
 }
 
-/// The group `ks` of pairs of `pairs` as the law takes it, lanes `R` made by `vectors` (four
-/// particles' vectors of one array into lanes) and `R::from_fn`; also the checked indices.
+/// The group `ks` of pairs of `pairs` as the law takes it in lanes `R`; also the checked
+/// indices.
 #[inline(always)]
 #[allow(clippy::type_complexity)]
 pub(crate) fn load_group<R: Real>(
@@ -119,7 +119,6 @@ pub(crate) fn load_group<R: Real>(
     pairs: &[[u32; 2]],
     statics: &[PairStatic],
     ks: &[usize; LANES],
-    vectors: impl Fn(&[Vector3<f64>], [usize; LANES]) -> V3<R>,
 ) -> (PairLanes<R>, Coefficients<R>, [usize; LANES]) {
     // Every index is checked once (`checked_group`), against arrays cut to one common length.
     let statics = &statics[..pairs.len()];
@@ -134,12 +133,12 @@ pub(crate) fn load_group<R: Real>(
     let (ii, jj) = (ij.map(|x| x[0]), ij.map(|x| x[1]));
     let st: [&PairStatic; LANES] = std::array::from_fn(|l| &statics[ks[l]]);
     let lanes = PairLanes {
-        xi: vectors(position, ii),
-        xj: vectors(position, jj),
-        vi: vectors(velocity, ii),
-        vj: vectors(velocity, jj),
-        wi: vectors(angular_velocity, ii),
-        wj: vectors(angular_velocity, jj),
+        xi: R::gather3(position, &ii),
+        xj: R::gather3(position, &jj),
+        vi: R::gather3(velocity, &ii),
+        vj: R::gather3(velocity, &jj),
+        wi: R::gather3(angular_velocity, &ii),
+        wj: R::gather3(angular_velocity, &jj),
         ri: R::from_fn(|l| radius[ii[l]]),
         rj: R::from_fn(|l| radius[jj[l]]),
         r_eff: R::from_fn(|l| st[l].r_eff),
@@ -172,9 +171,8 @@ pub fn candidate_pairs(
 ) {
     debug_assert!((1..=LANES).contains(&count));
     let springs = &mut springs[..pairs.len()];
-    let vectors = |a: &[Vector3<f64>], at: [usize; LANES]| V3::<F64x4>::from_fn(|l| a[at[l]]);
-    let (lanes, coefficients, ks) = load_group(p, params, pairs, statics, ks, vectors);
-    let spring = V3::<F64x4>::from_fn(|l| springs[ks[l]]);
+    let (lanes, coefficients, ks) = load_group::<F64x4>(p, params, pairs, statics, ks);
+    let spring = F64x4::gather3(springs, &ks);
     let out = pair(&lanes, &coefficients, spring, dt);
     for l in 0..count {
         springs[ks[l]] = out.spring.lane(l);

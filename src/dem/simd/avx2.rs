@@ -272,6 +272,17 @@ pub(super) unsafe fn run<B: Body>(body: B) -> B::Out {
     body.run(Avx2(()))
 }
 
+/// The wall law over a batch, out of line (as the gather loop keeps its registers for the
+/// particles without walls).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[target_feature(enable = "avx2")]
+#[inline(never)]
+unsafe fn wall_laws(batch: &mut WallLanes, dt: f64) {
+    batch.laws::<D>(dt);
+}
+
 impl Isa for Avx2 {
     #[inline(always)]
     fn pair_laws(
@@ -327,7 +338,8 @@ impl Isa for Avx2 {
 
     #[inline(always)]
     fn wall_laws(self, batch: &mut WallLanes, dt: f64) {
-        batch.laws::<D>(dt);
+        // SAFETY: an `Avx2` exists only where the CPU has AVX2 (see `run`).
+        unsafe { wall_laws(batch, dt) }
     }
 
     /// Force and torque x of a slot in one four-lane add, torque y and z in one two-lane add

@@ -109,12 +109,7 @@ impl Material {
             requirement,
         };
         if !(self.density.is_finite() && self.density > 0.0) {
-            return Err(bad(
-                "density",
-                self.density,
-                " kg/m^3",
-                "must be positive",
-            ));
+            return Err(bad("density", self.density, " kg/m^3", "must be positive"));
         }
         if self.youngs_modulus.is_nan() || self.youngs_modulus <= 0.0 {
             return Err(bad(
@@ -205,7 +200,11 @@ impl Interaction {
         }
         let at_least_zero = "must be a finite number >= 0";
         if !(self.sliding_friction.is_finite() && self.sliding_friction >= 0.0) {
-            return Err(bad("sliding_friction", self.sliding_friction, at_least_zero));
+            return Err(bad(
+                "sliding_friction",
+                self.sliding_friction,
+                at_least_zero,
+            ));
         }
         if !(self.rolling.coefficient.is_finite() && self.rolling.coefficient >= 0.0) {
             return Err(bad(

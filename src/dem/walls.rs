@@ -45,7 +45,9 @@ pub enum WallError {
         thickness: f64,
     },
     /// Two consecutive points of a polyline coincide.
-    #[error("wall '{wall}': polyline has a zero-length segment at point {index}: remove the repeated point")]
+    #[error(
+        "wall '{wall}': polyline has a zero-length segment at point {index}: remove the repeated point"
+    )]
     ZeroSegment {
         /// The wall's name.
         wall: String,
@@ -215,7 +217,9 @@ impl Wall {
                     radius: *radius,
                 })
             }
-            Shape::Plane { normal, .. } if normal.norm().is_nan() || (normal.norm() - 1.0).abs() > 1e-9 => {
+            Shape::Plane { normal, .. }
+                if normal.norm().is_nan() || (normal.norm() - 1.0).abs() > 1e-9 =>
+            {
                 Err(WallError::PlaneNormal {
                     wall,
                     length: normal.norm(),

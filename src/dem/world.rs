@@ -6,13 +6,13 @@ use nalgebra::Vector3;
 use thiserror::Error;
 
 use super::contact::hertz_energy;
+use super::material::PairTable;
+use super::neighbours::Neighbours;
 use super::pair::PairSlot;
+use super::particles::Particles;
 use super::simd::Kernel;
 use super::stage::gather::{self, GatherInput, WallHistory};
 use super::stage::{GATHER_CHUNK, integrate, pairs};
-use super::material::PairTable;
-use super::neighbours::Neighbours;
-use super::particles::Particles;
 use super::team::{Team, WorkClock};
 use super::walls::Wall;
 

@@ -161,11 +161,32 @@ pub fn elastic_normal() -> Vec<Check> {
     let mut out = Vec::new();
     let cases = [
         ("co1_glass", glass(), 0.01, 10.0, Partner::Sphere, false),
-        ("co1_limestone", limestone(), 0.01, 10.0, Partner::Sphere, false),
+        (
+            "co1_limestone",
+            limestone(),
+            0.01,
+            10.0,
+            Partner::Sphere,
+            false,
+        ),
         ("co2_al_alloy", al_alloy(), 0.1, 0.2, Partner::Plane, false),
         ("co2_mg_alloy", mg_alloy(), 0.1, 0.2, Partner::Plane, false),
-        ("co2_al_alloy_rigid", al_alloy(), 0.1, 0.2, Partner::Plane, true),
-        ("co2_mg_alloy_rigid", mg_alloy(), 0.1, 0.2, Partner::Plane, true),
+        (
+            "co2_al_alloy_rigid",
+            al_alloy(),
+            0.1,
+            0.2,
+            Partner::Plane,
+            true,
+        ),
+        (
+            "co2_mg_alloy_rigid",
+            mg_alloy(),
+            0.1,
+            0.2,
+            Partner::Plane,
+            true,
+        ),
     ];
     for (name, m, r, v, partner, rigid_wall) in cases {
         let inter = interaction(1.0, 0.0);

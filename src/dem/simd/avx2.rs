@@ -309,6 +309,8 @@ impl Isa for Avx2 {
             let side_j = Slots::new(-r.force, r.torque_j);
             let spring_xy = xy_pairs(r.spring.x, r.spring.y);
             let touching = bits(r.touches);
+            // `l` picks the lane of each extract (a constant once the loop is unrolled).
+            #[allow(clippy::needless_range_loop)]
             for l in 0..LANES {
                 if l >= count {
                     break;

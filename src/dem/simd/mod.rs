@@ -16,8 +16,8 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use nalgebra::Vector3;
 
-use super::pair::{PairSlot, ParamSource, SlotWriter};
 use super::neighbours::PairStatic;
+use super::pair::{PairSlot, ParamSource, SlotWriter};
 use super::particles::Particles;
 
 #[cfg(target_arch = "x86_64")]
@@ -29,7 +29,12 @@ pub use portable::{F64x4, LANES};
 /// A real number per lane: one contact (`f64`) or several side by side. Comparisons give a
 /// [`Real::Mask`]; a branch of the one-contact law is a select of both computed sides.
 pub trait Real:
-    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self>
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
 {
     /// Per-lane truth values.
     type Mask: Copy;
@@ -624,7 +629,14 @@ mod tests {
         fn run<I: Isa>(self, isa: I) -> f64 {
             let calls = self.calls;
             let placed = |k, t| calls.push((k, t));
-            isa.pair_laws(&self.group, self.params, self.springs, self.cands, self.out, placed)
+            isa.pair_laws(
+                &self.group,
+                self.params,
+                self.springs,
+                self.cands,
+                self.out,
+                placed,
+            )
         }
     }
 
@@ -654,16 +666,35 @@ mod tests {
         };
         let deepest = if uniform_params {
             let params = Uniform(tab.get(0, 0));
-            let body = Laws { group, params, springs: &mut springs, cands, out: &out, calls: &mut calls };
+            let body = Laws {
+                group,
+                params,
+                springs: &mut springs,
+                cands,
+                out: &out,
+                calls: &mut calls,
+            };
             dispatch(kernel, body)
         } else {
-            let body = Laws { group, params: tab, springs: &mut springs, cands, out: &out, calls: &mut calls };
+            let body = Laws {
+                group,
+                params: tab,
+                springs: &mut springs,
+                cands,
+                out: &out,
+                calls: &mut calls,
+            };
             dispatch(kernel, body)
         };
-        drop(out);
         Written {
-            springs: springs.iter().map(|s| [s.x, s.y, s.z].map(f64::to_bits)).collect(),
-            slots: slots.iter().map(|s| [s.force, s.torque].map(|v| [v.x, v.y, v.z].map(f64::to_bits))).collect(),
+            springs: springs
+                .iter()
+                .map(|s| [s.x, s.y, s.z].map(f64::to_bits))
+                .collect(),
+            slots: slots
+                .iter()
+                .map(|s| [s.force, s.torque].map(|v| [v.x, v.y, v.z].map(f64::to_bits)))
+                .collect(),
             calls,
             deepest: deepest.to_bits(),
         }
@@ -737,14 +768,44 @@ mod tests {
                     }
                 }
                 let what = format!("case {case} round {round}");
-                let want = laws(Kernel::Portable, &p, tab, false, &pairs, &statics, &slot_of, &springs, &cands);
+                let want = laws(
+                    Kernel::Portable,
+                    &p,
+                    tab,
+                    false,
+                    &pairs,
+                    &statics,
+                    &slot_of,
+                    &springs,
+                    &cands,
+                );
                 let avx2 = std::arch::is_x86_feature_detected!("avx2");
                 for uniform_params in [false, true] {
-                    let got = laws(Kernel::Avx2, &p, tab, uniform_params, &pairs, &statics, &slot_of, &springs, &cands);
+                    let got = laws(
+                        Kernel::Avx2,
+                        &p,
+                        tab,
+                        uniform_params,
+                        &pairs,
+                        &statics,
+                        &slot_of,
+                        &springs,
+                        &cands,
+                    );
                     if avx2 {
                         assert_eq!(got, want, "{what} uniform {uniform_params}");
                     }
-                    let portable = laws(Kernel::Portable, &p, tab, uniform_params, &pairs, &statics, &slot_of, &springs, &cands);
+                    let portable = laws(
+                        Kernel::Portable,
+                        &p,
+                        tab,
+                        uniform_params,
+                        &pairs,
+                        &statics,
+                        &slot_of,
+                        &springs,
+                        &cands,
+                    );
                     assert_eq!(portable, want, "{what} uniform {uniform_params}: portable");
                 }
                 // Each candidate against the one-contact law.
@@ -754,9 +815,15 @@ mod tests {
                     let (a, b, overlap) = one_contact(&p, tab, i, j, &statics[k], &mut s, 2e-5);
                     assert_eq!(touches, overlap > 0.0, "{what}: pair {k} touches");
                     let (slot_a, slot_b) = (slot_of[k][0] as usize, slot_of[k][1] as usize);
-                    let bits = |x: &PairSlot| [x.force, x.torque].map(|v| [v.x, v.y, v.z].map(f64::to_bits));
+                    let bits = |x: &PairSlot| {
+                        [x.force, x.torque].map(|v| [v.x, v.y, v.z].map(f64::to_bits))
+                    };
                     if touches {
-                        assert_eq!(want.springs[k], [s.x, s.y, s.z].map(f64::to_bits), "{what}: spring {k}");
+                        assert_eq!(
+                            want.springs[k],
+                            [s.x, s.y, s.z].map(f64::to_bits),
+                            "{what}: spring {k}"
+                        );
                         assert_eq!(want.slots[slot_a], bits(&a), "{what}: slot i of {k}");
                         assert_eq!(want.slots[slot_b], bits(&b), "{what}: slot j of {k}");
                     } else {

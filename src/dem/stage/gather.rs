@@ -29,7 +29,6 @@ fn pair_overlap_ratios(p: &Particles, nb: &Neighbours) -> Vec<f64> {
     worst
 }
 
-
 /// Tangential histories of one particle's wall contacts, keyed by (wall, feature).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct WallHistory {
@@ -318,7 +317,6 @@ impl GatherShared<'_> {
                 wall_start,
             };
             let k1 = self.collect_walls(k0, &part, hist, batch, &mut walls);
-            drop(part);
             isa.wall_laws(batch, dt);
             let mut next = 0usize;
             for k in k0..k1 {
@@ -487,7 +485,6 @@ thread_local! {
         std::cell::RefCell::new(Box::default());
 }
 
-
 /// Sums, wall contacts, gravity and the closing half kick, per particle; with
 /// `fuse_next` also the next step's opening half kick and drift. Returns the first fault and
 /// (when fused) the largest displacement from the neighbour build's positions, m.
@@ -577,4 +574,3 @@ pub fn gather_walls_kick(
     let fault = fault.into_inner().unwrap_or_else(|e| e.into_inner());
     (fault, moved.get().sqrt())
 }
-

@@ -241,7 +241,14 @@ impl PairChunk<'_> {
             // SAFETY: room for every candidate (checked above), each put once.
             unsafe { place.put(k as u32, touching) }
         };
-        let deepest = isa.pair_laws(&self.group, params, springs, &old[..cands], self.out, placed);
+        let deepest = isa.pair_laws(
+            &self.group,
+            params,
+            springs,
+            &old[..cands],
+            self.out,
+            placed,
+        );
         debug_assert_eq!(place.front, place.back, "every pair placed once");
         (deepest, place.front)
     }

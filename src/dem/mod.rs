@@ -3,6 +3,7 @@
 
 pub mod contact;
 pub mod damping;
+pub mod lanes;
 pub mod material;
 pub mod neighbours;
 pub mod order;

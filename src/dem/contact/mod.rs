@@ -15,8 +15,8 @@ pub mod tangential;
 
 use nalgebra::Vector3;
 
+use crate::dem::lanes::{Real, V3};
 use crate::dem::material::{PairParams, RollingUnit};
-use crate::dem::simd::{Real, V3};
 pub use normal::{NormalOutput, hertz_energy, hertz_normal};
 
 /// Geometry and inertia of one contact between particle i and a partner j (particle or wall).

@@ -9,8 +9,8 @@
 //! from the restitution in `dem::damping`, so one head-on collision reproduces `e`.
 
 use super::Coefficients;
+use crate::dem::lanes::Real;
 use crate::dem::material::PairParams;
-use crate::dem::simd::Real;
 
 /// What the normal part hands on to the tangential and rolling parts.
 #[derive(Clone, Copy, Debug, PartialEq)]

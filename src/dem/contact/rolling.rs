@@ -11,7 +11,7 @@
 
 use super::Coefficients;
 use super::normal::NormalOutput;
-use crate::dem::simd::{Real, V3};
+use crate::dem::lanes::{Real, V3};
 
 /// Rolling torque on particle i (N m); particle j gets the opposite. `inv_inertia_sum` is
 /// 1/I_i + 1/I_j in 1/(kg m^2) (1/I_i for a wall).

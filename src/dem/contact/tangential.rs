@@ -11,7 +11,7 @@
 
 use super::Coefficients;
 use super::normal::NormalOutput;
-use crate::dem::simd::{Real, V3};
+use crate::dem::lanes::{Real, V3};
 
 /// Tangential force on particle i (N) and the updated spring. `spring` is the contact's
 /// history `xi` (m); `n` the unit normal towards i; `v_t` the tangential relative velocity

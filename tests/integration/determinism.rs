@@ -267,7 +267,7 @@ fn checkpoint_and_restore_continue_bit_identically() {
 }
 
 #[test]
-fn wall_contacts_in_lanes_agree_with_the_scalar_ones_when_a_chunk_has_many() {
+fn wall_contacts_agree_between_the_kernels_when_a_chunk_has_many() {
     // A layer of spheres pressed between a floor and a ceiling, sliding and spinning: two
     // wall contacts each, so every chunk of 64 particles fills the lanes' batch of wall
     // contacts more than once. With the AVX2 and the portable kernels: the same bits.

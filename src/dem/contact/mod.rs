@@ -17,6 +17,7 @@ use nalgebra::Vector3;
 
 use crate::dem::lanes::{Real, V3};
 use crate::dem::material::{PairParams, RollingUnit};
+use crate::dem::neighbours::PairStatic;
 pub use normal::{NormalOutput, hertz_energy, hertz_normal};
 
 /// Geometry and inertia of one contact between particle i and a partner j (particle or wall).
@@ -135,10 +136,47 @@ pub struct Law<R> {
 /// constant-torque rolling.
 #[inline(always)]
 pub fn law<R: Real>(c: &Contact<R>, k: &Coefficients<R>, spring: V3<R>, dt: f64) -> Law<R> {
+    let head = law_head(c, k, dt);
+    law_tail(c, k, &head, spring, dt)
+}
+
+/// The law's parts that do not read the spring, handed to [`law_tail`].
+#[derive(Clone, Copy)]
+pub struct LawHead<R> {
+    v_t: V3<R>,
+    normal: NormalOutput<R>,
+    rolling: V3<R>,
+}
+
+/// The law up to its spring: the split of the relative velocity, the normal and the rolling
+/// parts. (The pair kernels load the springs only after it, as fewer registers are live.)
+#[inline(always)]
+pub fn law_head<R: Real>(c: &Contact<R>, k: &Coefficients<R>, dt: f64) -> LawHead<R> {
     let v_n = c.v_rel.dot(c.n);
     let v_t = c.v_rel - c.n.scale(v_n);
     let normal = hertz_normal(k, c.r_eff, c.m_eff, c.overlap, v_n);
     let rolling = rolling::constant_torque(k, &normal, c.r_eff, c.w_rel, c.inv_inertia_sum, dt);
+    LawHead {
+        v_t,
+        normal,
+        rolling,
+    }
+}
+
+/// The rest of the law from the last springs: the tangential part, and the force.
+#[inline(always)]
+pub fn law_tail<R: Real>(
+    c: &Contact<R>,
+    k: &Coefficients<R>,
+    head: &LawHead<R>,
+    spring: V3<R>,
+    dt: f64,
+) -> Law<R> {
+    let LawHead {
+        v_t,
+        normal,
+        rolling,
+    } = *head;
     let (tangential, spring) =
         tangential::spring_coulomb(k, &normal, c.m_eff, spring, c.n, v_t, dt);
     Law {
@@ -177,31 +215,26 @@ pub fn resolve(
     }
 }
 
-/// Two particles per lane, as the pair kernels read them.
-#[derive(Clone, Copy)]
-pub struct PairLanes<R> {
-    /// Positions of i and j, m.
-    pub xi: V3<R>,
-    /// See `xi`.
-    pub xj: V3<R>,
+/// A group of pairs as the pair kernels read them: the particles' arrays and, per lane, the
+/// pair's two particles (checked indices), its static data and parameters. Each quantity is
+/// loaded into lanes where the law first uses it, so that few registers are live at once.
+pub struct PairRefs<'a> {
+    /// Positions, m.
+    pub position: &'a [Vector3<f64>],
     /// Velocities, m/s.
-    pub vi: V3<R>,
-    /// See `vi`.
-    pub vj: V3<R>,
+    pub velocity: &'a [Vector3<f64>],
     /// Angular velocities, rad/s.
-    pub wi: V3<R>,
-    /// See `wi`.
-    pub wj: V3<R>,
+    pub angular_velocity: &'a [Vector3<f64>],
     /// Radii, m.
-    pub ri: R,
-    /// See `ri`.
-    pub rj: R,
-    /// Effective radius, mass and 1/I_i + 1/I_j of the pair.
-    pub r_eff: R,
-    /// See `r_eff`.
-    pub m_eff: R,
-    /// See `r_eff`.
-    pub inv_inertia_sum: R,
+    pub radius: &'a [f64],
+    /// Particle i of each lane.
+    pub i: [usize; 4],
+    /// Particle j of each lane.
+    pub j: [usize; 4],
+    /// Effective radius, mass and inertia of each lane's pair.
+    pub statics: [&'a PairStatic; 4],
+    /// Parameters of each lane's pair.
+    pub params: [&'a PairParams; 4],
 }
 
 /// What a pair's law gives: its spring and the forces and torques on its two particles, each
@@ -222,23 +255,28 @@ pub struct PairResult<R: Real> {
     pub overlap: R,
 }
 
-/// The contact geometry of two particles, then [`law`], then the torques on each: a pair
-/// touches when its centres are closer than the sum of its radii.
+/// The contact geometry of two particles, then [`law`] with the springs `springs[ks[l]]`,
+/// then the torques on each: a pair touches when its centres are closer than the sum of its
+/// radii. `R` has at most four lanes.
 #[inline(always)]
 pub fn pair<R: Real>(
-    q: &PairLanes<R>,
-    k: &Coefficients<R>,
-    spring: V3<R>,
+    q: &PairRefs,
+    springs: &[Vector3<f64>],
+    ks: &[usize; 4],
     dt: f64,
 ) -> PairResult<R> {
-    let d = q.xi - q.xj;
+    let d = R::gather3(q.position, &q.i) - R::gather3(q.position, &q.j);
+    let ri = R::from_fn(|l| q.radius[q.i[l]]);
+    let rj = R::from_fn(|l| q.radius[q.j[l]]);
     let d2 = d.dot(d);
     let dist = d2.sqrt();
     let n = d.scale(R::splat(1.0) / dist);
-    let surface = q.wi.scale(q.ri) + q.wj.scale(q.rj);
-    let v_rel = q.vi - q.vj - surface.cross(n);
-    let w_rel = q.wi - q.wj;
-    let sum = q.ri + q.rj;
+    let wi = R::gather3(q.angular_velocity, &q.i);
+    let wj = R::gather3(q.angular_velocity, &q.j);
+    let surface = wi.scale(ri) + wj.scale(rj);
+    let v_rel = R::gather3(q.velocity, &q.i) - R::gather3(q.velocity, &q.j) - surface.cross(n);
+    let w_rel = wi - wj;
+    let sum = ri + rj;
     let touches = d2.lt(sum * sum);
     let overlap = sum - dist;
     let c = Contact {
@@ -246,14 +284,16 @@ pub fn pair<R: Real>(
         v_rel,
         w_rel,
         overlap,
-        r_eff: q.r_eff,
-        m_eff: q.m_eff,
-        inv_inertia_sum: q.inv_inertia_sum,
+        r_eff: R::from_fn(|l| q.statics[l].r_eff),
+        m_eff: R::from_fn(|l| q.statics[l].m_eff),
+        inv_inertia_sum: R::from_fn(|l| q.statics[l].inv_inertia_sum),
     };
-    let out = law(&c, k, spring, dt);
+    let k = Coefficients::gather(|l| q.params[l]);
+    let head = law_head(&c, &k, dt);
+    let out = law_tail(&c, &k, &head, R::gather3(springs, ks), dt);
     let lever = n.cross(out.tangential);
-    let torque_i = out.rolling - lever.scale(q.ri);
-    let torque_j = -out.rolling - lever.scale(q.rj);
+    let torque_i = out.rolling - lever.scale(ri);
+    let torque_j = -out.rolling - lever.scale(rj);
     // An apart lane's values are not numbers: zeros instead, by selects (not branches).
     PairResult {
         spring: out.spring.keep(touches),

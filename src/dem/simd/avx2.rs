@@ -301,10 +301,8 @@ impl Isa for Avx2 {
         for g in cands.chunks(LANES) {
             let count = g.len();
             let ks: [usize; LANES] = std::array::from_fn(|l| g[l.min(count - 1)] as usize);
-            let (lanes, coefficients, ks) =
-                load_group::<D>(group.p, params, group.pairs, group.statics, &ks);
-            let spring = D::gather3(springs, &ks);
-            let r = pair(&lanes, &coefficients, spring, group.dt);
+            let (refs, ks) = load_group(group.p, &params, group.pairs, group.statics, &ks);
+            let r = pair::<D>(&refs, springs, &ks, group.dt);
             let side_i = Slots::new(r.force, r.torque_i);
             let side_j = Slots::new(-r.force, r.torque_j);
             let spring_xy = xy_pairs(r.spring.x, r.spring.y);

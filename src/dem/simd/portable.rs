@@ -8,7 +8,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 use nalgebra::Vector3;
 
 use super::{Isa, PairGroup, Real, WallLanes};
-use crate::dem::contact::{Coefficients, PairLanes, pair};
+use crate::dem::contact::{PairRefs, pair};
 use crate::dem::neighbours::PairStatic;
 use crate::dem::pair::{PairSlot, ParamSource, SlotWriter, checked_group};
 use crate::dem::particles::Particles;
@@ -109,44 +109,31 @@ impl Real for F64x4 {
     }
 }
 
-/// The group `ks` of pairs of `pairs` as the law takes it in lanes `R`; also the checked
-/// indices.
+/// The group `ks` of pairs of `pairs` as the law reads it; also the checked indices.
 #[inline(always)]
-#[allow(clippy::type_complexity)]
-pub(crate) fn load_group<R: Real>(
-    p: &Particles,
-    params: impl ParamSource,
+pub(crate) fn load_group<'a, P: ParamSource>(
+    p: &'a Particles,
+    params: &'a P,
     pairs: &[[u32; 2]],
-    statics: &[PairStatic],
+    statics: &'a [PairStatic],
     ks: &[usize; LANES],
-) -> (PairLanes<R>, Coefficients<R>, [usize; LANES]) {
+) -> (PairRefs<'a>, [usize; LANES]) {
     // Every index is checked once (`checked_group`), against arrays cut to one common length.
     let statics = &statics[..pairs.len()];
     let np = p.len();
     let (ks, ij) = checked_group(pairs, ks, np);
-    let (position, velocity, angular_velocity, radius) = (
-        &p.position[..np],
-        &p.velocity[..np],
-        &p.angular_velocity[..np],
-        &p.radius[..np],
-    );
-    let (ii, jj) = (ij.map(|x| x[0]), ij.map(|x| x[1]));
-    let st: [&PairStatic; LANES] = std::array::from_fn(|l| &statics[ks[l]]);
-    let lanes = PairLanes {
-        xi: R::gather3(position, &ii),
-        xj: R::gather3(position, &jj),
-        vi: R::gather3(velocity, &ii),
-        vj: R::gather3(velocity, &jj),
-        wi: R::gather3(angular_velocity, &ii),
-        wj: R::gather3(angular_velocity, &jj),
-        ri: R::from_fn(|l| radius[ii[l]]),
-        rj: R::from_fn(|l| radius[jj[l]]),
-        r_eff: R::from_fn(|l| st[l].r_eff),
-        m_eff: R::from_fn(|l| st[l].m_eff),
-        inv_inertia_sum: R::from_fn(|l| st[l].inv_inertia_sum),
+    let (i, j) = (ij.map(|x| x[0]), ij.map(|x| x[1]));
+    let refs = PairRefs {
+        position: &p.position[..np],
+        velocity: &p.velocity[..np],
+        angular_velocity: &p.angular_velocity[..np],
+        radius: &p.radius[..np],
+        i,
+        j,
+        statics: std::array::from_fn(|l| &statics[ks[l]]),
+        params: std::array::from_fn(|l| params.get(p, i[l], j[l])),
     };
-    let pp: [_; LANES] = std::array::from_fn(|l| params.get(p, ii[l], jj[l]));
-    (lanes, Coefficients::gather(|l| pp[l]), ks)
+    (refs, ks)
 }
 
 /// Runs the contact law for the candidate pairs `ks[..count]` (indices into `pairs`, `statics`
@@ -171,9 +158,8 @@ pub fn candidate_pairs(
 ) {
     debug_assert!((1..=LANES).contains(&count));
     let springs = &mut springs[..pairs.len()];
-    let (lanes, coefficients, ks) = load_group::<F64x4>(p, params, pairs, statics, ks);
-    let spring = F64x4::gather3(springs, &ks);
-    let out = pair(&lanes, &coefficients, spring, dt);
+    let (refs, ks) = load_group(p, &params, pairs, statics, ks);
+    let out = pair::<F64x4>(&refs, springs, &ks, dt);
     for l in 0..count {
         springs[ks[l]] = out.spring.lane(l);
         let f = out.force.lane(l);

@@ -1,7 +1,7 @@
 #!/bin/bash
 # Paired A/B timing of two drumcal binaries on `drumcal bench`, alternated so that both see the
-# same machine (the shared VM's speed drifts by up to a third within minutes). Use it for the
-# flighted case, which engine_digest (plain only) does not cover, and for before/after tables.
+# same machine (the shared VM's speed drifts by up to a third within minutes), the order swapped
+# from pair to pair. Use it for the flighted case, which engine_digest (plain only) does not cover, and for before/after tables.
 #
 #   git checkout OLD -- src && cargo build --release && cp target/release/drumcal /tmp/drumcal_old
 #   git checkout HEAD -- src && cargo build --release
@@ -15,6 +15,13 @@ rate() {
   "$1" --threads "$T" bench --case "$C" --seconds "$S" --json 2>/dev/null |
     python3 -c "import json, sys; print(json.load(sys.stdin)['particle_steps_per_s'])"
 }
-for _ in $(seq "$R"); do
-  echo "$(rate "$A") $(rate "$B")"
+# The order alternates (A B, then B A): on this VM the second run of a pair is often a few per
+# cent slower, and alternating cancels that position effect in the median.
+for k in $(seq "$R"); do
+  if [ $((k % 2)) = 1 ]; then
+    a=$(rate "$A"); b=$(rate "$B")
+  else
+    b=$(rate "$B"); a=$(rate "$A")
+  fi
+  echo "$a $b"
 done | python3 "$(dirname "$0")/paired_ratio.py" "$C, $T thread(s)"

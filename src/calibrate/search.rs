@@ -315,7 +315,7 @@ mod tests {
     fn cal(evaluations: usize, x_tolerance: f64) -> Calibration {
         let text = format!(
             "material = \"dry\"\n[[experiment]]\nname = \"a\"\n\
-             drum = {{ configuration = \"0L+0I\", diameter = 0.2, length = 0.05 }}\n\
+             drum = {{ configuration = \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }}\n\
              fill = 0.15\nrpm = 5\nmeasured = {{ mean_deg = 30.0 }}\n\
              [parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n\
              rolling_friction_pp = {{ min = 1e-6, max = 1e-4 }}\n\

@@ -25,6 +25,7 @@ pub mod drum;
 pub mod output;
 pub mod plot;
 pub mod render;
+pub mod simulation;
 pub mod study;
 pub mod verify;
 pub mod vision;

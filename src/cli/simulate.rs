@@ -2,20 +2,15 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
 
 use super::CliError;
-use crate::analysis::record::{SampleHeader, SampleWriter, drum_info};
-use crate::analysis::run::ANALYSIS_FILES;
 use crate::config::ConfigError;
 use crate::config::scenario::{Overrides, Scenario};
-use crate::drum::outputs::{Frames, VtkSnapshots};
-use crate::drum::run::{Checkpointing, Observer, RunCheckpoint, RunReport, TimeSeries, run};
-use crate::drum::{drum_world, fill, session};
-use crate::render::FrontView;
+use crate::drum::fill;
+pub use crate::simulation::CHECKPOINT_INTERVAL_S;
+use crate::simulation::{Event, Outcome, SimulateError, SimulateOptions, simulate};
 
 /// Common scenario fields that flags can set or override.
 #[derive(Debug, Args, Clone, Default)]
@@ -105,35 +100,6 @@ pub fn scenario(path: Option<&Path>, flags: &ScenarioFlags) -> Result<Scenario, 
     Scenario::load(path, &flags.overrides())
 }
 
-#[derive(Serialize)]
-struct Summary<'a> {
-    /// The inputs' hash (`--resume` of a complete run does nothing).
-    run_key: &'a str,
-    /// The run reached its end without error (a resumed run: its whole length).
-    complete: bool,
-    /// Where this invocation took the run up (`--resume`); `steps`, `simulated_s` and
-    /// `wall_s` below are then this invocation's part.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    resumed_from_s: Option<f64>,
-    /// Steps of the whole run, from t = 0.
-    total_steps: u64,
-    /// Simulated seconds of the whole run.
-    total_simulated_s: f64,
-    /// Particle samples in `samples.bin` (`analyze` checks the file against it).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    particle_samples: Option<u64>,
-    drum: &'a str,
-    material: &'a str,
-    fill: Option<f64>,
-    rpm: f64,
-    seed: u64,
-    settle_time_s: f64,
-    /// Direct surface angle (plain drums) over the second half of the run.
-    surface_angle_deg: Option<crate::drum::run::WindowStats>,
-    #[serde(flatten)]
-    report: &'a RunReport,
-}
-
 /// A spinner for settling, then a bar over the run's steps.
 pub fn progress_bar(steps: u64) -> ProgressBar {
     let pb = ProgressBar::new(steps);
@@ -171,9 +137,6 @@ impl ProgressLog {
         }
     }
 }
-
-/// Simulated seconds between checkpoints unless `--checkpoint-interval` says otherwise.
-pub const CHECKPOINT_INTERVAL_S: f64 = 0.5;
 
 /// Wall seconds between progress lines when stderr is not a terminal, unless
 /// `--progress-interval` says otherwise.
@@ -228,10 +191,9 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let s = scenario(args.scenario.as_deref(), &args.flags)
         .map_err(|e| CliError::BadInput(e.into()))?;
     if !(args.checkpoint_interval.is_finite() && args.checkpoint_interval > 0.0) {
-        return Err(CliError::BadInput(anyhow::anyhow!(
-            "--checkpoint-interval {} s must be positive",
-            args.checkpoint_interval
-        )));
+        return Err(CliError::BadInput(
+            SimulateError::CheckpointInterval(args.checkpoint_interval).into(),
+        ));
     }
     if !(args.progress_interval.is_finite() && args.progress_interval >= 0.0) {
         return Err(CliError::BadInput(anyhow::anyhow!(
@@ -260,175 +222,40 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("results/simulate-{}-{}rpm", s.geometry.name, s.rpm))
     });
-    std::fs::create_dir_all(&out)
-        .with_context(|| format!("cannot create the output folder {}", out.display()))
-        .map_err(CliError::Other)?;
     eprintln!("simulate: {}", s.plan());
-    let bed = settled_logging(&s, &args.cache, args.progress_interval)?;
-    let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)
-        .map_err(|e| CliError::Failed(e.to_string()))?;
-    let io = |e: std::io::Error| {
-        CliError::Other(anyhow::Error::new(e).context(format!("writing into {}", out.display())))
+    let opts = SimulateOptions {
+        out: out.clone(),
+        cache: args.cache.clone(),
+        resume: args.resume,
+        checkpoint_interval: args.checkpoint_interval,
     };
-    // The run's identity: the bed and everything that changes the trajectory or the outputs.
-    let bed_key = fill::bed_key(&s.geometry, &s.material, s.particles, s.seed, s.dt);
-    let key = session::run_key(&bed_key, s.rpm, s.duration, s.dt, &s.output);
-    let cp_path = out.join("checkpoint.json");
-    if args.resume && session::completed(&out, &key) {
-        eprintln!(
-            "the run in {} is complete (its summary.json has these inputs and no error): \
-             nothing to resume",
-            out.display()
-        );
-        if args.analyze && !out.join("analysis.json").exists() {
-            return analyze_run(&out);
+    let mut shown = Shown::new(args.progress_interval);
+    let outcome = simulate(&s, &opts, &mut |e| shown.event(e)).map_err(|e| {
+        if e.is_bad_input() {
+            CliError::BadInput(e.into())
+        } else if matches!(
+            e,
+            SimulateError::Io { .. } | SimulateError::CreateOut { .. }
+        ) {
+            CliError::Other(e.into())
+        } else {
+            CliError::Failed(e.to_string())
         }
-        return Ok(());
-    }
-    let resumed: Option<RunCheckpoint> = if args.resume {
-        let cp = session::checkpoint(&out, &key).map_err(|e| CliError::BadInput(e.into()))?;
-        match &cp {
-            Some(cp) => {
-                world
-                    .restore(&cp.world)
-                    .map_err(|e| CliError::BadInput(e.into()))?;
-                eprintln!(
-                    "resuming at t = {:.3} s from {}",
-                    world.time,
-                    cp_path.display()
-                );
-            }
-            None => eprintln!("no checkpoint in {}: starting afresh", out.display()),
-        }
-        cp
-    } else {
-        None
-    };
-    match resumed {
-        // A fresh run: what an earlier run left in the folder would mix with this one's
-        // outputs (and its checkpoint would be resumed later).
-        None => session::clear_run_outputs(&out, &ANALYSIS_FILES).map_err(io)?,
-        // An analysis of the part before the interruption is not this run's.
-        Some(_) => session::clear_analysis(&out, &ANALYSIS_FILES).map_err(io)?,
-    }
-    let series_interval = s.output.timeseries_interval.max(s.dt);
-    let mut series = match &resumed {
-        Some(cp) => TimeSeries::reopen(
-            &out.join("timeseries.csv"),
-            series_interval,
-            cp.world.time,
-            s.dt,
-        ),
-        None => TimeSeries::create(&out.join("timeseries.csv"), series_interval),
-    }
-    .map_err(io)?;
-    let mut vtk = if s.output.snapshot_interval > 0.0 {
-        Some(VtkSnapshots::new(&out.join("vtk"), s.output.snapshot_interval).map_err(io)?)
-    } else {
-        None
-    };
-    let mut frames = if s.output.frame_interval > 0.0 {
-        let view = FrontView::with_size(s.output.frame_size, s.output.frame_size);
-        Some(Frames::new(&out.join("frames"), s.output.frame_interval, view).map_err(io)?)
-    } else {
-        None
-    };
-    let sample_interval =
-        s.output
-            .sample_interval
-            .unwrap_or(if s.rpm > 0.0 { 0.6 / s.rpm } else { 0.0 });
-    let mut samples = if sample_interval > 0.0 {
-        let d = s.material.mean_diameter();
-        let header = SampleHeader {
-            version: 1,
-            geometry: s.geometry.name.clone(),
-            rpm: s.rpm,
-            drum: drum_info(&s.geometry, s.rpm.max(1e-9), d),
-            radii: world.particles.in_id_order(&world.particles.radius),
-        };
-        let interval = sample_interval.max(s.dt);
-        Some(
-            match &resumed {
-                Some(_) => SampleWriter::reopen(&out, interval, &header),
-                None => SampleWriter::create(&out, interval, &header),
-            }
-            .map_err(io)?,
-        )
-    } else {
-        None
-    };
-    let mut observers: Vec<&mut dyn Observer> = vec![&mut series];
-    if let Some(w) = samples.as_mut() {
-        observers.push(w);
-    }
-    if let Some(v) = vtk.as_mut() {
-        observers.push(v);
-    }
-    if let Some(f) = frames.as_mut() {
-        observers.push(f);
-    }
-    if let Some(cp) = &resumed {
-        for (o, state) in observers.iter_mut().zip(&cp.observers) {
-            o.resume(state, cp.world.time).map_err(io)?;
-        }
-    }
-    let remaining = s.duration - world.time;
-    let steps = (remaining / s.dt).round() as u64;
-    let pb = progress_bar(steps);
-    let mut log = ProgressLog::new(&pb, args.progress_interval);
-    let checkpointing = Checkpointing {
-        path: &cp_path,
-        interval: args.checkpoint_interval,
-        key: &key,
-    };
-    let report = run(
-        &mut world,
-        &s.geometry,
-        remaining,
-        &mut observers,
-        resumed.as_ref().map(|cp| cp.next.clone()),
-        Some(&checkpointing),
-        |t, done| {
-            pb.set_position(done);
-            let rate = done as f64 / pb.elapsed().as_secs_f64().max(1e-9);
-            let at = format!(
-                "t = {:.2}/{:.2} s, {rate:.0} steps/s",
-                t + s.duration - remaining,
-                s.duration
+    })?;
+    let report = match outcome {
+        Outcome::AlreadyComplete => {
+            eprintln!(
+                "the run in {} is complete (its summary.json has these inputs and no error): \
+                 nothing to resume",
+                out.display()
             );
-            if let Some(log) = log.as_mut() {
-                log.say(|| {
-                    format!(
-                        "simulate: {at}, {:.0} % of the steps, ETA {}",
-                        100.0 * done as f64 / steps.max(1) as f64,
-                        indicatif::HumanDuration(pb.eta())
-                    )
-                });
+            if args.analyze && !out.join("analysis.json").exists() {
+                return analyze_run(&out);
             }
-            pb.set_message(at);
-        },
-    )
-    .map_err(io)?;
-    pb.finish_and_clear();
-    drop(observers);
-    let summary = Summary {
-        run_key: &key,
-        complete: report.error.is_none(),
-        resumed_from_s: resumed.as_ref().map(|cp| cp.world.time),
-        total_steps: world.step_index,
-        total_simulated_s: world.time,
-        particle_samples: samples.as_ref().map(SampleWriter::count),
-        surface_angle_deg: series.surface_angle_stats(0.5 * s.duration),
-        drum: &s.geometry.name,
-        material: &s.material.name,
-        fill: s.fill,
-        rpm: s.rpm,
-        seed: s.seed,
-        settle_time_s: bed.settle_time,
-        report: &report,
+            return Ok(());
+        }
+        Outcome::Ran(report) => report,
     };
-    let json = serde_json::to_string_pretty(&summary).expect("serialisable");
-    std::fs::write(out.join("summary.json"), &json).map_err(io)?;
     eprintln!(
         "{} particles, dt {:.3e} s, {} steps in {:.1} s: {:.3e} particle-steps/s; wrote {}",
         report.particles,
@@ -441,11 +268,87 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
     if args.analyze && report.error.is_none() {
         analyze_run(&out)?;
     }
-    match report.error {
+    match &report.error {
         None => Ok(()),
         Some(e) => Err(CliError::Failed(format!(
             "{e} (outputs up to the failure are in {})",
             out.display()
         ))),
+    }
+}
+
+/// The progress of [`simulate`] on stderr: a spinner while settling, then a bar over the run's
+/// steps, or lines every `interval_s` when stderr is not a terminal.
+struct Shown {
+    interval_s: f64,
+    spinner: ProgressBar,
+    log: Option<ProgressLog>,
+    bar: Option<(ProgressBar, u64, f64, f64)>,
+}
+
+impl Shown {
+    fn new(interval_s: f64) -> Shown {
+        let spinner = ProgressBar::new_spinner();
+        let log = ProgressLog::new(&spinner, interval_s);
+        Shown {
+            interval_s,
+            spinner,
+            log,
+            bar: None,
+        }
+    }
+
+    fn event(&mut self, e: Event) {
+        match e {
+            Event::Settling { particles, t } => {
+                let msg = format!("settling {particles} particles: t = {t:.2} s");
+                if let Some(log) = self.log.as_mut() {
+                    log.say(|| msg.clone());
+                }
+                self.spinner.set_message(msg);
+                self.spinner.tick();
+            }
+            Event::Resuming { t, checkpoint } => {
+                self.spinner.finish_and_clear();
+                eprintln!("resuming at t = {t:.3} s from {}", checkpoint.display());
+            }
+            Event::NoCheckpoint { out } => {
+                self.spinner.finish_and_clear();
+                eprintln!("no checkpoint in {}: starting afresh", out.display());
+            }
+            Event::Running {
+                steps,
+                from_s,
+                duration,
+            } => {
+                self.spinner.finish_and_clear();
+                let pb = progress_bar(steps);
+                self.log = ProgressLog::new(&pb, self.interval_s);
+                self.bar = Some((pb, steps, from_s, duration));
+            }
+            Event::Step { t, done } => {
+                let Some((pb, steps, _, duration)) = &self.bar else {
+                    return;
+                };
+                pb.set_position(done);
+                let rate = done as f64 / pb.elapsed().as_secs_f64().max(1e-9);
+                let at = format!("t = {t:.2}/{duration:.2} s, {rate:.0} steps/s");
+                if let Some(log) = self.log.as_mut() {
+                    log.say(|| {
+                        format!(
+                            "simulate: {at}, {:.0} % of the steps, ETA {}",
+                            100.0 * done as f64 / (*steps).max(1) as f64,
+                            indicatif::HumanDuration(pb.eta())
+                        )
+                    });
+                }
+                pb.set_message(at);
+            }
+            Event::Stepped => {
+                if let Some((pb, ..)) = &self.bar {
+                    pb.finish_and_clear();
+                }
+            }
+        }
     }
 }

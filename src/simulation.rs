@@ -1,0 +1,341 @@
+//! A scenario simulated into its output folder: the settled bed, the run's identity, resuming
+//! from its checkpoint or clearing what an earlier run left, the output writers (time series,
+//! particle samples, VTK snapshots, frames) and the summary, written also when the run fails.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::analysis::record::{SampleHeader, SampleWriter, drum_info};
+use crate::analysis::run::ANALYSIS_FILES;
+use crate::config::scenario::Scenario;
+use crate::dem::SimError;
+use crate::drum::outputs::{Frames, VtkSnapshots};
+use crate::drum::run::{
+    Checkpointing, Observer, RunCheckpoint, RunReport, TimeSeries, WindowStats, run,
+};
+use crate::drum::session::{self, SessionError};
+use crate::drum::{drum_world, fill};
+use crate::render::FrontView;
+
+/// Simulated seconds between checkpoints unless the options say otherwise.
+pub const CHECKPOINT_INTERVAL_S: f64 = 0.5;
+
+/// Where and how a scenario is simulated.
+#[derive(Clone, Debug)]
+pub struct SimulateOptions {
+    /// The output folder (created if missing).
+    pub out: PathBuf,
+    /// Folder of the settled-bed cache.
+    pub cache: PathBuf,
+    /// Continue from `out/checkpoint.json` if it is this run's (else start afresh).
+    pub resume: bool,
+    /// Simulated seconds between checkpoints (> 0).
+    pub checkpoint_interval: f64,
+}
+
+/// What a simulation reports while it works, for a progress display.
+#[derive(Clone, Copy, Debug)]
+pub enum Event<'a> {
+    /// Settling the bed: simulated seconds of settling so far.
+    Settling {
+        /// Particles being settled.
+        particles: usize,
+        /// Settling time so far, s.
+        t: f64,
+    },
+    /// Taken up from a checkpoint at simulated time `t`.
+    Resuming {
+        /// Simulated time of the checkpoint, s.
+        t: f64,
+        /// The checkpoint file.
+        checkpoint: &'a Path,
+    },
+    /// `resume` was asked and the folder holds no checkpoint: a fresh run.
+    NoCheckpoint {
+        /// The output folder.
+        out: &'a Path,
+    },
+    /// The stepping starts: this invocation's steps and the run's length.
+    Running {
+        /// Steps this invocation takes.
+        steps: u64,
+        /// Simulated time where this invocation starts, s.
+        from_s: f64,
+        /// The whole run's simulated length, s.
+        duration: f64,
+    },
+    /// Progress of the stepping.
+    Step {
+        /// Simulated time of the whole run, s.
+        t: f64,
+        /// Steps of this invocation done.
+        done: u64,
+    },
+    /// The stepping ended (also after a failure).
+    Stepped,
+}
+
+/// What [`simulate`] did.
+#[derive(Debug)]
+pub enum Outcome {
+    /// `resume` found the run complete (its summary has these inputs and no error): nothing
+    /// was simulated.
+    AlreadyComplete,
+    /// The run was simulated; `report.error` says whether it reached its end.
+    Ran(Box<RunReport>),
+}
+
+/// Errors of [`simulate`].
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    /// The checkpoint interval is not a positive number of seconds.
+    #[error("--checkpoint-interval {0} s must be positive")]
+    CheckpointInterval(f64),
+    /// The output folder cannot be created.
+    #[error("cannot create the output folder {}: {source}", out.display())]
+    CreateOut {
+        /// The folder.
+        out: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Filling or settling the bed failed.
+    #[error(transparent)]
+    Fill(#[from] fill::FillError),
+    /// The drum world cannot be built.
+    #[error("{0}")]
+    World(SimError),
+    /// The checkpoint is unreadable or another run's.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// The checkpoint does not fit the world.
+    #[error("{0}")]
+    Restore(SimError),
+    /// Writing an output failed.
+    #[error("writing into {}: {source}", out.display())]
+    Io {
+        /// The output folder.
+        out: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+}
+
+impl SimulateError {
+    /// Whether the error is the user's input (the options or the folder's checkpoint).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            SimulateError::CheckpointInterval(_)
+                | SimulateError::Session(_)
+                | SimulateError::Restore(_)
+        )
+    }
+}
+
+/// `summary.json`: the run's identity, its scenario's values and its report.
+#[derive(Serialize)]
+struct Summary<'a> {
+    /// The inputs' hash (`--resume` of a complete run does nothing).
+    run_key: &'a str,
+    /// The run reached its end without error (a resumed run: its whole length).
+    complete: bool,
+    /// Where this invocation took the run up (`--resume`); `steps`, `simulated_s` and
+    /// `wall_s` below are then this invocation's part.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    resumed_from_s: Option<f64>,
+    /// Steps of the whole run, from t = 0.
+    total_steps: u64,
+    /// Simulated seconds of the whole run.
+    total_simulated_s: f64,
+    /// Particle samples in `samples.bin` (`analyze` checks the file against it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    particle_samples: Option<u64>,
+    drum: &'a str,
+    material: &'a str,
+    fill: Option<f64>,
+    rpm: f64,
+    seed: u64,
+    settle_time_s: f64,
+    /// Direct surface angle (plain drums) over the second half of the run.
+    surface_angle_deg: Option<WindowStats>,
+    #[serde(flatten)]
+    report: &'a RunReport,
+}
+
+/// Simulates `s` into `opts.out`: fills (or loads the cached bed), resumes or clears the
+/// folder, runs with the scenario's writers and checkpoints, and writes `summary.json`.
+pub fn simulate(
+    s: &Scenario,
+    opts: &SimulateOptions,
+    progress: &mut dyn FnMut(Event),
+) -> Result<Outcome, SimulateError> {
+    if !(opts.checkpoint_interval.is_finite() && opts.checkpoint_interval > 0.0) {
+        return Err(SimulateError::CheckpointInterval(opts.checkpoint_interval));
+    }
+    let out = opts.out.as_path();
+    std::fs::create_dir_all(out).map_err(|source| SimulateError::CreateOut {
+        out: out.to_path_buf(),
+        source,
+    })?;
+    let bed = fill::settled_bed(
+        &s.geometry,
+        &s.material,
+        s.particles,
+        s.seed,
+        s.dt,
+        Some(&opts.cache),
+        |t| {
+            progress(Event::Settling {
+                particles: s.particles,
+                t,
+            })
+        },
+    )?;
+    let mut world =
+        drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt).map_err(SimulateError::World)?;
+    let io = |source: std::io::Error| SimulateError::Io {
+        out: out.to_path_buf(),
+        source,
+    };
+    // The run's identity: the bed and everything that changes the trajectory or the outputs.
+    let bed_key = fill::bed_key(&s.geometry, &s.material, s.particles, s.seed, s.dt);
+    let key = session::run_key(&bed_key, s.rpm, s.duration, s.dt, &s.output);
+    let cp_path = out.join("checkpoint.json");
+    if opts.resume && session::completed(out, &key) {
+        return Ok(Outcome::AlreadyComplete);
+    }
+    let resumed: Option<RunCheckpoint> = if opts.resume {
+        let cp = session::checkpoint(out, &key)?;
+        match &cp {
+            Some(cp) => {
+                world.restore(&cp.world).map_err(SimulateError::Restore)?;
+                progress(Event::Resuming {
+                    t: world.time,
+                    checkpoint: &cp_path,
+                });
+            }
+            None => progress(Event::NoCheckpoint { out }),
+        }
+        cp
+    } else {
+        None
+    };
+    match resumed {
+        // A fresh run: what an earlier run left in the folder would mix with this one's
+        // outputs (and its checkpoint would be resumed later).
+        None => session::clear_run_outputs(out, &ANALYSIS_FILES).map_err(io)?,
+        // An analysis of the part before the interruption is not this run's.
+        Some(_) => session::clear_analysis(out, &ANALYSIS_FILES).map_err(io)?,
+    }
+    let series_interval = s.output.timeseries_interval.max(s.dt);
+    let mut series = match &resumed {
+        Some(cp) => TimeSeries::reopen(
+            &out.join("timeseries.csv"),
+            series_interval,
+            cp.world.time,
+            s.dt,
+        ),
+        None => TimeSeries::create(&out.join("timeseries.csv"), series_interval),
+    }
+    .map_err(io)?;
+    let mut vtk = if s.output.snapshot_interval > 0.0 {
+        Some(VtkSnapshots::new(&out.join("vtk"), s.output.snapshot_interval).map_err(io)?)
+    } else {
+        None
+    };
+    let mut frames = if s.output.frame_interval > 0.0 {
+        let view = FrontView::with_size(s.output.frame_size, s.output.frame_size);
+        Some(Frames::new(&out.join("frames"), s.output.frame_interval, view).map_err(io)?)
+    } else {
+        None
+    };
+    let sample_interval =
+        s.output
+            .sample_interval
+            .unwrap_or(if s.rpm > 0.0 { 0.6 / s.rpm } else { 0.0 });
+    let mut samples = if sample_interval > 0.0 {
+        let d = s.material.mean_diameter();
+        let header = SampleHeader {
+            version: 1,
+            geometry: s.geometry.name.clone(),
+            rpm: s.rpm,
+            drum: drum_info(&s.geometry, s.rpm.max(1e-9), d),
+            radii: world.particles.in_id_order(&world.particles.radius),
+        };
+        let interval = sample_interval.max(s.dt);
+        Some(
+            match &resumed {
+                Some(_) => SampleWriter::reopen(out, interval, &header),
+                None => SampleWriter::create(out, interval, &header),
+            }
+            .map_err(io)?,
+        )
+    } else {
+        None
+    };
+    let mut observers: Vec<&mut dyn Observer> = vec![&mut series];
+    if let Some(w) = samples.as_mut() {
+        observers.push(w);
+    }
+    if let Some(v) = vtk.as_mut() {
+        observers.push(v);
+    }
+    if let Some(f) = frames.as_mut() {
+        observers.push(f);
+    }
+    if let Some(cp) = &resumed {
+        for (o, state) in observers.iter_mut().zip(&cp.observers) {
+            o.resume(state, cp.world.time).map_err(io)?;
+        }
+    }
+    let remaining = s.duration - world.time;
+    let from_s = s.duration - remaining;
+    progress(Event::Running {
+        steps: (remaining / s.dt).round() as u64,
+        from_s,
+        duration: s.duration,
+    });
+    let checkpointing = Checkpointing {
+        path: &cp_path,
+        interval: opts.checkpoint_interval,
+        key: &key,
+    };
+    let report = run(
+        &mut world,
+        &s.geometry,
+        remaining,
+        &mut observers,
+        resumed.as_ref().map(|cp| cp.next.clone()),
+        Some(&checkpointing),
+        |t, done| {
+            progress(Event::Step {
+                t: t + from_s,
+                done,
+            })
+        },
+    );
+    progress(Event::Stepped);
+    let report = report.map_err(io)?;
+    drop(observers);
+    let summary = Summary {
+        run_key: &key,
+        complete: report.error.is_none(),
+        resumed_from_s: resumed.as_ref().map(|cp| cp.world.time),
+        total_steps: world.step_index,
+        total_simulated_s: world.time,
+        particle_samples: samples.as_ref().map(SampleWriter::count),
+        surface_angle_deg: series.surface_angle_stats(0.5 * s.duration),
+        drum: &s.geometry.name,
+        material: &s.material.name,
+        fill: s.fill,
+        rpm: s.rpm,
+        seed: s.seed,
+        settle_time_s: bed.settle_time,
+        report: &report,
+    };
+    let json = serde_json::to_string_pretty(&summary).expect("serialisable");
+    std::fs::write(out.join("summary.json"), &json).map_err(io)?;
+    Ok(Outcome::Ran(Box::new(report)))
+}

@@ -339,3 +339,16 @@ pub fn simulate(
     std::fs::write(out.join("summary.json"), &json).map_err(io)?;
     Ok(Outcome::Ran(Box::new(report)))
 }
+
+/// The line that sums up a simulation: particles, time step, steps, speed and the folder.
+pub fn report_line(report: &RunReport, out: &Path) -> String {
+    format!(
+        "{} particles, dt {:.3e} s, {} steps in {:.1} s: {:.3e} particle-steps/s; wrote {}",
+        report.particles,
+        report.dt,
+        report.steps,
+        report.wall_s,
+        report.particle_steps_per_s,
+        out.display()
+    )
+}

@@ -10,7 +10,7 @@ use crate::config::ConfigError;
 use crate::config::scenario::{Overrides, Scenario};
 use crate::drum::fill;
 pub use crate::simulation::CHECKPOINT_INTERVAL_S;
-use crate::simulation::{Event, Outcome, SimulateError, SimulateOptions, simulate};
+use crate::simulation::{Event, Outcome, SimulateError, SimulateOptions, report_line, simulate};
 
 /// Common scenario fields that flags can set or override.
 #[derive(Debug, Args, Clone, Default)]
@@ -256,15 +256,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         }
         Outcome::Ran(report) => report,
     };
-    eprintln!(
-        "{} particles, dt {:.3e} s, {} steps in {:.1} s: {:.3e} particle-steps/s; wrote {}",
-        report.particles,
-        report.dt,
-        report.steps,
-        report.wall_s,
-        report.particle_steps_per_s,
-        out.display()
-    );
+    eprintln!("{}", report_line(&report, &out));
     if args.analyze && report.error.is_none() {
         analyze_run(&out)?;
     }
@@ -279,7 +271,7 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
 
 /// The progress of [`simulate`] on stderr: a spinner while settling, then a bar over the run's
 /// steps, or lines every `interval_s` when stderr is not a terminal.
-struct Shown {
+pub(super) struct Shown {
     interval_s: f64,
     spinner: ProgressBar,
     log: Option<ProgressLog>,
@@ -287,7 +279,7 @@ struct Shown {
 }
 
 impl Shown {
-    fn new(interval_s: f64) -> Shown {
+    pub(super) fn new(interval_s: f64) -> Shown {
         let spinner = ProgressBar::new_spinner();
         let log = ProgressLog::new(&spinner, interval_s);
         Shown {
@@ -298,7 +290,7 @@ impl Shown {
         }
     }
 
-    fn event(&mut self, e: Event) {
+    pub(super) fn event(&mut self, e: Event) {
         match e {
             Event::Settling { particles, t } => {
                 let msg = format!("settling {particles} particles: t = {t:.2} s");

@@ -1,6 +1,10 @@
 //! The parameter study (guide 5.5) as a library: the grid's runs, the scenario each one is
 //! given, whether its folder holds it finished and analysed, and the study-level tables. The
-//! study file is `config::study`; `drumcal study` runs the grid.
+//! study file is `config::study`; [`run_study`] runs the grid.
+
+mod run;
+
+pub use run::{StudyError, StudyEvent, StudyOptions, run_study};
 
 use std::fmt::Write as _;
 use std::path::Path;

@@ -352,3 +352,48 @@ pub fn report_line(report: &RunReport, out: &Path) -> String {
         out.display()
     )
 }
+
+/// The benchmark drums of `drumcal bench` and the `scaling` probe (bench/scaling.rs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BenchCase {
+    /// 0L+0I, dry beech, F 10 %, 5 rpm.
+    Plain,
+    /// 10L+4I, dry beech, F 20 %, 5 rpm.
+    Flighted,
+}
+
+/// Wall seconds a benchmark run steps before it is timed.
+pub const WARM_UP_S: f64 = 1.0;
+
+impl BenchCase {
+    /// The case's scenario (one revolution), at time step `dt` (default automatic).
+    pub fn scenario(self, dt: Option<f64>) -> Result<Scenario, crate::config::ConfigError> {
+        let (drum, fill) = match self {
+            BenchCase::Plain => ("0L+0I", 0.10),
+            BenchCase::Flighted => ("10L+4I", 0.20),
+        };
+        let overrides = crate::config::scenario::Overrides {
+            drum: Some(drum.into()),
+            material: Some("dry".into()),
+            fill: Some(fill),
+            rpm: Some(5.0),
+            revolutions: Some(1.0),
+            dt,
+            ..Default::default()
+        };
+        Scenario::load(None, &overrides)
+    }
+}
+
+/// Steps `world` in calls of 50 steps until `seconds` of wall time have passed: the steps
+/// taken and the wall seconds.
+pub fn run_for(world: &mut crate::dem::World, seconds: f64) -> Result<(u64, f64), SimError> {
+    let start = std::time::Instant::now();
+    let mut steps = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        world.run(50)?;
+        steps += 50;
+    }
+    Ok((steps, start.elapsed().as_secs_f64()))
+}

@@ -1,19 +1,17 @@
-//! `drumcal bench [--case plain|flighted] [--seconds S] [--dt DT] [--json] [--scaling]`
+//! `drumcal bench [--case plain|flighted] [--seconds S] [--dt DT] [--json]`: the engine's
+//! throughput on a benchmark drum. The machine probes (one thread against copies and threads,
+//! hypervisor steal, per-thread chunk times) are the `scaling` example in bench/scaling.rs.
 
 use std::path::PathBuf;
-use std::sync::Barrier;
-use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 
 use super::CliError;
-use super::simulate::{ScenarioFlags, scenario, settled};
-use crate::dem::{World, WorldSettings};
+use super::simulate::settled;
+use crate::dem::WorldSettings;
 use crate::drum::drum_world_with;
-
-/// Wall seconds each run steps before it is timed.
-const WARM_UP_S: f64 = 1.0;
+use crate::simulation::{BenchCase, WARM_UP_S, run_for};
 
 /// The benchmark cases.
 #[derive(Debug, Clone, Copy, ValueEnum, Serialize, PartialEq, Eq)]
@@ -23,6 +21,15 @@ pub enum Case {
     Plain,
     /// 10L+4I, dry beech, F 20 %, 5 rpm.
     Flighted,
+}
+
+impl From<Case> for BenchCase {
+    fn from(c: Case) -> BenchCase {
+        match c {
+            Case::Plain => BenchCase::Plain,
+            Case::Flighted => BenchCase::Flighted,
+        }
+    }
 }
 
 /// Arguments of `bench`.
@@ -43,14 +50,6 @@ pub struct BenchArgs {
     /// Folder of the settled-bed cache.
     #[arg(long, default_value = "results/cache")]
     pub cache: PathBuf,
-    /// Measure how the run scales on this machine instead: one thread alone, then as many
-    /// independent one-thread copies at once as `--threads` (what the machine gives that many
-    /// separate jobs), then one run on `--threads` threads; `--seconds` each, `--rounds` times.
-    #[arg(long)]
-    pub scaling: bool,
-    /// Rounds of the three `--scaling` runs (the medians are reported).
-    #[arg(long, default_value_t = 3, requires = "scaling")]
-    pub rounds: usize,
     /// Renumber the particles in space order every this many steps (0: never), to measure
     /// what renumbering gives; the default is the engine's.
     #[arg(long)]
@@ -75,52 +74,6 @@ fn peak_memory_mb() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-/// Jiffies (1/100 s) the hypervisor has taken from this VM's CPUs so far (`steal` of the `cpu`
-/// line of /proc/stat), where the system reports it.
-fn steal_jiffies() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/stat").ok()?;
-    let line = s.lines().find(|l| l.starts_with("cpu "))?;
-    line.split_whitespace().nth(8)?.parse().ok()
-}
-
-/// Runs the drum in calls of 50 steps until `seconds` of wall time have passed.
-fn run_for(world: &mut World, seconds: f64) -> Result<(u64, f64), CliError> {
-    let start = Instant::now();
-    let mut steps = 0u64;
-    while start.elapsed().as_secs_f64() < seconds {
-        world.run(50).map_err(|e| CliError::Failed(e.to_string()))?;
-        steps += 50;
-    }
-    Ok((steps, start.elapsed().as_secs_f64()))
-}
-
-/// The case's drum world from its settled bed (filled and cached on the first run).
-fn case_world(args: &BenchArgs) -> Result<impl Fn() -> Result<World, CliError>, CliError> {
-    let (drum, fill) = match args.case {
-        Case::Plain => ("0L+0I", 0.10),
-        Case::Flighted => ("10L+4I", 0.20),
-    };
-    let flags = ScenarioFlags {
-        drum: Some(drum.into()),
-        material: Some("dry".into()),
-        fill: Some(fill),
-        rpm: Some(5.0),
-        revolutions: Some(1.0),
-        dt: args.dt,
-        ..Default::default()
-    };
-    let s = scenario(None, &flags).map_err(|e| CliError::BadInput(e.into()))?;
-    let bed = settled(&s, &args.cache)?;
-    let mut settings = WorldSettings::default();
-    if let Some(k) = args.sort_interval {
-        settings.sort_interval = (k > 0).then_some(k);
-    }
-    Ok(move || {
-        drum_world_with(&s.geometry, &s.material, &bed, s.rpm, s.dt, settings)
-            .map_err(|e| CliError::Failed(e.to_string()))
-    })
-}
-
 /// Runs the benchmark.
 pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
@@ -129,21 +82,20 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
             args.seconds
         )));
     }
-    if args.rounds == 0 {
-        return Err(CliError::BadInput(anyhow::anyhow!(
-            "--rounds 0: give at least 1 round"
-        )));
+    let s = BenchCase::from(args.case)
+        .scenario(args.dt)
+        .map_err(|e| CliError::BadInput(e.into()))?;
+    let bed = settled(&s, &args.cache)?;
+    let mut settings = WorldSettings::default();
+    if let Some(k) = args.sort_interval {
+        settings.sort_interval = (k > 0).then_some(k);
     }
-    let make = case_world(&args)?;
-    if args.scaling {
-        return scaling(&args, &make);
-    }
-    let mut world = make()?;
-    run_for(&mut world, WARM_UP_S)?;
+    let failed = |e: crate::dem::SimError| CliError::Failed(e.to_string());
+    let mut world =
+        drum_world_with(&s.geometry, &s.material, &bed, s.rpm, s.dt, settings).map_err(failed)?;
+    run_for(&mut world, WARM_UP_S).map_err(failed)?;
     let t0 = world.stage_times();
-    // Cores the host took back meanwhile: on a shared VM a figure taken under steal is disturbed.
-    let (measured, steal) = with_steal(|| run_for(&mut world, args.seconds));
-    let (steps, wall) = measured?;
+    let (steps, wall) = run_for(&mut world, args.seconds).map_err(failed)?;
     let t1 = world.stage_times();
     let report = BenchReport {
         case: args.case,
@@ -160,7 +112,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     let detail = format!(
         "per particle at the end: {:.2} candidate pairs, {:.2} touching pairs, {:.2} wall \
          contacts; stages: pairs {:.0} %, gather+walls+kicks {:.0} %, first kick/drift {:.0} %, neighbour \
-         rebuilds {:.0} %; peak memory {:.0} MB; hypervisor steal {} cores; contact law: {}",
+         rebuilds {:.0} %; peak memory {:.0} MB; contact law: {}",
         per(world.candidate_pairs()),
         per(touching),
         per(wall_contacts),
@@ -169,7 +121,6 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         pct(t1.kick_drift, t0.kick_drift),
         pct(t1.neighbours, t0.neighbours),
         peak_memory_mb().unwrap_or(f64::NAN),
-        steal.map_or("unknown".to_string(), |c| format!("{c:.2}")),
         crate::dem::forces::pair_law_name()
     );
     if args.json {
@@ -190,329 +141,5 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         );
         println!("{detail}");
     }
-    Ok(())
-}
-
-/// What `bench --scaling` reports: medians over the rounds.
-#[derive(Serialize)]
-struct ScalingReport {
-    case: Case,
-    particles: usize,
-    threads: usize,
-    dt: f64,
-    rounds: usize,
-    seconds: f64,
-    /// Particle-timesteps per second of one thread alone.
-    one_thread: f64,
-    /// The summed rate of `threads` independent one-thread copies run at once.
-    copies: f64,
-    /// The rate of one run on `threads` threads.
-    parallel: f64,
-    /// copies / one_thread, per round: what the machine gives `threads` separate jobs.
-    copies_speedup: f64,
-    /// parallel / one_thread, per round.
-    parallel_speedup: f64,
-    /// parallel / copies, per round: how much of that the one parallel run reaches.
-    parallel_of_copies: f64,
-    /// Time inside the stages' chunks per step, summed over threads, s: one thread alone, a
-    /// copy (mean of the copies), the parallel run.
-    work_one_thread: f64,
-    work_copy: f64,
-    work_parallel: f64,
-    /// Wall time per step of the parallel run beyond work_parallel / threads, s: waiting at
-    /// the ends of stages and the serial parts of a step.
-    overhead_parallel: f64,
-    /// Cores the hypervisor took back during the copies and during the parallel run.
-    steal_copies: Option<f64>,
-    steal_parallel: Option<f64>,
-    /// What the machine gives `threads` copies of a loop of register arithmetic (no memory
-    /// traffic at all) over one copy alone: below `threads` when busy cores run slower.
-    compute_speedup: f64,
-    /// Per copy: its time per chunk over the one-thread run's (a core that runs slower while
-    /// the other does not shows here, with nothing shared between the copies).
-    chunk_time_copies: Vec<f64>,
-    /// Per thread of the parallel run (the calling thread first): its time per chunk over the
-    /// one-thread run's, and its share of the chunks (the threads take chunks from each other,
-    /// so a slower one runs fewer).
-    chunk_time_parallel: Vec<f64>,
-    chunk_share_parallel: Vec<f64>,
-}
-
-/// Iterations per second of a chain of register arithmetic, for `seconds`.
-fn compute_rate(seconds: f64) -> f64 {
-    let start = Instant::now();
-    let (mut x, mut iterations) = (1.0_f64, 0u64);
-    while start.elapsed().as_secs_f64() < seconds {
-        for _ in 0..10_000 {
-            x = std::hint::black_box(x * 1.000_000_1 + 1e-9);
-        }
-        iterations += 10_000;
-    }
-    iterations as f64 / start.elapsed().as_secs_f64()
-}
-
-/// The summed rate of `threads` copies of `compute_rate` at once over one alone.
-fn compute_speedup(threads: usize, seconds: f64) -> f64 {
-    let alone = compute_rate(seconds);
-    let barrier = Barrier::new(threads);
-    let together: f64 = std::thread::scope(|sc| {
-        let copies: Vec<_> = (0..threads)
-            .map(|_| {
-                sc.spawn(|| {
-                    barrier.wait();
-                    compute_rate(seconds)
-                })
-            })
-            .collect();
-        copies
-            .into_iter()
-            .map(|c| c.join().expect("a compute copy panicked"))
-            .sum()
-    });
-    together / alone
-}
-
-/// The median (of a non-empty list).
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
-/// Cores the hypervisor took back while `f` ran, with `f`'s result.
-fn with_steal<T>(f: impl FnOnce() -> T) -> (T, Option<f64>) {
-    let (s0, t0) = (steal_jiffies(), Instant::now());
-    let out = f();
-    let wall = t0.elapsed().as_secs_f64();
-    let steal = s0
-        .zip(steal_jiffies())
-        .map(|(a, b)| b.saturating_sub(a) as f64 / 100.0 / wall);
-    (out, steal)
-}
-
-/// `f` inside a pool of one thread.
-fn on_one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> Result<T, CliError> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| CliError::Other(e.into()))?;
-    Ok(pool.install(f))
-}
-
-/// One timed run: particle-timesteps per second, and work and wall time per step, s.
-struct Timed {
-    rate: f64,
-    work: f64,
-    wall: f64,
-    /// Per thread (per copy, for the copies): time per chunk, s, and share of the chunks.
-    threads: Vec<(f64, f64)>,
-}
-
-/// A world of the case, warmed up, counting its chunk times from now on.
-fn warmed(make: &impl Fn() -> Result<World, CliError>) -> Result<World, CliError> {
-    let mut w = make()?;
-    run_for(&mut w, WARM_UP_S)?;
-    w.time_work(true);
-    Ok(w)
-}
-
-/// Times `world` for `seconds`.
-fn timed(world: &mut World, seconds: f64) -> Result<Timed, CliError> {
-    let (steps, wall) = run_for(world, seconds)?;
-    let steps_f = steps.max(1) as f64;
-    let by_thread = world.work_by_thread();
-    let chunks = by_thread.iter().map(|t| t.1).sum::<u64>().max(1) as f64;
-    Ok(Timed {
-        rate: world.particles.len() as f64 * steps as f64 / wall,
-        work: world.stage_times().work / steps_f,
-        wall: wall / steps_f,
-        threads: by_thread
-            .iter()
-            .map(|&(s, n)| (s / n.max(1) as f64, n as f64 / chunks))
-            .collect(),
-    })
-}
-
-/// `bench --scaling`: one thread alone, then `threads` one-thread copies at once, then one
-/// run on `threads` threads (the command's pool), `rounds` times.
-fn scaling(
-    args: &BenchArgs,
-    make: &(impl Fn() -> Result<World, CliError> + Sync),
-) -> Result<(), CliError> {
-    let threads = rayon::current_num_threads();
-    if threads < 2 {
-        return Err(CliError::BadInput(anyhow::anyhow!(
-            "bench --scaling compares 1 thread with more: give --threads 2 or more (the pool \
-             has {threads})"
-        )));
-    }
-    let secs = args.seconds;
-    let (mut one, mut copies, mut parallel) = (vec![], vec![], vec![]);
-    let (mut steal_copies, mut steal_parallel) = (vec![], vec![]);
-    let mut compute = vec![];
-    let (mut particles, mut dt) = (0, 0.0);
-    for round in 1..=args.rounds {
-        one.push(on_one_thread(|| {
-            let mut w = warmed(make)?;
-            (particles, dt) = (w.particles.len(), w.dt);
-            timed(&mut w, secs)
-        })??);
-        // The copies step together: each warms up, then all start timing at once.
-        let barrier = Barrier::new(threads);
-        let (runs, steal) = with_steal(|| {
-            std::thread::scope(|sc| {
-                let copies: Vec<_> = (0..threads)
-                    .map(|_| {
-                        sc.spawn(|| {
-                            on_one_thread(|| {
-                                let w = warmed(make);
-                                barrier.wait();
-                                timed(&mut w?, secs)
-                            })?
-                        })
-                    })
-                    .collect();
-                copies
-                    .into_iter()
-                    .map(|c| c.join().expect("a benchmark copy panicked"))
-                    .collect::<Result<Vec<Timed>, CliError>>()
-            })
-        });
-        let runs = runs?;
-        copies.push(Timed {
-            rate: runs.iter().map(|r| r.rate).sum(),
-            work: runs.iter().map(|r| r.work).sum::<f64>() / threads as f64,
-            wall: runs.iter().map(|r| r.wall).sum::<f64>() / threads as f64,
-            threads: runs.iter().flat_map(|r| r.threads.clone()).collect(),
-        });
-        steal_copies.extend(steal);
-        let mut w = warmed(make)?;
-        let (r, steal) = with_steal(|| timed(&mut w, secs));
-        parallel.push(r?);
-        steal_parallel.extend(steal);
-        compute.push(compute_speedup(threads, (0.25 * secs).min(1.0)));
-        // Progress on stderr, also with --json (whose stdout is the one object).
-        eprintln!(
-            "round {round}/{}: 1 thread {:.3e}, {threads} copies {:.3e}, {threads} threads \
-             {:.3e} particle-timesteps/s; {threads} copies of pure arithmetic {:.2}x one",
-            args.rounds,
-            one[round - 1].rate,
-            copies[round - 1].rate,
-            parallel[round - 1].rate,
-            compute[round - 1]
-        );
-    }
-    let ratio =
-        |a: &[Timed], b: &[Timed]| median(a.iter().zip(b).map(|(x, y)| x.rate / y.rate).collect());
-    let med = |v: &[Timed], f: fn(&Timed) -> f64| median(v.iter().map(f).collect());
-    let opt_median = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
-    // Per thread (or copy) m, the medians over the rounds of its time per chunk over that
-    // round's one-thread run's, and of its share of the chunks.
-    let per_thread = |runs: &[Timed]| {
-        let k = runs.iter().map(|t| t.threads.len()).min().unwrap_or(0);
-        let over_rounds = |f: &dyn Fn(&Timed, &Timed, usize) -> f64| -> Vec<f64> {
-            (0..k)
-                .map(|m| median(runs.iter().zip(&one).map(|(t, o)| f(t, o, m)).collect()))
-                .collect()
-        };
-        let alone = |o: &Timed| o.threads.first().map_or(f64::NAN, |x| x.0);
-        (
-            over_rounds(&|t, o, m| t.threads[m].0 / alone(o)),
-            over_rounds(&|t, _, m| t.threads[m].1),
-        )
-    };
-    let (chunk_time_copies, _) = per_thread(&copies);
-    let (chunk_time_parallel, chunk_share_parallel) = per_thread(&parallel);
-    let report = ScalingReport {
-        case: args.case,
-        particles,
-        threads,
-        dt,
-        rounds: args.rounds,
-        seconds: secs,
-        one_thread: med(&one, |t| t.rate),
-        copies: med(&copies, |t| t.rate),
-        parallel: med(&parallel, |t| t.rate),
-        copies_speedup: ratio(&copies, &one),
-        parallel_speedup: ratio(&parallel, &one),
-        parallel_of_copies: ratio(&parallel, &copies),
-        work_one_thread: med(&one, |t| t.work),
-        work_copy: med(&copies, |t| t.work),
-        work_parallel: med(&parallel, |t| t.work),
-        overhead_parallel: median(
-            parallel
-                .iter()
-                .map(|t| t.wall - t.work / threads as f64)
-                .collect(),
-        ),
-        steal_copies: opt_median(steal_copies),
-        steal_parallel: opt_median(steal_parallel),
-        compute_speedup: median(compute),
-        chunk_time_copies,
-        chunk_time_parallel,
-        chunk_share_parallel,
-    };
-    if args.json {
-        println!("{}", serde_json::to_string(&report).expect("serialisable"));
-        return Ok(());
-    }
-    let cores = |s: Option<f64>| s.map_or("unknown".to_string(), |c| format!("{c:.2}"));
-    let us = |s: f64| format!("{:.0} us", s * 1e6);
-    println!(
-        "case {:?}: {} particles, dt {:.3e} s; medians of {} rounds of {} s runs; work = time \
-         inside the stages' chunks per step, summed over threads",
-        report.case, report.particles, report.dt, report.rounds, report.seconds
-    );
-    println!(
-        "  1 thread alone:               {:.3e} particle-timesteps/s, work {}",
-        report.one_thread,
-        us(report.work_one_thread)
-    );
-    println!(
-        "  {threads} one-thread copies at once: {:.3e} in all, {:.2}x one thread, work {} per \
-         copy (hypervisor steal {} cores)",
-        report.copies,
-        report.copies_speedup,
-        us(report.work_copy),
-        cores(report.steal_copies)
-    );
-    println!(
-        "  1 run on {threads} threads:           {:.3e}, {:.2}x one thread, {:.2} of the copies; \
-         work {}, waiting and serial parts {} per step (steal {} cores)",
-        report.parallel,
-        report.parallel_speedup,
-        report.parallel_of_copies,
-        us(report.work_parallel),
-        us(report.overhead_parallel),
-        cores(report.steal_parallel)
-    );
-    let times = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x:.2}x"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let shares = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{:.0} %", 100.0 * x))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    println!(
-        "  time per chunk against 1 thread alone: per copy {}; per thread of the {threads}-thread \
-         run {} ({} of the chunks)",
-        times(&report.chunk_time_copies),
-        times(&report.chunk_time_parallel),
-        shares(&report.chunk_share_parallel)
-    );
-    println!(
-        "  for reference, {threads} copies of a loop of register arithmetic at once: {:.2}x one \
-         alone (below {threads} where busy cores run slower)",
-        report.compute_speedup
-    );
     Ok(())
 }

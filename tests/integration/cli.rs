@@ -342,7 +342,7 @@ fn simulate_resumes_from_its_checkpoint_exactly() {
 }
 
 #[test]
-fn bench_json_and_its_scaling_mode() {
+fn bench_json_has_exactly_its_keys() {
     let dir = tempfile::tempdir().unwrap();
     let cache = dir.path().join("cache");
     let cache = cache.to_str().unwrap();
@@ -387,26 +387,78 @@ fn bench_json_and_its_scaling_mode() {
         "{stdout}"
     );
 
-    // The scaling mode on the bed cached above: its ratios are those of its own rates, and the
-    // work of the chunks is counted.
-    let (code, stdout, stderr) = drumcal(&[
+    // A bad --seconds names itself.
+    let (code, _, stderr) = drumcal(&["bench", "--seconds", "0", "--cache", cache]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--seconds"), "{stderr}");
+    // The machine probes are the `scaling` example now.
+    let (code, _, stderr) = drumcal(&["bench", "--scaling", "--cache", cache]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--scaling"), "{stderr}");
+}
+
+/// The `scaling` example (bench/scaling.rs), built by `cargo test` beside the tests (not by
+/// `cargo test --test integration` alone: then it says so and checks nothing).
+fn scaling_probe() -> Option<std::path::PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let p = exe.parent()?.parent()?.join("examples").join("scaling");
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!(
+            "{} not built (cargo build --release --example scaling): not checked",
+            p.display()
+        );
+        None
+    }
+}
+
+#[test]
+fn the_scaling_probe_reports_its_own_rates() {
+    let Some(probe) = scaling_probe() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let cache = cache.to_str().unwrap();
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(&probe)
+            .args(args)
+            .args(["--cache", cache])
+            .output()
+            .expect("runs");
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // One thread has nothing to compare with; a bad --seconds or --rounds names itself.
+    for (args, named) in [
+        (vec!["--threads", "1"], "--threads"),
+        (vec!["--seconds", "0"], "--seconds"),
+        (vec!["--rounds", "0"], "--rounds"),
+    ] {
+        let (code, _, stderr) = run(&args);
+        assert_eq!(code, 2, "{args:?}: {stderr}");
+        assert!(stderr.contains(named), "{args:?}: {stderr}");
+    }
+    // Its ratios are those of its own rates, and the work of the chunks is counted.
+    let (code, stdout, stderr) = run(&[
         "--threads",
         "2",
-        "bench",
-        "--scaling",
         "--seconds",
         "0.2",
         "--rounds",
         "1",
         "--json",
-        "--cache",
-        cache,
     ]);
     assert_eq!(code, 0, "{stderr}");
     let s: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     let get = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k} in {stdout}"));
     assert_eq!(s["threads"], 2);
-    assert_eq!(get("particles"), particles);
+    let particles = get("particles");
+    assert!((3300.0..3700.0).contains(&particles), "{particles}");
     let (one, copies, parallel) = (get("one_thread"), get("copies"), get("parallel"));
     assert!(one > 0.0 && copies > 0.0 && parallel > 0.0, "{stdout}");
     // A ratio of two timings of a loop on two cores (about 2): other tests running beside
@@ -447,19 +499,6 @@ fn bench_json_and_its_scaling_mode() {
         "{stdout}"
     );
     assert!((share.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{stdout}");
-
-    // One thread has nothing to compare with; a bad --seconds or --rounds names itself.
-    for (args, named) in [
-        (vec!["--threads", "1", "bench", "--scaling"], "--threads"),
-        (vec!["bench", "--seconds", "0"], "--seconds"),
-        (vec!["bench", "--scaling", "--rounds", "0"], "--rounds"),
-    ] {
-        let mut args = args.clone();
-        args.extend(["--cache", cache]);
-        let (code, _, stderr) = drumcal(&args);
-        assert_eq!(code, 2, "{args:?}: {stderr}");
-        assert!(stderr.contains(named), "{args:?}: {stderr}");
-    }
 }
 
 #[test]

@@ -11,14 +11,16 @@
 //!   build on `dem`, `output`, `render` and `vision`;
 //! - `analysis` (drum studies) uses `dem`, `drum` and `plot`; `calibrate` (the fit) uses
 //!   `config`, `dem`, `drum`, `render`, `vision` and `plot`;
-//! - `cli` parses the commands and calls the modules above; `main.rs` maps errors to exit codes.
+//! - `simulation` (a scenario run into its folder: bed, resume, writers, summary) uses `config`,
+//!   `drum`, `analysis` and `render`; `study` (the parameter grid) uses `simulation`;
+//! - the binary (src/main.rs and its `cli` module, outside this library) parses the commands,
+//!   calls one function of the modules above and prints; it maps errors to exit codes.
 //!
 //! The user's guide is README.md; the method (equations and choices, with the section numbers
 //! the code cites as "guide x.y") is docs/guide.md.
 
 pub mod analysis;
 pub mod calibrate;
-pub mod cli;
 pub mod config;
 pub mod dem;
 pub mod drum;

@@ -2,6 +2,8 @@
 
 use clap::Parser;
 
+mod cli;
+
 fn main() {
     // A closed pipe (`drumcal verify --json | head`) ends the process quietly, as it does
     // other Unix tools, instead of a panic in `println!`.
@@ -10,8 +12,8 @@ fn main() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let cli = drumcal::cli::Cli::parse();
-    if let Err(e) = drumcal::cli::run(cli) {
+    let cli = cli::Cli::parse();
+    if let Err(e) = cli::run(cli) {
         eprintln!("error: {e}");
         std::process::exit(e.exit_code());
     }

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use crate::analysis::ZoneRule;
-use crate::analysis::run::{AnalysisSummary, AnalyzeOptions, analyze_run};
+use drumcal::analysis::ZoneRule;
+use drumcal::analysis::run::{AnalysisSummary, AnalyzeOptions, analyze_run};
 
 /// Arguments of `analyze`.
 #[derive(Debug, Args)]
@@ -34,7 +34,7 @@ pub fn run_command(args: AnalyzeArgs) -> Result<(), CliError> {
         )));
     }
     // (A folder without samples gets read_samples' own message.)
-    if args.run.join("samples.json").exists() && !crate::drum::session::finished(&args.run) {
+    if args.run.join("samples.json").exists() && !drumcal::drum::session::finished(&args.run) {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "{}: not a finished run (its summary.json is missing, says it failed or is \
              incomplete); finish it first (`drumcal simulate ... --out {} --resume`)",

@@ -9,9 +9,9 @@ use serde::Serialize;
 
 use super::CliError;
 use super::simulate::settled;
-use crate::dem::WorldSettings;
-use crate::drum::drum_world_with;
-use crate::simulation::{BenchCase, WARM_UP_S, run_for};
+use drumcal::dem::WorldSettings;
+use drumcal::drum::drum_world_with;
+use drumcal::simulation::{BenchCase, WARM_UP_S, run_for};
 
 /// The benchmark cases.
 #[derive(Debug, Clone, Copy, ValueEnum, Serialize, PartialEq, Eq)]
@@ -90,7 +90,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
     if let Some(k) = args.sort_interval {
         settings.sort_interval = (k > 0).then_some(k);
     }
-    let failed = |e: crate::dem::SimError| CliError::Failed(e.to_string());
+    let failed = |e: drumcal::dem::SimError| CliError::Failed(e.to_string());
     let mut world =
         drum_world_with(&s.geometry, &s.material, &bed, s.rpm, s.dt, settings).map_err(failed)?;
     run_for(&mut world, WARM_UP_S).map_err(failed)?;
@@ -121,7 +121,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
         pct(t1.kick_drift, t0.kick_drift),
         pct(t1.neighbours, t0.neighbours),
         peak_memory_mb().unwrap_or(f64::NAN),
-        crate::dem::forces::pair_law_name()
+        drumcal::dem::forces::pair_law_name()
     );
     if args.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));

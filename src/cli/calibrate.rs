@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use crate::calibrate::solve::{RunOptions, calibrate, results_dir};
-use crate::calibrate::{Outcome, report};
-use crate::config::calibration::{Calibration, Parameter};
+use drumcal::calibrate::solve::{RunOptions, calibrate, results_dir};
+use drumcal::calibrate::{Outcome, report};
+use drumcal::config::calibration::{Calibration, Parameter};
 
 /// Arguments of `calibrate`.
 #[derive(Debug, Args)]
@@ -67,7 +67,7 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
     // --resume: at least one calibration has stored evaluations (else --out is likely
     // mistyped); those without any (a batch stopped before they began) start afresh.
     let stored = |c: &Calibration| {
-        crate::calibrate::store::Store::count_in(&results_dir(&args.out, c).join("evaluations")).0
+        drumcal::calibrate::store::Store::count_in(&results_dir(&args.out, c).join("evaluations")).0
             > 0
     };
     if args.resume && !cals.iter().any(stored) {

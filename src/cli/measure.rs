@@ -5,15 +5,15 @@ use std::path::PathBuf;
 use clap::{Args, Subcommand, ValueEnum};
 
 use super::CliError;
-use crate::config::experiment::ExperimentManifest;
-use crate::render::FrameMeta;
-use crate::vision::discharge::{
+use drumcal::config::experiment::ExperimentManifest;
+use drumcal::render::FrameMeta;
+use drumcal::vision::discharge::{
     DischargeOptions, Frame, frames_at_rate, measure_discharge_sequence,
 };
-use crate::vision::repose::{
+use drumcal::vision::repose::{
     ReposeOptions, measure_repose_batch, measure_repose_batch_with_overlays,
 };
-use crate::vision::{DrumCircle, LifterGeometry, PhotoError, Polarity, expand_photo_paths};
+use drumcal::vision::{DrumCircle, LifterGeometry, PhotoError, Polarity, expand_photo_paths};
 
 /// Bed polarity flag.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -406,12 +406,12 @@ fn lifter_geometry(c: &str, diameter: f64) -> Result<LifterGeometry, CliError> {
             "--diameter {diameter}: give the inner drum diameter in metres (> 0)"
         )));
     }
-    let g = crate::drum::geometry::DrumGeometry::configuration(
+    let g = drumcal::drum::geometry::DrumGeometry::configuration(
         c,
         diameter,
-        crate::drum::geometry::STUDY_LENGTH,
+        drumcal::drum::geometry::STUDY_LENGTH,
         0.0,
-        crate::drum::geometry::DEFAULT_CROSS_PHASE,
+        drumcal::drum::geometry::DEFAULT_CROSS_PHASE,
     )
     .map_err(|e| bad(anyhow::anyhow!("--configuration: {e}")))?;
     let Some(l) = g.lifters.first() else {

@@ -6,11 +6,11 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliError;
-use crate::config::ConfigError;
-use crate::config::scenario::{Overrides, Scenario};
-use crate::drum::fill;
-pub use crate::simulation::CHECKPOINT_INTERVAL_S;
-use crate::simulation::{Event, Outcome, SimulateError, SimulateOptions, report_line, simulate};
+use drumcal::config::ConfigError;
+use drumcal::config::scenario::{Overrides, Scenario};
+use drumcal::drum::fill;
+pub use drumcal::simulation::CHECKPOINT_INTERVAL_S;
+use drumcal::simulation::{Event, Outcome, SimulateError, SimulateOptions, report_line, simulate};
 
 /// Common scenario fields that flags can set or override.
 #[derive(Debug, Args, Clone, Default)]
@@ -179,9 +179,9 @@ pub fn settled_logging(
 
 /// `analyze` on the run in `out`, with its defaults.
 fn analyze_run(out: &Path) -> Result<(), CliError> {
-    let opts = crate::analysis::run::AnalyzeOptions::default();
-    let (summary, files) =
-        crate::analysis::run::analyze_run(out, &opts).map_err(|e| CliError::BadInput(e.into()))?;
+    let opts = drumcal::analysis::run::AnalyzeOptions::default();
+    let (summary, files) = drumcal::analysis::run::analyze_run(out, &opts)
+        .map_err(|e| CliError::BadInput(e.into()))?;
     super::analyze::print_summary(&summary, &files);
     Ok(())
 }

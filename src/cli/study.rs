@@ -8,9 +8,9 @@ use clap::Args;
 
 use super::CliError;
 use super::simulate::Shown;
-use crate::study::{StudyEvent, StudyOptions, run_study};
+use drumcal::study::{StudyEvent, StudyOptions, run_study};
 
-pub use crate::config::study::StudyFile;
+pub use drumcal::config::study::StudyFile;
 
 /// Arguments of `study`.
 #[derive(Debug, Args)]

@@ -4,7 +4,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::CliError;
-use crate::verify::{self, Check};
+use drumcal::verify::{self, Check};
 
 /// Arguments of `verify`.
 #[derive(Debug, Args)]

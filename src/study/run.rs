@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{Run, complete, scenario_text, summary_markdown, write_csv};
+use super::grid::{Run, complete, scenario_text, summary_markdown, write_csv};
 use crate::analysis::run::{AnalysisSummary, AnalyzeOptions, analyze_run};
 use crate::analysis::{PorosityReport, StudyPoint, study_plots};
 use crate::config::material::MaterialFile;

@@ -508,19 +508,32 @@ fn study_checks_its_whole_grid_before_simulating() {
     let dry = "moisture = [\"dry\"]";
     let cases = [
         // 1.04 % and 1 % were one folder ("F1") once: the second run got the first's results.
-        (dry, "fill = [0.01, 0.0100001]", "share the run folder"),
-        (dry, "fill = [0.1, 1.5]", "fill = 1.5"),
+        (
+            dry,
+            "fill = [0.01, 0.0100001]",
+            "60.0",
+            "share the run folder",
+        ),
+        (dry, "fill = [0.1, 1.5]", "60.0", "fill = 1.5"),
         (
             "moisture = [\"dry\", \"soggy\"]",
             "fill = [0.1]",
+            "60.0",
             "moisture \"soggy\": material = \"soggy\" is not a shipped material",
         ),
+        // A study runs revolutions, which a drum at rest has none of.
+        (
+            dry,
+            "fill = [0.1]",
+            "40.0, 0.0",
+            "revolutions needs rpm > 0",
+        ),
     ];
-    for (k, (moisture, fill, expect)) in cases.iter().enumerate() {
+    for (k, (moisture, fill, rpm, expect)) in cases.iter().enumerate() {
         let p = dir.path().join(format!("s{k}.toml"));
         std::fs::write(
             &p,
-            format!("{moisture}\n{fill}\nrpm = [60.0]\ngeometry = [\"0L+0I\"]\nrevolutions = 2\n"),
+            format!("{moisture}\n{fill}\nrpm = [{rpm}]\ngeometry = [\"0L+0I\"]\nrevolutions = 2\n"),
         )
         .unwrap();
         let (code, _, stderr) =

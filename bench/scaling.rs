@@ -13,7 +13,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
 use drumcal::dem::World;
-use drumcal::drum::{drum_world, fill};
+use drumcal::drum::drum_world;
 use drumcal::simulation::{BenchCase, WARM_UP_S, run_for};
 use serde::Serialize;
 
@@ -78,15 +78,7 @@ fn main() {
             Case::Flighted => BenchCase::Flighted,
         };
         let s = case.scenario(args.dt)?;
-        let bed = fill::settled_bed(
-            &s.geometry,
-            &s.material,
-            s.particles,
-            s.seed,
-            s.dt,
-            Some(&args.cache),
-            |_| {},
-        )?;
+        let bed = s.settled_bed(Some(&args.cache), |_| {})?;
         let make =
             || -> Result<World> { Ok(drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)?) };
         scaling(&args, &make)

@@ -12,7 +12,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use drumcal::config::scenario::{Overrides, Scenario};
-use drumcal::drum::{drum_world, fill};
+use drumcal::drum::drum_world;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -51,7 +51,7 @@ fn main() -> Result<(), Error> {
         };
         let s = Scenario::load(None, &flags)?;
         let cache = Path::new("results/cache");
-        let bed = fill::settled_bed(&s.geometry, &s.material, s.particles, s.seed, s.dt, Some(cache), |_| {})?;
+        let bed = s.settled_bed(Some(cache), |_| {})?;
         let mut world = drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt)?;
         // Untimed steps first (`--warm W`), e.g. to time a rolling bed as `bench` does.
         if let Some(k) = args.iter().position(|a| a == "--warm") {

@@ -179,20 +179,12 @@ pub fn simulate(
         out: out.to_path_buf(),
         source,
     })?;
-    let bed = fill::settled_bed(
-        &s.geometry,
-        &s.material,
-        s.particles,
-        s.seed,
-        s.dt,
-        Some(&opts.cache),
-        |t| {
-            progress(Event::Settling {
-                particles: s.particles,
-                t,
-            })
-        },
-    )?;
+    let bed = s.settled_bed(Some(&opts.cache), |t| {
+        progress(Event::Settling {
+            particles: s.particles,
+            t,
+        })
+    })?;
     let mut world =
         drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt).map_err(SimulateError::World)?;
     let io = |source: std::io::Error| SimulateError::Io {

@@ -156,23 +156,16 @@ pub fn settled_logging(
 ) -> Result<fill::SettledBed, CliError> {
     let pb = ProgressBar::new_spinner();
     let mut log = ProgressLog::new(&pb, log_interval_s);
-    let bed = fill::settled_bed(
-        &s.geometry,
-        &s.material,
-        s.particles,
-        s.seed,
-        s.dt,
-        Some(cache),
-        |t| {
+    let bed = s
+        .settled_bed(Some(cache), |t| {
             let msg = format!("settling {} particles: t = {t:.2} s", s.particles);
             if let Some(log) = log.as_mut() {
                 log.say(|| msg.clone());
             }
             pb.set_message(msg);
             pb.tick();
-        },
-    )
-    .map_err(|e| CliError::Failed(e.to_string()))?;
+        })
+        .map_err(|e| CliError::Failed(e.to_string()))?;
     pb.finish_and_clear();
     Ok(bed)
 }

@@ -295,6 +295,24 @@ impl Scenario {
         file.resolve(&name, &dir)
     }
 
+    /// The settled bed of this scenario's drum, material, particle count, seed and time step,
+    /// from the cache folder when it holds one (`progress` gets the settling time, s).
+    pub fn settled_bed(
+        &self,
+        cache: Option<&Path>,
+        progress: impl FnMut(f64),
+    ) -> Result<crate::drum::fill::SettledBed, crate::drum::fill::FillError> {
+        crate::drum::fill::settled_bed(
+            &self.geometry,
+            &self.material,
+            self.particles,
+            self.seed,
+            self.dt,
+            cache,
+            progress,
+        )
+    }
+
     /// What the run will simulate, in one line (printed before the first step).
     pub fn plan(&self) -> crate::drum::plan::Plan<'_> {
         crate::drum::plan::Plan {

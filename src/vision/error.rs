@@ -73,6 +73,21 @@ pub enum PhotoProblem {
         /// Points needed.
         needed: usize,
     },
+    /// The measurement failed with the bed polarity given, and the image looks like the other
+    /// one: the class the given polarity calls the empty drum lies lower in the drum.
+    #[error(
+        "{cause}; the bed was taken to be {given}, but the {looks} pixels lie lower in the drum: \
+         the image looks like a {looks} bed; try --bed {looks} (bed = \"{looks}\" in a \
+         manifest) or auto"
+    )]
+    WrongPolarity {
+        /// The polarity given: "light" or "dark".
+        given: &'static str,
+        /// The polarity the image looks like.
+        looks: &'static str,
+        /// The failure with the given polarity.
+        cause: Box<PhotoProblem>,
+    },
     /// Writing an output image failed.
     #[error("cannot write the overlay {}: {source}", path.display())]
     OverlayWrite {

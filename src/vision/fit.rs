@@ -5,15 +5,37 @@ use nalgebra::{DMatrix, DVector};
 use super::error::PhotoProblem;
 use super::{DrumCircle, RotationSense};
 
-/// Which part of the chord (the fitted line's intersection with the drum circle) is fitted.
+/// Which boundary points the line is fitted to.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case", tag = "window", content = "fraction")]
 pub enum FitWindow {
-    /// Every boundary point inside the wall margin (the whole chord minus the margins).
+    /// Every boundary point inside the wall margin (the whole chord minus the margins): the
+    /// study's method and the default.
     WholeChord,
-    /// Only points whose projection on the chord falls in its central `fraction` (0 < f <= 1)
-    /// of the chord length, the chord coming from a first fit over the whole chord.
+    /// Only the columns with |x - cx| <= W R about the drum centre (W the half-width as a
+    /// fraction of the drum radius R, 0 < W <= 1; e.g. 0.2: the central D/5 that drum testers
+    /// fit, ASTM D8648), still inside the wall margin.
     Central(f64),
+}
+
+impl FitWindow {
+    /// The half-width W of a central window, `None` for the whole chord (as reported).
+    pub fn half_width(self) -> Option<f64> {
+        match self {
+            FitWindow::WholeChord => None,
+            FitWindow::Central(w) => Some(w),
+        }
+    }
+
+    /// The window of an optional half-width: `None` is the whole chord.
+    pub fn from_half_width(w: Option<f64>) -> FitWindow {
+        w.map_or(FitWindow::WholeChord, FitWindow::Central)
+    }
+
+    /// True for a usable half-width: finite, 0 < W <= 1 (always true for the whole chord).
+    pub fn is_valid(self) -> bool {
+        self.half_width().is_none_or(|w| w > 0.0 && w <= 1.0)
+    }
 }
 
 /// A line `y = intercept + slope * x` in image pixels (y down).
@@ -119,37 +141,26 @@ pub fn rms_residual(points: &[(f64, f64)], line: &ImageLine) -> f64 {
     (ss / points.len() as f64).sqrt() / (1.0 + line.slope * line.slope).sqrt()
 }
 
-/// Fit the free-surface line over the chosen window of the chord.
+/// Fit the free-surface line over the chosen window: all `points`, or those of the columns
+/// within the central window about the drum centre `circle.cx`.
 pub fn fit_surface_line(
     points: &[(f64, f64)],
     circle: &DrumCircle,
     window: FitWindow,
     min_points: usize,
 ) -> Result<SurfaceFit, PhotoProblem> {
-    let first = fit_line(points, min_points)?;
-    let (line, used) = match window {
-        FitWindow::WholeChord => (first, points.to_vec()),
-        FitWindow::Central(fraction) => {
-            let Some((p1, p2)) = first.chord(circle) else {
-                return Err(PhotoProblem::NoSurface {
-                    points: 0,
-                    needed: min_points,
-                });
-            };
-            let (dx, dy) = (p2.0 - p1.0, p2.1 - p1.1);
-            let len2 = dx * dx + dy * dy;
-            let (lo, hi) = (0.5 - 0.5 * fraction, 0.5 + 0.5 * fraction);
-            let used: Vec<_> = points
+    let used: Vec<_> = match window {
+        FitWindow::WholeChord => points.to_vec(),
+        FitWindow::Central(w) => {
+            let half = w * circle.radius;
+            points
                 .iter()
                 .copied()
-                .filter(|&(x, y)| {
-                    let s = ((x - p1.0) * dx + (y - p1.1) * dy) / len2;
-                    (lo..=hi).contains(&s)
-                })
-                .collect();
-            (fit_line(&used, min_points)?, used)
+                .filter(|&(x, _)| (x - circle.cx).abs() <= half)
+                .collect()
         }
     };
+    let line = fit_line(&used, min_points)?;
     let residual_px = rms_residual(&used, &line);
     Ok(SurfaceFit {
         line,
@@ -201,6 +212,29 @@ mod tests {
             fit_line(&pts[..5], 20),
             Err(PhotoProblem::NoSurface { points: 5, .. })
         ));
+    }
+
+    #[test]
+    fn central_window_is_the_columns_within_w_r_of_the_drum_centre() {
+        // A steep line (45 degrees) offset from the centre: the window is about x = cx in
+        // columns, not about the middle of the chord (which lies off the centre column).
+        let circle = DrumCircle {
+            cx: 200.0,
+            cy: 200.0,
+            radius: 100.0,
+        };
+        let pts: Vec<_> = (100..=300)
+            .map(|x| (f64::from(x), 250.0 + (f64::from(x) - 200.0)))
+            .collect();
+        let fit = fit_surface_line(&pts, &circle, FitWindow::Central(0.2), 2).unwrap();
+        let xs: Vec<f64> = fit.used.iter().map(|p| p.0).collect();
+        assert_eq!(xs.len(), 41, "{xs:?}");
+        assert_eq!((xs[0], xs[40]), (180.0, 220.0));
+        assert!((fit.line.slope - 1.0).abs() < 1e-9);
+        assert!(FitWindow::Central(1.0).is_valid() && FitWindow::WholeChord.is_valid());
+        for w in [0.0, -0.1, 1.01, f64::NAN, f64::INFINITY] {
+            assert!(!FitWindow::Central(w).is_valid(), "{w}");
+        }
     }
 
     #[test]

@@ -36,6 +36,7 @@ pub mod report;
 pub mod repose;
 pub mod resample;
 pub mod rim;
+pub mod surface;
 pub mod synthetic;
 
 pub use discharge::{

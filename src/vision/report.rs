@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use super::DrumCircle;
 use super::fit::ImageLine;
+use super::surface::SurfaceShape;
 
 /// The repose measurement of one photo.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,8 +17,13 @@ pub struct ReposeMeasurement {
     pub angle_deg: f64,
     /// The fitted line, image coordinates.
     pub line: ImageLine,
-    /// Boundary points used by the fit, image pixels.
+    /// Boundary points used by the fit (those in the fit window), image pixels.
     pub boundary: Vec<(f64, f64)>,
+    /// Every boundary point inside the wall margin, whatever the window: the surface the
+    /// cubic and the fluctuation describe, image pixels.
+    pub surface: Vec<(f64, f64)>,
+    /// The cubic fit of `surface` (`None` when too few points).
+    pub shape: Option<SurfaceShape>,
     /// RMS perpendicular residual, pixels.
     pub residual_px: f64,
     /// Grey level of the threshold (after illumination correction).
@@ -37,18 +43,28 @@ pub struct ImageAngle {
     pub points: usize,
     /// RMS perpendicular distance of the points from the fitted line, pixels.
     pub residual_px: f64,
+    /// Tangent angle of the surface's cubic fit at the drum centre, degrees (null: no cubic).
+    pub central_tangent_deg: Option<f64>,
+    /// Largest tangent angle of the cubic along the surface, degrees (null: no cubic).
+    pub max_tangent_deg: Option<f64>,
 }
 
-/// `{"images":[...],"mean_deg":..,"std_deg":..}`; photos that failed are not listed (see the
-/// batch's failures). `mean_deg`/`std_deg` are null when undefined.
+/// `{"window":..,"images":[...],"mean_deg":..,"std_deg":..,"fluctuation_r":..}`; photos that
+/// failed are not listed (see the batch's failures). Statistics are null when undefined.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReposeReport {
+    /// Half-width W of the central fit window, fraction of the drum radius; null: the whole
+    /// chord.
+    pub window: Option<f64>,
     /// Per-photo results in input order.
     pub images: Vec<ImageAngle>,
     /// Mean angle over the photos, degrees.
     pub mean_deg: Option<f64>,
     /// Sample standard deviation (n - 1) over the photos, degrees.
     pub std_deg: Option<f64>,
+    /// Interface fluctuation over the photos, units of the drum radius (see
+    /// [`super::surface::interface_fluctuation`]; null below two photos).
+    pub fluctuation_r: Option<f64>,
 }
 
 /// One lifter pass: the angle at which the pocket emptied.
@@ -98,20 +114,24 @@ mod tests {
     fn repose_json_has_exactly_the_documented_shape() {
         let (mean_deg, std_deg) = mean_and_std(&[30.0, 32.0]);
         let r = ReposeReport {
+            window: Some(0.2),
             images: vec![ImageAngle {
                 file: "a.png".into(),
                 angle_deg: 30.0,
                 points: 12,
                 residual_px: 1.5,
+                central_tangent_deg: Some(33.0),
+                max_tangent_deg: None,
             }],
             mean_deg,
             std_deg,
+            fluctuation_r: None,
         };
         let json = serde_json::to_string(&r).unwrap();
-        let expected_start = r#"{"images":[{"file":"a.png","angle_deg":30.0,"points":12,"residual_px":1.5}],"mean_deg":31.0,"std_deg":1.41"#;
+        let expected_start = r#"{"window":0.2,"images":[{"file":"a.png","angle_deg":30.0,"points":12,"residual_px":1.5,"central_tangent_deg":33.0,"max_tangent_deg":null}],"mean_deg":31.0,"std_deg":1.41"#;
         assert!(json.starts_with(expected_start), "{json}");
         assert!(
-            json.ends_with('}') && json.matches(':').count() == 7,
+            json.ends_with(r#","fluctuation_r":null}"#) && json.matches(':').count() == 11,
             "{json}"
         );
     }

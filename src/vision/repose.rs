@@ -18,6 +18,7 @@ pub use super::binarize::{Illumination, ThresholdMethod};
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 pub use super::fit::FitWindow;
 use super::fit::fit_surface_line;
+use super::surface::{fit_cubic, interface_fluctuation};
 use super::image_io::{load_grey, load_rgb_or_grey};
 use super::overlay::{overlay_paths, write_repose_overlay};
 pub use super::report::ReposeMeasurement;
@@ -172,7 +173,8 @@ pub struct ReposeOptions {
     /// (default 0.08: 4 particle diameters at the study's scale, where the surface bends
     /// along the wall).
     pub wall_margin: f64,
-    /// Fit window along the chord (default the whole chord minus the margins).
+    /// Fit window (default the whole chord minus the margins; `Central(W)`: the columns
+    /// within W R of the drum centre).
     pub window: FitWindow,
     /// Fewest boundary points for a fit (default 20).
     pub min_points: usize,
@@ -199,12 +201,13 @@ impl ReposeOptions {
             self.wall_margin,
             "use a fraction of the radius at least rim_exclusion and below 0.9",
         )?;
-        if let FitWindow::Central(f) = self.window {
+        if let FitWindow::Central(w) = self.window {
             require(
-                f > 0.0 && f <= 1.0,
-                "window fraction",
-                f,
-                "use a central fraction in (0, 1]",
+                self.window.is_valid(),
+                "window",
+                w,
+                "give the central window's half-width as a fraction of the drum radius, \
+                 0 < W <= 1 (e.g. 0.2), or none for the whole chord",
             )?;
         }
         require(
@@ -222,19 +225,62 @@ pub fn measure_repose_image(
     opts: &ReposeOptions,
 ) -> Result<ReposeMeasurement, PhotoProblem> {
     let (drum, cleaned) = opts.photo.binary_drum(grey)?;
-    let bed = find_bed(&drum, &cleaned)?;
-    let points = extract_surface(&drum, &bed, opts.wall_margin);
     let circle = drum.image_circle;
-    let fit = fit_surface_line(&points, &circle, opts.window, opts.min_points)?;
+    let measured = find_bed(&drum, &cleaned).and_then(|bed| {
+        let points = extract_surface(&drum, &bed, opts.wall_margin);
+        let fit = fit_surface_line(&points, &circle, opts.window, opts.min_points)?;
+        Ok((points, fit))
+    });
+    let (points, fit) = measured.map_err(|cause| polarity_hint(&drum, opts.photo.polarity, cause))?;
     Ok(ReposeMeasurement {
         circle,
         angle_deg: fit.line.repose_angle_deg(opts.photo.sense),
         line: fit.line,
         boundary: fit.used,
+        shape: fit_cubic(&points, &circle, opts.photo.sense),
+        surface: points,
         residual_px: fit.residual_px,
         threshold: drum.threshold,
         bed_is_light: drum.bed_is_light,
     })
+}
+
+/// With a polarity given (not auto), a failure to find the bed or its surface is wrapped in
+/// [`PhotoProblem::WrongPolarity`] when the class taken as the empty drum lies lower in the
+/// drum on average than the bed class: what auto mode would call the bed.
+fn polarity_hint(drum: &BinaryDrum, polarity: Polarity, cause: PhotoProblem) -> PhotoProblem {
+    let (given, other) = match polarity {
+        Polarity::Auto => return cause,
+        Polarity::Light => ("light", "dark"),
+        Polarity::Dark => ("dark", "light"),
+    };
+    if !matches!(cause, PhotoProblem::EmptyDrum(_) | PhotoProblem::NoSurface { .. }) {
+        return cause;
+    }
+    // Mean row of the bed-class and the other pixels of the analysed disc (before clean-up).
+    let w = drum.bed.width() as usize;
+    let (mut n_bed, mut y_bed, mut n_all, mut y_all) = (0u64, 0.0f64, 0u64, 0.0f64);
+    for (y, span) in drum.spans.iter().enumerate() {
+        let Some((a, b)) = *span else { continue };
+        let row = &drum.bed.as_raw()[y * w + a as usize..=y * w + b as usize];
+        let n = row.iter().filter(|&&v| v != 0).count() as u64;
+        n_bed += n;
+        y_bed += n as f64 * y as f64;
+        n_all += row.len() as u64;
+        y_all += row.len() as f64 * y as f64;
+    }
+    let n_rest = n_all - n_bed;
+    let rest_lower = n_rest > 0
+        && (n_bed == 0 || (y_all - y_bed) / n_rest as f64 > y_bed / n_bed as f64);
+    if rest_lower {
+        PhotoProblem::WrongPolarity {
+            given,
+            looks: other,
+            cause: Box::new(cause),
+        }
+    } else {
+        cause
+    }
 }
 
 /// Read a photo and measure it; errors name the file.
@@ -327,15 +373,23 @@ fn batch(
             angle_deg: m.angle_deg,
             points: m.boundary.len(),
             residual_px: m.residual_px,
+            central_tangent_deg: m.shape.map(|s| s.central_tangent_deg),
+            max_tangent_deg: m.shape.map(|s| s.max_tangent_deg),
         })
         .collect();
     let angles: Vec<f64> = images.iter().map(|i| i.angle_deg).collect();
     let (mean_deg, std_deg) = mean_and_std(&angles);
+    let profiles: Vec<_> = measurements
+        .iter()
+        .map(|(_, m)| (m.circle, m.surface.as_slice()))
+        .collect();
     Ok(ReposeBatch {
         report: ReposeReport {
+            window: opts.window.half_width(),
             images,
             mean_deg,
             std_deg,
+            fluctuation_r: interface_fluctuation(&profiles),
         },
         measurements,
         failures,

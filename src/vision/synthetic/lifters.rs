@@ -2,7 +2,7 @@
 
 use image::RgbImage;
 
-use super::bed::{SurfaceTruth, draw_bed, mean_line};
+use super::bed::{SurfaceTruth, draw_bed};
 use super::{BedSurface, Canvas, Draws, DrumScene, Effects, SeedableRng, SplitMix64};
 use crate::vision::LifterGeometry;
 
@@ -49,10 +49,9 @@ pub fn lifter_frame(
     let mut rng = SplitMix64::seed_from_u64(seed);
     let c = scene.circle;
     let truth = SurfaceTruth {
-        circle: c,
-        line: mean_line(scene, &lifters.bed),
         s_amplitude_px: 0.0,
-        sense: scene.sense,
+        s_cubic_px: 0.0,
+        ..SurfaceTruth::of(scene, &lifters.bed)
     };
     let mut canvas = Canvas::drum(scene);
     draw_bed(&mut canvas, scene, &truth, lifters.bed.airborne, &mut rng);

@@ -2,7 +2,8 @@
 //!
 //! A scene is the front view of a drum: the outside (the front plate), the rim (a ring just
 //! outside the drum circle), the empty drum interior, and a bed of discs (the projections of
-//! spheres) below a straight or S-shaped free surface; lifter frames add L-lifters whose pockets
+//! spheres) below a straight or S-shaped free surface (or, for averaged photos, a uniform bed
+//! plateau with a grey ramp across the surface); lifter frames add L-lifters whose pockets
 //! hold discs up to a known discharge angle. Effects: Gaussian noise, blur, a multiplicative
 //! lighting gradient, bright reflections on the rim, airborne particles. Everything is seeded and
 //! deterministic ([`SplitMix64`]).
@@ -11,7 +12,7 @@ mod bed;
 mod lifters;
 mod rng;
 
-pub use bed::{BedSurface, SurfaceTruth, bed_photo, fill_offset};
+pub use bed::{BedSurface, InterfaceRamp, SurfaceTruth, averaged_bed_photo, bed_photo, fill_offset};
 pub use lifters::{LifterScene, lifter_frame, pocket_fill_fraction};
 use rng::SeedableRng;
 pub use rng::{Draws, SplitMix64};

@@ -87,6 +87,7 @@ pub fn view(size: u32) -> FrontView {
 /// discharge pipeline, pocket holdups for the direct discharge measurement.
 struct Grabber<'a> {
     interval: f64,
+    window: crate::vision::FitWindow,
     start: f64,
     view: FrontView,
     kind: Measurement,
@@ -138,9 +139,7 @@ impl Observer for Grabber<'_> {
         self.circle = Some(circle);
         match self.kind {
             Measurement::Repose => {
-                let mut o = ReposeOptions::default();
-                o.photo.drum = Some(circle);
-                match measure_repose_image(&grey, &o) {
+                match measure_repose_image(&grey, &frame_repose_options(self.window, circle)) {
                     Ok(m) => self.angles.push(m.angle_deg),
                     Err(_) => self.failed += 1,
                 }
@@ -153,6 +152,17 @@ impl Observer for Grabber<'_> {
         }
         Ok(())
     }
+}
+
+/// How a rendered frame's repose angle is measured: the photo defaults, the frame's own
+/// circle, and the point's fit window (the manifest's: photos and frames alike).
+fn frame_repose_options(window: crate::vision::FitWindow, circle: DrumCircle) -> ReposeOptions {
+    let mut o = ReposeOptions {
+        window,
+        ..Default::default()
+    };
+    o.photo.drum = Some(circle);
+    o
 }
 
 /// Final discharge angles from pocket holdups over time: for each lifter, each time its count
@@ -223,6 +233,7 @@ pub fn simulate(
     };
     let mut grab = Grabber {
         interval: point.frame_interval_s,
+        window: point.fit_window(),
         start: point.warmup_s,
         view: view(sim.frame_size),
         kind: point.kind,
@@ -301,6 +312,26 @@ pub fn simulate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frames_are_measured_with_the_points_window_and_their_own_circle() {
+        let c = DrumCircle {
+            cx: 199.5,
+            cy: 199.5,
+            radius: 188.0,
+        };
+        let w = crate::vision::FitWindow::Central(0.2);
+        let o = frame_repose_options(w, c);
+        assert_eq!((o.window, o.photo.drum), (w, Some(c)));
+        let whole = frame_repose_options(crate::vision::FitWindow::WholeChord, c);
+        assert_eq!(
+            whole,
+            ReposeOptions {
+                photo: whole.photo,
+                ..Default::default()
+            }
+        );
+    }
 
     #[test]
     fn holdup_discharge_takes_the_emptying_step_over_the_top() {

@@ -165,6 +165,12 @@ pub fn plan(cal: &Calibration) -> String {
             p.measure_s,
             p.frame_interval_s
         );
+        if let Some(w) = p.window {
+            let _ = writeln!(
+                s,
+                "    its photos and frames measured over the central window |x - cx| <= {w} R"
+            );
+        }
     }
     s
 }

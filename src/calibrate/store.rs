@@ -48,6 +48,9 @@ struct KeyInputs<'a> {
     max_impact_speed: Option<u64>,
     discharge: &'a crate::config::calibration::DischargeMeasure,
     bed: &'a str,
+    /// The fit window of the frames (absent for the whole chord: older keys stay valid).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    window: Option<u64>,
 }
 
 /// The folder of stored evaluations.
@@ -88,6 +91,7 @@ impl Store {
             max_impact_speed: sim.max_impact_speed.map(f64::to_bits),
             discharge: &sim.discharge,
             bed: bed_key,
+            window: point.window.map(f64::to_bits),
         };
         let json = serde_json::to_vec(&k).expect("serialisable");
         format!("{:016x}", stable_hash(&json))
@@ -242,6 +246,9 @@ mod tests {
         assert_eq!(key(&a, 0.4), key(&c, 0.4), "not the thread count");
         c.simulation.frame_size += 1;
         assert_ne!(key(&a, 0.4), key(&c, 0.4), "the rendering");
+        let mut w = calibration(30.0);
+        w.points[0].window = Some(0.2);
+        assert_ne!(key(&a, 0.4), key(&w, 0.4), "the fit window");
         let m = a.material.clone();
         assert_ne!(
             Store::key(&a.points[0], &m, &a.simulation, "bed"),

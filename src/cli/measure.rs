@@ -13,7 +13,9 @@ use drumcal::vision::discharge::{
 use drumcal::vision::repose::{
     ReposeOptions, measure_repose_batch, measure_repose_batch_with_overlays,
 };
-use drumcal::vision::{DrumCircle, LifterGeometry, PhotoError, Polarity, expand_photo_paths};
+use drumcal::vision::{
+    DrumCircle, FitWindow, LifterGeometry, PhotoError, Polarity, expand_photo_paths,
+};
 
 /// Bed polarity flag.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -94,6 +96,11 @@ pub enum MeasureCommand {
         /// Write each photo with its detected boundary and fitted line into this folder.
         #[arg(long)]
         overlay: Option<PathBuf>,
+        /// Fit the line over the columns |x - cx| <= W R only (W a fraction of the drum
+        /// radius, e.g. 0.2: the central D/5 of drum testers); default: the whole chord
+        /// (overrides the manifest's window).
+        #[arg(long, allow_negative_numbers = true)]
+        window: Option<f64>,
     },
     /// Final discharge angle of the lifters in a photo sequence.
     Discharge(DischargeArgs),
@@ -234,7 +241,11 @@ fn report_failures(failures: &[PhotoError], total: usize) -> Result<(), CliError
 /// Runs a measurement.
 pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
     match cmd {
-        MeasureCommand::Repose { photo, overlay } => {
+        MeasureCommand::Repose {
+            photo,
+            overlay,
+            window,
+        } => {
             let m = manifest(&photo)?;
             let paths = photos(&photo, m.as_ref())?;
             let mut opts = m
@@ -245,6 +256,16 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             }
             if let Some(b) = photo.bed {
                 opts.photo.polarity = b.into();
+            }
+            if let Some(w) = window {
+                opts.window = FitWindow::Central(w);
+                if !opts.window.is_valid() {
+                    return Err(bad(anyhow::anyhow!(
+                        "--window {w}: give the central window's half-width as a fraction of \
+                         the drum radius, 0 < W <= 1 (e.g. 0.2), or leave it out for the whole \
+                         chord"
+                    )));
+                }
             }
             circle_from_frames(&mut opts.photo.drum, &paths);
             let batch = match &overlay {
@@ -276,22 +297,34 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     .iter()
                     .map(|i| i.file.chars().count())
                     .fold(40, usize::max);
+                let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
+                match batch.report.window {
+                    None => println!("fit window: the whole chord"),
+                    Some(w) => println!("fit window: the columns |x - cx| <= {w} R"),
+                }
                 println!(
-                    "{:<w$} {:>10} {:>7} {:>12}",
-                    "file", "angle_deg", "points", "residual_px"
+                    "{:<w$} {:>10} {:>7} {:>12} {:>14} {:>12}",
+                    "file", "angle_deg", "points", "residual_px", "tangent_c_deg", "tangent_max"
                 );
                 for i in &batch.report.images {
                     println!(
-                        "{:<w$} {:>10.2} {:>7} {:>12.2}",
-                        i.file, i.angle_deg, i.points, i.residual_px
+                        "{:<w$} {:>10.2} {:>7} {:>12.2} {:>14} {:>12}",
+                        i.file,
+                        i.angle_deg,
+                        i.points,
+                        i.residual_px,
+                        f(i.central_tangent_deg),
+                        f(i.max_tangent_deg)
                     );
                 }
-                let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
                 println!(
                     "mean {} deg, std {} deg",
                     f(batch.report.mean_deg),
                     f(batch.report.std_deg)
                 );
+                if let Some(fl) = batch.report.fluctuation_r {
+                    println!("interface fluctuation {fl:.4} R");
+                }
             }
             report_failures(&batch.failures, paths.len())
         }

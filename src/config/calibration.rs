@@ -17,6 +17,8 @@
 //! rpm = 5.0
 //! measured = { mean_deg = 24.1, std_deg = 0.9 }
 //! plot = "dry F10%"                           # optional: the MAE-per-plot group
+//! window = 0.2                                # optional: central fit window (repose), as
+//!                                             # the manifest's [photos] window
 //!
 //! [parameters]                                # any of the four, with bounds
 //! sliding_friction_pp = { min = 0.1, max = 0.8 }
@@ -257,6 +259,11 @@ pub struct ExperimentSpec {
     /// Overrides `[simulation] frame_interval_s` for this point.
     #[serde(default)]
     pub frame_interval_s: Option<f64>,
+    /// Half-width of the central fit window (fraction of the drum radius) with which the
+    /// lab angle was measured and the simulated frames are measured (default: the manifest's
+    /// `[photos] window`, else the whole chord).
+    #[serde(default)]
+    pub window: Option<f64>,
 }
 
 /// The optimizer.
@@ -543,6 +550,17 @@ pub struct OperatingPoint {
     pub measure_s: f64,
     /// Frame interval, s.
     pub frame_interval_s: f64,
+    /// Half-width of the central fit window of the photos and the simulated frames, fraction
+    /// of the drum radius (`None`: the whole chord).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub window: Option<f64>,
+}
+
+impl OperatingPoint {
+    /// The fit window of this point's photos and simulated frames.
+    pub fn fit_window(&self) -> crate::vision::FitWindow {
+        crate::vision::FitWindow::from_half_width(self.window)
+    }
 }
 
 /// A calibration ready to run.
@@ -861,11 +879,12 @@ fn resolve_point(
         .moisture_percent
         .or(op.map(|o| o.moisture_percent))
         .unwrap_or(material.moisture_percent);
+    let window = point_window(e.window, manifest.as_ref(), kind).map_err(err)?;
     let (mean, std, photos) = match (&e.measured, &manifest) {
         (Some(m), _) => (m.mean_deg, m.std_deg, 0),
         (None, Some(m)) => match &m.measured {
             Some(x) => (x.angle_mean_deg, x.angle_std_deg, 0),
-            None => measure_manifest(m, kind).map_err(err)?,
+            None => measure_manifest(m, kind, window).map_err(err)?,
         },
         (None, None) => {
             return Err(err(
@@ -940,18 +959,61 @@ fn resolve_point(
         warmup_s,
         measure_s,
         frame_interval_s,
+        window,
     })
 }
 
-/// Measures the photos of a manifest: (mean, std, photos used).
+/// The fit window of a point: the experiment's `window`, else its manifest's; both given must
+/// agree (the photos and the simulated frames are measured with one window), and a discharge
+/// point has none.
+fn point_window(
+    given: Option<f64>,
+    manifest: Option<&ExperimentManifest>,
+    kind: Measurement,
+) -> Result<Option<f64>, String> {
+    let from_manifest = manifest.and_then(|m| m.photos.window);
+    if let Some(w) = given
+        && !crate::vision::FitWindow::Central(w).is_valid()
+    {
+        return Err(format!(
+            "window = {w} is invalid: give the central fit window's half-width as a fraction \
+             of the drum radius, 0 < window <= 1 (e.g. 0.2), or leave it out for the whole chord"
+        ));
+    }
+    if let (Some(w), Some(mw), Some(m)) = (given, from_manifest, manifest)
+        && w != mw
+    {
+        return Err(format!(
+            "window = {w} but the manifest {} has [photos] window = {mw}: the photos and the \
+             simulated frames are measured with one window; give it once",
+            m.file.display()
+        ));
+    }
+    let window = given.or(from_manifest);
+    if kind == Measurement::Discharge && window.is_some() {
+        return Err(
+            "window applies to repose points (the fit window of the surface line); remove it \
+             from this discharge point"
+                .into(),
+        );
+    }
+    Ok(window)
+}
+
+/// Measures the photos of a manifest with the point's fit `window`: (mean, std, photos used).
 fn measure_manifest(
     m: &ExperimentManifest,
     kind: Measurement,
+    window: Option<f64>,
 ) -> Result<(f64, Option<f64>, usize), String> {
     match kind {
         Measurement::Repose => {
             let paths = m.photo_paths().map_err(|e| e.to_string())?;
-            let batch = crate::vision::measure_repose_batch(&paths, &m.repose_options())
+            let opts = crate::vision::ReposeOptions {
+                window: crate::vision::FitWindow::from_half_width(window),
+                ..m.repose_options()
+            };
+            let batch = crate::vision::measure_repose_batch(&paths, &opts)
                 .map_err(|e| format!("manifest {}: {e}", m.file.display()))?;
             if let Some(f) = batch.failures.first() {
                 return Err(format!(
@@ -1022,5 +1084,36 @@ mod tests {
             2
         );
         assert!(!Parameter::RestitutionPp.fittable());
+    }
+
+    #[test]
+    fn a_point_has_one_fit_window_from_the_experiment_or_its_manifest() {
+        let manifest = |window: &str| {
+            let text = format!(
+                "[drum]\nconfiguration = \"0L+0I\"\ndiameter_m = 0.2\nlength_m = 0.05\n\
+                 [photos]\nfiles = [\"a.png\"]\n{window}\n[operating_point]\n\
+                 material = \"beech\"\nmoisture_percent = 0.0\nfill_percent = 15.0\n\
+                 speed_rpm = 5.0\n"
+            );
+            ExperimentManifest::parse(&text, Path::new("/x/m.toml")).unwrap()
+        };
+        let (with, without) = (manifest("window = 0.2"), manifest(""));
+        let r = Measurement::Repose;
+        assert_eq!(point_window(None, None, r), Ok(None));
+        assert_eq!(point_window(None, Some(&without), r), Ok(None));
+        assert_eq!(point_window(None, Some(&with), r), Ok(Some(0.2)));
+        assert_eq!(point_window(Some(0.3), Some(&without), r), Ok(Some(0.3)));
+        assert_eq!(point_window(Some(0.2), Some(&with), r), Ok(Some(0.2)));
+        let e = point_window(Some(0.3), Some(&with), r).unwrap_err();
+        assert!(e.contains("window = 0.3") && e.contains("/x/m.toml"), "{e}");
+        for bad in [0.0, 1.2, f64::NAN] {
+            let e = point_window(Some(bad), None, r).unwrap_err();
+            assert!(
+                e.contains("window =") && e.contains("0 < window <= 1"),
+                "{e}"
+            );
+        }
+        let e = point_window(Some(0.2), None, Measurement::Discharge).unwrap_err();
+        assert!(e.contains("repose"), "{e}");
     }
 }

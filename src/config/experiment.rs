@@ -17,6 +17,8 @@
 //! radius_px = 480.0
 //! bed = "light"                # light | dark | auto (default auto)
 //! rotation = "clockwise"       # clockwise | counterclockwise (default clockwise)
+//! window = 0.2                 # optional: fit the columns |x - cx| <= 0.2 R (default: the
+//!                              # whole chord)
 //! frame_rate_hz = 30.0         # or: frame_times_s = [0.0, 0.033, ...]
 //! lifter1_phase_deg = 0.0      # mounting angle of lifter 1 at t = 0
 //!
@@ -39,8 +41,8 @@ use super::drum::{DrumSpec, DrumSpecError};
 use crate::drum::geometry::DrumGeometry;
 
 use crate::vision::{
-    DischargeOptions, DrumCircle, Frame, LifterGeometry, Polarity, ReposeOptions, RotationSense,
-    expand_photo_paths,
+    DischargeOptions, DrumCircle, FitWindow, Frame, LifterGeometry, Polarity, ReposeOptions,
+    RotationSense, expand_photo_paths,
 };
 
 /// Errors of loading a manifest; each names the file, and validation errors the field.
@@ -113,6 +115,10 @@ pub struct PhotosSection {
     /// Rotation sense in the photos.
     #[serde(default)]
     pub rotation: RotationSense,
+    /// Half-width W of the central fit window, fraction of the drum radius (the columns
+    /// |x - cx| <= W R); absent: the whole chord.
+    #[serde(default)]
+    pub window: Option<f64>,
     /// Frame rate, Hz (frame i at i / rate).
     pub frame_rate_hz: Option<f64>,
     /// Explicit frame times, s (one per photo).
@@ -235,6 +241,16 @@ impl ExperimentManifest {
                 ));
             }
             _ => {}
+        }
+        if let Some(w) = p.window
+            && !FitWindow::Central(w).is_valid()
+        {
+            return Err(self.invalid(
+                "photos.window",
+                w,
+                "give the central fit window's half-width as a fraction of the drum radius, \
+                 0 < window <= 1 (e.g. 0.2), or leave it out for the whole chord",
+            ));
         }
         if let Some(rate) = p.frame_rate_hz
             && !(rate > 0.0 && rate.is_finite())
@@ -403,6 +419,7 @@ impl ExperimentManifest {
         o.photo.drum = self.drum_circle();
         o.photo.polarity = self.photos.bed;
         o.photo.sense = self.photos.rotation;
+        o.window = FitWindow::from_half_width(self.photos.window);
         o
     }
 
@@ -480,6 +497,7 @@ centre_px = [960.0, 540.0]
 radius_px = 480.0
 bed = "dark"
 rotation = "counterclockwise"
+window = 0.2
 frame_times_s = [0.0, 0.1]
 lifter1_phase_deg = 12.0
 
@@ -515,9 +533,19 @@ angle_std_deg = 2.0
             })
         );
         assert_eq!(
-            (r.photo.polarity, r.photo.sense),
-            (Polarity::Dark, RotationSense::Counterclockwise)
+            (r.photo.polarity, r.photo.sense, r.window),
+            (
+                Polarity::Dark,
+                RotationSense::Counterclockwise,
+                FitWindow::Central(0.2)
+            )
         );
+        let whole = ExperimentManifest::parse(
+            &GOOD.replace("window = 0.2\n", ""),
+            Path::new("/data/op1/manifest.toml"),
+        )
+        .unwrap();
+        assert_eq!(whole.repose_options().window, FitWindow::WholeChord);
         let d = m.discharge_options().unwrap();
         assert_eq!(
             (d.geometry.count, d.speed_rpm, d.phase_deg),
@@ -567,6 +595,21 @@ angle_std_deg = 2.0
             ("diameter_m = 0.5", "diameter = 0.5", "diameter_m"),
             ("[0.0, 0.1]", "[0.2, 0.1]", "photos.frame_times_s"),
             ("[0.0, 0.1]", "[-1.0, 0.1]", "photos.frame_times_s"),
+            (
+                "window = 0.2",
+                "window = 0.0",
+                "photos.window = 0 is invalid",
+            ),
+            (
+                "window = 0.2",
+                "window = 1.5",
+                "photos.window = 1.5 is invalid",
+            ),
+            (
+                "window = 0.2",
+                "window = nan",
+                "photos.window = NaN is invalid",
+            ),
             (
                 "radius_px = 480.0",
                 "",

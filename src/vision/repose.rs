@@ -18,13 +18,13 @@ pub use super::binarize::{Illumination, ThresholdMethod};
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 pub use super::fit::FitWindow;
 use super::fit::fit_surface_line;
-use super::surface::{fit_cubic, interface_fluctuation};
 use super::image_io::{load_grey, load_rgb_or_grey};
 use super::overlay::{overlay_paths, write_repose_overlay};
 pub use super::report::ReposeMeasurement;
 use super::report::{ImageAngle, ReposeReport, mean_and_std};
 use super::resample::{DEFAULT_MAX_ANALYSIS_DIAMETER_PX, MIN_ANALYSIS_DIAMETER_PX};
 use super::rim::{RimOptions, detect_drum_circle};
+use super::surface::{fit_cubic, interface_fluctuation};
 use super::{DrumCircle, Polarity, RotationSense};
 
 /// Settings shared by the repose and discharge measurements: how a photo becomes a binary
@@ -231,7 +231,8 @@ pub fn measure_repose_image(
         let fit = fit_surface_line(&points, &circle, opts.window, opts.min_points)?;
         Ok((points, fit))
     });
-    let (points, fit) = measured.map_err(|cause| polarity_hint(&drum, opts.photo.polarity, cause))?;
+    let (points, fit) =
+        measured.map_err(|cause| polarity_hint(&drum, opts.photo.polarity, cause))?;
     Ok(ReposeMeasurement {
         circle,
         angle_deg: fit.line.repose_angle_deg(opts.photo.sense),
@@ -254,7 +255,10 @@ fn polarity_hint(drum: &BinaryDrum, polarity: Polarity, cause: PhotoProblem) -> 
         Polarity::Light => ("light", "dark"),
         Polarity::Dark => ("dark", "light"),
     };
-    if !matches!(cause, PhotoProblem::EmptyDrum(_) | PhotoProblem::NoSurface { .. }) {
+    if !matches!(
+        cause,
+        PhotoProblem::EmptyDrum(_) | PhotoProblem::NoSurface { .. }
+    ) {
         return cause;
     }
     // Mean row of the bed-class and the other pixels of the analysed disc (before clean-up).
@@ -270,8 +274,8 @@ fn polarity_hint(drum: &BinaryDrum, polarity: Polarity, cause: PhotoProblem) -> 
         y_all += row.len() as f64 * y as f64;
     }
     let n_rest = n_all - n_bed;
-    let rest_lower = n_rest > 0
-        && (n_bed == 0 || (y_all - y_bed) / n_rest as f64 > y_bed / n_bed as f64);
+    let rest_lower =
+        n_rest > 0 && (n_bed == 0 || (y_all - y_bed) / n_rest as f64 > y_bed / n_bed as f64);
     if rest_lower {
         PhotoProblem::WrongPolarity {
             given,

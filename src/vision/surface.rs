@@ -117,7 +117,10 @@ pub fn interface_fluctuation(profiles: &[(DrumCircle, &[(f64, f64)])]) -> Option
     let stds: Vec<f64> = binned[0]
         .keys()
         .filter_map(|k| {
-            let hs: Vec<f64> = binned.iter().map(|b| b.get(k).copied()).collect::<Option<_>>()?;
+            let hs: Vec<f64> = binned
+                .iter()
+                .map(|b| b.get(k).copied())
+                .collect::<Option<_>>()?;
             let mean = hs.iter().sum::<f64>() / n;
             Some((hs.iter().map(|h| (h - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
         })
@@ -139,7 +142,10 @@ mod tests {
         (-150..=150)
             .map(|i| {
                 let t = f64::from(i) / 200.0;
-                (C.cx + f64::from(i), c[0] + c[1] * t + c[2] * t * t + c[3] * t * t * t)
+                (
+                    C.cx + f64::from(i),
+                    c[0] + c[1] * t + c[2] * t * t + c[3] * t * t * t,
+                )
             })
             .collect()
     }

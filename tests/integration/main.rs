@@ -6,6 +6,7 @@ mod cli;
 mod determinism;
 mod drum;
 mod formats;
+mod surface;
 mod verify_suite;
 mod vision;
 

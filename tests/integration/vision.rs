@@ -88,6 +88,7 @@ fn s_shaped_surfaces_match_the_least_squares_line_of_the_true_surface() {
             fill_fraction: 0.35,
             s_amplitude_px: amplitude,
             airborne: 3,
+            ..Default::default()
         };
         let (img, truth) = bed_photo(
             &scene,
@@ -152,7 +153,7 @@ fn central_window_fits_fewer_points_and_agrees_on_a_straight_surface() {
     let central = measure_repose_image(
         &grey(&img),
         &ReposeOptions {
-            window: FitWindow::Central(0.5),
+            window: FitWindow::Central(0.4),
             ..opts_for(&scene)
         },
     )

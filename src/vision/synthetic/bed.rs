@@ -214,7 +214,8 @@ fn erf(x: f64) -> f64 {
     let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
     let poly = t
         * (0.254_829_592
-            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
     (1.0 - poly * (-x * x).exp()).copysign(x)
 }
 
@@ -295,8 +296,17 @@ mod tests {
             assert!((truth.central_tangent_deg() - 40.0).abs() < 1e-9);
             let whole = truth.ls_angle_deg(0.08);
             let central = truth.window_angle_deg(0.08, 0.2);
-            assert!(whole < 37.0 && (central - 40.0).abs() < 0.5, "{whole} {central}");
-            let straight = SurfaceTruth::of(&scene, &BedSurface { s_cubic_px: 0.0, ..surface });
+            assert!(
+                whole < 37.0 && (central - 40.0).abs() < 0.5,
+                "{whole} {central}"
+            );
+            let straight = SurfaceTruth::of(
+                &scene,
+                &BedSurface {
+                    s_cubic_px: 0.0,
+                    ..surface
+                },
+            );
             let cx = scene.circle.cx;
             assert!((straight.y_at(cx) - mean_line(&scene, &surface).y_at(cx) - 7.0).abs() < 1e-9);
         }

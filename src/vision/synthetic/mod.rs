@@ -12,7 +12,9 @@ mod bed;
 mod lifters;
 mod rng;
 
-pub use bed::{BedSurface, InterfaceRamp, SurfaceTruth, averaged_bed_photo, bed_photo, fill_offset};
+pub use bed::{
+    BedSurface, InterfaceRamp, SurfaceTruth, averaged_bed_photo, bed_photo, fill_offset,
+};
 pub use lifters::{LifterScene, lifter_frame, pocket_fill_fraction};
 use rng::SeedableRng;
 pub use rng::{Draws, SplitMix64};

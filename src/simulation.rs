@@ -56,6 +56,9 @@ pub enum Event<'a> {
         /// The output folder.
         out: &'a Path,
     },
+    /// Something was not used and computed again, with why (a checkpoint that does not
+    /// match its checksum, a corrupted cached bed).
+    Note(&'a str),
     /// The stepping starts: this invocation's steps and the run's length.
     Running {
         /// Steps this invocation takes.
@@ -93,12 +96,47 @@ pub enum SimulateError {
     #[error("--checkpoint-interval {0} s must be positive")]
     CheckpointInterval(f64),
     /// The output folder cannot be created.
-    #[error("cannot create the output folder {}: {source}", out.display())]
+    #[error(
+        "cannot create the output folder {}: {source}; give --out a folder you can write",
+        out.display()
+    )]
     CreateOut {
         /// The folder.
         out: PathBuf,
         /// The cause.
         source: std::io::Error,
+    },
+    /// The output folder names a file.
+    #[error("--out {}: this is a file, not a folder; give a folder for --out", out.display())]
+    OutIsFile {
+        /// The path.
+        out: PathBuf,
+    },
+    /// Another run holds the output folder, or the folder cannot be locked (read-only).
+    #[error(transparent)]
+    Lock(#[from] crate::output::safe::LockError),
+    /// The time step is far above the stable one: the run would blow up.
+    #[error(
+        "dt = {dt} s: the stable step for this drum and material is about {stable:.2e} s (the          automatic one is {auto:.2e} s); give dt <= {stable:.2e} or leave dt out"
+    )]
+    UnstableDt {
+        /// The step given, s.
+        dt: f64,
+        /// The largest step taken as stable, s.
+        stable: f64,
+        /// The automatic step, s.
+        auto: f64,
+    },
+    /// A file the checkpoint continues is missing or unusable.
+    #[error(
+        "cannot continue the run in {} from its checkpoint: {why}",
+        out.display()
+    )]
+    Resume {
+        /// The output folder.
+        out: PathBuf,
+        /// What is missing, and what to do.
+        why: String,
     },
     /// Filling or settling the bed failed.
     #[error(transparent)]
@@ -130,7 +168,12 @@ impl SimulateError {
             SimulateError::CheckpointInterval(_)
                 | SimulateError::Session(_)
                 | SimulateError::Restore(_)
-        )
+                | SimulateError::CreateOut { .. }
+                | SimulateError::OutIsFile { .. }
+                | SimulateError::Lock(_)
+                | SimulateError::UnstableDt { .. }
+                | SimulateError::Resume { .. }
+        ) || matches!(self, SimulateError::Fill(e) if e.is_bad_input())
     }
 }
 
@@ -174,17 +217,33 @@ pub fn simulate(
     if !(opts.checkpoint_interval.is_finite() && opts.checkpoint_interval > 0.0) {
         return Err(SimulateError::CheckpointInterval(opts.checkpoint_interval));
     }
+    check_dt(s)?;
     let out = opts.out.as_path();
+    if out.exists() && !out.is_dir() {
+        return Err(SimulateError::OutIsFile {
+            out: out.to_path_buf(),
+        });
+    }
     std::fs::create_dir_all(out).map_err(|source| SimulateError::CreateOut {
         out: out.to_path_buf(),
         source,
     })?;
+    // One run per folder for the whole run (a study's run inside the study's lock is locked
+    // here too: another process may not run the same folder).
+    let _lock = crate::output::safe::FolderLock::acquire(out, &format!("simulate {}", out.display()))?;
+    // Temporaries of a run killed while it wrote a file.
+    for sub in ["", "vtk", "frames", "analysis"] {
+        crate::output::safe::sweep_temporaries(&out.join(sub));
+    }
     let bed = s.settled_bed(Some(&opts.cache), |t| {
         progress(Event::Settling {
             particles: s.particles,
             t,
         })
     })?;
+    if let Some(note) = &bed.note {
+        progress(Event::Note(note));
+    }
     let mut world =
         drum_world(&s.geometry, &s.material, &bed, s.rpm, s.dt).map_err(SimulateError::World)?;
     let io = |source: std::io::Error| SimulateError::Io {
@@ -199,7 +258,25 @@ pub fn simulate(
         return Ok(Outcome::AlreadyComplete);
     }
     let resumed: Option<RunCheckpoint> = if opts.resume {
-        let cp = session::checkpoint(out, &key)?;
+        // A checkpoint edited or corrupted is not the run's state: the run starts afresh.
+        let cp = match session::checkpoint(out, &key) {
+            Err(SessionError::Tampered { path }) => {
+                progress(Event::Note(&format!(
+                    "{} does not match its checksum (edited or corrupted): the run starts \
+                     afresh",
+                    path.display()
+                )));
+                None
+            }
+            Err(SessionError::Unreadable { path, cause }) => {
+                progress(Event::Note(&format!(
+                    "{} is not a readable checkpoint ({cause}): the run starts afresh",
+                    path.display()
+                )));
+                None
+            }
+            cp => cp?,
+        };
         match &cp {
             Some(cp) => {
                 world.restore(&cp.world).map_err(SimulateError::Restore)?;
@@ -208,6 +285,7 @@ pub fn simulate(
                     checkpoint: &cp_path,
                 });
             }
+            None if cp_path.exists() => {}
             None => progress(Event::NoCheckpoint { out }),
         }
         cp
@@ -221,17 +299,31 @@ pub fn simulate(
         // An analysis of the part before the interruption is not this run's.
         Some(_) => session::clear_analysis(out, &ANALYSIS_FILES).map_err(io)?,
     }
+    // What a checkpoint continues must be there: else the fix is named, not an io error.
+    let cannot_resume = |why: String| SimulateError::Resume {
+        out: out.to_path_buf(),
+        why,
+    };
     let series_interval = s.output.timeseries_interval.max(s.dt);
+    let series_path = out.join("timeseries.csv");
     let mut series = match &resumed {
-        Some(cp) => TimeSeries::reopen(
-            &out.join("timeseries.csv"),
-            series_interval,
-            cp.world.time,
-            s.dt,
-        ),
-        None => TimeSeries::create(&out.join("timeseries.csv"), series_interval),
-    }
-    .map_err(io)?;
+        Some(cp) => TimeSeries::reopen(&series_path, series_interval, cp.world.time, s.dt)
+            .map_err(|e| {
+                cannot_resume(if e.kind() == std::io::ErrorKind::NotFound {
+                    format!(
+                        "{} is missing (its rows before t = {:.3} s are not in the                          checkpoint); put it back, or start afresh without --resume",
+                        series_path.display(),
+                        cp.world.time
+                    )
+                } else {
+                    format!(
+                        "{}: {e}; start afresh without --resume",
+                        series_path.display()
+                    )
+                })
+            })?,
+        None => TimeSeries::create(&series_path, series_interval).map_err(io)?,
+    };
     let mut vtk = if s.output.snapshot_interval > 0.0 {
         Some(VtkSnapshots::new(&out.join("vtk"), s.output.snapshot_interval).map_err(io)?)
     } else {
@@ -257,13 +349,11 @@ pub fn simulate(
             radii: world.particles.in_id_order(&world.particles.radius),
         };
         let interval = sample_interval.max(s.dt);
-        Some(
-            match &resumed {
-                Some(_) => SampleWriter::reopen(out, interval, &header),
-                None => SampleWriter::create(out, interval, &header),
-            }
-            .map_err(io)?,
-        )
+        Some(match &resumed {
+            Some(_) => SampleWriter::reopen(out, interval, &header)
+                .map_err(|e| cannot_resume(e.to_string()))?,
+            None => SampleWriter::create(out, interval, &header).map_err(io)?,
+        })
     } else {
         None
     };
@@ -279,7 +369,8 @@ pub fn simulate(
     }
     if let Some(cp) = &resumed {
         for (o, state) in observers.iter_mut().zip(&cp.observers) {
-            o.resume(state, cp.world.time).map_err(io)?;
+            o.resume(state, cp.world.time)
+                .map_err(|e| cannot_resume(e.to_string()))?;
         }
     }
     let remaining = s.duration - world.time;
@@ -327,9 +418,61 @@ pub fn simulate(
         settle_time_s: bed.settle_time,
         report: &report,
     };
-    let json = serde_json::to_string_pretty(&summary).expect("serialisable");
-    std::fs::write(out.join("summary.json"), &json).map_err(io)?;
+    // Sealed: a summary edited to look complete does not make `--resume` skip the run.
+    let json = crate::output::safe::seal(&summary).expect("serialisable");
+    crate::output::safe::write_atomic(&out.join("summary.json"), &json)
+        .map_err(|e| io(e.into()))?;
     Ok(Outcome::Ran(Box::new(report)))
+}
+
+/// How many times the automatic step a given `dt` may be before it is refused: 5 times
+/// min(0.2 T_R, t_c / 20) is the Rayleigh time, or a quarter of the Hertz contact duration;
+/// beyond that a contact is resolved by fewer than four steps and the explicit integration
+/// is unstable.
+pub const STABLE_DT_FACTOR: f64 = 5.0;
+
+/// Refuses a time step far above the stable one for the scenario's drum and material (a run
+/// with it blows up at its first contacts, and the failure would then name the settling).
+pub fn check_dt(s: &Scenario) -> Result<(), SimulateError> {
+    let auto = crate::drum::auto_dt(&s.geometry, &s.material, None);
+    let stable = STABLE_DT_FACTOR * auto;
+    if s.dt > stable {
+        return Err(SimulateError::UnstableDt {
+            dt: s.dt,
+            stable,
+            auto,
+        });
+    }
+    Ok(())
+}
+
+/// Most steps a run may take (a duration that needs more is a typo, not a plan).
+pub const MAX_STEPS: f64 = 1e12;
+
+/// Particle-steps per second of wall time taken for a run's expected cost: conservative, a
+/// single core's rate (measured: 40 particles in the 4L+0I test drum ran 1.1e6 to 1.6e6
+/// particle-steps/s on one core of the development VM; the bench drums run about as fast
+/// per core).
+pub const COST_RATE: f64 = 1.0e6;
+
+/// The expected cost of stepping `s`: (steps, wall seconds at [`COST_RATE`]).
+pub fn cost(s: &Scenario) -> (f64, f64) {
+    let steps = s.duration / s.dt;
+    (steps, steps * s.particles as f64 / COST_RATE)
+}
+
+/// A wall time in words: seconds, hours, days or years.
+pub fn human_duration(seconds: f64) -> String {
+    const DAY: f64 = 86_400.0;
+    if seconds < 3600.0 {
+        format!("{seconds:.0} s")
+    } else if seconds < DAY {
+        format!("{:.1} hours", seconds / 3600.0)
+    } else if seconds < 365.0 * DAY {
+        format!("{:.1} days", seconds / DAY)
+    } else {
+        format!("{:.1e} years", seconds / (365.0 * DAY))
+    }
 }
 
 /// The line that sums up a simulation: particles, time step, steps, speed and the folder.

@@ -84,10 +84,17 @@ pub(crate) fn render_png(
         path: path.to_path_buf(),
         message: "pixel buffer has the wrong size".into(),
     })?;
-    img.save(path).map_err(|source| AnalysisError::Image {
+    // Encoded in memory, then written atomically (a kill leaves no half image).
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|source| AnalysisError::Image {
         path: path.to_path_buf(),
         source,
-    })
+    })?;
+    super::porosity::write_whole(path, &bytes)
 }
 
 /// A square chart of the drum cross-section in mm, `[-half, half]` on both

@@ -317,6 +317,14 @@ pub fn porosity_report(samples: &Samples, drum: &DrumInfo) -> Result<PorosityRep
     })
 }
 
+/// Writes `bytes` to `path` atomically (a kill leaves the old file or the new one).
+pub(crate) fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
+    crate::output::safe::write_atomic(path, bytes).map_err(|e| AnalysisError::Io {
+        path: path.to_path_buf(),
+        source: e.into(),
+    })
+}
+
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> AnalysisError + '_ {
     move |source| AnalysisError::Io {
         path: path.to_path_buf(),
@@ -327,7 +335,7 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> AnalysisError + '_ {
 impl PorosityReport {
     /// Writes `eps_s` over time as CSV with columns `time_s,t_over_T,eps_s`.
     pub fn write_eps_s_csv(&self, path: &Path) -> Result<()> {
-        let mut w = std::io::BufWriter::new(std::fs::File::create(path).map_err(io_err(path))?);
+        let mut w = Vec::new();
         let mut body = || -> std::io::Result<()> {
             writeln!(w, "time_s,t_over_T,eps_s")?;
             for ((t, tn), e) in self
@@ -338,9 +346,10 @@ impl PorosityReport {
             {
                 writeln!(w, "{t},{tn},{e}")?;
             }
-            w.flush()
+            Ok(())
         };
-        body().map_err(io_err(path))
+        body().map_err(io_err(path))?;
+        write_whole(path, &w)
     }
 
     /// Reads back the `(t_over_T, eps_s)` columns of a file [`PorosityReport::write_eps_s_csv`]
@@ -365,7 +374,7 @@ impl PorosityReport {
     /// Writes the temporal distribution as CSV with columns
     /// `interval_lo,interval_hi,fraction`.
     pub fn write_distribution_csv(&self, path: &Path) -> Result<()> {
-        let mut w = std::io::BufWriter::new(std::fs::File::create(path).map_err(io_err(path))?);
+        let mut w = Vec::new();
         let mut body = || -> std::io::Result<()> {
             writeln!(w, "interval_lo,interval_hi,fraction")?;
             for (k, f) in self.distribution.iter().enumerate() {
@@ -373,9 +382,10 @@ impl PorosityReport {
                 let hi = (k + 1) as f64 / DISTRIBUTION_BINS as f64;
                 writeln!(w, "{lo},{hi},{f}")?;
             }
-            w.flush()
+            Ok(())
         };
-        body().map_err(io_err(path))
+        body().map_err(io_err(path))?;
+        write_whole(path, &w)
     }
 }
 

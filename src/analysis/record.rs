@@ -61,9 +61,9 @@ pub struct SampleWriter {
 impl SampleWriter {
     /// Creates `dir/samples.json` and an empty `dir/samples.bin`.
     pub fn create(dir: &Path, interval: f64, header: &SampleHeader) -> std::io::Result<Self> {
-        std::fs::write(
-            dir.join("samples.json"),
-            serde_json::to_vec(header).map_err(std::io::Error::other)?,
+        crate::output::safe::write_atomic(
+            &dir.join("samples.json"),
+            &serde_json::to_vec(header).map_err(std::io::Error::other)?,
         )?;
         let path = dir.join("samples.bin");
         let f = File::create(&path)?;

@@ -29,6 +29,9 @@ pub enum RunError {
         /// The io error.
         source: std::io::Error,
     },
+    /// Another run holds the run folder, or it cannot be locked.
+    #[error(transparent)]
+    Lock(#[from] crate::output::safe::LockError),
     /// Writing a CSV file failed.
     #[error("cannot write {}: {source}", path.display())]
     Csv {
@@ -92,12 +95,16 @@ pub fn analyze_run(
     opts: &AnalyzeOptions,
 ) -> Result<(AnalysisSummary, Vec<PathBuf>), RunError> {
     let (header, samples) = read_samples(dir).map_err(|e| RunError::Samples(format!("{e:#}")))?;
+    // One writer of the run folder at a time (nested inside `simulate`'s own lock).
+    let _lock = crate::output::safe::FolderLock::acquire(dir, &format!("analyze {}", dir.display()))?;
     let drum = &header.drum;
     let out = dir.join("analysis");
     std::fs::create_dir_all(&out).map_err(|source| RunError::Io {
         path: out.clone(),
         source,
     })?;
+    crate::output::safe::sweep_temporaries(dir);
+    crate::output::safe::sweep_temporaries(&out);
     let mut files = Vec::new();
     let porosity = porosity_report(&samples, drum)?;
     let p = out.join("porosity_eps_s.csv");
@@ -123,14 +130,16 @@ pub fn analyze_run(
         path: p.clone(),
         source,
     };
-    let mut w = csv::Writer::from_path(&p).map_err(csv_err)?;
+    let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(["particle", "tau_n"]).map_err(csv_err)?;
     for (i, t) in residence.per_particle.iter().enumerate() {
         w.write_record([i.to_string(), t.to_string()])
             .map_err(csv_err)?;
     }
-    w.flush().map_err(|e| csv_err(e.into()))?;
-    drop(w);
+    let bytes = w
+        .into_inner()
+        .map_err(|e| csv_err(std::io::Error::other(e.to_string()).into()))?;
+    super::porosity::write_whole(&p, &bytes)?;
     files.push(p);
     let p = out.join("trajectory.png");
     let t = plot_trajectory(
@@ -161,9 +170,9 @@ pub fn analyze_run(
     };
     let p = dir.join("analysis.json");
     let json = serde_json::to_string(&summary).expect("serialisable") + "\n";
-    std::fs::write(&p, json).map_err(|source| RunError::Io {
+    crate::output::safe::write_atomic(&p, json.as_bytes()).map_err(|e| RunError::Io {
         path: p.clone(),
-        source,
+        source: e.into(),
     })?;
     files.push(p);
     Ok((summary, files))

@@ -205,7 +205,8 @@ pub fn write_trajectory_csv(
         path: path.to_path_buf(),
         source: e.into(),
     };
-    let mut w = csv::Writer::from_path(path).map_err(io)?;
+    // Into memory, then written atomically.
+    let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(["time_s", "t_over_T", "x_m", "y_m", "z_m"])
         .map_err(io)?;
     let t0 = samples.times[0];
@@ -221,10 +222,11 @@ pub fn write_trajectory_csv(
         ];
         w.write_record(&row).map_err(io)?;
     }
-    w.flush().map_err(|source| AnalysisError::Io {
+    let bytes = w.into_inner().map_err(|e| AnalysisError::Io {
         path: path.to_path_buf(),
-        source,
-    })
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    super::porosity::write_whole(path, &bytes)
 }
 
 #[cfg(test)]

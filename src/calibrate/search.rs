@@ -362,6 +362,7 @@ mod tests {
             radii: Vec::new(),
             positions: Vec::new(),
             settle_time: 0.0,
+            note: None,
         };
         (b, "k".into())
     }

@@ -165,8 +165,17 @@ pub fn settled_logging(
             pb.set_message(msg);
             pb.tick();
         })
-        .map_err(|e| CliError::Failed(e.to_string()))?;
+        .map_err(|e| {
+            if e.is_bad_input() {
+                CliError::BadInput(e.into())
+            } else {
+                CliError::Failed(e.to_string())
+            }
+        })?;
     pb.finish_and_clear();
+    if let Some(note) = &bed.note {
+        eprintln!("note: {note}");
+    }
     Ok(bed)
 }
 
@@ -211,6 +220,43 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
              2nd), and this run is {revolutions:.3} revolutions: lengthen it (e.g. \
              --revolutions 2)"
         )));
+    }
+    // Where a value came from, for the messages below: the flag, or the scenario file.
+    let file = args
+        .scenario
+        .as_ref()
+        .map_or("the defaults".to_string(), |p| p.display().to_string());
+    drumcal::simulation::check_dt(&s).map_err(|e| {
+        let given = match args.flags.dt {
+            Some(_) => "--dt".to_string(),
+            None => format!("[run] dt in {file}"),
+        };
+        CliError::BadInput(anyhow::anyhow!("{e} ({given})"))
+    })?;
+    let (steps, wall) = drumcal::simulation::cost(&s);
+    // `!(<=)`: a step count that is not a number (or overflows) is refused too.
+    if !(steps <= drumcal::simulation::MAX_STEPS) {
+        let given = match (args.flags.seconds, args.flags.revolutions, args.flags.dt) {
+            (Some(v), _, _) => format!("--seconds {v}"),
+            (_, Some(v), _) => format!("--revolutions {v}"),
+            (_, _, Some(v)) => format!("--dt {v}"),
+            _ => format!("[run] seconds or revolutions in {file}"),
+        };
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "{given}: the run would take {steps:.2e} steps of dt = {:.2e} s, more than the \
+             {:.0e} a run may take; give a shorter run",
+            s.dt,
+            drumcal::simulation::MAX_STEPS
+        )));
+    }
+    if wall > 86_400.0 {
+        eprintln!(
+            "warning: this run is expected to take about {} of wall time ({} particles x \
+             {steps:.2e} steps at {:.0e} particle-steps/s, one core's rate); going on",
+            drumcal::simulation::human_duration(wall),
+            s.particles,
+            drumcal::simulation::COST_RATE
+        );
     }
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("results/simulate-{}-{}rpm", s.geometry.name, s.rpm))
@@ -300,6 +346,9 @@ impl Shown {
             Event::NoCheckpoint { out } => {
                 self.spinner.finish_and_clear();
                 eprintln!("no checkpoint in {}: starting afresh", out.display());
+            }
+            Event::Note(note) => {
+                self.spinner.suspend(|| eprintln!("note: {note}"));
             }
             Event::Running {
                 steps,

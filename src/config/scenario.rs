@@ -383,6 +383,10 @@ impl ScenarioFile {
             }
             (None, Some(n)) => (n, None),
         };
+        // A drum too small for one particle is named by its own field, not blamed on the fill.
+        if let Some(why) = crate::drum::fill::too_small(&geometry, &material) {
+            return Err(err(why));
+        }
         if particles == 0 {
             return Err(err("[operating] the particle count is zero".into()));
         }

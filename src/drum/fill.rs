@@ -123,6 +123,10 @@ pub struct SettledBed {
     pub positions: Vec<[f64; 3]>,
     /// Simulated settling time, s.
     pub settle_time: f64,
+    /// Why a cache file of this bed was not used and the bed was settled again (corrupted,
+    /// edited, or a particle outside the drum); not stored.
+    #[serde(skip)]
+    pub note: Option<String>,
 }
 
 /// What a settled bed depends on; hashed into the cache key.
@@ -185,13 +189,26 @@ pub fn settled_bed(
 ) -> Result<SettledBed, FillError> {
     let key = bed_key(geometry, material, n, seed, dt);
     let path: Option<PathBuf> = cache_dir.map(|d| d.join(format!("bed-{key}.json")));
+    // A cache file that is not this bed, sealed and inside the drum is settled again (with a
+    // note naming it): a bad cached bed would otherwise fail the run with another culprit.
+    let mut note = None;
     if let Some(p) = &path
-        && let Ok(text) = std::fs::read_to_string(p)
-        && let Ok(bed) = serde_json::from_str::<SettledBed>(&text)
-        && bed.key == key
-        && bed.radii.len() == n
+        && let Ok(bytes) = std::fs::read(p)
     {
-        return Ok(bed);
+        let why = match crate::output::safe::unseal::<SettledBed>(&bytes) {
+            Ok(bed) if bed.key == key && bed.radii.len() == n && bed.positions.len() == n => {
+                match outside(geometry, &bed) {
+                    None => return Ok(bed),
+                    Some(why) => why,
+                }
+            }
+            Ok(_) => "it holds another bed".to_string(),
+            Err(e) => e.to_string(),
+        };
+        note = Some(format!(
+            "the cached settled bed {} was not used ({why}): settling it again",
+            p.display()
+        ));
     }
     let particles = place(geometry, material, n, seed)?;
     let walls = geometry.walls(WALL, 0.0);
@@ -237,18 +254,72 @@ pub fn settled_bed(
             .map(|q| [q.x, q.y, q.z])
             .collect(),
         settle_time: world.time,
+        note: None,
     };
     if let Some(p) = &path {
-        // The cache is an optimisation: a failed write costs only a later re-settle.
+        // The cache is an optimisation: a failed write costs only a later re-settle. Sealed
+        // (a checksum of its content) and written atomically, so that a kill or an edit
+        // cannot leave a bed that is taken for this one.
         if let Some(dir) = p.parent() {
             let _ = std::fs::create_dir_all(dir);
+            crate::output::safe::sweep_temporaries(dir);
         }
-        let tmp = p.with_extension("json.tmp");
-        if std::fs::write(&tmp, serde_json::to_vec(&bed).expect("serialisable")).is_ok() {
-            let _ = std::fs::rename(&tmp, p);
+        if let Ok(bytes) = crate::output::safe::seal(&bed) {
+            let _ = crate::output::safe::write_atomic(p, &bytes);
         }
     }
-    Ok(bed)
+    Ok(SettledBed { note, ..bed })
+}
+
+/// Why `bed` cannot be a settled bed of this drum: a value that is not finite, or a particle
+/// overlapping the shell, an end wall or a plate by more than the engine allows (30 % of its
+/// radius; a settled bed overlaps by far less).
+pub fn outside(geometry: &DrumGeometry, bed: &SettledBed) -> Option<String> {
+    const LIMIT: f64 = 0.3;
+    for (i, (x, &r)) in bed.positions.iter().zip(&bed.radii).enumerate() {
+        if !(x.iter().all(|c| c.is_finite()) && r.is_finite() && r > 0.0) {
+            return Some(format!("particle {i} has a value that is not a number"));
+        }
+        let q = Vector2::new(x[0], x[1]);
+        let inside = q.norm() + r <= geometry.radius + LIMIT * r
+            && x[2] - r >= -LIMIT * r
+            && x[2] + r <= geometry.length + LIMIT * r
+            && geometry.plate_clearance(q) >= (1.0 - LIMIT) * r;
+        if !inside {
+            return Some(format!(
+                "particle {i} at ({:.4}, {:.4}, {:.4}) m is outside the drum",
+                x[0], x[1], x[2]
+            ));
+        }
+    }
+    None
+}
+
+/// What makes the drum too small for a single particle of `material`, naming the
+/// `[drum]` field and the smallest value that holds a layer of particles.
+pub fn too_small(geometry: &DrumGeometry, material: &DrumMaterial) -> Option<String> {
+    let (_, dmax) = material.diameter_range();
+    // One lattice layer needs the length of two clearances of half the largest diameter.
+    let min_length = 2.0 * 0.5 * dmax * 1.01;
+    let up = |v: f64| (v * 1e4).ceil() / 1e4;
+    if geometry.length < min_length {
+        return Some(format!(
+            "[drum] length_m = {} m is shorter than one particle layer (the largest particles              of {} are {:.1} mm): give length_m = {} or more",
+            geometry.length,
+            material.name,
+            dmax * 1e3,
+            up(min_length)
+        ));
+    }
+    if capacity(geometry, material) == 0 {
+        return Some(format!(
+            "[drum] diameter_m = {} m leaves no room for one particle of {} ({:.1} mm) between              the shell and the internals: give a larger diameter_m",
+            2.0 * geometry.radius,
+            material.name,
+            dmax * 1e3
+        ));
+    }
+    None
 }
 
 fn dmax_of(radii: &[f64]) -> f64 {
@@ -305,4 +376,11 @@ pub enum FillError {
     /// The settling simulation failed.
     #[error("settling the bed: {0}")]
     Sim(SimError),
+}
+
+impl FillError {
+    /// Whether the inputs are the cause (too many particles for the drum).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, FillError::DoesNotFit { .. })
+    }
 }

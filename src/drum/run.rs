@@ -49,7 +49,7 @@ pub struct RunCheckpoint {
 
 /// Where and how often a run checkpoints itself.
 pub struct Checkpointing<'a> {
-    /// The checkpoint file (written atomically: temporary file, then rename).
+    /// The checkpoint file (sealed, written atomically: temporary file, then rename).
     pub path: &'a std::path::Path,
     /// Simulated seconds between checkpoints.
     pub interval: f64,
@@ -72,12 +72,11 @@ fn write_checkpoint(
         next: next.to_vec(),
         observers: observers.iter().map(|o| o.state()).collect(),
     };
-    let tmp = c.path.with_extension("json.tmp");
-    std::fs::write(
-        &tmp,
-        serde_json::to_vec(&cp).map_err(std::io::Error::other)?,
-    )?;
-    std::fs::rename(&tmp, c.path)
+    // Sealed with a checksum of its content, so that an edited or corrupted checkpoint is
+    // recognised on resume instead of taken for the run's state.
+    let bytes = crate::output::safe::seal(&cp).map_err(std::io::Error::other)?;
+    crate::output::safe::write_atomic(c.path, &bytes)?;
+    Ok(())
 }
 
 /// What a run did.
@@ -389,7 +388,7 @@ impl TimeSeries {
                 kept.push('\n');
             }
         }
-        std::fs::write(path, kept)?;
+        crate::output::safe::write_atomic(path, kept.as_bytes())?;
         let file = std::fs::OpenOptions::new().append(true).open(path)?;
         Ok(TimeSeries {
             interval,

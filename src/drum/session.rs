@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::fill;
 use super::run::RunCheckpoint;
+use crate::output::safe::Unseal;
 
 /// Files a run writes into its folder (besides numbered snapshots and frames).
 pub const RUN_FILES: [&str; 6] = [
@@ -19,13 +20,23 @@ pub const RUN_FILES: [&str; 6] = [
 /// Errors of resuming a run.
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
-    /// The checkpoint cannot be read.
+    /// The checkpoint cannot be read (truncated, or not a checkpoint).
     #[error("{}: not a readable checkpoint ({cause}); remove it to start afresh", path.display())]
     Unreadable {
         /// The checkpoint.
         path: PathBuf,
         /// serde's message.
         cause: String,
+    },
+    /// The checkpoint's content does not match its checksum: edited by hand or corrupted (or
+    /// written before checkpoints were sealed).
+    #[error(
+        "{} does not match its checksum (edited or corrupted)",
+        path.display()
+    )]
+    Tampered {
+        /// The checkpoint.
+        path: PathBuf,
     },
     /// The checkpoint is another run's.
     #[error(
@@ -62,11 +73,12 @@ pub fn run_key(
     )
 }
 
-/// `out/summary.json`, if readable.
+/// `out/summary.json`, if readable and sealed: one edited by hand (or corrupted, or written
+/// before summaries were sealed) does not count, so it cannot make a run pass for finished.
 fn summary_of(out: &Path) -> Option<serde_json::Value> {
     std::fs::read(out.join("summary.json"))
         .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
+        .and_then(|b| crate::output::safe::unseal(&b).ok())
 }
 
 /// Whether `out/summary.json` is that of a finished run of the inputs `key`.
@@ -75,22 +87,25 @@ pub fn completed(out: &Path, key: &str) -> bool {
         .is_some_and(|v| v["run_key"] == key && v["error"].is_null() && v["complete"] == true)
 }
 
-/// Whether the run in `out` reached its end without error (its `summary.json` says so; one
-/// written before `complete` existed counts when it has no error).
+/// Whether the run in `out` reached its end without error (its sealed `summary.json` says so).
 pub fn finished(out: &Path) -> bool {
-    summary_of(out).is_some_and(|v| v["error"].is_null() && v["complete"] != false)
+    summary_of(out).is_some_and(|v| v["error"].is_null() && v["complete"] == true)
 }
 
 /// The checkpoint of the run `key` in `out`, if there is one (`None`: start afresh).
 pub fn checkpoint(out: &Path, key: &str) -> Result<Option<RunCheckpoint>, SessionError> {
     let path = out.join("checkpoint.json");
-    let Ok(text) = std::fs::read_to_string(&path) else {
+    let Ok(bytes) = std::fs::read(&path) else {
         return Ok(None);
     };
-    let cp: RunCheckpoint = serde_json::from_str(&text).map_err(|e| SessionError::Unreadable {
-        path: path.clone(),
-        cause: e.to_string(),
-    })?;
+    let cp: RunCheckpoint =
+        crate::output::safe::unseal(&bytes).map_err(|e| match e {
+            Unseal::Tampered => SessionError::Tampered { path: path.clone() },
+            Unseal::Unreadable(cause) => SessionError::Unreadable {
+                path: path.clone(),
+                cause,
+            },
+        })?;
     if cp.key != key {
         return Err(SessionError::OtherRun { path });
     }

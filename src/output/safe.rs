@@ -66,6 +66,14 @@ impl std::error::Error for WriteError {
     }
 }
 
+/// An io::Error of the same kind whose message is the [`WriteError`]'s (it names the file),
+/// for writers whose error type carries an io::Error.
+impl From<WriteError> for std::io::Error {
+    fn from(e: WriteError) -> Self {
+        std::io::Error::new(e.source.kind(), e.to_string())
+    }
+}
+
 /// The name of the temporary `path` is written through: hidden, in the same folder (so the
 /// rename is atomic), and unique to this process.
 pub fn temporary_of(path: &Path) -> PathBuf {
@@ -229,6 +237,9 @@ pub const LOCK_FILE: &str = ".drumcal.lock";
 #[derive(Debug)]
 pub struct FolderLock {
     path: PathBuf,
+    /// False for a lock this process already held when it was acquired again (a study's
+    /// run inside the study's own lock): dropping it leaves the outer lock in place.
+    owned: bool,
 }
 
 /// A folder that another live run holds.
@@ -277,7 +288,7 @@ impl FolderLock {
             {
                 Ok(mut f) => {
                     f.write_all(body.as_bytes()).map_err(io)?;
-                    return Ok(FolderLock { path });
+                    return Ok(FolderLock { path, owned: true });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                     let text = match std::fs::read_to_string(&path) {
@@ -289,7 +300,12 @@ impl FolderLock {
                     let mut lines = text.lines();
                     let pid = lines.next().and_then(|l| l.trim().parse::<u32>().ok());
                     match pid {
-                        Some(pid) if pid != std::process::id() && alive(pid) => {
+                        // Held by this process already: a nested acquire, which must not
+                        // release the outer lock when it is dropped.
+                        Some(pid) if pid == std::process::id() => {
+                            return Ok(FolderLock { path, owned: false });
+                        }
+                        Some(pid) if alive(pid) => {
                             let what = lines.next().unwrap_or("").trim();
                             return Err(LockError::Busy {
                                 dir: dir.display().to_string(),
@@ -328,7 +344,8 @@ impl FolderLock {
 impl Drop for FolderLock {
     fn drop(&mut self) {
         // Only a lock that is still ours: never one another run has taken over meanwhile.
-        let ours = std::fs::read_to_string(&self.path).is_ok_and(|t| {
+        let ours = self.owned
+            && std::fs::read_to_string(&self.path).is_ok_and(|t| {
             t.lines().next().map(str::trim) == Some(&std::process::id().to_string())
         });
         if ours {
@@ -436,6 +453,10 @@ mod tests {
         let again = FolderLock::acquire(d.path(), "calibrate b.toml").unwrap();
         let text = std::fs::read_to_string(again.path()).unwrap();
         assert!(text.starts_with(&std::process::id().to_string()), "{text}");
+        // Acquired again in the same process (nested): the inner guard leaves the lock.
+        let inner = FolderLock::acquire(d.path(), "nested").unwrap();
+        drop(inner);
+        assert!(d.path().join(LOCK_FILE).exists(), "the outer lock is kept");
         drop(lock);
         drop(again);
         assert!(!d.path().join(LOCK_FILE).exists());

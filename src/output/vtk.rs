@@ -159,9 +159,9 @@ pub fn write_collection_pvd(path: &Path, entries: &[(f64, String)]) -> Result<()
         ));
     }
     xml.push_str("  </Collection>\n</VTKFile>\n");
-    std::fs::write(path, xml).map_err(|source| VtkError::Io {
+    super::safe::write_atomic(path, xml.as_bytes()).map_err(|e| VtkError::Io {
         path: path.to_path_buf(),
-        source,
+        source: e.source,
     })
 }
 
@@ -179,9 +179,15 @@ fn export(path: &Path, piece: PolyDataPiece, title: &str) -> Result<(), VtkError
         data: DataSet::inline(piece),
         file_path: None,
     };
-    vtk.export(path).map_err(|source| VtkError::Vtk {
+    // Into memory (what `export` writes for a .vtp), then written atomically.
+    let mut bytes = Vec::new();
+    vtk.write_xml(&mut bytes).map_err(|source| VtkError::Vtk {
         path: path.to_path_buf(),
         source: Box::new(source),
+    })?;
+    super::safe::write_atomic(path, &bytes).map_err(|e| VtkError::Io {
+        path: path.to_path_buf(),
+        source: e.source,
     })
 }
 

@@ -117,21 +117,30 @@ pub fn write_frame(
             meta_h: meta.height,
         });
     }
+    // Encoded in memory, then each file written atomically (a kill leaves no half frame).
+    let mut png = Vec::new();
     image
-        .save_with_format(png_path, image::ImageFormat::Png)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|source| FrameIoError::Png {
             path: png_path.to_path_buf(),
             source,
         })?;
+    crate::output::safe::write_atomic(png_path, &png).map_err(|e| FrameIoError::Io {
+        action: "write",
+        path: png_path.to_path_buf(),
+        source: e.source,
+    })?;
     let json_path = meta_path(png_path);
     let text = serde_json::to_string_pretty(meta).map_err(|source| FrameIoError::Json {
         path: json_path.clone(),
         source,
     })?;
-    std::fs::write(&json_path, text + "\n").map_err(|source| FrameIoError::Io {
-        action: "write",
-        path: json_path,
-        source,
+    crate::output::safe::write_atomic(&json_path, (text + "\n").as_bytes()).map_err(|e| {
+        FrameIoError::Io {
+            action: "write",
+            path: json_path,
+            source: e.source,
+        }
     })
 }
 

@@ -87,7 +87,8 @@ pub fn write_csv(
     path: &Path,
     points: &[(&Run, StudyPoint, AnalysisSummary)],
 ) -> Result<(), csv::Error> {
-    let mut w = csv::Writer::from_path(path)?;
+    // Into memory, then written atomically: a kill cannot leave half a table.
+    let mut w = csv::Writer::from_writer(Vec::new());
     let mut head: Vec<String> = [
         "geometry",
         "material",
@@ -120,7 +121,10 @@ pub fn write_csv(
         row.extend(a.porosity_distribution.iter().map(|v| v.to_string()));
         w.write_record(&row)?;
     }
-    w.flush()?;
+    let bytes = w
+        .into_inner()
+        .map_err(|e| csv::Error::from(std::io::Error::other(e.to_string())))?;
+    crate::output::safe::write_atomic(path, &bytes).map_err(std::io::Error::from)?;
     Ok(())
 }
 

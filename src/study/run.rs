@@ -100,6 +100,30 @@ pub fn run_study(
             .map_or("study".into(), |s| s.to_string_lossy().into_owned())
     });
     let dir = opts.out.join(&name);
+    // A file where a folder must be: named, instead of the system's "Not a directory".
+    for d in [&opts.out, &dir] {
+        if d.exists() && !d.is_dir() {
+            return Err(bad(format!(
+                "--out {}: {} is a file, not a folder; give --out a folder",
+                opts.out.display(),
+                d.display()
+            )));
+        }
+    }
+    // An empty list in the file leaves no grid at all (not the flags' selection).
+    for (key, empty, example) in [
+        ("moisture", file.moisture.is_empty(), "moisture = [\"dry\"]"),
+        ("fill", file.fill.is_empty(), "fill = [0.10]"),
+        ("rpm", file.rpm.is_empty(), "rpm = [5.0]"),
+        ("geometry", file.geometry.is_empty(), "geometry = [\"0L+0I\"]"),
+    ] {
+        if empty {
+            return Err(bad(format!(
+                "{fname}: {key} = [] leaves the grid empty; give at least one value (e.g. \
+                 {example}) or leave {key} out for the default"
+            )));
+        }
+    }
     // A material file is found relative to the study file (or, as before, to the current
     // folder); a name is a built-in material.
     let study_dir = path.parent().unwrap_or(Path::new("."));
@@ -167,13 +191,24 @@ pub fn run_study(
                 r.name, q.material, q.fill, q.rpm, r.material, r.fill, r.rpm
             )));
         }
-        plans.push(scenario_of(r, file).map_err(|e| {
+        let plan = scenario_of(r, file).map_err(|e| {
             bad(format!(
                 "{fname}: the run (moisture {:?}, fill {}, rpm {}, geometry {:?}) is \
                  impossible: {e}",
                 r.material, r.fill, r.rpm, r.geometry
             ))
-        })?);
+        })?;
+        let (steps, _) = simulation::cost(&plan);
+        if !(steps <= simulation::MAX_STEPS) {
+            return Err(bad(format!(
+                "{fname}: revolutions = {}: the run {} would take {steps:.2e} steps, more \
+                 than the {:.0e} a run may take; give fewer revolutions",
+                file.revolutions,
+                r.name,
+                simulation::MAX_STEPS
+            )));
+        }
+        plans.push(plan);
     }
     // What will be simulated, before the first run starts.
     let todo: Vec<usize> = (0..all.len())
@@ -193,7 +228,25 @@ pub fn run_study(
             plans[k].plan()
         )));
     }
-    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let wall: f64 = todo.iter().map(|&k| simulation::cost(&plans[k]).1).sum();
+    if wall > 86_400.0 {
+        progress(StudyEvent::Line(format!(
+            "warning: the runs to simulate are expected to take about {} of wall time (at \
+             {:.0e} particle-steps/s, one core's rate); going on",
+            simulation::human_duration(wall),
+            simulation::COST_RATE
+        )));
+    }
+    std::fs::create_dir_all(&dir).map_err(|e| {
+        bad(format!(
+            "cannot create the study folder {}: {e}; give --out a folder you can write",
+            dir.display()
+        ))
+    })?;
+    // One study per folder for the whole study; its runs' folders are inside it.
+    let _lock = crate::output::safe::FolderLock::acquire(&dir, &format!("study {fname}"))
+        .map_err(|e| bad(e.to_string()))?;
+    crate::output::safe::sweep_temporaries(&dir);
     let t0 = std::time::Instant::now();
     let mut failed = Vec::new();
     let mut simulated = 0usize;
@@ -287,7 +340,8 @@ pub fn run_study(
         let files = study_plots(&sp, &dir).map_err(|e| StudyError::Failed(e.to_string()))?;
         let md = summary_markdown(&name, &points);
         let summary = dir.join("summary.md");
-        std::fs::write(&summary, md).map_err(io(&summary))?;
+        crate::output::safe::write_atomic(&summary, md.as_bytes())
+            .map_err(|e| io(&summary)(e.into()))?;
         let csv = dir.join("summary.csv");
         write_csv(&csv, &points)
             .map_err(|e| StudyError::Failed(format!("{}: {e}", csv.display())))?;
@@ -331,7 +385,7 @@ fn simulate_and_analyze(
     let text = scenario_text(r, file);
     // Whether the folder holds this scenario already (then its checkpoint may continue).
     let same = std::fs::read_to_string(&scenario).is_ok_and(|t| t == text);
-    std::fs::write(&scenario, text).map_err(|e| format!("{}: {e}", scenario.display()))?;
+    crate::output::safe::write_atomic(&scenario, text.as_bytes()).map_err(|e| e.to_string())?;
     let s = Scenario::load(Some(&scenario), &Default::default()).map_err(|e| e.to_string())?;
     progress(StudyEvent::Line(format!("simulate: {}", s.plan())));
     // A checkpoint is resumed only for the same scenario (simulate refuses another's).

@@ -117,7 +117,8 @@ pub enum SimulateError {
     Lock(#[from] crate::output::safe::LockError),
     /// The time step is far above the stable one: the run would blow up.
     #[error(
-        "dt = {dt} s: the stable step for this drum and material is about {stable:.2e} s (the          automatic one is {auto:.2e} s); give dt <= {stable:.2e} or leave dt out"
+        "dt = {dt} s: the stable step for this drum and material is about {stable:.2e} s (the \
+         automatic one is {auto:.2e} s); give dt <= {stable:.2e} or leave dt out"
     )]
     UnstableDt {
         /// The step given, s.
@@ -230,7 +231,8 @@ pub fn simulate(
     })?;
     // One run per folder for the whole run (a study's run inside the study's lock is locked
     // here too: another process may not run the same folder).
-    let _lock = crate::output::safe::FolderLock::acquire(out, &format!("simulate {}", out.display()))?;
+    let _lock =
+        crate::output::safe::FolderLock::acquire(out, &format!("simulate {}", out.display()))?;
     // Temporaries of a run killed while it wrote a file.
     for sub in ["", "vtk", "frames", "analysis"] {
         crate::output::safe::sweep_temporaries(&out.join(sub));
@@ -311,7 +313,8 @@ pub fn simulate(
             .map_err(|e| {
                 cannot_resume(if e.kind() == std::io::ErrorKind::NotFound {
                     format!(
-                        "{} is missing (its rows before t = {:.3} s are not in the                          checkpoint); put it back, or start afresh without --resume",
+                        "{} is missing (its rows before t = {:.3} s are not in the \
+                         checkpoint); put it back, or start afresh without --resume",
                         series_path.display(),
                         cp.world.time
                     )
@@ -435,8 +438,11 @@ pub const STABLE_DT_FACTOR: f64 = 5.0;
 /// with it blows up at its first contacts, and the failure would then name the settling).
 pub fn check_dt(s: &Scenario) -> Result<(), SimulateError> {
     let auto = crate::drum::auto_dt(&s.geometry, &s.material, None);
-    let stable = STABLE_DT_FACTOR * auto;
-    if s.dt > stable {
+    // Rounded down to three digits: the value the message suggests is accepted.
+    let limit = STABLE_DT_FACTOR * auto;
+    let scale = 10f64.powf(limit.log10().floor() - 2.0);
+    let stable = (limit / scale).floor() * scale;
+    if s.dt > limit {
         return Err(SimulateError::UnstableDt {
             dt: s.dt,
             stable,

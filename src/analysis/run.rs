@@ -96,7 +96,8 @@ pub fn analyze_run(
 ) -> Result<(AnalysisSummary, Vec<PathBuf>), RunError> {
     let (header, samples) = read_samples(dir).map_err(|e| RunError::Samples(format!("{e:#}")))?;
     // One writer of the run folder at a time (nested inside `simulate`'s own lock).
-    let _lock = crate::output::safe::FolderLock::acquire(dir, &format!("analyze {}", dir.display()))?;
+    let _lock =
+        crate::output::safe::FolderLock::acquire(dir, &format!("analyze {}", dir.display()))?;
     let drum = &header.drum;
     let out = dir.join("analysis");
     std::fs::create_dir_all(&out).map_err(|source| RunError::Io {

@@ -37,7 +37,7 @@ pub fn run_command(args: AnalyzeArgs) -> Result<(), CliError> {
     if args.run.join("samples.json").exists() && !drumcal::drum::session::finished(&args.run) {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "{}: not a finished run (its summary.json is missing, says it failed or is \
-             incomplete); finish it first (`drumcal simulate ... --out {} --resume`)",
+             incomplete, or does not match its checksum); finish it first (`drumcal simulate ... --out {} --resume`)",
             args.run.display(),
             args.run.display()
         )));

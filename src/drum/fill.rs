@@ -304,7 +304,8 @@ pub fn too_small(geometry: &DrumGeometry, material: &DrumMaterial) -> Option<Str
     let up = |v: f64| (v * 1e4).ceil() / 1e4;
     if geometry.length < min_length {
         return Some(format!(
-            "[drum] length_m = {} m is shorter than one particle layer (the largest particles              of {} are {:.1} mm): give length_m = {} or more",
+            "[drum] length_m = {} m is shorter than one particle layer (the largest particles \
+             of {} are {:.1} mm): give length_m = {} or more",
             geometry.length,
             material.name,
             dmax * 1e3,
@@ -313,7 +314,8 @@ pub fn too_small(geometry: &DrumGeometry, material: &DrumMaterial) -> Option<Str
     }
     if capacity(geometry, material) == 0 {
         return Some(format!(
-            "[drum] diameter_m = {} m leaves no room for one particle of {} ({:.1} mm) between              the shell and the internals: give a larger diameter_m",
+            "[drum] diameter_m = {} m leaves no room for one particle of {} ({:.1} mm) between \
+             the shell and the internals: give a larger diameter_m",
             2.0 * geometry.radius,
             material.name,
             dmax * 1e3

@@ -98,14 +98,13 @@ pub fn checkpoint(out: &Path, key: &str) -> Result<Option<RunCheckpoint>, Sessio
     let Ok(bytes) = std::fs::read(&path) else {
         return Ok(None);
     };
-    let cp: RunCheckpoint =
-        crate::output::safe::unseal(&bytes).map_err(|e| match e {
-            Unseal::Tampered => SessionError::Tampered { path: path.clone() },
-            Unseal::Unreadable(cause) => SessionError::Unreadable {
-                path: path.clone(),
-                cause,
-            },
-        })?;
+    let cp: RunCheckpoint = crate::output::safe::unseal(&bytes).map_err(|e| match e {
+        Unseal::Tampered => SessionError::Tampered { path: path.clone() },
+        Unseal::Unreadable(cause) => SessionError::Unreadable {
+            path: path.clone(),
+            cause,
+        },
+    })?;
     if cp.key != key {
         return Err(SessionError::OtherRun { path });
     }

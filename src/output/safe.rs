@@ -346,8 +346,8 @@ impl Drop for FolderLock {
         // Only a lock that is still ours: never one another run has taken over meanwhile.
         let ours = self.owned
             && std::fs::read_to_string(&self.path).is_ok_and(|t| {
-            t.lines().next().map(str::trim) == Some(&std::process::id().to_string())
-        });
+                t.lines().next().map(str::trim) == Some(&std::process::id().to_string())
+            });
         if ours {
             let _ = std::fs::remove_file(&self.path);
         }

@@ -115,7 +115,11 @@ pub fn run_study(
         ("moisture", file.moisture.is_empty(), "moisture = [\"dry\"]"),
         ("fill", file.fill.is_empty(), "fill = [0.10]"),
         ("rpm", file.rpm.is_empty(), "rpm = [5.0]"),
-        ("geometry", file.geometry.is_empty(), "geometry = [\"0L+0I\"]"),
+        (
+            "geometry",
+            file.geometry.is_empty(),
+            "geometry = [\"0L+0I\"]",
+        ),
     ] {
         if empty {
             return Err(bad(format!(

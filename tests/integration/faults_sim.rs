@@ -92,11 +92,7 @@ fn an_edited_checkpoint_is_discarded_and_an_edited_summary_does_not_skip_the_run
     // `--resume` continues the run instead of saying there is nothing to resume.
     let mut forged = json(&a.join("summary.json"));
     forged["total_simulated_s"] = serde_json::json!(1.0);
-    std::fs::write(
-        a.join("summary.json"),
-        serde_json::to_vec(&forged).unwrap(),
-    )
-    .unwrap();
+    std::fs::write(a.join("summary.json"), serde_json::to_vec(&forged).unwrap()).unwrap();
     let (code, stderr) = c.simulate(&a, &["--resume"]);
     assert_eq!(code, 0, "{stderr}");
     assert!(
@@ -202,13 +198,15 @@ fn bad_output_folders_and_values_exit_2_naming_them() {
         "moisture = [\"dry\"]\nfill = [0.01]\nrpm = [60.0]\ngeometry = [\"0L+0I\"]\nrevolutions = 2\n",
     )
     .unwrap();
-    let (code, _, stderr) =
-        drumcal(&["study", study.to_str().unwrap(), "--out", f.to_str().unwrap()]);
+    let (code, _, stderr) = drumcal(&[
+        "study",
+        study.to_str().unwrap(),
+        "--out",
+        f.to_str().unwrap(),
+    ]);
     assert_eq!(code, 2, "{stderr}");
     assert!(
-        stderr.contains("afile")
-            && stderr.contains("is a file")
-            && !stderr.contains("os error 20"),
+        stderr.contains("afile") && stderr.contains("is a file") && !stderr.contains("os error 20"),
         "{stderr}"
     );
     // A study whose file leaves the grid empty names the file and the key, not the flags.
@@ -236,6 +234,18 @@ fn bad_output_folders_and_values_exit_2_naming_them() {
         stderr.contains("dt = 1 s") && stderr.contains("stable step") && stderr.contains("--dt"),
         "{stderr}"
     );
+    // The step it suggests is accepted.
+    let stable = stderr
+        .split("give dt <= ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap_or_else(|| panic!("{stderr}"));
+    let flags = drumcal::config::scenario::Overrides {
+        dt: Some(stable.parse().unwrap()),
+        ..Default::default()
+    };
+    let s = drumcal::config::scenario::Scenario::load(Some(&c.scen), &flags).unwrap();
+    drumcal::simulation::check_dt(&s).unwrap();
     // A drum 5 mm long: the length is named, with the smallest that holds a layer.
     let short = c.path("short.toml");
     std::fs::write(&short, SMALL.replace("length_m = 0.03", "length_m = 0.005")).unwrap();
@@ -304,8 +314,7 @@ fn a_run_longer_than_a_day_is_announced_with_its_cost() {
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(
-        seen.contains("warning: this run is expected to take about")
-            && seen.contains("days"),
+        seen.contains("warning: this run is expected to take about") && seen.contains("days"),
         "{seen}"
     );
 }
@@ -351,7 +360,12 @@ fn output_files_are_replaced_whole_not_written_in_place() {
     };
     drumcal::render::write_frame(&png, &image::RgbImage::new(4, 4), &meta).unwrap();
     for (w, p) in [(w1, pvd), (w2, vtp), (w3, png)] {
-        assert_eq!(std::fs::read_to_string(&w).unwrap(), "old", "{}", p.display());
+        assert_eq!(
+            std::fs::read_to_string(&w).unwrap(),
+            "old",
+            "{}",
+            p.display()
+        );
         assert!(std::fs::metadata(&p).unwrap().len() > 3, "{}", p.display());
     }
     assert!(temporaries(d.path()).is_empty());
@@ -390,4 +404,24 @@ fn a_corrupted_or_impossible_cached_bed_is_settled_again_with_a_note() {
     // The file was rewritten: the next call loads it quietly.
     let d = fill::settled_bed(&g, &m, 30, 3, dt, Some(dir.path()), |_| {}).unwrap();
     assert!(d.note.is_none());
+}
+
+#[test]
+fn an_output_folder_under_a_read_only_one_exits_2_naming_it() {
+    use std::os::unix::fs::PermissionsExt;
+    let c = Case::new(SMALL);
+    let ro = c.path("ro");
+    std::fs::create_dir(&ro).unwrap();
+    std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
+    // Root writes anyway: nothing to check there.
+    if std::fs::write(ro.join("probe"), "x").is_ok() {
+        return;
+    }
+    let (code, stderr) = c.simulate(&ro.join("x"), &[]);
+    std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("ro/x") && stderr.contains("give --out a folder you can write"),
+        "{stderr}"
+    );
 }

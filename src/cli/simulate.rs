@@ -234,8 +234,8 @@ pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
         CliError::BadInput(anyhow::anyhow!("{e} ({given})"))
     })?;
     let (steps, wall) = drumcal::simulation::cost(&s);
-    // `!(<=)`: a step count that is not a number (or overflows) is refused too.
-    if !(steps <= drumcal::simulation::MAX_STEPS) {
+    // A step count that is not a number (or overflows) is refused too.
+    if !(steps.is_finite() && steps <= drumcal::simulation::MAX_STEPS) {
         let given = match (args.flags.seconds, args.flags.revolutions, args.flags.dt) {
             (Some(v), _, _) => format!("--seconds {v}"),
             (_, Some(v), _) => format!("--revolutions {v}"),

@@ -203,7 +203,7 @@ pub fn run_study(
             ))
         })?;
         let (steps, _) = simulation::cost(&plan);
-        if !(steps <= simulation::MAX_STEPS) {
+        if !(steps.is_finite() && steps <= simulation::MAX_STEPS) {
             return Err(bad(format!(
                 "{fname}: revolutions = {}: the run {} would take {steps:.2e} steps, more \
                  than the {:.0e} a run may take; give fewer revolutions",

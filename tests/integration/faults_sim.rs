@@ -425,3 +425,51 @@ fn an_output_folder_under_a_read_only_one_exits_2_naming_it() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_full_disk_at_the_end_names_the_file_keeps_the_checkpoint_and_leaves_no_temporary() {
+    use drumcal::simulation::{Event, SimulateOptions, simulate};
+    if !Path::new("/dev/full").exists() {
+        return;
+    }
+    let c = Case::new(SMALL);
+    let out = c.path("a");
+    let s = drumcal::config::scenario::Scenario::load(Some(&c.scen), &Default::default()).unwrap();
+    let opts = SimulateOptions {
+        out: out.clone(),
+        cache: c.path("cache"),
+        resume: false,
+        checkpoint_interval: 0.12,
+    };
+    // Once the run steps (after the sweep of old temporaries), the summary's temporary is
+    // made a link to /dev/full: its write fails with "No space left on device".
+    let tmp = drumcal::output::safe::temporary_of(&out.join("summary.json"));
+    let e = simulate(&s, &opts, &mut |e| {
+        if let Event::Running { .. } = e {
+            std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        }
+    })
+    .unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("is full") && msg.contains("summary.json"),
+        "{msg}"
+    );
+    assert!(!e.is_bad_input());
+    assert!(!out.join("summary.json").exists());
+    assert!(temporaries(&out).is_empty(), "{:?}", temporaries(&out));
+    // What was computed is kept: the run continues from its last checkpoint.
+    let again = SimulateOptions {
+        resume: true,
+        ..opts
+    };
+    let mut resumed = None;
+    simulate(&s, &again, &mut |e| {
+        if let Event::Resuming { t, .. } = e {
+            resumed = Some(t);
+        }
+    })
+    .unwrap();
+    assert!((resumed.unwrap() - 0.24).abs() < 1e-3, "{resumed:?}");
+    assert!(drumcal::drum::session::finished(&out));
+}

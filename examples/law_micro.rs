@@ -12,7 +12,8 @@
 use std::time::Instant;
 
 use drumcal::dem::neighbours::PairStatic;
-use drumcal::dem::pair::{PairSlot, SlotWriter, Uniform};
+use drumcal::dem::pair::{PairSlot, Uniform};
+use drumcal::dem::simd::shared::{PairSlots, SlotOrder};
 use drumcal::dem::simd::{Body, Isa, Kernel, LANES, PairGroup, dispatch};
 use drumcal::dem::{Interaction, Material, PairTable, Particles, Rolling, RollingUnit};
 use nalgebra::Vector3;
@@ -25,7 +26,7 @@ struct Case {
     table: PairTable,
     pairs: Vec<[u32; 2]>,
     statics: Vec<PairStatic>,
-    slot_of: Vec<[u32; 2]>,
+    slot_of: SlotOrder,
 }
 
 const DT: f64 = 2.3e-5;
@@ -73,6 +74,7 @@ fn case(n: usize, shuffle: bool) -> Case {
         .map(|&[i, j]| PairStatic::new(&p, i as usize, j as usize))
         .collect();
     let slot_of = (0..n as u32).map(|k| [2 * k, 2 * k + 1]).collect();
+    let slot_of = SlotOrder::checked(slot_of).expect("a permutation");
     Case {
         p,
         table,
@@ -86,7 +88,7 @@ fn case(n: usize, shuffle: bool) -> Case {
 struct Passes<'a> {
     c: &'a Case,
     springs: &'a mut [Vector3<f64>],
-    out: &'a SlotWriter,
+    out: PairSlots<'a>,
     reps: usize,
 }
 
@@ -95,19 +97,18 @@ impl Body for Passes<'_> {
     type Out = f64;
     fn run<I: Isa>(self, isa: I) -> f64 {
         let c = self.c;
-        let params = Uniform(c.table.get(0, 0));
+        let params = Uniform(*c.table.get(0, 0));
         let group = PairGroup {
             p: &c.p,
             pairs: &c.pairs,
             statics: &c.statics,
-            slot_of: &c.slot_of,
             dt: DT,
         };
         let cands: Vec<u32> = (0..c.pairs.len() as u32).collect();
-        let mut sum = 0.0;
+        let (mut sum, mut out) = (0.0, self.out);
         for _ in 0..self.reps {
             let placed = |_, touching| sum += f64::from(u8::from(touching));
-            isa.pair_laws(&group, params, self.springs, &cands, self.out, placed);
+            isa.pair_laws(&group, params, self.springs, &cands, &mut out, placed);
         }
         sum
     }
@@ -139,12 +140,12 @@ fn main() {
         for &kernel in &kernels {
             let mut springs = vec![Vector3::zeros(); n];
             let mut slots = vec![PairSlot::default(); 2 * n];
-            let out = SlotWriter::new(&mut slots);
+            let out = PairSlots::new(&mut slots, &c.slot_of);
             let t0 = Instant::now();
             let body = Passes {
                 c: &c,
                 springs: &mut springs,
-                out: &out,
+                out,
                 reps,
             };
             let sum = dispatch(kernel, body);

@@ -11,7 +11,6 @@ pub mod pair;
 pub mod particles;
 pub mod simd;
 pub mod stage;
-pub mod team;
 pub mod timestep;
 pub mod walls;
 pub mod world;

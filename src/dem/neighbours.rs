@@ -9,7 +9,8 @@
 use nalgebra::Vector3;
 
 use super::particles::Particles;
-use super::team::{Parts, Team};
+use super::simd::shared::{Chunks, Each, SlotOrder};
+use super::simd::team::Team;
 use super::walls::Wall;
 
 /// Constants of one candidate pair: they depend only on the two particles.
@@ -51,8 +52,8 @@ pub struct Neighbours {
     /// gather-ordered slot array, in pair order.
     pub gather_start: Vec<u32>,
     /// For pair k, the slots its contributions to i and to j go to: a permutation of
-    /// 0..2 * pairs, so every slot is written by exactly one pair.
-    pub slot_of: Vec<[u32; 2]>,
+    /// 0..2 * pairs (by construction), so every slot is written by exactly one pair.
+    pub slot_of: SlotOrder,
     /// The pair stage's evaluation lists. The pairs of one chunk of the stage (a contiguous
     /// range `lo..hi` of `pairs`, see `stage::pairs::pair_forces`) are listed, by their index in
     /// the chunk, in `eval_order[lo..hi]`: first the `near_len[c]` pairs that touched at the
@@ -66,6 +67,9 @@ pub struct Neighbours {
     pub eval_next: Vec<u32>,
     /// Per chunk of the pair stage, the length of its first list; empty after a build.
     pub near_len: Vec<u32>,
+    /// The pair stage's chunk c covers pairs `chunk_pairs[c]..chunk_pairs[c + 1]`: set by the
+    /// stage with fresh lists, emptied by a build like `near_len`.
+    pub(crate) chunk_pairs: Vec<usize>,
     /// The one material every particle has, if they share one (found at the build, like the
     /// pair constants: materials do not change between builds).
     pub single_material: Option<u16>,
@@ -223,10 +227,8 @@ impl Neighbours {
                 self.task_pairs.resize_with(tasks, Vec::new);
             }
             let (cell_start, order, skin) = (&self.cell_start, &self.order, self.skin);
-            let task_pairs = Parts::new(&mut self.task_pairs[..tasks]);
-            team.for_each(tasks, &|t| {
-                // SAFETY: task t alone takes list t.
-                let out = &mut unsafe { task_pairs.range(t, 1) }[0];
+            let task_pairs = Each::new(&mut self.task_pairs[..tasks]);
+            team.for_each_mut(tasks, task_pairs, |t, out| {
                 out.clear();
                 for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {
                     let [cx, cy, cz] = coord(&pos[i]);
@@ -277,37 +279,19 @@ impl Neighbours {
         self.eval_next.clear();
         self.eval_next.resize(m, 0);
         self.near_len.clear();
+        self.chunk_pairs.clear();
         self.statics.clear();
         self.statics.resize(m, PairStatic::default());
-        let (pairs, statics) = (&self.pairs, Parts::new(&mut self.statics));
-        team.for_each(m.div_ceil(STATICS_BLOCK), &|c| {
+        let (pairs, statics) = (&self.pairs, Chunks::new(&mut self.statics, STATICS_BLOCK));
+        team.for_each_mut(m.div_ceil(STATICS_BLOCK), statics, |c, out| {
             let lo = c * STATICS_BLOCK;
-            // SAFETY: chunk c alone takes pairs lo..lo + STATICS_BLOCK.
-            let out = unsafe { statics.range(lo, STATICS_BLOCK) };
             for (s, &[i, j]) in out.iter_mut().zip(&pairs[lo..]) {
                 *s = PairStatic::new(particles, i as usize, j as usize);
             }
         });
         // Gather index: each particle's pairs in pair order.
-        self.gather_start.clear();
-        self.gather_start.resize(n + 1, 0);
-        for &[i, j] in &self.pairs {
-            self.gather_start[i as usize + 1] += 1;
-            self.gather_start[j as usize + 1] += 1;
-        }
-        for p in 0..n {
-            self.gather_start[p + 1] += self.gather_start[p];
-        }
-        self.slot_of.clear();
-        self.slot_of.resize(self.pairs.len(), [0, 0]);
-        self.row.clear();
-        self.row.extend_from_slice(&self.gather_start[..n]);
-        for (k, &[i, j]) in self.pairs.iter().enumerate() {
-            let (i, j) = (i as usize, j as usize);
-            self.slot_of[k] = [self.row[i], self.row[j]];
-            self.row[i] += 1;
-            self.row[j] += 1;
-        }
+        self.slot_of
+            .gather(&self.pairs, n, &mut self.gather_start, &mut self.row);
     }
 
     fn build_walls(&mut self, team: &Team, particles: &Particles, walls: &[Wall]) {
@@ -319,10 +303,8 @@ impl Neighbours {
             self.task_walls.resize_with(tasks, Default::default);
         }
         let skin = self.skin;
-        let task_walls = Parts::new(&mut self.task_walls[..tasks]);
-        team.for_each(tasks, &|t| {
-            // SAFETY: task t alone takes lists t.
-            let (list, counts) = &mut unsafe { task_walls.range(t, 1) }[0];
+        let task_walls = Each::new(&mut self.task_walls[..tasks]);
+        team.for_each_mut(tasks, task_walls, |t, (list, counts)| {
             list.clear();
             counts.clear();
             for i in t * BUILD_BLOCK..((t + 1) * BUILD_BLOCK).min(n) {

@@ -1,6 +1,6 @@
 //! What the pair law reads and writes, shared by the kernels (`simd`) and the stages
-//! (`stage`): a pair side's slot and the writer of the slot array, where the pair parameters
-//! come from, and the checked indices of a group of pairs.
+//! (`stage`): a pair side's slot (written through `simd::shared::PairSlots`), where the pair
+//! parameters come from, and the checked indices of a group of pairs.
 
 use nalgebra::Vector3;
 
@@ -15,36 +15,6 @@ pub struct PairSlot {
     pub force: Vector3<f64>,
     /// Torque on the particle, N m.
     pub torque: Vector3<f64>,
-}
-
-/// The gather-ordered slot array shared by the pair stage's chunks for writing.
-pub struct SlotWriter(*mut PairSlot, usize);
-
-// SAFETY: chunks write disjoint slots only (`Neighbours::slot_of` is a permutation), and
-// nothing reads the array until the whole stage has finished.
-unsafe impl Sync for SlotWriter {}
-
-impl SlotWriter {
-    /// A writer of `slots`, which nothing else touches while it lives.
-    pub fn new(slots: &mut [PairSlot]) -> SlotWriter {
-        SlotWriter(slots.as_mut_ptr(), slots.len())
-    }
-
-    /// The slot `index`, checked in bounds, for one pair side to write.
-    #[inline(always)]
-    pub fn at(&self, index: u32) -> *mut PairSlot {
-        let index = index as usize;
-        assert!(index < self.1, "slot index out of range");
-        // SAFETY: in bounds (checked).
-        unsafe { self.0.add(index) }
-    }
-
-    /// Writes slot `index` (each index is written by exactly one pair side).
-    #[inline(always)]
-    pub fn write(&self, index: u32, slot: PairSlot) {
-        // SAFETY: a valid slot (`at`), written by this pair side alone.
-        unsafe { self.at(index).write(slot) }
-    }
 }
 
 /// Where a contact's pair parameters come from.
@@ -62,14 +32,18 @@ impl ParamSource for &PairTable {
 }
 
 /// The same for every pair: all particles are of one material (the usual drum). The kernel
-/// then loads each coefficient once for all lanes instead of once per lane.
+/// then loads each coefficient once for all lanes instead of once per lane. Held by value, not
+/// by reference: a copy in the kernel's own frame cannot alias the springs and slots it
+/// writes, so the compiler loads the coefficients once per chunk, not once per group of pairs
+/// (callgrind: 24 instructions per group of four more through a reference, issue 27's
+/// regression, `bench/HISTORY.md` 2026-12-23).
 #[derive(Clone, Copy)]
-pub struct Uniform<'a>(pub &'a PairParams);
+pub struct Uniform(pub PairParams);
 
-impl ParamSource for Uniform<'_> {
+impl ParamSource for Uniform {
     #[inline(always)]
     fn get(&self, _: &Particles, _: usize, _: usize) -> &PairParams {
-        self.0
+        &self.0
     }
 }
 
@@ -83,9 +57,9 @@ pub fn single_material(p: &Particles) -> Option<u16> {
 
 /// The source for particles whose shared material is `single` (`single_material`): `Uniform`
 /// when there is one, else the table.
-pub fn param_source(single: Option<u16>, table: &PairTable) -> Result<Uniform<'_>, &PairTable> {
+pub fn param_source(single: Option<u16>, table: &PairTable) -> Result<Uniform, &PairTable> {
     match single {
-        Some(m) => Ok(Uniform(table.get(m as usize, m as usize))),
+        Some(m) => Ok(Uniform(*table.get(m as usize, m as usize))),
         None => Err(table),
     }
 }

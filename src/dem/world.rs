@@ -11,9 +11,9 @@ use super::neighbours::Neighbours;
 use super::pair::PairSlot;
 use super::particles::Particles;
 use super::simd::Kernel;
+use super::simd::team::{Team, WorkClock};
 use super::stage::gather::{self, GatherInput, WallHistory};
 use super::stage::{GATHER_CHUNK, integrate, pairs};
-use super::team::{Team, WorkClock};
 use super::walls::Wall;
 
 /// Errors of building or stepping a world.

@@ -17,9 +17,10 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 use nalgebra::Vector3;
 
 use super::portable::load_group;
+use super::shared::PairSlots;
 use super::{Body, Isa, LANES, PairGroup, Real, V3, WallLanes};
 use crate::dem::contact::pair;
-use crate::dem::pair::{PairSlot, ParamSource, SlotWriter};
+use crate::dem::pair::{PairSlot, ParamSource};
 
 const _: () = assert!(LANES == 4, "a register holds four lanes");
 const _: () = assert!(std::mem::size_of::<Vector3<f64>>() == 24);
@@ -237,12 +238,12 @@ impl Slots {
         }
     }
 
-    /// Writes lane `l` to slot `index` of `out`.
+    /// Writes lane `l` to `to`.
     #[inline(always)]
-    fn store(&self, l: usize, out: &SlotWriter, index: u32) {
-        let to = out.at(index).cast::<f64>();
-        // SAFETY: `at` gives a valid slot (six f64: PairSlot is repr(C), force then torque),
-        // written by this pair side alone. AVX2: see above.
+    fn store(&self, l: usize, to: &mut PairSlot) {
+        let to = (to as *mut PairSlot).cast::<f64>();
+        // SAFETY: `to` is one PairSlot, six f64 (repr(C), force then torque). AVX2: see
+        // above.
         unsafe {
             _mm256_storeu_pd(to, self.head[l]);
             _mm_storeu_pd(to.add(4), half(self.tail, l));
@@ -291,11 +292,13 @@ impl Isa for Avx2 {
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
         cands: &[u32],
-        out: &SlotWriter,
+        out: &mut PairSlots,
         mut placed: impl FnMut(usize, bool),
     ) -> f64 {
         let m = group.pairs.len();
-        let (springs, slot_of) = (&mut springs[..m], &group.slot_of[..m]);
+        let springs = &mut springs[..m];
+        // Every pair index is below m (`load_group` checks): no further check for its slots.
+        assert!(out.len() >= m, "a slot for every pair");
         // SAFETY: see above.
         let mut deepest = D(unsafe { _mm256_setzero_pd() });
         for g in cands.chunks(LANES) {
@@ -320,9 +323,9 @@ impl Isa for Avx2 {
                     _mm_storeu_pd(to, half(spring_xy, l));
                     *to.add(2) = r.spring.z.lane(l);
                 }
-                let [a, b] = slot_of[k];
-                side_i.store(l, out, a);
-                side_j.store(l, out, b);
+                let [a, b] = out.sides(k);
+                side_i.store(l, a);
+                side_j.store(l, b);
                 placed(k, touching & (1 << l) != 0);
             }
             // `maxpd` returns its second operand where either is NaN: a NaN overlap is

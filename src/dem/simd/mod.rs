@@ -1,5 +1,17 @@
-//! The lane types the contact law is written over, the kernels built from them, and the choice
-//! between them. All of the engine's CPU-feature `unsafe` lives in this module.
+//! The lane types the contact law is written over, the kernels built from them, the choice
+//! between them, and the engine's threads. All of the engine's `unsafe` lives in this module,
+//! each block with its SAFETY proof:
+//!
+//! - `avx2`: the AVX2 intrinsics, which run only where the CPU has AVX2: a value of its lane
+//!   type or its kernel token exists only inside `avx2::run`, which [`dispatch`] enters after
+//!   checking the CPU;
+//! - [`team`]: the thread team's handoff of a stage to its helpers (a pointer to the leader's
+//!   stage, valid while a helper may look at it);
+//! - [`shared`]: the writes of a stage's chunks into shared arrays, each into a part of its
+//!   own, disjoint by construction ([`shared::Split`]), and the pair stage's slot order (a
+//!   permutation by construction) and list placer.
+//!
+//! Everything outside this module (the stages, the neighbour lists) uses their safe APIs.
 //!
 //! The law (`contact::law`) is generic over [`Real`], as rapier writes its solver over
 //! `SimdReal`: `f64` is one contact (the reference the verification suite runs), [`F64x4`]
@@ -15,12 +27,15 @@
 use nalgebra::Vector3;
 
 use super::neighbours::PairStatic;
-use super::pair::{PairSlot, ParamSource, SlotWriter};
+use super::pair::{PairSlot, ParamSource};
 use super::particles::Particles;
+use shared::PairSlots;
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
 pub mod portable;
+pub mod shared;
+pub mod team;
 
 pub use super::lanes::{Real, V3};
 pub use portable::{F64x4, LANES};
@@ -90,17 +105,17 @@ pub fn pair_law_name() -> &'static str {
 /// and (x86-64) `avx2::Avx2`, whose values exist only where they may run.
 pub trait Isa: Copy {
     /// The law over the candidate pairs `cands` (indices into `group.pairs`), `LANES` at a
-    /// time (a short group's lanes repeat its last pair): writes each pair's two slots at
-    /// `group.slot_of` into `out` and its spring (zeros for a pair that turns out apart), and
-    /// calls `placed(k, touching)` for each in order. Returns the deepest overlap of a
-    /// touching pair, m (0 when none).
+    /// time (a short group's lanes repeat its last pair): writes each pair's two slots into
+    /// `out` (pair k of the group is pair k of `out`) and its spring (zeros for a pair that
+    /// turns out apart), and calls `placed(k, touching)` for each in order. Returns the
+    /// deepest overlap of a touching pair, m (0 when none).
     fn pair_laws(
         self,
         group: &PairGroup,
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
         cands: &[u32],
-        out: &SlotWriter,
+        out: &mut PairSlots,
         placed: impl FnMut(usize, bool),
     ) -> f64;
 
@@ -120,8 +135,6 @@ pub struct PairGroup<'a> {
     pub pairs: &'a [[u32; 2]],
     /// Their effective radius, mass and inertia.
     pub statics: &'a [PairStatic],
-    /// Their two slot indices, sides i and j.
-    pub slot_of: &'a [[u32; 2]],
     /// Time step, s.
     pub dt: f64,
 }
@@ -339,6 +352,7 @@ mod tests {
     use crate::dem::material::{PairParams, PairTable, RollingUnit};
     use crate::dem::pair::{Uniform, pair_overlap};
     use crate::dem::simd::portable::tests::{centred, one_contact, table, uniform};
+    use crate::dem::simd::shared::SlotOrder;
     use rand_xoshiro::Xoshiro256PlusPlus;
     use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 
@@ -357,21 +371,21 @@ mod tests {
         params: P,
         springs: &'a mut [Vector3<f64>],
         cands: &'a [u32],
-        out: &'a SlotWriter,
+        out: PairSlots<'a>,
         calls: &'a mut Vec<(usize, bool)>,
     }
 
     impl<P: ParamSource> Body for Laws<'_, P> {
         type Out = f64;
         fn run<I: Isa>(self, isa: I) -> f64 {
-            let calls = self.calls;
+            let (calls, mut out) = (self.calls, self.out);
             let placed = |k, t| calls.push((k, t));
             isa.pair_laws(
                 &self.group,
                 self.params,
                 self.springs,
                 self.cands,
-                self.out,
+                &mut out,
                 placed,
             )
         }
@@ -386,29 +400,28 @@ mod tests {
         uniform_params: bool,
         pairs: &[[u32; 2]],
         statics: &[PairStatic],
-        slot_of: &[[u32; 2]],
+        slot_of: &SlotOrder,
         springs: &[Vector3<f64>],
         cands: &[u32],
     ) -> Written {
         let mut springs = springs.to_vec();
         let mut slots = vec![PairSlot::default(); 2 * pairs.len()];
-        let out = SlotWriter::new(&mut slots);
+        let out = PairSlots::new(&mut slots, slot_of);
         let mut calls = Vec::new();
         let group = PairGroup {
             p,
             pairs,
             statics,
-            slot_of,
             dt: 2e-5,
         };
         let deepest = if uniform_params {
-            let params = Uniform(tab.get(0, 0));
+            let params = Uniform(*tab.get(0, 0));
             let body = Laws {
                 group,
                 params,
                 springs: &mut springs,
                 cands,
-                out: &out,
+                out,
                 calls: &mut calls,
             };
             dispatch(kernel, body)
@@ -418,7 +431,7 @@ mod tests {
                 params: tab,
                 springs: &mut springs,
                 cands,
-                out: &out,
+                out,
                 calls: &mut calls,
             };
             dispatch(kernel, body)
@@ -492,9 +505,10 @@ mod tests {
                         _ => centred(&mut rng) * 1e-5,
                     })
                     .collect();
-                let slot_of: Vec<[u32; 2]> = (0..pairs.len() as u32)
+                let slot_of = (0..pairs.len() as u32)
                     .map(|k| [2 * k + 1, 2 * k])
                     .collect();
+                let slot_of = SlotOrder::checked(slot_of).expect("a permutation");
                 // A random run of distinct candidates (1 to 3 groups, the last one short or full).
                 let count = 1 + round % (3 * LANES);
                 let mut cands: Vec<u32> = Vec::new();

@@ -7,10 +7,11 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use nalgebra::Vector3;
 
+use super::shared::PairSlots;
 use super::{Isa, PairGroup, Real, WallLanes};
 use crate::dem::contact::{PairRefs, pair};
 use crate::dem::neighbours::PairStatic;
-use crate::dem::pair::{PairSlot, ParamSource, SlotWriter, checked_group};
+use crate::dem::pair::{PairSlot, ParamSource, checked_group};
 use crate::dem::particles::Particles;
 
 /// Contacts per kernel call.
@@ -191,10 +192,9 @@ impl Isa for Portable {
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
         cands: &[u32],
-        out: &SlotWriter,
+        out: &mut PairSlots,
         mut placed: impl FnMut(usize, bool),
     ) -> f64 {
-        let slot_of = &group.slot_of[..group.pairs.len()];
         let mut deepest = 0.0_f64;
         for g in cands.chunks(LANES) {
             let ks: [usize; LANES] = std::array::from_fn(|l| g[l.min(g.len() - 1)] as usize);
@@ -211,8 +211,7 @@ impl Isa for Portable {
                     // An apart pair's slots are zero and its overlap negative.
                     placed(k, touching);
                     deepest = if overlap > deepest { overlap } else { deepest };
-                    out.write(slot_of[k][0], a);
-                    out.write(slot_of[k][1], b);
+                    out.write(k, a, b);
                 },
             );
         }

@@ -15,8 +15,9 @@ use crate::dem::material::PairTable;
 use crate::dem::neighbours::Neighbours;
 use crate::dem::pair::{PairSlot, pair_overlap_ratio};
 use crate::dem::particles::Particles;
+use crate::dem::simd::shared::Chunks;
+use crate::dem::simd::team::{MaxF64, Team};
 use crate::dem::simd::{self, Body, Isa, Kernel, WallLanes, wall_row};
-use crate::dem::team::{MaxF64, Parts, Team};
 use crate::dem::walls::{MAX_WALL_CONTACTS, Wall, WallHit};
 
 fn pair_overlap_ratios(p: &Particles, nb: &Neighbours) -> Vec<f64> {
@@ -531,46 +532,47 @@ pub fn gather_walls_kick(
         material,
     };
     let n = velocity.len();
-    let (vel, omg, frc, trq, hist, pos) = (
-        Parts::new(&mut velocity[..n]),
-        Parts::new(&mut angular_velocity[..n]),
-        Parts::new(&mut force[..n]),
-        Parts::new(&mut torque[..n]),
-        Parts::new(&mut history[..n]),
-        Parts::new(&mut position[..n]),
+    let parts = (
+        Chunks::new(&mut velocity[..n], ch),
+        Chunks::new(&mut angular_velocity[..n], ch),
+        Chunks::new(&mut force[..n], ch),
+        Chunks::new(&mut torque[..n], ch),
+        Chunks::new(&mut history[..n], ch),
+        Chunks::new(&mut position[..n], ch),
     );
     let fault = Mutex::new(None);
     let moved = MaxF64::new();
-    team.for_each(n.div_ceil(ch), &|c| {
-        let lo = c * ch;
-        // SAFETY: chunk c alone takes particles lo..lo + ch of these arrays.
-        let share = unsafe {
-            GatherShare {
-                vel: vel.range(lo, ch),
-                omg: omg.range(lo, ch),
-                frc: frc.range(lo, ch),
-                trq: trq.range(lo, ch),
-                hist: hist.range(lo, ch),
-                position: pos.range(lo, ch),
-            }
-        };
-        // The thread's batch taken outside the dispatch: a closure inside it would be compiled
-        // without the kernel's instruction set.
-        let (f, m) = WALL_LANES.with_borrow_mut(|batch| {
-            let pass = GatherPass {
-                shared: &shared,
-                lo,
-                share,
-                batch,
+    team.for_each_mut(
+        n.div_ceil(ch),
+        parts,
+        |c, (vel, omg, frc, trq, hist, position)| {
+            let lo = c * ch;
+            let share = GatherShare {
+                vel,
+                omg,
+                frc,
+                trq,
+                hist,
+                position,
             };
-            simd::dispatch(inp.kernel, pass)
-        });
-        moved.put(m);
-        if f.is_some() {
-            let mut first_fault = fault.lock().unwrap_or_else(|e| e.into_inner());
-            *first_fault = first(first_fault.take(), f);
-        }
-    });
+            // The thread's batch taken outside the dispatch: a closure inside it would be compiled
+            // without the kernel's instruction set.
+            let (f, m) = WALL_LANES.with_borrow_mut(|batch| {
+                let pass = GatherPass {
+                    shared: &shared,
+                    lo,
+                    share,
+                    batch,
+                };
+                simd::dispatch(inp.kernel, pass)
+            });
+            moved.put(m);
+            if f.is_some() {
+                let mut first_fault = fault.lock().unwrap_or_else(|e| e.into_inner());
+                *first_fault = first(first_fault.take(), f);
+            }
+        },
+    );
     let fault = fault.into_inner().unwrap_or_else(|e| e.into_inner());
     (fault, moved.get().sqrt())
 }

@@ -6,7 +6,8 @@ use nalgebra::Vector3;
 
 use super::{GATHER_CHUNK, part};
 use crate::dem::particles::Particles;
-use crate::dem::team::{MaxF64, Parts, Team};
+use crate::dem::simd::shared::Chunks;
+use crate::dem::simd::team::{MaxF64, Team};
 
 /// Opening half kick and drift of velocity Verlet; returns the largest displacement (m) from
 /// `reference` (the positions at the last neighbour build).
@@ -24,17 +25,15 @@ pub fn kick_drift(p: &mut Particles, reference: &[Vector3<f64>], dt: f64, team: 
     } = p;
     let (force, torque, inv_mass, inv_inertia) = (&*force, &*torque, &*inv_mass, &*inv_inertia);
     let n = position.len();
-    let (pos, vel, omg) = (
-        Parts::new(&mut position[..n]),
-        Parts::new(&mut velocity[..n]),
-        Parts::new(&mut angular_velocity[..n]),
+    let ch = GATHER_CHUNK;
+    let parts = (
+        Chunks::new(&mut position[..n], ch),
+        Chunks::new(&mut velocity[..n], ch),
+        Chunks::new(&mut angular_velocity[..n], ch),
     );
     let worst = MaxF64::new();
-    let ch = GATHER_CHUNK;
-    team.for_each(n.div_ceil(ch), &|c| {
+    team.for_each_mut(n.div_ceil(ch), parts, |c, (pos, vel, omg)| {
         let lo = c * ch;
-        // SAFETY: chunk c alone takes particles lo..lo + ch of these arrays.
-        let (pos, vel, omg) = unsafe { (pos.range(lo, ch), vel.range(lo, ch), omg.range(lo, ch)) };
         let len = pos.len();
         let (vel, omg) = (&mut vel[..len], &mut omg[..len]);
         let (force, torque, inv_mass, inv_inertia, reference) = (

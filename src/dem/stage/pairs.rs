@@ -9,10 +9,11 @@ use nalgebra::Vector3;
 use super::GATHER_CHUNK;
 use crate::dem::material::PairTable;
 use crate::dem::neighbours::Neighbours;
-use crate::dem::pair::{PairSlot, ParamSource, SlotWriter, param_source};
+use crate::dem::pair::{PairSlot, ParamSource, param_source};
 use crate::dem::particles::Particles;
+use crate::dem::simd::shared::{ChunksAt, Each, PairSlots, Placer, SlotsAt};
+use crate::dem::simd::team::{MaxF64, Team};
 use crate::dem::simd::{self, Body, Isa, Kernel, PairGroup};
-use crate::dem::team::{MaxF64, Parts, Team};
 
 /// Every candidate pair's contact, independently; each pair writes its two sides into the
 /// slots its particles read in the gather stage. Returns the deepest overlap of a touching
@@ -28,47 +29,40 @@ pub fn pair_forces(
     team: &Team,
 ) -> f64 {
     slots.resize(2 * nb.pairs.len(), PairSlot::default());
-    let out = SlotWriter::new(slots);
     let params = param_source(nb.single_material, table);
     let m = nb.pairs.len();
     let chunks = p.len().div_ceil(GATHER_CHUNK);
-    if nb.near_len.len() != chunks {
-        // Fresh lists: every pair of a chunk in its first list.
+    let pairs = &nb.pairs[..];
+    if nb.near_len.len() != chunks || nb.chunk_pairs.len() != chunks + 1 {
+        // Fresh lists (after a build): every pair of a chunk in its first list. Chunk c: the
+        // pairs (i, j) of the particles i of gather chunk c, so that a thread of a team
+        // computes the pairs of the particles it gathers (the pairs are sorted by i).
         nb.near_len.clear();
         nb.near_len.resize(chunks, u32::MAX);
+        nb.chunk_pairs.clear();
+        nb.chunk_pairs.extend((0..=chunks).map(|c| {
+            let first = c * GATHER_CHUNK;
+            pairs.partition_point(|&[a, _]| (a as usize) < first)
+        }));
     }
-    let (pairs, statics, slot_of) = (&nb.pairs[..], &nb.statics[..m], &nb.slot_of[..m]);
-    let springs = Parts::new(&mut nb.springs[..m]);
-    let old_order = Parts::new(&mut nb.eval_order[..m]);
-    let new_order = Parts::new(&mut nb.eval_next[..m]);
-    let near_len = Parts::new(&mut nb.near_len[..chunks]);
+    let (statics, bounds) = (&nb.statics[..m], &nb.chunk_pairs[..]);
+    let parts = (
+        ChunksAt::new(&mut nb.springs[..m], bounds),
+        ChunksAt::new(&mut nb.eval_order[..m], bounds),
+        ChunksAt::new(&mut nb.eval_next[..m], bounds),
+        Each::new(&mut nb.near_len[..chunks]),
+        SlotsAt::new(slots, &nb.slot_of, bounds),
+    );
     let deepest = MaxF64::new();
-    // Chunk c: the pairs (i, j) of the particles i of gather chunk c, so that a thread of a
-    // team computes the pairs of the particles it gathers (the pairs are sorted by i).
-    let first_pair = |i: usize| pairs.partition_point(|&[a, _]| (a as usize) < i);
-    team.for_each(chunks, &|c| {
-        let (lo, hi) = (
-            first_pair(c * GATHER_CHUNK),
-            first_pair((c + 1) * GATHER_CHUNK),
-        );
+    team.for_each_mut(chunks, parts, |c, (springs, old, next, near, out)| {
+        let (lo, hi) = (bounds[c], bounds[c + 1]);
         let chunk = PairChunk {
             group: PairGroup {
                 p,
                 pairs: &pairs[lo..hi],
                 statics: &statics[lo..hi],
-                slot_of: &slot_of[lo..hi],
                 dt,
             },
-            out: &out,
-        };
-        // SAFETY: chunk c alone takes items lo..hi of these arrays, and item c of `near_len`.
-        let (springs, old, next, near) = unsafe {
-            (
-                springs.range(lo, hi - lo),
-                old_order.range(lo, hi - lo),
-                new_order.range(lo, hi - lo),
-                &mut near_len.range(c, 1)[0],
-            )
         };
         if *near == u32::MAX {
             // Fresh lists (after a build): every pair of the chunk in the first list.
@@ -82,8 +76,8 @@ pub fn pair_forces(
             new: next,
         };
         let (d, n) = match params {
-            Ok(uniform) => chunk.dispatch(kernel, uniform, springs, lists),
-            Err(table) => chunk.dispatch(kernel, table, springs, lists),
+            Ok(uniform) => chunk.dispatch(kernel, uniform, springs, out, lists),
+            Err(table) => chunk.dispatch(kernel, table, springs, out, lists),
         };
         *near = n as u32;
         deepest.put(d);
@@ -95,14 +89,14 @@ pub fn pair_forces(
 /// One chunk of the candidate pairs.
 struct PairChunk<'a> {
     group: PairGroup<'a>,
-    out: &'a SlotWriter,
 }
 
-/// A chunk's pass with its parameters, springs and lists, for `simd::dispatch`.
+/// A chunk's pass with its parameters, springs, slots and lists, for `simd::dispatch`.
 struct PairPass<'a, 'b, P> {
     chunk: &'b PairChunk<'a>,
     params: P,
     springs: &'b mut [Vector3<f64>],
+    out: PairSlots<'b>,
     lists: Lists<'b>,
 }
 
@@ -110,7 +104,8 @@ impl<P: ParamSource> Body for PairPass<'_, '_, P> {
     type Out = (f64, usize);
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) -> (f64, usize) {
-        self.chunk.run(isa, self.params, self.springs, self.lists)
+        self.chunk
+            .run(isa, self.params, self.springs, self.out, self.lists)
     }
 }
 /// One chunk's evaluation lists (see `Neighbours::eval_order`): the last pass's, whose first
@@ -121,40 +116,6 @@ struct Lists<'a> {
     new: &'a mut [u32],
 }
 
-/// Where a pass puts each pair of a chunk in its new lists: touching pairs from the front,
-/// apart ones from the back.
-struct Placer<'a> {
-    new: &'a mut [u32],
-    front: usize,
-    back: usize,
-}
-
-impl Placer<'_> {
-    /// Whether `n` more pairs can be put (callers check a run of puts at once).
-    #[inline(always)]
-    fn has_room(&self, n: usize) -> bool {
-        self.back - self.front >= n
-    }
-
-    /// Puts `pair` without branching: it is written both at the front and at the back of
-    /// the places still free (`front..back`), and only its own end moves past it.
-    ///
-    /// # Safety
-    /// A place is free (`front < back`): the caller checked `has_room` for this put.
-    #[inline(always)]
-    unsafe fn put(&mut self, pair: u32, touching: bool) {
-        debug_assert!(self.front < self.back, "a pair put twice");
-        // SAFETY: front < back <= new.len() (the caller's promise; back starts at the
-        // length and only falls).
-        unsafe {
-            *self.new.get_unchecked_mut(self.front) = pair;
-            *self.new.get_unchecked_mut(self.back - 1) = pair;
-        }
-        self.front += touching as usize;
-        self.back -= !touching as usize;
-    }
-}
-
 impl PairChunk<'_> {
     /// The chunk's pass with the kernel `kernel` names.
     fn dispatch(
@@ -162,6 +123,7 @@ impl PairChunk<'_> {
         kernel: Kernel,
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
+        out: PairSlots,
         lists: Lists,
     ) -> (f64, usize) {
         simd::dispatch(
@@ -170,6 +132,7 @@ impl PairChunk<'_> {
                 chunk: self,
                 params,
                 springs,
+                out,
                 lists,
             },
         )
@@ -190,6 +153,7 @@ impl PairChunk<'_> {
         isa: I,
         params: impl ParamSource,
         springs: &mut [Vector3<f64>],
+        mut out: PairSlots,
         lists: Lists,
     ) -> (f64, usize) {
         let p = self.group.p;
@@ -199,11 +163,7 @@ impl PairChunk<'_> {
         assert!(old.len() == m && new.len() == m && near <= m);
         let n = p.len();
         let (position, radius) = (&p.position[..n], &p.radius[..n]);
-        let mut place = Placer {
-            new,
-            front: 0,
-            back: m,
-        };
+        let mut place = Placer::new(new);
         // The pairs apart at the last step, a block at a time: those that now touch join
         // the candidates for the law, in place (`old[..cands]`, never past what was read).
         let mut cands = near;
@@ -223,34 +183,26 @@ impl PairChunk<'_> {
                 &mut touching,
                 &mut apart,
             );
-            assert!(place.has_room(na), "a pair put twice");
-            for &b in &apart[..na] {
-                // SAFETY: room for all `na` (checked just above).
-                unsafe { place.put(block[b as usize], false) };
-            }
+            place.put_apart(&block, &apart[..na]);
             for &b in &touching[..nt] {
                 old[cands] = block[b as usize];
                 cands += 1;
             }
         }
         // The law over the pairs that touched at the last step and those that touch now
-        // (a short group's last lanes repeat its last pair). Each candidate is put once:
-        // room for all of them, checked once.
-        assert!(place.has_room(cands), "a pair put twice");
-        let placed = |k: usize, touching: bool| {
-            // SAFETY: room for every candidate (checked above), each put once.
-            unsafe { place.put(k as u32, touching) }
-        };
+        // (a short group's last lanes repeat its last pair); each candidate is put once, as
+        // the law finds it touching or apart.
+        let placed = |k: usize, touching: bool| place.put(k as u32, touching);
         let deepest = isa.pair_laws(
             &self.group,
             params,
             springs,
             &old[..cands],
-            self.out,
+            &mut out,
             placed,
         );
-        debug_assert_eq!(place.front, place.back, "every pair placed once");
-        (deepest, place.front)
+        debug_assert_eq!(place.room(), 0, "every pair placed once");
+        (deepest, place.touching())
     }
 }
 
@@ -388,19 +340,17 @@ mod tests {
         springs: &mut [Vector3<f64>],
         eval: &mut Eval,
     ) -> (Vec<u64>, usize) {
-        let out = SlotWriter::new(slots);
+        let out = PairSlots::new(slots, &nb.slot_of);
         let chunk = PairChunk {
             group: PairGroup {
                 p,
                 pairs: &nb.pairs,
                 statics: &nb.statics,
-                slot_of: &nb.slot_of,
                 dt: 2e-5,
             },
-            out: &out,
         };
         let build = build.into();
-        let uniform = Uniform(table.get(0, 0));
+        let uniform = Uniform(*table.get(0, 0));
         let lists = Lists {
             old: &mut eval.order,
             near: eval.near,
@@ -412,9 +362,9 @@ mod tests {
             Kernel::Portable
         };
         let (worst, touching) = if build.uniform {
-            chunk.dispatch(kernel, uniform, springs, lists)
+            chunk.dispatch(kernel, uniform, springs, out, lists)
         } else {
-            chunk.dispatch(kernel, table, springs, lists)
+            chunk.dispatch(kernel, table, springs, out, lists)
         };
         std::mem::swap(&mut eval.order, &mut eval.next);
         eval.near = touching;

@@ -22,6 +22,8 @@ use std::ptr;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
+use super::shared::Split;
+
 /// Spins before a waiting thread starts yielding its core (about 50-100 us).
 const SPINS_BEFORE_YIELD: u32 = 1 << 14;
 
@@ -292,6 +294,18 @@ impl<'w> Team<'w> {
         }
     }
 
+    /// Runs `f(c, part c of parts)` for c in `0..n`, as [`Team::for_each`]: each chunk
+    /// writes its own parts of the arrays in `parts` (see `shared`), which nothing else
+    /// reaches while the stage runs (they are moved in).
+    #[inline]
+    pub fn for_each_mut<P: Split>(&self, n: usize, parts: P, f: impl Fn(usize, P::Part) + Sync) {
+        self.for_each(n, &|c| {
+            // SAFETY: `for_each` runs each c once (a chunk that panics is not run again), and
+            // `parts` is this call's own: part c is taken once.
+            f(c, unsafe { parts.part(c) })
+        });
+    }
+
     /// A helper's loop: join every new stage until the leader stops.
     fn help(&self) {
         let me = self.joined.fetch_add(1, Ordering::Relaxed) + 1;
@@ -318,33 +332,6 @@ impl<'w> Team<'w> {
             }
             self.busy.fetch_sub(1, Ordering::SeqCst);
         }
-    }
-}
-
-/// A per-item array shared by a stage's chunks for writing: each chunk takes its own
-/// disjoint range.
-pub struct Parts<T>(*mut T, usize);
-
-// SAFETY: chunks take disjoint ranges only (`Parts::range`'s contract).
-unsafe impl<T: Send> Sync for Parts<T> {}
-
-impl<T> Parts<T> {
-    /// Shares `a` out.
-    pub fn new(a: &mut [T]) -> Parts<T> {
-        Parts(a.as_mut_ptr(), a.len())
-    }
-
-    /// Items `lo..lo + len` (cut to the array's end).
-    ///
-    /// # Safety
-    /// No two live ranges taken from one `Parts` overlap, and the array outlives them.
-    #[inline]
-    #[allow(clippy::mut_from_ref)]
-    pub unsafe fn range(&self, lo: usize, len: usize) -> &mut [T] {
-        assert!(lo <= self.1, "range start past the end");
-        let len = len.min(self.1 - lo);
-        // SAFETY: in bounds (just checked); disjointness is the caller's contract.
-        unsafe { std::slice::from_raw_parts_mut(self.0.add(lo), len) }
     }
 }
 

@@ -35,7 +35,7 @@ impl ParamSource for &PairTable {
 /// then loads each coefficient once for all lanes instead of once per lane. Held by value, not
 /// by reference: a copy in the kernel's own frame cannot alias the springs and slots it
 /// writes, so the compiler loads the coefficients once per chunk, not once per group of pairs
-/// (callgrind: 24 instructions per group of four more through a reference, issue 27's
+/// (through a reference: 15 more instructions per group of four pairs, most of issue 27's
 /// regression, `bench/HISTORY.md` 2026-12-23).
 #[derive(Clone, Copy)]
 pub struct Uniform(pub PairParams);

@@ -1,5 +1,6 @@
 //! Shared plotting plumbing: the embedded font (plotters draws text with ab_glyph and needs one
-//! registered) and PNG output through an RGB buffer saved with `image`.
+//! registered) and PNG output through an RGB buffer encoded with `image` and written
+//! atomically (a kill never leaves a partial plot).
 
 use std::path::Path;
 use std::sync::Once;
@@ -48,8 +49,8 @@ pub enum PlotError {
         /// plotters' message.
         message: String,
     },
-    /// The PNG could not be written.
-    #[error("plot {file}: cannot write: {source}")]
+    /// The PNG could not be encoded.
+    #[error("plot {file}: cannot encode: {source}")]
     Write {
         /// The plot file.
         file: String,
@@ -57,9 +58,13 @@ pub enum PlotError {
         #[source]
         source: image::ImageError,
     },
+    /// The PNG could not be written.
+    #[error(transparent)]
+    Save(#[from] crate::output::safe::WriteError),
 }
 
-/// Draws into a `width` x `height` RGB buffer with `draw` and saves it as PNG at `path`.
+/// Draws into a `width` x `height` RGB buffer with `draw` and saves it as PNG at `path`
+/// (encoded in memory, then written through a temporary and renamed).
 pub fn png<F>(path: &Path, width: u32, height: u32, draw: F) -> Result<(), PlotError>
 where
     F: FnOnce(
@@ -82,8 +87,10 @@ where
         })?;
     }
     let img = image::RgbImage::from_raw(width, height, buf).expect("buffer size");
-    img.save(path)
-        .map_err(|source| PlotError::Write { file, source })
+    let mut png = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut png, image::ImageFormat::Png)
+        .map_err(|source| PlotError::Write { file, source })?;
+    Ok(crate::output::safe::write_atomic(path, png.get_ref())?)
 }
 
 #[cfg(test)]

@@ -1,14 +1,16 @@
 //! The observers of a calibration's evaluations: the JSONL log (`evaluations.jsonl`) and the
 //! progress (a bar on a terminal, a line per evaluation otherwise).
 
-use std::io::Write;
-use std::path::Path;
+use std::io::{Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use indicatif::ProgressBar;
 
 use super::objective::Evaluation;
 use super::search::{Observer, best, budget_used};
+use super::store::Halt;
+use crate::output::safe::{self, WriteError};
 
 /// Prints a line above the progress bar, or on stderr when the bar is hidden (not a terminal).
 pub fn say(pb: &ProgressBar, msg: String) {
@@ -19,24 +21,84 @@ pub fn say(pb: &ProgressBar, msg: String) {
     }
 }
 
-/// Appends every evaluation to a file as a JSON line.
+/// The log of a run's evaluations, `evaluations.jsonl`: written live, each record one write
+/// of a whole line, into a temporary next to it ([`safe::temporary_of`]) that replaces the
+/// file when the run ends ([`JsonLines::finish`], also on an error). A kill leaves the
+/// previous run's log whole (and a temporary the next run sweeps away); the next run logs
+/// again every evaluation it takes from the store. A failed write stops the run ([`Halt`]).
 pub struct JsonLines {
-    file: Mutex<std::fs::File>,
+    path: PathBuf,
+    tmp: PathBuf,
+    /// The open temporary and the bytes of whole lines in it; `None` once finished.
+    file: Mutex<Option<(std::fs::File, u64)>>,
+    halt: Halt,
 }
 
 impl JsonLines {
-    /// Creates (truncates) `path`.
-    pub fn create(path: &Path) -> std::io::Result<Self> {
+    /// Starts the log of `path` (the file itself is replaced when the log finishes); a failed
+    /// write is reported to `halt`.
+    pub fn create(path: &Path, halt: Halt) -> std::io::Result<Self> {
+        let tmp = safe::temporary_of(path);
         Ok(JsonLines {
-            file: Mutex::new(std::fs::File::create(path)?),
+            path: path.to_path_buf(),
+            file: Mutex::new(Some((std::fs::File::create(&tmp)?, 0))),
+            tmp,
+            halt,
+        })
+    }
+
+    /// The log file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Syncs the log and puts it in place of the file (once; later calls do nothing).
+    pub fn finish(&self) -> Result<(), WriteError> {
+        let mut slot = self.file.lock().unwrap_or_else(|p| p.into_inner());
+        let Some((f, len)) = slot.take() else {
+            return Ok(());
+        };
+        let r = f
+            .sync_all()
+            .and_then(|()| std::fs::rename(&self.tmp, &self.path));
+        r.map_err(|source| {
+            let _ = std::fs::remove_file(&self.tmp);
+            WriteError {
+                path: self.path.clone(),
+                bytes: len as usize,
+                source,
+            }
         })
     }
 }
 
-impl Observer for JsonLines {
+impl Drop for JsonLines {
+    fn drop(&mut self) {
+        let _ = self.finish();
+    }
+}
+
+impl Observer for &JsonLines {
     fn evaluated(&self, e: &Evaluation, _log: &[Evaluation]) {
-        let mut f = self.file.lock().expect("log file lock");
-        let _ = writeln!(f, "{}", serde_json::to_string(e).expect("serialisable"));
+        let mut slot = self.file.lock().unwrap_or_else(|p| p.into_inner());
+        let Some((f, len)) = slot.as_mut() else {
+            return;
+        };
+        let mut line = serde_json::to_string(e).expect("serialisable");
+        line.push('\n');
+        match f.write_all(line.as_bytes()) {
+            Ok(()) => *len += line.len() as u64,
+            Err(source) => {
+                // Keep the log whole lines: cut what part of this one got written.
+                let _ = f.set_len(*len);
+                let _ = f.seek(SeekFrom::Start(*len));
+                self.halt.fail(WriteError {
+                    path: self.path.clone(),
+                    bytes: line.len(),
+                    source,
+                });
+            }
+        }
     }
 }
 

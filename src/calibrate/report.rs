@@ -1,6 +1,8 @@
 //! The outputs of a calibration in `results/NAME/`: `calibration.json`, the fitted material
 //! TOML, MAE tables (Markdown + CSV) per operating point and per plot, PNG plots of measured vs
 //! simulated angles over speed and of the objective over evaluations, and the sensitivity note.
+//! Every file is written whole through a temporary and renamed (`output::safe::write_atomic`):
+//! a kill while they are written leaves each the old one or the new one, never a part.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -13,6 +15,7 @@ use super::confirm::Confirmation;
 use super::objective::{Evaluation, Phase};
 use super::space::Space;
 use crate::config::calibration::Calibration;
+use crate::output::safe::{WriteError, write_atomic};
 
 /// The outcome of a calibration (also written as `calibration.json`).
 #[derive(Clone, Debug)]
@@ -87,6 +90,9 @@ pub enum ReportError {
     /// A plot could not be drawn or written.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    /// A file could not be written (atomically: the old one, if any, is kept).
+    #[error(transparent)]
+    Write(#[from] WriteError),
 }
 
 fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
@@ -542,9 +548,23 @@ fn mean_std(x: &[Option<f64>]) -> String {
     format!("{m:.2} ± {sd:.2}")
 }
 
+/// A CSV table in memory, written atomically by [`csv_finish`].
+fn csv_start() -> csv::Writer<Vec<u8>> {
+    csv::Writer::from_writer(Vec::new())
+}
+
+/// Writes the table of `w` to `path` atomically.
+fn csv_finish(w: csv::Writer<Vec<u8>>, path: &Path) -> Result<(), ReportError> {
+    let bytes = w.into_inner().map_err(|e| ReportError::Io {
+        path: path.to_path_buf(),
+        source: e.into_error(),
+    })?;
+    Ok(write_atomic(path, &bytes)?)
+}
+
 fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> Result<(), ReportError> {
     let at = csv_at(path);
-    let mut w = csv::Writer::from_path(path).map_err(&at)?;
+    let mut w = csv_start();
     w.write_record([
         "point",
         "plot",
@@ -578,7 +598,7 @@ fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> Result<(), Repo
         ])
         .map_err(&at)?;
     }
-    w.flush().map_err(io_at(path))
+    csv_finish(w, path)
 }
 
 fn evaluations_csv(
@@ -587,7 +607,7 @@ fn evaluations_csv(
     path: &Path,
 ) -> Result<(), ReportError> {
     let at = csv_at(path);
-    let mut w = csv::Writer::from_path(path).map_err(&at)?;
+    let mut w = csv_start();
     let mut head = vec!["index".to_string(), "phase".into()];
     head.extend(cal.parameters.iter().map(|p| p.name().to_string()));
     head.extend([
@@ -620,7 +640,7 @@ fn evaluations_csv(
         );
         w.write_record(&row).map_err(&at)?;
     }
-    w.flush().map_err(io_at(path))
+    csv_finish(w, path)
 }
 
 /// The sensitivity note as Markdown.
@@ -824,7 +844,7 @@ fn write_material(cal: &Calibration, best: &Evaluation, p: &Path) -> Result<(), 
             .join(", "),
         opt(best.mae_deg, 2)
     );
-    std::fs::write(p, header + &fitted.to_toml()).map_err(io_at(p))
+    Ok(write_atomic(p, (header + &fitted.to_toml()).as_bytes())?)
 }
 
 /// `text` as a Markdown table cell: its `|` escaped (a point named `a | b` stays one cell).
@@ -852,7 +872,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
     };
     let p = dir.join("calibration.json");
     let text = serde_json::to_string_pretty(&json).expect("serialisable") + "\n";
-    std::fs::write(&p, text).map_err(io_at(&p))?;
+    write_atomic(&p, text.as_bytes())?;
     files.push(p);
     let p = dir.join("material.toml");
     if best.errors.is_empty() {
@@ -863,17 +883,14 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
         std::fs::remove_file(&p).map_err(io_at(&p))?;
     }
     let p = dir.join("mae.md");
-    std::fs::write(
-        &p,
-        mae_markdown(
-            cal,
-            best,
-            &o.evaluations,
-            o.confirmation.as_ref(),
-            &o.stopped,
-        ),
-    )
-    .map_err(io_at(&p))?;
+    let md = mae_markdown(
+        cal,
+        best,
+        &o.evaluations,
+        o.confirmation.as_ref(),
+        &o.stopped,
+    );
+    write_atomic(&p, md.as_bytes())?;
     files.push(p);
     let p = dir.join("mae.csv");
     mae_csv(cal, best, &p)?;
@@ -889,7 +906,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
     files.push(p);
     if let Some(s) = &o.sensitivity {
         let p = dir.join("sensitivity.md");
-        std::fs::write(&p, sensitivity_markdown(cal, s)).map_err(io_at(&p))?;
+        write_atomic(&p, sensitivity_markdown(cal, s).as_bytes())?;
         files.push(p);
     }
     Ok(files)

@@ -18,6 +18,7 @@ use argmin::core::{
 
 use super::objective::{Evaluation, Phase, Simulator, closed_in};
 use super::space::Space;
+use super::store::Halt;
 
 /// Told of every evaluation as it is logged, in order (design, solver, confirmation,
 /// sensitivity).
@@ -28,6 +29,12 @@ pub trait Observer: Sync {
     /// A warning about an evaluation (one that could not be stored).
     fn note(&self, _message: &str) {}
 }
+
+/// The run was stopped by a failed write ([`Halt`]): no evaluation starts after it, and the
+/// evaluation in flight is not logged (some of its points were not simulated or not stored).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("the calibration stopped at a failed write")]
+pub struct Halted;
 
 /// Why the search stopped before its optimizer did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,6 +76,7 @@ pub struct Record<'o> {
     memo: Mutex<HashMap<Vec<u64>, f64>>,
     observers: Vec<Box<dyn Observer + 'o>>,
     stopped: Mutex<Option<Stop>>,
+    halt: Halt,
 }
 
 impl<'o> Record<'o> {
@@ -81,7 +89,14 @@ impl<'o> Record<'o> {
             memo: Mutex::new(HashMap::new()),
             observers: Vec::new(),
             stopped: Mutex::new(None),
+            halt: Halt::default(),
         }
+    }
+
+    /// Stops the evaluations once `halt` is set (a store or log write failed).
+    pub fn halt_on(mut self, halt: Halt) -> Self {
+        self.halt = halt;
+        self
     }
 
     /// Adds an observer of every evaluation.
@@ -130,15 +145,22 @@ impl<'o> Record<'o> {
     }
 
     /// Measures `u` on bed set `set` with `sim`, logs it for `phase` and tells the observers
-    /// (no memo: the confirmation and sensitivity probes are logged every time).
+    /// (no memo: the confirmation and sensitivity probes are logged every time); nothing once
+    /// a write has failed ([`Halted`]).
     pub fn evaluate(
         &self,
         sim: &impl Simulator,
         u: &[f64],
         phase: Phase,
         set: usize,
-    ) -> Evaluation {
+    ) -> Result<Evaluation, Halted> {
+        if self.halt.is_set() {
+            return Err(Halted);
+        }
         let m = sim.measure(u, set);
+        if self.halt.is_set() {
+            return Err(Halted);
+        }
         for n in m.points.iter().filter_map(|s| s.note.as_deref()) {
             self.observers.iter().for_each(|o| o.note(n));
         }
@@ -149,7 +171,7 @@ impl<'o> Record<'o> {
         for o in &self.observers {
             o.evaluated(&e, &log);
         }
-        e
+        Ok(e)
     }
 
     fn memo_key(&self, u: &[f64]) -> Vec<u64> {
@@ -167,21 +189,25 @@ impl<'o> Record<'o> {
     }
 
     /// Evaluates `u` for the search (`phase` design or solver), or recalls its score.
-    fn search_score(&self, sim: &impl Simulator, u: &[f64], phase: Phase) -> f64 {
+    fn search_score(&self, sim: &impl Simulator, u: &[f64], phase: Phase) -> Result<f64, Halted> {
         if let Some(s) = self.recall(u) {
-            return s;
+            return Ok(s);
         }
-        let s = self.evaluate(sim, u, phase, 0).score_deg;
+        let s = self.evaluate(sim, u, phase, 0)?.score_deg;
         self.memo
             .lock()
             .expect("memo lock")
             .insert(self.memo_key(u), s);
-        s
+        Ok(s)
     }
 
     /// Evaluates the initial design, in order (counted in the budget, remembered for the
     /// solver); returns the scores.
-    pub fn evaluate_design(&self, sim: &impl Simulator, points: &[Vec<f64>]) -> Vec<f64> {
+    pub fn evaluate_design(
+        &self,
+        sim: &impl Simulator,
+        points: &[Vec<f64>],
+    ) -> Result<Vec<f64>, Halted> {
         points
             .iter()
             .map(|u| self.search_score(sim, u, Phase::Design))
@@ -218,7 +244,8 @@ impl<S: Simulator> CostFunction for Search<'_, '_, S> {
             *self.record.stopped.lock().expect("stop lock") = Some(stop);
             return Ok(f64::INFINITY);
         }
-        Ok(self.record.search_score(self.sim, u, Phase::Solver) + outside)
+        // A failed write ends the run with an error (the caller reports the write).
+        Ok(self.record.search_score(self.sim, u, Phase::Solver)? + outside)
     }
 
     /// A population (the particle swarm) is evaluated in order, one vector after the other:
@@ -384,12 +411,13 @@ mod tests {
         let design = crate::calibrate::space::latin_hypercube(5, 2, 1);
         let mut costs: Vec<(f64, Vec<f64>)> = record
             .evaluate_design(&sim, &design)
+            .unwrap()
             .into_iter()
             .zip(design)
             .collect();
         costs.sort_by(|a, b| a.0.total_cmp(&b.0));
         // A repeated design point is recalled, not evaluated again.
-        record.evaluate_design(&sim, &[costs[0].1.clone()]);
+        record.evaluate_design(&sim, &[costs[0].1.clone()]).unwrap();
         assert_eq!(record.budget_used(), 5);
         let simplex = costs.iter().take(3).map(|c| c.1.clone()).collect();
         let solver = NelderMead::new(simplex).with_sd_tolerance(1e-12).unwrap();
@@ -415,6 +443,62 @@ mod tests {
             let idx: Vec<usize> = record.evaluations().iter().map(|e| e.index).collect();
             assert_eq!(idx, (1..=budget).collect::<Vec<_>>());
         }
+    }
+
+    /// `Smooth`, with a write that fails at its `fail_at`-th point.
+    struct FailingWrite<'a> {
+        inner: Smooth<'a>,
+        fail_at: usize,
+        halt: Halt,
+    }
+
+    impl Simulator for FailingWrite<'_> {
+        fn problem(&self) -> &Problem<'_> {
+            &self.inner.problem
+        }
+
+        fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated {
+            let s = self.inner.point(i, trial, set);
+            if self.inner.simulated.load(Ordering::Relaxed) == self.fail_at {
+                self.halt.fail(crate::output::safe::WriteError {
+                    path: "store/x.json".into(),
+                    bytes: 100,
+                    source: std::io::Error::from_raw_os_error(28),
+                });
+            }
+            s
+        }
+    }
+
+    #[test]
+    fn a_failed_write_starts_no_further_evaluation() {
+        let cal = cal(20, 0.0);
+        let halt = Halt::default();
+        let sim = FailingWrite {
+            inner: Smooth {
+                problem: Problem::new(&cal, vec![bed()]),
+                simulated: AtomicUsize::new(0),
+            },
+            fail_at: 3,
+            halt: halt.clone(),
+        };
+        let limits = Limits {
+            budget: 20,
+            window: 3,
+            x_tolerance: 0.0,
+        };
+        let record = Record::new(sim.inner.problem.space.clone(), limits).halt_on(halt.clone());
+        let design = crate::calibrate::space::latin_hypercube(5, 2, 1);
+        assert_eq!(record.evaluate_design(&sim, &design), Err(Halted));
+        // Two evaluations logged; the third, during which the write failed, is not; none
+        // after it was simulated.
+        assert_eq!(record.evaluations().len(), 2);
+        assert_eq!(sim.inner.simulated.load(Ordering::Relaxed), 3);
+        // The optimizer's cost ends the run with an error instead of simulating.
+        let cost = Search::new(&record, &sim);
+        assert!(cost.cost(&vec![0.5, 0.5]).is_err());
+        assert_eq!(sim.inner.simulated.load(Ordering::Relaxed), 3);
+        assert!(halt.take().is_some_and(|e| e.is_disk_full()));
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! the sensitivity note, write the outputs.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use argmin::core::{Executor, State, TerminationReason};
@@ -18,11 +19,12 @@ use super::objective::{Beds, Evaluation, Phase, Problem};
 use super::observe::{JsonLines, Progress, say};
 use super::point::{self, BedError};
 use super::report::{self, Outcome, ReportError, SearchEnd, Sensitivity, SensitivityRow};
-use super::search::{Budgeted, Limits, Record, Search, Stop};
+use super::search::{Budgeted, Halted, Limits, Record, Search, Stop};
 use super::space::{latin_hypercube, random_vector};
-use super::store::{Cached, Store};
+use super::store::{Cached, Store, StoreError, file_in_the_way};
 use crate::config::calibration::{Calibration, Method, SimulationSpec};
 use crate::drum::fill::bed_key;
+use crate::output::safe::{self, Sink, WriteError};
 
 /// Where a calibration writes and what it may reuse.
 #[derive(Clone, Debug)]
@@ -35,6 +37,9 @@ pub struct RunOptions {
     pub resume: bool,
     /// Show progress bars.
     pub progress: bool,
+    /// Where the store writes its entries: the disk ([`safe::Disk`]), in tests a disk that
+    /// fills up ([`safe::FillingDisk`]).
+    pub sink: Arc<dyn Sink>,
 }
 
 /// Why a calibration stopped or fitted nothing. Failed evaluations are not errors: they are
@@ -44,6 +49,27 @@ pub enum CalibrateError {
     /// `--resume` with nothing stored.
     #[error("--resume: no stored evaluations in {}; run without --resume to start", .0.display())]
     NothingToResume(PathBuf),
+    /// A file stands where a folder of the results goes.
+    #[error(
+        "{} is a file, not a folder: move it away ({what} {} goes there)",
+        file.display(),
+        path.display()
+    )]
+    InTheWay {
+        /// Which folder.
+        what: &'static str,
+        /// Where.
+        path: PathBuf,
+        /// The file in the way (`path` or a folder above it).
+        file: PathBuf,
+    },
+    /// The store could not be opened.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// A write of the store or of the log failed: the run stopped there, since nothing it
+    /// computed after could be kept ([`Stopped`]).
+    #[error(transparent)]
+    Stopped(Box<Stopped>),
     /// A folder could not be made.
     #[error("cannot create {what} {}: {source}", path.display())]
     Folder {
@@ -89,16 +115,127 @@ pub enum CalibrateError {
     },
 }
 
-/// The error of a folder or file `path` (`what`) that could not be made.
+/// The error of a folder or file `path` (`what`) that could not be made: the file in the way
+/// when there is one.
 fn folder<'p>(
     what: &'static str,
     path: &'p Path,
 ) -> impl FnOnce(std::io::Error) -> CalibrateError + 'p {
-    move |source| CalibrateError::Folder {
-        what,
-        path: path.to_path_buf(),
-        source,
+    move |source| match file_in_the_way(path) {
+        Some(file) => CalibrateError::InTheWay {
+            what,
+            path: path.to_path_buf(),
+            file,
+        },
+        None => CalibrateError::Folder {
+            what,
+            path: path.to_path_buf(),
+            source,
+        },
     }
+}
+
+/// A calibration stopped by a failed write, with what the rest of it would need.
+#[derive(Debug)]
+pub struct Stopped {
+    /// The write that failed.
+    pub write: WriteError,
+    /// The store's folder.
+    pub store: PathBuf,
+    /// Evaluations stored there (intact, reused by the next run).
+    pub stored: usize,
+    /// Point evaluations the rest of the run would store, at most.
+    pub points_left: usize,
+    /// Bytes of one store entry.
+    pub entry_bytes: usize,
+    /// Estimated bytes of the reports and the log.
+    pub reports_bytes: usize,
+}
+
+impl Stopped {
+    /// Estimated bytes the rest of the run needs: its entries and its reports.
+    pub fn bytes_needed(&self) -> usize {
+        self.points_left * self.entry_bytes + self.reports_bytes
+    }
+}
+
+/// `n` bytes for a person: "640 bytes", "12.3 kB", "4.5 MB".
+fn human_bytes(n: usize) -> String {
+    match n {
+        0..1_000 => format!("{n} bytes"),
+        1_000..1_000_000 => format!("{:.1} kB", n as f64 / 1e3),
+        _ => format!("{:.1} MB", n as f64 / 1e6),
+    }
+}
+
+impl std::fmt::Display for Stopped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "calibration stopped: {}. ", self.write)?;
+        if self.write.is_disk_full() {
+            write!(
+                f,
+                "The rest of this calibration needs about {} there: up to {} more point \
+                 evaluations of {} each in {}, and about {} for the reports. ",
+                human_bytes(self.bytes_needed()),
+                self.points_left,
+                human_bytes(self.entry_bytes),
+                self.store.display(),
+                human_bytes(self.reports_bytes)
+            )?;
+        }
+        write!(
+            f,
+            "The {} evaluations stored in {} are intact: the same command continues from them",
+            self.stored,
+            self.store.display()
+        )
+    }
+}
+
+/// The failed write is in the message, not a `source`: it would be printed twice.
+impl std::error::Error for Stopped {}
+
+/// Rough bytes of a calibration's reports and log: the two plots and tables (the demo's are
+/// 330 kB), a log line and a CSV row per evaluation.
+fn reports_bytes(cal: &Calibration, evaluations: usize) -> usize {
+    600_000 + evaluations * (512 + 256 * cal.points.len())
+}
+
+/// The error of a run stopped by a failed write of `store` or of its log: what the rest of
+/// the run (by the budget, the confirmation and the sensitivity) would need.
+fn halted(cal: &Calibration, record: &Record, store: &Store, pb: &ProgressBar) -> CalibrateError {
+    pb.finish_and_clear();
+    let write = store.halt().take().unwrap_or_else(|| WriteError {
+        path: store.dir().to_path_buf(),
+        bytes: 0,
+        source: std::io::Error::other("a write failed"),
+    });
+    let log = record.evaluations();
+    let s = &cal.solver;
+    let after = if s.confirm_candidates > 0 {
+        s.confirm_candidates * s.confirm_beds
+    } else {
+        0
+    } + if s.sensitivity {
+        2 * cal.parameters.len()
+    } else {
+        0
+    };
+    let after_done = log.iter().filter(|e| !e.phase.in_search()).count();
+    let left =
+        s.evaluations.saturating_sub(record.budget_used()) + after.saturating_sub(after_done);
+    let entry_bytes = match store.entry_bytes() {
+        0 => write.bytes,
+        n => n,
+    };
+    CalibrateError::Stopped(Box::new(Stopped {
+        store: store.dir().to_path_buf(),
+        stored: Store::count_in(store.dir()).good,
+        points_left: left * cal.points.len(),
+        entry_bytes,
+        reports_bytes: reports_bytes(cal, log.len() + left),
+        write,
+    }))
 }
 
 fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
@@ -115,12 +252,14 @@ fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
 pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, CalibrateError> {
     let t0 = Instant::now();
     let evaluations_dir = opts.out.join("evaluations");
-    let (stored, unreadable) = Store::count_in(&evaluations_dir);
-    if opts.resume && stored == 0 {
+    let counts = Store::count_in(&evaluations_dir);
+    if opts.resume && counts.good == 0 {
         return Err(CalibrateError::NothingToResume(evaluations_dir));
     }
     std::fs::create_dir_all(&opts.out).map_err(folder("the results folder", &opts.out))?;
-    let store = Store::open(&evaluations_dir).map_err(folder("the store", &evaluations_dir))?;
+    // The temporaries of a run killed while it wrote its reports or its log.
+    safe::sweep_temporaries(&opts.out);
+    let store = Store::open_on(&evaluations_dir, opts.sink.clone())?;
     let beds = settle_beds(cal, &cal.simulation, opts)?;
 
     let budget = cal.solver.evaluations;
@@ -129,16 +268,43 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         opts.progress,
         "{spinner} [{elapsed_precise}] evaluation {pos}/{len} {wide_bar} {msg} ETA {eta}",
     );
-    if stored > 0 {
+    let dir = evaluations_dir.display();
+    if counts.good > 0 {
+        // Only those made with this calibration's settings can be asked for again.
+        let matching = counts.matching(&Store::settings_of(cal));
+        let what = match matching {
+            0 => "none of them was made with this calibration's settings (its points, drum, \
+                  material or [simulation]): every point is computed"
+                .to_string(),
+            m if m == counts.good => format!(
+                "all were made with this calibration's settings and are reused wherever the \
+                 search asks for their parameters"
+            ),
+            m => format!(
+                "{m} of them were made with this calibration's settings and are reused wherever \
+                 the search asks for their parameters; the other {} are kept, unused",
+                counts.good - m
+            ),
+        };
         say(
             &pb,
             format!(
-                "{}: {stored} stored point evaluations in {} are reused",
-                cal.name,
-                evaluations_dir.display()
+                "{}: {} stored point evaluations in {dir}; {what}",
+                cal.name, counts.good
             ),
         );
     }
+    if counts.tampered > 0 {
+        say(
+            &pb,
+            format!(
+                "{}: {} stored evaluations in {dir} did not match their checksum (edited or \
+                 corrupted, or written before checksums) and are computed again",
+                cal.name, counts.tampered
+            ),
+        );
+    }
+    let unreadable = counts.unreadable;
     if unreadable > 0 {
         say(
             &pb,
@@ -159,6 +325,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         Method::ParticleSwarm => k,
     };
     let log_path = opts.out.join("evaluations.jsonl");
+    let log =
+        JsonLines::create(&log_path, store.halt().clone()).map_err(folder("the log", &log_path))?;
     let record = Record::new(
         problem.space.clone(),
         Limits {
@@ -167,7 +335,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
             x_tolerance: cal.solver.x_tolerance,
         },
     )
-    .observe(JsonLines::create(&log_path).map_err(folder("the log", &log_path))?)
+    .halt_on(store.halt().clone())
+    .observe(&log)
     .observe(Progress {
         bar: pb.clone(),
         name: cal.name.clone(),
@@ -176,12 +345,17 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
     let search_result = {
         let cached = Cached::new(&problem, store.clone());
         let design = latin_hypercube(k, n, cal.solver.seed);
-        let costs = record.evaluate_design(&cached, &design);
+        let Ok(costs) = record.evaluate_design(&cached, &design) else {
+            return Err(halted(cal, &record, &store, &pb));
+        };
         let mut ranked: Vec<(f64, Vec<f64>)> = costs.into_iter().zip(design).collect();
         ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
         search(cal, &record, &cached, &ranked)
     };
-    let stopped = match (record.stopped(), search_result) {
+    if store.halt().is_set() {
+        return Err(halted(cal, &record, &store, &pb));
+    }
+    let stopped_by = match (record.stopped(), search_result) {
         // Whatever the solver says, a search that used its whole budget ended by it.
         _ if record.budget_used() >= budget => SearchEnd::Budget,
         (Some(Stop::Budget), _) => SearchEnd::Budget,
@@ -221,7 +395,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         0 => None,
         _ => match confirmation(&mut problem, &record, &store, opts) {
             Ok(c) => Some(c),
-            Err(e) => {
+            Err(Interrupted::Halted(_)) => return Err(halted(cal, &record, &store, &pb)),
+            Err(Interrupted::Bed(e)) => {
                 eprintln!(
                     "{}: confirmation skipped, reporting the search's best: {e}",
                     cal.name
@@ -241,10 +416,20 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         }
         None => (search_best, None),
     };
-    let sensitivity = (cal.solver.sensitivity && !failed).then(|| {
+    let sensitivity = if cal.solver.sensitivity && !failed {
         let cached = Cached::new(&problem, store.clone());
-        sensitivity(&record, &cached, &best, opts.progress)
-    });
+        match sensitivity(&record, &cached, &best, opts.progress) {
+            Ok(s) => Some(s),
+            Err(Halted) => return Err(halted(cal, &record, &store, &pb)),
+        }
+    } else {
+        None
+    };
+    // A failed write of the log at the last evaluation: no evaluation is left to stop.
+    if store.halt().is_set() {
+        return Err(halted(cal, &record, &store, &pb));
+    }
+    log.finish().map_err(ReportError::from)?;
     let evaluations = record.evaluations();
     let best = match &confirmation {
         Some(c) => c.reported(&best),
@@ -256,7 +441,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         evaluations,
         sensitivity,
         confirmation,
-        stopped,
+        stopped: stopped_by,
         wall_s: t0.elapsed().as_secs_f64(),
         files: Vec::new(),
     };
@@ -349,6 +534,17 @@ fn settle_beds(
     Ok(beds)
 }
 
+/// Why the confirmation did not finish.
+#[derive(Debug, thiserror::Error)]
+enum Interrupted {
+    /// A bed of another seed could not be filled (the confirmation is skipped).
+    #[error(transparent)]
+    Bed(#[from] BedError),
+    /// A write failed (the run stops).
+    #[error(transparent)]
+    Halted(#[from] Halted),
+}
+
 /// Evaluates the best `confirm_candidates` of the search on `confirm_beds` more bed sets
 /// (fill seeds `seed + 1, ...`) and chooses the best on average ([`confirm`]).
 fn confirmation(
@@ -356,7 +552,7 @@ fn confirmation(
     record: &Record,
     store: &Store,
     opts: &RunOptions,
-) -> Result<Confirmation, BedError> {
+) -> Result<Confirmation, Interrupted> {
     let cal = problem.cal;
     let cands = confirm::candidates(&record.evaluations(), cal.solver.confirm_candidates);
     let mut seeds = vec![cal.simulation.seed];
@@ -378,14 +574,15 @@ fn confirmation(
     );
     let mut combined = Vec::new();
     for c in &cands {
-        let others: Vec<Evaluation> = sets
+        let others = sets
             .iter()
             .map(|&set| {
                 let e = record.evaluate(&cached, &c.unit, Phase::Confirm, set);
                 pb.inc(1);
                 e
             })
-            .collect();
+            .collect::<Result<Vec<Evaluation>, Halted>>();
+        let others = others.inspect_err(|_| pb.finish_and_clear())?;
         let m = confirm::combine(cal, c, &others);
         pb.set_message(format!(
             "evaluation {}: MAE {:.2} on its bed, {:.2} averaged over {} beds",
@@ -402,7 +599,12 @@ fn confirmation(
 
 /// Central (or one-sided at a bound) differences of every simulated angle with respect to
 /// every fitted parameter, a `sensitivity_step` of its range around the optimum.
-fn sensitivity(record: &Record, cached: &Cached, best: &Evaluation, progress: bool) -> Sensitivity {
+fn sensitivity(
+    record: &Record,
+    cached: &Cached,
+    best: &Evaluation,
+    progress: bool,
+) -> Result<Sensitivity, Halted> {
     let problem = super::objective::Simulator::problem(cached);
     let cal = problem.cal;
     let n = problem.space.dim();
@@ -418,9 +620,13 @@ fn sensitivity(record: &Record, cached: &Cached, best: &Evaluation, progress: bo
         let mut hi = best.unit.clone();
         lo[j] = (lo[j] - h).max(0.0);
         hi[j] = (hi[j] + h).min(1.0);
-        let a = record.evaluate(cached, &lo, Phase::Sensitivity, 0);
+        let a = record
+            .evaluate(cached, &lo, Phase::Sensitivity, 0)
+            .inspect_err(|_| pb.finish_and_clear())?;
         pb.inc(1);
-        let b = record.evaluate(cached, &hi, Phase::Sensitivity, 0);
+        let b = record
+            .evaluate(cached, &hi, Phase::Sensitivity, 0)
+            .inspect_err(|_| pb.finish_and_clear())?;
         pb.inc(1);
         let p = &problem.space.parameters[j];
         let (vlo, vhi) = (a.parameters[p.name()], b.parameters[p.name()]);
@@ -448,7 +654,7 @@ fn sensitivity(record: &Record, cached: &Cached, best: &Evaluation, progress: bo
         .zip(&best.samples)
         .map(|(s, &k)| s.map_or(0.0, |s| s / (k.max(1) as f64).sqrt()))
         .collect();
-    report::sensitivity_from(rows, &noise, cal)
+    Ok(report::sensitivity_from(rows, &noise, cal))
 }
 
 /// The results folder of a calibration in `out`.

@@ -1,21 +1,28 @@
 //! The evaluation store: one JSON file per simulated operating point, named by a hash of
 //! everything the simulation depends on (drum, particles, speed, the full trial material,
-//! simulation settings, the settled bed). Files are written to a temporary name and renamed,
-//! so a kill (even `kill -9`) loses at most the points in flight, and a re-run or `--resume`
-//! recomputes nothing already stored.
+//! simulation settings, the settled bed). Each entry is sealed with a checksum of its content
+//! (an edited or corrupted one is computed again, never reused) and written through a [`Sink`]
+//! atomically, so a kill (even `kill -9`) loses at most the points in flight, and a re-run or
+//! `--resume` recomputes nothing already stored. The first write that fails stops the run
+//! ([`Halt`]): nothing computed after it could be kept.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
 use super::objective::{Problem, Simulated, Simulator, Trial};
 use super::point::PointResult;
-use crate::config::calibration::{OperatingPoint, SimulationSpec};
+use crate::config::calibration::{FittedParameter, OperatingPoint, SimulationSpec};
 use crate::config::material::MaterialFile;
 use crate::drum::fill::stable_hash;
+use crate::output::safe::{self, Disk, Sink, Unseal, WriteError};
 
-/// Bumped when the simulation or measurement of a point changes meaning.
+/// Bumped when the simulation or measurement of a point changes meaning. Entries written
+/// before checksums (same version, no `checksum`) count as tampered and are computed again
+/// under the same key, replacing them.
 const STORE_VERSION: u32 = 1;
 
 /// One stored point evaluation.
@@ -25,6 +32,10 @@ pub struct StoredPoint {
     pub key: String,
     /// Operating point label.
     pub point: String,
+    /// Hash of the inputs of the key except the fitted parameters' values and the bed
+    /// ([`Store::settings`]): which calibration settings the entry belongs to.
+    #[serde(default)]
+    pub settings: String,
     /// The fitted parameters of this evaluation.
     pub parameters: BTreeMap<String, f64>,
     /// Simulated angle, wall time, error.
@@ -50,19 +61,181 @@ struct KeyInputs<'a> {
     bed: &'a str,
 }
 
+impl<'a> KeyInputs<'a> {
+    fn of(
+        point: &'a OperatingPoint,
+        material: &'a MaterialFile,
+        sim: &'a SimulationSpec,
+        bed: &'a str,
+    ) -> Self {
+        KeyInputs {
+            version: STORE_VERSION,
+            kind: &point.kind,
+            geometry: &point.geometry,
+            particles: point.particles,
+            rpm: point.rpm.to_bits(),
+            warmup: point.warmup_s.to_bits(),
+            measure: point.measure_s.to_bits(),
+            frame_interval: point.frame_interval_s.to_bits(),
+            material,
+            frame_size: sim.frame_size,
+            seed: sim.seed,
+            dt: sim.dt.map(f64::to_bits),
+            max_impact_speed: sim.max_impact_speed.map(f64::to_bits),
+            discharge: &sim.discharge,
+            bed,
+        }
+    }
+
+    fn hash(&self) -> String {
+        let json = serde_json::to_vec(self).expect("serialisable");
+        format!("{:016x}", stable_hash(&json))
+    }
+}
+
+/// The first failed write of a run, shared by the store and the log: once it is set no
+/// evaluation starts, and the run stops with it.
+#[derive(Clone, Debug, Default)]
+pub struct Halt(Arc<Mutex<Option<WriteError>>>);
+
+impl Halt {
+    /// Records `e` unless an earlier failure is recorded.
+    pub fn fail(&self, e: WriteError) {
+        let mut slot = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        if slot.is_none() {
+            *slot = Some(e);
+        }
+    }
+
+    /// Whether a write failed.
+    pub fn is_set(&self) -> bool {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).is_some()
+    }
+
+    /// The failure, taken out.
+    pub fn take(&self) -> Option<WriteError> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).take()
+    }
+}
+
+/// Why the store could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// Something that is not a folder stands where the store (or a folder above it) goes.
+    #[error(
+        "{} is a file, not a folder: move it away (the calibration stores its evaluations in \
+         {})",
+        file.display(),
+        dir.display()
+    )]
+    NotAFolder {
+        /// The file in the way.
+        file: PathBuf,
+        /// The store's folder.
+        dir: PathBuf,
+    },
+    /// The folder could not be created.
+    #[error("cannot create the store {}: {source}", dir.display())]
+    Create {
+        /// The store's folder.
+        dir: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+}
+
+/// The first of `path` and the folders above it that exists and is not a folder.
+pub fn file_in_the_way(path: &Path) -> Option<PathBuf> {
+    let mut ancestors: Vec<&Path> = path.ancestors().collect();
+    ancestors.reverse();
+    ancestors
+        .into_iter()
+        .filter(|a| !a.as_os_str().is_empty())
+        .find(|a| a.exists() && !a.is_dir())
+        .map(Path::to_path_buf)
+}
+
+/// What a store folder holds ([`Store::count_in`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StoreCount {
+    /// Entries that can be reused (readable, under their own key, checksum matching).
+    pub good: usize,
+    /// `.json` files that are not entries (truncated, foreign).
+    pub unreadable: usize,
+    /// Entries whose content does not match their checksum (edited, corrupted, or written
+    /// before checksums).
+    pub tampered: usize,
+    /// Good entries by their settings hash ([`StoredPoint::settings`]).
+    pub by_settings: HashMap<String, usize>,
+}
+
+impl StoreCount {
+    /// Good entries made with one of `settings` (a calibration's, [`Store::settings_of`]).
+    pub fn matching(&self, settings: &[String]) -> usize {
+        let distinct: std::collections::BTreeSet<&String> = settings.iter().collect();
+        distinct
+            .into_iter()
+            .map(|s| self.by_settings.get(s).copied().unwrap_or(0))
+            .sum()
+    }
+}
+
 /// The folder of stored evaluations.
 #[derive(Clone, Debug)]
 pub struct Store {
     dir: PathBuf,
+    sink: Arc<dyn Sink>,
+    halt: Halt,
+    /// Bytes of the last entry written (the estimate of what the rest of a run needs).
+    entry_bytes: Arc<AtomicUsize>,
 }
 
 impl Store {
-    /// Opens (creates) the store in `dir`.
-    pub fn open(dir: &Path) -> std::io::Result<Self> {
-        std::fs::create_dir_all(dir)?;
+    /// Opens (creates) the store in `dir`, on the disk; removes the temporaries of runs that
+    /// were killed while they wrote.
+    pub fn open(dir: &Path) -> Result<Self, StoreError> {
+        Self::open_on(dir, Arc::new(Disk))
+    }
+
+    /// Opens (creates) the store in `dir`, writing through `sink`.
+    pub fn open_on(dir: &Path, sink: Arc<dyn Sink>) -> Result<Self, StoreError> {
+        let in_the_way = || {
+            file_in_the_way(dir).map(|file| StoreError::NotAFolder {
+                file,
+                dir: dir.to_path_buf(),
+            })
+        };
+        if let Some(e) = in_the_way() {
+            return Err(e);
+        }
+        std::fs::create_dir_all(dir).map_err(|source| {
+            in_the_way().unwrap_or(StoreError::Create {
+                dir: dir.to_path_buf(),
+                source,
+            })
+        })?;
+        safe::sweep_temporaries(dir);
         Ok(Store {
             dir: dir.to_path_buf(),
+            sink,
+            halt: Halt::default(),
+            entry_bytes: Arc::new(AtomicUsize::new(0)),
         })
+    }
+
+    /// The store's folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The run's first failed write (shared with the log, [`super::observe::JsonLines`]).
+    pub fn halt(&self) -> &Halt {
+        &self.halt
+    }
+
+    /// Bytes of the last entry written or tried (0 before the first).
+    pub fn entry_bytes(&self) -> usize {
+        self.entry_bytes.load(Ordering::Relaxed)
     }
 
     /// The key of `point` simulated with `trial` from the bed `bed_key`.
@@ -72,52 +245,71 @@ impl Store {
         sim: &SimulationSpec,
         bed_key: &str,
     ) -> String {
-        let k = KeyInputs {
-            version: STORE_VERSION,
-            kind: &point.kind,
-            geometry: &point.geometry,
-            particles: point.particles,
-            rpm: point.rpm.to_bits(),
-            warmup: point.warmup_s.to_bits(),
-            measure: point.measure_s.to_bits(),
-            frame_interval: point.frame_interval_s.to_bits(),
-            material: trial,
-            frame_size: sim.frame_size,
-            seed: sim.seed,
-            dt: sim.dt.map(f64::to_bits),
-            max_impact_speed: sim.max_impact_speed.map(f64::to_bits),
-            discharge: &sim.discharge,
-            bed: bed_key,
+        KeyInputs::of(point, trial, sim, bed_key).hash()
+    }
+
+    /// The settings of `point` with `material` when `fitted` are fitted: its key's inputs
+    /// without the fitted values (set to 0) and the bed, with the fitted parameters' names.
+    /// Entries of one calibration share it whatever the search asks for; a changed drum,
+    /// point, fixed material value or `[simulation]` value changes it.
+    pub fn settings(
+        point: &OperatingPoint,
+        material: &MaterialFile,
+        fitted: &[FittedParameter],
+        sim: &SimulationSpec,
+    ) -> String {
+        #[derive(Serialize)]
+        struct SettingsInputs<'a> {
+            inputs: KeyInputs<'a>,
+            fitted: Vec<&'static str>,
+        }
+        let mut m = material.clone();
+        for p in fitted {
+            p.parameter.set(&mut m, 0.0);
+        }
+        let s = SettingsInputs {
+            inputs: KeyInputs::of(point, &m, sim, ""),
+            fitted: fitted.iter().map(FittedParameter::name).collect(),
         };
-        let json = serde_json::to_vec(&k).expect("serialisable");
+        let json = serde_json::to_vec(&s).expect("serialisable");
         format!("{:016x}", stable_hash(&json))
+    }
+
+    /// The settings of every operating point of `cal` ([`Store::settings`]).
+    pub fn settings_of(cal: &crate::calibrate::Calibration) -> Vec<String> {
+        cal.points
+            .iter()
+            .map(|p| Self::settings(p, &cal.material, &cal.parameters, &cal.simulation))
+            .collect()
     }
 
     fn path(&self, key: &str) -> PathBuf {
         self.dir.join(format!("{key}.json"))
     }
 
-    /// The stored evaluation under `key`, if any (unreadable or foreign files count as absent).
+    /// The stored evaluation under `key`, if any: unreadable, foreign, edited or corrupted
+    /// files count as absent (their points are computed again).
     pub fn get(&self, key: &str) -> Option<StoredPoint> {
-        let text = std::fs::read_to_string(self.path(key)).ok()?;
-        let s: StoredPoint = serde_json::from_str(&text).ok()?;
+        let bytes = std::fs::read(self.path(key)).ok()?;
+        let s: StoredPoint = safe::unseal(&bytes).ok()?;
         (s.key == key).then_some(s)
     }
 
-    /// Stores an evaluation atomically.
-    pub fn put(&self, s: &StoredPoint) -> std::io::Result<()> {
+    /// Stores an evaluation atomically, sealed with its checksum.
+    pub fn put(&self, s: &StoredPoint) -> Result<(), WriteError> {
         let path = self.path(&s.key);
-        let tmp = path.with_extension(format!("json.tmp{}", std::process::id()));
-        std::fs::write(
-            &tmp,
-            serde_json::to_vec_pretty(s).map_err(std::io::Error::other)?,
-        )?;
-        std::fs::rename(&tmp, &path)
+        let bytes = safe::seal(s).map_err(|e| WriteError {
+            path: path.clone(),
+            bytes: 0,
+            source: std::io::Error::other(e),
+        })?;
+        self.entry_bytes.store(bytes.len(), Ordering::Relaxed);
+        self.sink.write(&path, &bytes)
     }
 
-    /// Number of stored evaluations (readable ones under their own key).
+    /// Number of stored evaluations that can be reused.
     pub fn len(&self) -> usize {
-        Self::count_in(&self.dir).0
+        Self::count_in(&self.dir).good
     }
 
     /// Whether the store is empty.
@@ -125,13 +317,14 @@ impl Store {
         self.len() == 0
     }
 
-    /// The evaluations stored in `dir` (which may not exist): how many are readable, and how
-    /// many `.json` files are not (truncated, foreign: they are computed again).
-    pub fn count_in(dir: &Path) -> (usize, usize) {
+    /// What `dir` (which may not exist) holds: the entries that can be reused (by settings),
+    /// the `.json` files that are not entries (truncated, foreign), and the entries that do
+    /// not match their checksum; the last two are computed again.
+    pub fn count_in(dir: &Path) -> StoreCount {
+        let mut count = StoreCount::default();
         let Ok(entries) = std::fs::read_dir(dir) else {
-            return (0, 0);
+            return count;
         };
-        let (mut good, mut bad) = (0, 0);
         for e in entries.filter_map(Result::ok) {
             let path = e.path();
             if path.extension().is_none_or(|x| x != "json") {
@@ -141,31 +334,41 @@ impl Store {
                 .file_stem()
                 .and_then(|k| k.to_str())
                 .unwrap_or_default();
-            let ok = std::fs::read_to_string(&path)
-                .ok()
-                .and_then(|t| serde_json::from_str::<StoredPoint>(&t).ok())
-                .is_some_and(|s| s.key == key);
-            if ok {
-                good += 1;
-            } else {
-                bad += 1;
+            let read = std::fs::read(&path)
+                .map_err(|e| Unseal::Unreadable(e.to_string()))
+                .and_then(|b| safe::unseal::<StoredPoint>(&b));
+            match read {
+                Ok(s) if s.key == key => {
+                    count.good += 1;
+                    *count.by_settings.entry(s.settings).or_default() += 1;
+                }
+                Ok(_) | Err(Unseal::Unreadable(_)) => count.unreadable += 1,
+                Err(Unseal::Tampered) => count.tampered += 1,
             }
         }
-        (good, bad)
+        count
     }
 }
 
 /// The store as a caching layer over the problem: a point found under its key is taken from
-/// the store, any other is simulated by the problem and stored.
+/// the store, any other is simulated by the problem and stored. Once a store write has failed
+/// ([`Store::halt`]) no point is simulated any more: the run stops at the end of the
+/// evaluation in flight.
 pub struct Cached<'p, 'a> {
     problem: &'p Problem<'a>,
     store: Store,
+    /// The settings of each operating point ([`Store::settings`]).
+    settings: Vec<String>,
 }
 
 impl<'p, 'a> Cached<'p, 'a> {
     /// `problem` with the evaluations of `store`.
     pub fn new(problem: &'p Problem<'a>, store: Store) -> Self {
-        Cached { problem, store }
+        Cached {
+            settings: Store::settings_of(problem.cal),
+            problem,
+            store,
+        }
     }
 }
 
@@ -186,15 +389,31 @@ impl Simulator for Cached<'_, '_> {
                 note: None,
             };
         }
-        let mut sim = self.problem.point(i, trial, set);
+        if self.store.halt.is_set() {
+            // The evaluation is dropped (`Record::evaluate`): simulating would be lost work.
+            return Simulated {
+                result: PointResult {
+                    angle_deg: None,
+                    std_deg: None,
+                    samples: 0,
+                    failed_frames: 0,
+                    wall_s: 0.0,
+                    error: Some("not simulated: the run stopped at a failed write".into()),
+                },
+                reused: false,
+                note: None,
+            };
+        }
+        let sim = self.problem.point(i, trial, set);
         let stored = StoredPoint {
             key,
             point: p.name.clone(),
+            settings: self.settings[i].clone(),
             parameters: trial.parameters.clone(),
             result: sim.result.clone(),
         };
         if let Err(e) = self.store.put(&stored) {
-            sim.note = Some(format!("warning: could not store an evaluation: {e}"));
+            self.store.halt.fail(e);
         }
         sim
     }
@@ -258,6 +477,7 @@ mod tests {
         let s = StoredPoint {
             key: "00ff".into(),
             point: "p".into(),
+            settings: "s".into(),
             parameters: BTreeMap::from([("sliding_friction_pp".into(), 0.1 + 0.2)]),
             result: PointResult {
                 angle_deg: Some(21.123456789012345),
@@ -276,5 +496,128 @@ mod tests {
         assert_eq!(store.get("abcd"), None);
         std::fs::write(dir.path().join("beef.json"), "{ truncated").unwrap();
         assert_eq!(store.get("beef"), None);
+        let c = Store::count_in(dir.path());
+        assert_eq!((c.good, c.unreadable, c.tampered), (1, 2, 0));
+        assert_eq!(
+            c.matching(&["s".into(), "s".into()]),
+            1,
+            "once per settings"
+        );
+        assert_eq!(c.matching(&["other".into()]), 0);
+    }
+
+    fn entry(key: &str, angle: f64) -> StoredPoint {
+        StoredPoint {
+            key: key.into(),
+            point: "p".into(),
+            settings: "s".into(),
+            parameters: BTreeMap::from([("sliding_friction_pp".into(), 0.4)]),
+            result: PointResult {
+                angle_deg: Some(angle),
+                std_deg: Some(0.5),
+                samples: 10,
+                failed_frames: 0,
+                wall_s: 2.0,
+                error: None,
+            },
+        }
+    }
+
+    #[test]
+    fn an_edited_or_unsealed_entry_is_not_reused_and_is_counted() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        store.put(&entry("aaaa", 30.37)).unwrap();
+        store.put(&entry("bbbb", 31.0)).unwrap();
+        assert!(store.get("aaaa").is_some());
+        // The issue's edit: a stored angle changed by hand.
+        let p = dir.path().join("aaaa.json");
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.contains("\"checksum\""), "{text}");
+        std::fs::write(&p, text.replace("30.37", "30.34")).unwrap();
+        assert_eq!(store.get("aaaa"), None, "an edited entry is computed again");
+        // An entry written before checksums (plain JSON) is not taken either.
+        std::fs::write(
+            dir.path().join("cccc.json"),
+            serde_json::to_vec_pretty(&entry("cccc", 29.0)).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(store.get("cccc"), None);
+        let c = Store::count_in(dir.path());
+        assert_eq!((c.good, c.unreadable, c.tampered), (1, 0, 2));
+        // Computed again, it replaces the edited file under the same key.
+        store.put(&entry("aaaa", 30.37)).unwrap();
+        assert_eq!(store.get("aaaa"), Some(entry("aaaa", 30.37)));
+    }
+
+    #[test]
+    fn a_failed_write_leaves_the_stored_entries_and_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let one = safe::seal(&entry("aaaa", 30.0)).unwrap().len();
+        let store =
+            Store::open_on(dir.path(), Arc::new(safe::FillingDisk::new(one + one / 2))).unwrap();
+        store.put(&entry("aaaa", 30.0)).unwrap();
+        let e = store.put(&entry("bbbb", 31.0)).unwrap_err();
+        assert!(e.is_disk_full(), "{e}");
+        assert!(
+            e.to_string().contains(&dir.path().display().to_string()),
+            "{e}"
+        );
+        assert_eq!(store.entry_bytes(), e.bytes);
+        assert_eq!(store.get("aaaa"), Some(entry("aaaa", 30.0)));
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["aaaa.json"]);
+    }
+
+    #[test]
+    fn opening_sweeps_dead_temporaries_and_names_a_file_in_the_way() {
+        let dir = tempfile::tempdir().unwrap();
+        let store_dir = dir.path().join("evaluations");
+        std::fs::create_dir(&store_dir).unwrap();
+        // A kill -9 while writing left this (pid beyond any pid_max: a dead process).
+        let ours = safe::temporary_of(&store_dir.join("aaaa.json"));
+        assert!(
+            ours.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with(".aaaa.json.tmp")
+        );
+        let dead = store_dir.join(".aaaa.json.tmp4294967");
+        std::fs::write(&dead, "").unwrap();
+        Store::open(&store_dir).unwrap();
+        assert!(!dead.exists());
+        // `evaluations` a file: named, with what to do (not "File exists (os error 17)").
+        let file = dir.path().join("other");
+        std::fs::write(&file, "x").unwrap();
+        let e = Store::open(&file).unwrap_err().to_string();
+        assert!(
+            e.contains(&file.display().to_string()) && e.contains("is a file, not a folder"),
+            "{e}"
+        );
+        let e = Store::open(&file.join("evaluations"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("is a file, not a folder: move it away"), "{e}");
+    }
+
+    #[test]
+    fn settings_ignore_the_fitted_values_but_not_the_simulation() {
+        let a = calibration(30.0);
+        let settings = |c: &crate::calibrate::Calibration, mu: f64| {
+            let mut m = c.material.clone();
+            crate::config::calibration::Parameter::SlidingFrictionPp.set(&mut m, mu);
+            Store::settings(&c.points[0], &m, &c.parameters, &c.simulation)
+        };
+        assert_eq!(settings(&a, 0.2), settings(&a, 0.7));
+        assert_eq!(settings(&a, 0.2), Store::settings_of(&a)[0]);
+        let mut b = calibration(30.0);
+        b.points[0].measure_s += 0.5;
+        assert_ne!(settings(&a, 0.2), settings(&b, 0.2), "measure_s");
+        let mut c = calibration(30.0);
+        c.parameters.clear();
+        assert_ne!(settings(&a, 0.2), settings(&c, 0.2), "what is fitted");
     }
 }

@@ -1,5 +1,6 @@
 //! `drumcal calibrate FILE... [--out DIR] [--resume]`: one calibration per file, then a combined
-//! summary table across them.
+//! summary table across them. The --out folder is locked for the whole run (one calibration
+//! run per folder at a time).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -7,9 +8,11 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use drumcal::calibrate::solve::{RunOptions, calibrate, results_dir};
+use drumcal::calibrate::solve::{CalibrateError, RunOptions, calibrate, results_dir};
+use drumcal::calibrate::store::{Store, file_in_the_way};
 use drumcal::calibrate::{Outcome, report};
 use drumcal::config::calibration::{Calibration, Parameter};
+use drumcal::output::safe::{self, FolderLock, LockError};
 
 /// Arguments of `calibrate`.
 #[derive(Debug, Args)]
@@ -64,12 +67,25 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             args.cache.display()
         )));
     }
+    // A file where a calibration's results or its store go.
+    for c in &cals {
+        let store = results_dir(&args.out, c).join("evaluations");
+        if let Some(file) = file_in_the_way(&store) {
+            return Err(bad(format!(
+                "{} is a file, not a folder: move it away (calibration {:?} of {} writes its \
+                 results in {} and stores its evaluations in {})",
+                file.display(),
+                c.name,
+                c.file.display(),
+                results_dir(&args.out, c).display(),
+                store.display()
+            )));
+        }
+    }
     // --resume: at least one calibration has stored evaluations (else --out is likely
     // mistyped); those without any (a batch stopped before they began) start afresh.
-    let stored = |c: &Calibration| {
-        drumcal::calibrate::store::Store::count_in(&results_dir(&args.out, c).join("evaluations")).0
-            > 0
-    };
+    let stored =
+        |c: &Calibration| Store::count_in(&results_dir(&args.out, c).join("evaluations")).good > 0;
     if args.resume && !cals.iter().any(stored) {
         return Err(bad(format!(
             "--resume: no stored evaluations under {} for {}; run without --resume to start",
@@ -88,9 +104,25 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             ))
         })?;
     }
+    // One run per --out at a time: a second one would compute the same evaluations and
+    // garble the logs. Held until this command returns.
+    let files: Vec<String> = args.files.iter().map(|f| f.display().to_string()).collect();
+    let _lock =
+        FolderLock::acquire(&args.out, &format!("calibrate {}", files.join(" "))).map_err(|e| {
+            match e {
+                LockError::Busy { .. } => bad(format!("--out {}: {e}", args.out.display())),
+                LockError::Io { .. } => bad(format!(
+                    "--out {}: {e}; give a writable folder",
+                    args.out.display()
+                )),
+            }
+        })?;
+    // The summary temporaries of a run killed while it wrote them.
+    safe::sweep_temporaries(&args.out);
     let mut outcomes: Vec<(Calibration, Outcome)> = Vec::new();
     let mut failures = Vec::new();
-    for cal in cals {
+    let names: Vec<String> = cals.iter().map(|c| c.name.clone()).collect();
+    for (i, cal) in cals.into_iter().enumerate() {
         let resume = args.resume && stored(&cal);
         if args.resume && !resume {
             eprintln!("{}: nothing stored yet, starting afresh", cal.name);
@@ -100,6 +132,7 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             cache: args.cache.clone(),
             resume,
             progress: true,
+            sink: std::sync::Arc::new(safe::Disk),
         };
         eprint!("{}", report::plan(&cal));
         eprintln!(
@@ -111,7 +144,7 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             cal.solver.evaluations,
             opts.out.display()
         );
-        let run = || calibrate(&cal, &opts).map_err(anyhow::Error::from);
+        let run = || calibrate(&cal, &opts);
         let r = match (threads, cal.simulation.threads) {
             (None, Some(n)) => rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
@@ -126,6 +159,9 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
                 outcomes.push((cal, o));
             }
             Err(e) => {
+                // A failed write (a full disk) would stop the next calibrations too.
+                let halted = matches!(e, CalibrateError::Stopped(_));
+                let e = anyhow::Error::from(e);
                 eprintln!("{}: calibration failed: {e:#}", cal.name);
                 if args.json {
                     let v =
@@ -133,12 +169,25 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
                     println!("{v}");
                 }
                 failures.push(format!("{}: {e:#}", cal.name));
+                if halted {
+                    for name in &names[i + 1..] {
+                        failures.push(format!(
+                            "{name}: not started (the calibration before stopped at a failed \
+                             write)"
+                        ));
+                    }
+                    break;
+                }
             }
         }
     }
     if args.files.len() > 1 {
-        let files = write_summary(&args.out, &outcomes, &failures).map_err(CliError::Other)?;
-        eprintln!("combined summary: {}", files.join(", "));
+        match write_summary(&args.out, &outcomes, &failures) {
+            Ok(files) => eprintln!("combined summary: {}", files.join(", ")),
+            Err(e) if failures.is_empty() => return Err(CliError::Other(e)),
+            // Not in place of the calibrations' own failures.
+            Err(e) => eprintln!("combined summary not written: {e:#}"),
+        }
     }
     if failures.is_empty() {
         Ok(())
@@ -234,7 +283,7 @@ fn write_summary(
     md.push_str(&"---|".repeat(names.len() + 4));
     md.push('\n');
     let csv_path = out.join("summary.csv");
-    let mut w = csv::Writer::from_path(&csv_path)?;
+    let mut w = csv::Writer::from_writer(Vec::new());
     let mut head = vec!["calibration".to_string(), "material".into()];
     head.extend(names.iter().map(|n| n.name().to_string()));
     head.extend(["mae_deg".into(), "evaluations".into(), "wall_s".into()]);
@@ -280,7 +329,7 @@ fn write_summary(
         ]);
         w.write_record(&row)?;
     }
-    w.flush()?;
+    let csv = w.into_inner().map_err(|e| e.into_error())?;
     if !failures.is_empty() {
         md.push_str("\nFailed (no row above):\n\n");
         for f in failures {
@@ -288,7 +337,8 @@ fn write_summary(
         }
     }
     let md_path = out.join("summary.md");
-    std::fs::write(&md_path, md)?;
+    safe::write_atomic(&md_path, md.as_bytes())?;
+    safe::write_atomic(&csv_path, &csv)?;
     Ok(vec![
         md_path.display().to_string(),
         csv_path.display().to_string(),

@@ -156,3 +156,62 @@ impl Observer for Progress {
         say(&self.bar, message.to_string());
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use super::*;
+    use crate::calibrate::objective::Phase;
+
+    fn eval(index: usize) -> Evaluation {
+        Evaluation {
+            index,
+            phase: Phase::Design,
+            unit: vec![0.5],
+            parameters: BTreeMap::new(),
+            angles: vec![Some(30.0)],
+            stds: vec![None],
+            samples: vec![3],
+            score_deg: 1.0,
+            mae_deg: Some(1.0),
+            reused: false,
+            wall_s: 0.5,
+            errors: Vec::new(),
+            bed_seed: None,
+        }
+    }
+
+    #[test]
+    fn the_log_replaces_the_old_one_whole_when_it_finishes() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("evaluations.jsonl");
+        std::fs::write(&path, "{\"index\":1}\n{\"index\":2}\n").unwrap();
+        let log = JsonLines::create(&path, Halt::default()).unwrap();
+        let obs = &log;
+        obs.evaluated(&eval(1), &[]);
+        // Until it finishes (a kill now), the previous run's log stays whole.
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "{\"index\":1}\n{\"index\":2}\n"
+        );
+        obs.evaluated(&eval(2), &[]);
+        obs.evaluated(&eval(3), &[]);
+        drop(log);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let idx: Vec<u64> = text
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["index"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(idx, [1, 2, 3]);
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "no temporary"
+        );
+    }
+}

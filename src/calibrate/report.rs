@@ -935,6 +935,57 @@ mod tests {
     }
 
     #[test]
+    fn every_output_is_written_whole_or_not_at_all() {
+        let text = "material = \"dry\"\n[[experiment]]\ndrum = { configuration = \"0L+0I\", \
+                    diameter_m = 0.2, length_m = 0.05 }\nfill = 0.15\nrpm = 10.0\nmeasured = \
+                    { mean_deg = 30.0 }\n[parameters]\nsliding_friction_pp = { min = 0.1, max \
+                    = 0.8 }\n";
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(text, "<test>").unwrap();
+        let cal = f.resolve(Path::new("t.toml")).unwrap();
+        let mut best = eval(1, Phase::Design, [0.5, 0.5], 0.4);
+        best.parameters = BTreeMap::from([("sliding_friction_pp".into(), 0.45)]);
+        best.angles = vec![Some(30.4)];
+        best.stds = vec![Some(0.5)];
+        best.samples = vec![10];
+        let row = SensitivityRow {
+            parameter: "sliding_friction_pp".into(),
+            low: 0.4,
+            high: 0.5,
+            angle_change_deg: vec![Some(1.0)],
+        };
+        let o = Outcome {
+            name: "t".into(),
+            best: best.clone(),
+            evaluations: vec![best],
+            sensitivity: Some(sensitivity_from(vec![row], &[0.1], &cal)),
+            confirmation: None,
+            stopped: SearchEnd::Budget,
+            wall_s: 1.0,
+            files: Vec::new(),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let files = write_all(&cal, &o, dir.path()).unwrap();
+        assert_eq!(files.len(), 8);
+        for f in &files {
+            // A write that fails (here: its temporary cannot be made) leaves the file of the
+            // run before whole, where a direct write would have truncated it first.
+            let before = std::fs::read(f).unwrap();
+            let tmp = crate::output::safe::temporary_of(f);
+            std::fs::create_dir(&tmp).unwrap();
+            let e = write_all(&cal, &o, dir.path()).unwrap_err().to_string();
+            assert!(e.contains(&f.display().to_string()), "{e}");
+            assert_eq!(std::fs::read(f).unwrap(), before, "{}", f.display());
+            std::fs::remove_dir(&tmp).unwrap();
+        }
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+    }
+
+    #[test]
     fn noise_near_best_takes_the_search_evaluations_within_the_radius_only() {
         let best = eval(4, Phase::Solver, [0.5, 0.5], 1.0);
         let evals = vec![

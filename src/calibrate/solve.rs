@@ -661,3 +661,128 @@ fn sensitivity(
 pub fn results_dir(out: &Path, cal: &Calibration) -> PathBuf {
     out.join(&cal.name)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::calibration::CalibrationFile;
+
+    /// Two points on a small drum with short runs (well under a second each).
+    fn tiny() -> Calibration {
+        let point = |rpm: f64, mean: f64| {
+            format!(
+                "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = 0.1, \
+                 length_m = 0.03 }}\nparticles = 40\nrpm = {rpm}\nmeasured = {{ mean_deg = \
+                 {mean} }}\n"
+            )
+        };
+        let text = format!(
+            "name = \"tiny\"\nmaterial = \"dry\"\n{}{}[parameters]\nsliding_friction_pp = \
+             {{ min = 0.1, max = 0.8 }}\n[solver]\nevaluations = 6\ninitial_points = 3\n\
+             sensitivity = false\nx_tolerance = 0.0\n[simulation]\nwarmup_s = 0.1\n\
+             measure_s = 0.2\nframe_interval_s = 0.1\nframe_size = 64\n",
+            point(10.0, 30.0),
+            point(20.0, 33.0)
+        );
+        let f: CalibrationFile = crate::config::parse_toml(&text, "<test>").unwrap();
+        f.resolve(Path::new("tiny.toml")).unwrap()
+    }
+
+    fn options(out: &Path, cache: &Path, sink: Arc<dyn Sink>) -> RunOptions {
+        RunOptions {
+            out: out.to_path_buf(),
+            cache: cache.to_path_buf(),
+            resume: false,
+            progress: false,
+            sink,
+        }
+    }
+
+    /// Every file under `dir`, recursively.
+    fn files(dir: &Path) -> Vec<PathBuf> {
+        let mut out = Vec::new();
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                out.extend(files(&p));
+            } else {
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_full_disk_stops_the_run_at_its_first_failed_store_write_and_loses_nothing_stored() {
+        let cal = tiny();
+        let root = tempfile::tempdir().unwrap();
+        let cache = root.path().join("cache");
+        // The run on a roomy disk: the size of an entry, and the answer.
+        let full_out = root.path().join("roomy");
+        let full = calibrate(&cal, &options(&full_out, &cache, Arc::new(safe::Disk))).unwrap();
+        let entry = files(&full_out.join("evaluations"))
+            .iter()
+            .map(|p| std::fs::metadata(p).unwrap().len() as usize)
+            .max()
+            .unwrap();
+
+        // Room for two entries: the first evaluation (two points) is stored, the second's
+        // first write fails.
+        let out = root.path().join("full");
+        let disk = Arc::new(safe::FillingDisk::new(2 * entry + entry / 2));
+        let e = calibrate(&cal, &options(&out, &cache, disk)).unwrap_err();
+        let CalibrateError::Stopped(s) = &e else {
+            panic!("not stopped: {e}");
+        };
+        assert!(s.write.is_disk_full(), "{e}");
+        let store = out.join("evaluations");
+        assert_eq!(s.store, store);
+        assert_eq!(s.stored, 2);
+        // Evaluations 2 to 6 are left, two points each.
+        assert_eq!(s.points_left, 10);
+        assert!(s.entry_bytes.abs_diff(s.write.bytes) < 40, "{s:?}");
+        let msg = e.to_string();
+        for part in [
+            "is full",
+            &store.display().to_string(),
+            "needs about",
+            "up to 10 more point evaluations",
+            "The 2 evaluations stored",
+        ] {
+            assert!(msg.contains(part), "{part:?} in {msg}");
+        }
+        // What was stored is intact; no temporary is left anywhere; the log holds the one
+        // evaluation made before the disk filled (none started after).
+        let roomy = Store::open(&full_out.join("evaluations")).unwrap();
+        let kept = Store::open(&store).unwrap();
+        let names: Vec<PathBuf> = files(&out);
+        assert!(
+            names
+                .iter()
+                .all(|p| !p.file_name().unwrap().to_string_lossy().contains(".tmp")),
+            "{names:?}"
+        );
+        let entries: Vec<&PathBuf> = names.iter().filter(|p| p.starts_with(&store)).collect();
+        assert_eq!(entries.len(), 2);
+        for p in entries {
+            let key = p.file_stem().unwrap().to_str().unwrap();
+            // The same simulation as on the roomy disk (all but its wall time).
+            let (mut a, b) = (kept.get(key).unwrap(), roomy.get(key).unwrap());
+            a.result.wall_s = b.result.wall_s;
+            assert_eq!(a, b);
+        }
+        let log = std::fs::read_to_string(out.join("evaluations.jsonl")).unwrap();
+        assert_eq!(log.lines().count(), 1, "{log}");
+
+        // Space freed: the same run continues from the stored entries to the same answer.
+        let again = calibrate(&cal, &options(&out, &cache, Arc::new(safe::Disk))).unwrap();
+        assert!(again.evaluations[0].reused);
+        assert_eq!(again.best, {
+            let mut b = full.best.clone();
+            b.reused = again.best.reused;
+            b.wall_s = again.best.wall_s;
+            b
+        });
+        assert_eq!(again.evaluations.len(), full.evaluations.len());
+    }
+}

@@ -498,3 +498,155 @@ fn point_and_plot_names_keep_the_decimals_of_fill_and_moisture() {
         ]
     );
 }
+
+/// A calibration of two points on a small drum with short runs (about a second in all), with
+/// `measure_s` of its simulation.
+fn tiny(root: &Path, measure_s: f64) -> std::path::PathBuf {
+    let point = |rpm: f64, mean: f64| {
+        format!(
+            "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = 0.1, length_m = \
+             0.03 }}\nparticles = 40\nrpm = {rpm}\nmeasured = {{ mean_deg = {mean} }}\n"
+        )
+    };
+    let p = root.join("tiny.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"tiny\"\nmaterial = \"dry\"\n{}{}[parameters]\nsliding_friction_pp = \
+             {{ min = 0.1, max = 0.8 }}\n[solver]\nevaluations = 5\ninitial_points = 3\n\
+             sensitivity = false\nx_tolerance = 0.0\n[simulation]\nwarmup_s = 0.1\n\
+             measure_s = {measure_s}\nframe_interval_s = 0.1\nframe_size = 64\n",
+            point(10.0, 30.0),
+            point(20.0, 33.0)
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn calibration_json(res: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(res.join("calibration.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_second_run_on_an_out_folder_in_use_is_refused_and_a_dead_runs_lock_taken_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let file = tiny(root, 0.2);
+    let out = root.join("results");
+    std::fs::create_dir_all(&out).unwrap();
+    let lock = out.join(".drumcal.lock");
+    // A live holder (pid 1 always exists).
+    std::fs::write(&lock, "1\ncalibrate other.toml\n").unwrap();
+    let (code, _, stderr) = calibrate(root, &[file.to_str().unwrap()], &[]);
+    assert_eq!(code, 2, "{stderr}");
+    for part in [
+        "--out",
+        &out.display().to_string(),
+        "pid 1",
+        "calibrate other.toml",
+        "give another --out",
+    ] {
+        assert!(stderr.contains(part), "{part:?} in {stderr}");
+    }
+    assert!(!out.join("tiny").exists(), "nothing done");
+    // The lock of a process that is gone (a kill -9) is taken over, and released at the end.
+    std::fs::write(&lock, "4294967\ncalibrate killed.toml\n").unwrap();
+    let (code, stdout, stderr) = calibrate(root, &[file.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(out.join("tiny/calibration.json").exists());
+    assert!(!lock.exists());
+}
+
+#[test]
+fn stored_evaluations_are_counted_by_what_matches_and_an_edited_one_is_computed_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let file = tiny(root, 0.2);
+    let arg = [file.to_str().unwrap()];
+    let res = root.join("results/tiny");
+    let store = res.join("evaluations");
+    // The store's folder a file: named, with what to do (it said "File exists (os error 17)").
+    std::fs::create_dir_all(&res).unwrap();
+    std::fs::write(&store, "").unwrap();
+    let (code, _, stderr) = calibrate(root, &arg, &[]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{} is a file, not a folder: move it away",
+            store.display()
+        )),
+        "{stderr}"
+    );
+    std::fs::remove_file(&store).unwrap();
+    let (code, stdout, stderr) = calibrate(root, &arg, &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let first = calibration_json(&res);
+    let computed = first["evaluations_computed"].as_u64().unwrap();
+    let first_entries: Vec<std::path::PathBuf> = std::fs::read_dir(&store)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    let entries = first_entries.len();
+    assert_eq!(entries as u64, 2 * computed);
+
+    // measure_s changed: none of the stored entries can be asked for, and it says so.
+    tiny(root, 0.3);
+    let (code, stdout, stderr) = calibrate(root, &arg, &["--resume"]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{entries} stored point evaluations in {}; none of them was made with this \
+             calibration's settings",
+            store.display()
+        )),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("are reused"), "{stderr}");
+    assert_eq!(
+        calibration_json(&res)["evaluations_reused"].as_u64(),
+        Some(0)
+    );
+
+    // Back to the first settings, one stored angle edited by hand: not reused, said so, and
+    // computed again to its true value.
+    tiny(root, 0.2);
+    let (path, mut entry) = first_entries
+        .into_iter()
+        .find_map(|p| {
+            let v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+            v["result"]["angle_deg"].is_f64().then_some((p, v))
+        })
+        .unwrap();
+    let truth = entry["result"]["angle_deg"].as_f64().unwrap();
+    entry["result"]["angle_deg"] = (truth - 3.0).into();
+    std::fs::write(&path, serde_json::to_string_pretty(&entry).unwrap()).unwrap();
+    let total = std::fs::read_dir(&store).unwrap().count();
+    let (code, stdout, stderr) = calibrate(root, &arg, &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{} stored point evaluations in {}; {} of them were made with this calibration's \
+             settings",
+            total - 1,
+            store.display(),
+            entries - 1
+        )),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains(&format!(
+            "1 stored evaluations in {} did not match their checksum (edited or corrupted",
+            store.display()
+        )),
+        "{stderr}"
+    );
+    let again = calibration_json(&res);
+    assert_eq!(again["parameters"], first["parameters"]);
+    assert_eq!(again["mae_deg"], first["mae_deg"]);
+    assert_eq!(again["evaluations_computed"].as_u64(), Some(1));
+    let fixed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(fixed["result"]["angle_deg"].as_f64(), Some(truth));
+}

@@ -274,12 +274,11 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         let matching = counts.matching(&Store::settings_of(cal));
         let what = match matching {
             0 => "none of them was made with this calibration's settings (its points, drum, \
-                  material or [simulation]): every point is computed"
+                  material or [simulation]), so none is expected to be reused"
                 .to_string(),
-            m if m == counts.good => format!(
-                "all were made with this calibration's settings and are reused wherever the \
-                 search asks for their parameters"
-            ),
+            m if m == counts.good => "all were made with this calibration's settings and are \
+                                       reused wherever the search asks for their parameters"
+                .to_string(),
             m => format!(
                 "{m} of them were made with this calibration's settings and are reused wherever \
                  the search asks for their parameters; the other {} are kept, unused",

@@ -1,6 +1,8 @@
 //! The outputs of a calibration in `results/NAME/`: `calibration.json`, the fitted material
 //! TOML, MAE tables (Markdown + CSV) per operating point and per plot, PNG plots of measured vs
 //! simulated angles over speed and of the objective over evaluations, and the sensitivity note.
+//! Every file is written whole through a temporary and renamed (`output::safe::write_atomic`):
+//! a kill while they are written leaves each the old one or the new one, never a part.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -13,6 +15,7 @@ use super::confirm::Confirmation;
 use super::objective::{Evaluation, Phase};
 use super::space::Space;
 use crate::config::calibration::Calibration;
+use crate::output::safe::{WriteError, write_atomic};
 
 /// The outcome of a calibration (also written as `calibration.json`).
 #[derive(Clone, Debug)]
@@ -87,6 +90,9 @@ pub enum ReportError {
     /// A plot could not be drawn or written.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    /// A file could not be written (atomically: the old one, if any, is kept).
+    #[error(transparent)]
+    Write(#[from] WriteError),
 }
 
 fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
@@ -548,9 +554,23 @@ fn mean_std(x: &[Option<f64>]) -> String {
     format!("{m:.2} ± {sd:.2}")
 }
 
+/// A CSV table in memory, written atomically by [`csv_finish`].
+fn csv_start() -> csv::Writer<Vec<u8>> {
+    csv::Writer::from_writer(Vec::new())
+}
+
+/// Writes the table of `w` to `path` atomically.
+fn csv_finish(w: csv::Writer<Vec<u8>>, path: &Path) -> Result<(), ReportError> {
+    let bytes = w.into_inner().map_err(|e| ReportError::Io {
+        path: path.to_path_buf(),
+        source: e.into_error(),
+    })?;
+    Ok(write_atomic(path, &bytes)?)
+}
+
 fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> Result<(), ReportError> {
     let at = csv_at(path);
-    let mut w = csv::Writer::from_path(path).map_err(&at)?;
+    let mut w = csv_start();
     w.write_record([
         "point",
         "plot",
@@ -584,7 +604,7 @@ fn mae_csv(cal: &Calibration, best: &Evaluation, path: &Path) -> Result<(), Repo
         ])
         .map_err(&at)?;
     }
-    w.flush().map_err(io_at(path))
+    csv_finish(w, path)
 }
 
 fn evaluations_csv(
@@ -593,7 +613,7 @@ fn evaluations_csv(
     path: &Path,
 ) -> Result<(), ReportError> {
     let at = csv_at(path);
-    let mut w = csv::Writer::from_path(path).map_err(&at)?;
+    let mut w = csv_start();
     let mut head = vec!["index".to_string(), "phase".into()];
     head.extend(cal.parameters.iter().map(|p| p.name().to_string()));
     head.extend([
@@ -626,7 +646,7 @@ fn evaluations_csv(
         );
         w.write_record(&row).map_err(&at)?;
     }
-    w.flush().map_err(io_at(path))
+    csv_finish(w, path)
 }
 
 /// The sensitivity note as Markdown.
@@ -830,7 +850,7 @@ fn write_material(cal: &Calibration, best: &Evaluation, p: &Path) -> Result<(), 
             .join(", "),
         opt(best.mae_deg, 2)
     );
-    std::fs::write(p, header + &fitted.to_toml()).map_err(io_at(p))
+    Ok(write_atomic(p, (header + &fitted.to_toml()).as_bytes())?)
 }
 
 /// `text` as a Markdown table cell: its `|` escaped (a point named `a | b` stays one cell).
@@ -858,7 +878,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
     };
     let p = dir.join("calibration.json");
     let text = serde_json::to_string_pretty(&json).expect("serialisable") + "\n";
-    std::fs::write(&p, text).map_err(io_at(&p))?;
+    write_atomic(&p, text.as_bytes())?;
     files.push(p);
     let p = dir.join("material.toml");
     if best.errors.is_empty() {
@@ -869,17 +889,14 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
         std::fs::remove_file(&p).map_err(io_at(&p))?;
     }
     let p = dir.join("mae.md");
-    std::fs::write(
-        &p,
-        mae_markdown(
-            cal,
-            best,
-            &o.evaluations,
-            o.confirmation.as_ref(),
-            &o.stopped,
-        ),
-    )
-    .map_err(io_at(&p))?;
+    let md = mae_markdown(
+        cal,
+        best,
+        &o.evaluations,
+        o.confirmation.as_ref(),
+        &o.stopped,
+    );
+    write_atomic(&p, md.as_bytes())?;
     files.push(p);
     let p = dir.join("mae.csv");
     mae_csv(cal, best, &p)?;
@@ -895,7 +912,7 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
     files.push(p);
     if let Some(s) = &o.sensitivity {
         let p = dir.join("sensitivity.md");
-        std::fs::write(&p, sensitivity_markdown(cal, s)).map_err(io_at(&p))?;
+        write_atomic(&p, sensitivity_markdown(cal, s).as_bytes())?;
         files.push(p);
     }
     Ok(files)
@@ -921,6 +938,57 @@ mod tests {
             errors: vec![],
             bed_seed: None,
         }
+    }
+
+    #[test]
+    fn every_output_is_written_whole_or_not_at_all() {
+        let text = "material = \"dry\"\n[[experiment]]\ndrum = { configuration = \"0L+0I\", \
+                    diameter_m = 0.2, length_m = 0.05 }\nfill = 0.15\nrpm = 10.0\nmeasured = \
+                    { mean_deg = 30.0 }\n[parameters]\nsliding_friction_pp = { min = 0.1, max \
+                    = 0.8 }\n";
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(text, "<test>").unwrap();
+        let cal = f.resolve(Path::new("t.toml")).unwrap();
+        let mut best = eval(1, Phase::Design, [0.5, 0.5], 0.4);
+        best.parameters = BTreeMap::from([("sliding_friction_pp".into(), 0.45)]);
+        best.angles = vec![Some(30.4)];
+        best.stds = vec![Some(0.5)];
+        best.samples = vec![10];
+        let row = SensitivityRow {
+            parameter: "sliding_friction_pp".into(),
+            low: 0.4,
+            high: 0.5,
+            angle_change_deg: vec![Some(1.0)],
+        };
+        let o = Outcome {
+            name: "t".into(),
+            best: best.clone(),
+            evaluations: vec![best],
+            sensitivity: Some(sensitivity_from(vec![row], &[0.1], &cal)),
+            confirmation: None,
+            stopped: SearchEnd::Budget,
+            wall_s: 1.0,
+            files: Vec::new(),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let files = write_all(&cal, &o, dir.path()).unwrap();
+        assert_eq!(files.len(), 8);
+        for f in &files {
+            // A write that fails (here: its temporary cannot be made) leaves the file of the
+            // run before whole, where a direct write would have truncated it first.
+            let before = std::fs::read(f).unwrap();
+            let tmp = crate::output::safe::temporary_of(f);
+            std::fs::create_dir(&tmp).unwrap();
+            let e = write_all(&cal, &o, dir.path()).unwrap_err().to_string();
+            assert!(e.contains(&f.display().to_string()), "{e}");
+            assert_eq!(std::fs::read(f).unwrap(), before, "{}", f.display());
+            std::fs::remove_dir(&tmp).unwrap();
+        }
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
     }
 
     #[test]

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::CliError;
+use super::{CliError, values};
 use drumcal::analysis::ZoneRule;
 use drumcal::analysis::run::{AnalysisSummary, AnalyzeOptions, analyze_run};
 
@@ -21,7 +21,8 @@ pub struct AnalyzeArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Time-averaged solid fraction above which a cell belongs to the dynamic bed.
-    #[arg(long, default_value_t = 0.25)]
+    #[arg(long, default_value_t = 0.25, allow_hyphen_values = true,
+          value_parser = values::inside(0.0, 1.0, "give a solid fraction in (0, 1), e.g. 0.25"))]
     pub threshold: f64,
 }
 

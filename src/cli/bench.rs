@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 
-use super::CliError;
 use super::simulate::settled;
+use super::{CliError, values};
 use drumcal::dem::WorldSettings;
 use drumcal::drum::drum_world_with;
 use drumcal::simulation::{BenchCase, WARM_UP_S, run_for};
@@ -39,10 +39,12 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value = "plain")]
     pub case: Case,
     /// Wall-clock seconds to measure (after a warm-up of 1 s).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true,
+          value_parser = values::above_up_to(0.0, 86400.0, "give the wall seconds to measure, more than 0 and at most 86400 (a day)"))]
     pub seconds: f64,
     /// Time step, s (default automatic), e.g. to compare codes at one dt.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::positive("give a positive time step (s)"))]
     pub dt: Option<f64>,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]

@@ -114,7 +114,15 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
         let run = || calibrate(&cal, &opts).map_err(anyhow::Error::from);
         let r = match (threads, cal.simulation.threads) {
             (None, Some(n)) => rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
+                .num_threads({
+                    let what = format!("{}: [simulation] threads =", cal.file.display());
+                    let (n, warning) =
+                        super::values::capped_threads(n, super::values::cores(), &what);
+                    if let Some(w) = warning {
+                        eprintln!("{w}");
+                    }
+                    n
+                })
                 .build()
                 .map_err(|e| CliError::Other(e.into()))?
                 .install(run),

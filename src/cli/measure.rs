@@ -4,17 +4,17 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand, ValueEnum};
 
-use super::CliError;
+use super::{CliError, values};
 use drumcal::config::experiment::ExperimentManifest;
 use drumcal::render::FrameMeta;
 use drumcal::vision::discharge::{
-    DischargeOptions, Frame, frames_at_rate, measure_discharge_sequence,
+    DischargeOptions, Frame, frames_at_rate, frames_seen, measure_discharge_sequence,
 };
 use drumcal::vision::repose::{
     ReposeOptions, measure_repose_batch, measure_repose_batch_with_overlays,
 };
 use drumcal::vision::{
-    DrumCircle, FitWindow, LifterGeometry, PhotoError, Polarity, expand_photo_paths,
+    DrumCircle, FitWindow, LifterGeometry, PhotoError, PhotoProblem, Polarity, expand_photo_paths,
 };
 
 /// Bed polarity flag.
@@ -47,10 +47,12 @@ pub struct PhotoArgs {
     #[arg(long)]
     pub manifest: Option<PathBuf>,
     /// Drum centre in pixels, X,Y (with --drum-radius; absent: detect the rim).
-    #[arg(long, requires = "drum_radius", value_parser = parse_point)]
+    #[arg(long, requires = "drum_radius", allow_hyphen_values = true,
+          value_parser = values::point("give the drum centre in pixels as X,Y, e.g. 960,540"))]
     pub drum_center: Option<(f64, f64)>,
     /// Drum inner radius in pixels.
-    #[arg(long, requires = "drum_center")]
+    #[arg(long, requires = "drum_center", allow_hyphen_values = true,
+          value_parser = values::positive("give the drum's inner radius in pixels (> 0)"))]
     pub drum_radius: Option<f64>,
     /// Which is the bed.
     #[arg(long, value_enum)]
@@ -67,13 +69,16 @@ pub struct DischargeArgs {
     #[command(flatten)]
     pub photo: PhotoArgs,
     /// Drum speed, rpm (overrides the manifest).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::positive("give the drum speed in rpm (> 0)"))]
     pub rpm: Option<f64>,
     /// Angle of lifter 1 at t = 0, degrees (overrides the manifest).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::within(-360.0, 360.0, "give an angle in degrees, -360 to 360"))]
     pub phase_deg: Option<f64>,
     /// Frame rate, Hz: frame i at i / rate (overrides the manifest).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::positive("give the frame rate in Hz (> 0)"))]
     pub frame_rate: Option<f64>,
     /// Drum configuration nL+mI, e.g. 10L+0I: n lifters evenly spaced with legs of 0.2 of
     /// the radius, as the study's drums (required without a manifest; overrides it).
@@ -81,7 +86,8 @@ pub struct DischargeArgs {
     pub configuration: Option<String>,
     /// Inner drum diameter, m, with --configuration (default: the manifest's, else 0.5, the
     /// study's drum).
-    #[arg(long, requires = "configuration", allow_negative_numbers = true)]
+    #[arg(long, requires = "configuration", allow_hyphen_values = true,
+          value_parser = values::positive("give the inner drum diameter in metres (> 0)"))]
     pub diameter: Option<f64>,
 }
 
@@ -99,7 +105,8 @@ pub enum MeasureCommand {
         /// Fit the line over the columns |x - cx| <= W R only (W a fraction of the drum
         /// radius, e.g. 0.2: the central D/5 of drum testers); default: the whole chord
         /// (overrides the manifest's window).
-        #[arg(long, allow_negative_numbers = true)]
+        #[arg(long, allow_hyphen_values = true,
+              value_parser = values::above_up_to(0.0, 1.0, "give the central window's half-width as a fraction of the drum radius, 0 < W <= 1 (e.g. 0.2), or leave it out for the whole chord"))]
         window: Option<f64>,
     },
     /// Final discharge angle of the lifters in a photo sequence.
@@ -151,15 +158,6 @@ fn photos(a: &PhotoArgs, m: Option<&ExperimentManifest>) -> Result<Vec<PathBuf>,
     Ok(paths)
 }
 
-fn parse_point(s: &str) -> Result<(f64, f64), String> {
-    let bad = || format!("'{s}' is not X,Y in pixels (e.g. 960,540)");
-    let (x, y) = s.split_once(',').ok_or_else(bad)?;
-    Ok((
-        x.trim().parse().map_err(|_| bad())?,
-        y.trim().parse().map_err(|_| bad())?,
-    ))
-}
-
 /// The drum circle that `drumcal simulate` writes beside each rendered frame
 /// (`frame_*.json`), when every photo has one and they all agree.
 fn sidecar_circle(paths: &[PathBuf]) -> Option<DrumCircle> {
@@ -177,16 +175,32 @@ fn sidecar_circle(paths: &[PathBuf]) -> Option<DrumCircle> {
 }
 
 /// Without a circle from the flags or the manifest, the frames' own (see [`sidecar_circle`]).
-fn circle_from_frames(drum: &mut Option<DrumCircle>, paths: &[PathBuf]) {
-    if drum.is_none()
-        && let Some(c) = sidecar_circle(paths)
-    {
-        eprintln!(
-            "drum circle from the frames' .json files: centre {:.1},{:.1}, radius {:.1} px",
-            c.cx, c.cy, c.radius
-        );
-        *drum = Some(c);
+/// Returns who gave the circle (for messages), `None` when it is to be detected.
+fn circle_from_frames(
+    drum: &mut Option<DrumCircle>,
+    paths: &[PathBuf],
+    a: &PhotoArgs,
+    m: Option<&ExperimentManifest>,
+) -> Option<String> {
+    if circle(a).is_some() {
+        return Some("--drum-center and --drum-radius".into());
     }
+    if drum.is_some() {
+        return Some(match m {
+            Some(m) => format!(
+                "centre_px and radius_px in the manifest {}",
+                m.file.display()
+            ),
+            None => "the options".into(),
+        });
+    }
+    let c = sidecar_circle(paths)?;
+    eprintln!(
+        "drum circle from the frames' .json files: centre {:.1},{:.1}, radius {:.1} px",
+        c.cx, c.cy, c.radius
+    );
+    *drum = Some(c);
+    Some("the frames' .json files".into())
 }
 
 /// Without a given circle, says on stderr which circle the rim detection found in the photos
@@ -219,9 +233,67 @@ fn circle(a: &PhotoArgs) -> Option<DrumCircle> {
     }
 }
 
-fn report_failures(failures: &[PhotoError], total: usize) -> Result<(), CliError> {
+/// Whether a photo's problem is bad input (exit 2: the file, or a drum circle that was given)
+/// rather than a measurement that failed on a readable photo (exit 1). File-level problems
+/// not listed here (a new decoding limit, say) count as bad input.
+fn is_bad_input(p: &PhotoProblem, circle_given: bool) -> bool {
+    match p {
+        PhotoProblem::Uniform { .. }
+        | PhotoProblem::RimNotFound(_)
+        | PhotoProblem::EmptyDrum(_)
+        | PhotoProblem::NoSurface { .. }
+        | PhotoProblem::DiscTooLarge { .. }
+        | PhotoProblem::OverlayWrite { .. } => false,
+        PhotoProblem::DrumOutsideImage { .. } => circle_given,
+        _ => true,
+    }
+}
+
+/// Prints each failed photo; the error to end with, if any: bad input (exit 2) when a photo is
+/// unusable as input, else a failed measurement (exit 1). `circle` says who gave the drum
+/// circle (`None`: detected).
+fn report_failures(
+    failures: &[PhotoError],
+    total: usize,
+    circle: Option<&str>,
+) -> Result<(), CliError> {
     for f in failures {
         eprintln!("error: {f}");
+    }
+    let bad_input: Vec<&PhotoError> = failures
+        .iter()
+        .filter(|f| is_bad_input(&f.problem, circle.is_some()))
+        .collect();
+    let rest = if failures.len() == total {
+        "nothing is reported"
+    } else {
+        "the others are reported"
+    };
+    if !bad_input.is_empty() {
+        const SHOWN: usize = 5;
+        let mut names: Vec<String> = bad_input
+            .iter()
+            .take(SHOWN)
+            .map(|f| f.file.display().to_string())
+            .collect();
+        if bad_input.len() > SHOWN {
+            names.push(format!("and {} more", bad_input.len() - SHOWN));
+        }
+        let outside = bad_input
+            .iter()
+            .any(|f| matches!(f.problem, PhotoProblem::DrumOutsideImage { .. }));
+        let given = match (outside, circle) {
+            (true, Some(by)) => {
+                format!(" (the drum circle comes from {by}: it must fit inside every photo)")
+            }
+            _ => String::new(),
+        };
+        return Err(bad(anyhow::anyhow!(
+            "{} of {total} photos cannot be used as given: {}{given}; fix or remove them \
+             (each is named above with the reason; {rest})",
+            bad_input.len(),
+            names.join(", ")
+        )));
     }
     if failures.is_empty() {
         Ok(())
@@ -267,7 +339,7 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     )));
                 }
             }
-            circle_from_frames(&mut opts.photo.drum, &paths);
+            let given = circle_from_frames(&mut opts.photo.drum, &paths, &photo, m.as_ref());
             let batch = match &overlay {
                 Some(dir) => {
                     std::fs::create_dir_all(dir).map_err(|e| {
@@ -326,7 +398,7 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     println!("interface fluctuation {fl:.4} R");
                 }
             }
-            report_failures(&batch.failures, paths.len())
+            report_failures(&batch.failures, paths.len(), given.as_deref())
         }
         MeasureCommand::Discharge(a) => {
             let m = manifest(&a.photo)?;
@@ -358,7 +430,7 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             if let Some(b) = a.photo.bed {
                 opts.photo.polarity = b.into();
             }
-            circle_from_frames(&mut opts.photo.drum, &paths);
+            let given = circle_from_frames(&mut opts.photo.drum, &paths, &a.photo, m.as_ref());
             if let Some(r) = a.rpm {
                 if !(r.is_finite() && r > 0.0) {
                     return Err(bad(anyhow::anyhow!(
@@ -416,17 +488,39 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
                     f(batch.report.std_deg)
                 );
             }
-            report_failures(&batch.failures, frames.len())?;
             if batch.report.passes.is_empty() {
+                // What each measured frame showed, so that the cause can be seen.
+                let seen = frames_seen(&batch.frames, &opts);
+                const SHOWN: usize = 20;
+                for s in seen.iter().take(SHOWN) {
+                    eprintln!("  {}", s.describe());
+                }
+                if seen.len() > SHOWN {
+                    eprintln!("  ... and {} more frames", seen.len() - SHOWN);
+                }
+                let failed = report_failures(&batch.failures, frames.len(), given.as_deref());
+                if let Err(e @ CliError::BadInput(_)) = failed {
+                    return Err(e);
+                }
+                let carried = seen.iter().any(|s| !s.held_apart.is_empty());
                 return Err(CliError::Failed(format!(
-                    "no lifter was seen discharging in the {} frames: a pass needs a lifter \
-                     that holds particles and empties while in view; check the drum \
-                     (geometry above), --rpm, --phase-deg and the frame times, and that the \
-                     frames span the discharge",
-                    frames.len()
+                    "no lifter was seen discharging in the {} frames ({} measured, listed \
+                     above): a pass needs a lifter seen holding particles apart from the bed, \
+                     then empty, while its tip is in the search range; {}",
+                    frames.len(),
+                    batch.frames.len(),
+                    if carried {
+                        "lifters were seen holding particles but none emptied in view: check \
+                         --rpm, --phase-deg and the frame times, and that the frames span the \
+                         discharge"
+                    } else {
+                        "no lifter was seen carrying particles out of the bed: check that the \
+                         photos show a drum with lifters (a plain drum has none), the drum \
+                         (geometry above), --rpm, --phase-deg and the frame times"
+                    }
                 )));
             }
-            Ok(())
+            report_failures(&batch.failures, frames.len(), given.as_deref())
         }
     }
 }

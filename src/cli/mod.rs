@@ -7,6 +7,7 @@ pub mod calibrate;
 pub mod measure;
 pub mod simulate;
 pub mod study;
+pub mod values;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -51,7 +52,7 @@ impl std::fmt::Display for CliError {
 #[derive(Debug, Parser)]
 #[command(name = "drumcal", version, about)]
 pub struct Cli {
-    /// Worker threads (default: all cores).
+    /// Worker threads (default: all cores; at most 4 per core, more are capped with a warning).
     #[arg(long, global = true)]
     pub threads: Option<usize>,
     /// The command.
@@ -90,10 +91,19 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             "--threads 0: give at least 1 thread"
         )));
     }
+    // Every thread is created up front and has its own stack: a typo like 100000 would
+    // exhaust memory long before it did any work.
+    let threads = cli.threads.map(|n| {
+        let (n, warning) = values::capped_threads(n, values::cores(), "--threads");
+        if let Some(w) = warning {
+            eprintln!("{w}");
+        }
+        n
+    });
     // The whole command runs inside the pool, so the stepping loop is itself a worker thread:
     // each parallel stage then starts without handing work over to another thread.
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(cli.threads.unwrap_or(0))
+        .num_threads(threads.unwrap_or(0))
         .build()
         .map_err(|e| CliError::Other(e.into()))?;
     pool.install(|| match cli.command {
@@ -101,7 +111,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Simulate(a) => simulate::run_command(a),
         Command::Bench(a) => bench::run_command(a),
         Command::Measure { what } => measure::run(what),
-        Command::Calibrate(a) => calibrate::run_command(a, cli.threads),
+        Command::Calibrate(a) => calibrate::run_command(a, threads),
         Command::Analyze(a) => analyze::run_command(a),
         Command::Study(a) => study::run_command(a),
     })

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::CliError;
+use super::{CliError, values};
 use drumcal::config::ConfigError;
 use drumcal::config::scenario::{Overrides, Scenario};
 use drumcal::drum::fill;
@@ -22,28 +22,34 @@ pub struct ScenarioFlags {
     #[arg(long)]
     pub material: Option<String>,
     /// Fill level (bulk volume / drum volume, e.g. 0.10).
-    #[arg(long, conflicts_with = "particles", allow_negative_numbers = true)]
+    #[arg(long, conflicts_with = "particles", allow_hyphen_values = true,
+          value_parser = values::inside(0.0, 1.0, "give the fill level as a fraction in (0, 1) of the drum volume, e.g. --fill 0.10 for 10 %"))]
     pub fill: Option<f64>,
     /// Explicit particle count.
     #[arg(long)]
     pub particles: Option<usize>,
     /// Drum speed, rpm.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::non_negative("give the drum speed in rpm, >= 0 (e.g. --rpm 5)"))]
     pub rpm: Option<f64>,
     /// Run length in revolutions.
-    #[arg(long, conflicts_with = "seconds", allow_negative_numbers = true)]
+    #[arg(long, conflicts_with = "seconds", allow_hyphen_values = true,
+          value_parser = values::positive("give a positive number of revolutions"))]
     pub revolutions: Option<f64>,
     /// Run length in seconds.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::positive("give a positive duration (s)"))]
     pub seconds: Option<f64>,
     /// Filling seed.
     #[arg(long)]
     pub seed: Option<u64>,
     /// Time step, s (default automatic).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::positive("give a positive time step (s)"))]
     pub dt: Option<f64>,
     /// Simulation Young's modulus of particles and walls, Pa (default: the material's).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::positive("give a positive Young's modulus (Pa)"))]
     pub youngs_modulus: Option<f64>,
 }
 
@@ -81,14 +87,16 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub resume: bool,
     /// Simulated seconds between checkpoints.
-    #[arg(long, default_value_t = CHECKPOINT_INTERVAL_S, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = CHECKPOINT_INTERVAL_S, allow_hyphen_values = true,
+          value_parser = values::positive("give the simulated seconds between checkpoints (> 0)"))]
     pub checkpoint_interval: f64,
     /// Run `analyze` on the finished run (needs particle samples).
     #[arg(long)]
     pub analyze: bool,
     /// Wall seconds between progress lines when stderr is not a terminal (a log file, a
     /// batch job), where the progress bar is not drawn.
-    #[arg(long, default_value_t = PROGRESS_INTERVAL_S, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = PROGRESS_INTERVAL_S, allow_hyphen_values = true,
+          value_parser = values::within(0.0, 86400.0, "give the wall seconds between progress lines, 0 to 86400 (a day)"))]
     pub progress_interval: f64,
     /// Scenario overrides.
     #[command(flatten)]

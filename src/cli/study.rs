@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::CliError;
 use super::simulate::Shown;
+use super::{CliError, values};
 use drumcal::study::{StudyEvent, StudyOptions, run_study};
 
 pub use drumcal::config::study::StudyFile;
@@ -24,10 +24,12 @@ pub struct StudyArgs {
     #[arg(long)]
     pub moisture: Vec<String>,
     /// Only these fill levels (repeatable).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::inside(0.0, 1.0, "give a fill level of the study as a fraction in (0, 1), e.g. 0.1"))]
     pub fill: Vec<f64>,
     /// Only these speeds (repeatable).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true,
+          value_parser = values::non_negative("give a speed of the study in rpm, >= 0"))]
     pub rpm: Vec<f64>,
     /// Only these geometries (repeatable).
     #[arg(long)]

@@ -6,6 +6,12 @@
 //! the search range once): the pocket must first hold at least `held_particles` particles'
 //! worth, then the first frame where it holds less than `empty_particles` ends it; the angle is
 //! interpolated linearly in occupancy between that frame and the one before.
+//!
+//! A pass counts only if, before it empties, the lifter was seen holding particles apart from
+//! the bed: at least `held_particles` particles' worth of the pocket's bed-class pixels outside
+//! the bed region (the largest region resting on the drum bottom, [`find_bed`]). A pocket
+//! region that is merely submerged in the bed and leaves it empty is no discharge: that is
+//! what a plain drum's photos, measured as if they had lifters, show.
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +19,7 @@ use image::GrayImage;
 use rayon::prelude::*;
 
 use super::DrumCircle;
+use super::bed::find_bed;
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 use super::image_io::load_grey;
 use super::lifters::{AngleReference, LifterGeometry, pocket_occupancy};
@@ -159,6 +166,9 @@ pub struct FrameOccupancy {
     pub time_s: f64,
     /// Pocket occupancy per lifter (0..1), index k = lifter k + 1.
     pub occupancy: Vec<f64>,
+    /// Per lifter, the fraction (0..1) of the pocket's pixels that hold particles apart from
+    /// the bed (bed-class pixels outside the region resting on the drum bottom).
+    pub clear: Vec<f64>,
     /// Pocket area per lifter, pixels at the analysis resolution (see
     /// [`PhotoOptions::max_analysis_diameter_px`]).
     pub pocket_px: Vec<usize>,
@@ -180,10 +190,21 @@ pub fn frame_occupancy(
     // Pixel sizes below are in analysis pixels (the plate margin is given in photo pixels).
     let scale = drum.circle.radius / g.drum_radius_m;
     let margin_px = opts.plate_margin_px / f64::from(drum.factor);
+    // The bed-class pixels apart from the bed; without a bed resting on the bottom, all.
+    let mut apart = cleaned.clone();
+    if let Ok(bed) = find_bed(&drum, &cleaned) {
+        for (p, b) in apart.iter_mut().zip(bed.iter()) {
+            if *b != 0 {
+                *p = 0;
+            }
+        }
+    }
+    let mut clear = Vec::with_capacity(g.count);
     let (occupancy, pocket_px) = (0..g.count)
         .map(|k| {
             let mounting = g.mounting_angle_deg(k, time_s, opts.phase_deg, opts.speed_rpm);
             let lifter = g.place(&drum.circle, opts.photo.sense, mounting);
+            clear.push(pocket_occupancy(&drum, &apart, &lifter, margin_px).0);
             pocket_occupancy(&drum, &cleaned, &lifter, margin_px)
         })
         .unzip();
@@ -192,10 +213,37 @@ pub fn frame_occupancy(
         file: file.to_string(),
         time_s,
         occupancy,
+        clear,
         pocket_px,
         particle_px: std::f64::consts::FRAC_PI_4 * d_px * d_px,
         circle: drum.image_circle,
     })
+}
+
+/// One frame of a lifter's traverse of the search range.
+#[derive(Debug, Clone, Copy)]
+struct Sample<'a> {
+    /// Tip angle, degrees, unwrapped.
+    tip: f64,
+    /// Pocket occupancy, and the part of it apart from the bed (0..1).
+    occupancy: f64,
+    clear: f64,
+    /// The empty and held levels as occupancies of this pocket.
+    empty: f64,
+    held: f64,
+    file: &'a str,
+}
+
+/// Whether lifter `k` is in the search range in frame `f` with a pocket in view, and the
+/// revolution and tip angle (degrees) if so.
+fn in_view(f: &FrameOccupancy, k: usize, opts: &DischargeOptions) -> Option<(i64, f64)> {
+    let g = &opts.geometry;
+    let (lo, hi) = opts.search_tip_deg;
+    let tip =
+        g.mounting_angle_deg(k, f.time_s, opts.phase_deg, opts.speed_rpm) + g.tip_offset_deg();
+    let rev = ((tip - lo) / 360.0).floor() as i64;
+    let in_range = tip - lo - 360.0 * rev as f64 <= hi - lo;
+    (in_range && f.pocket_px[k] > 0).then_some((rev, tip))
 }
 
 /// Lifter passes and their discharge angles from per-frame occupancies (any order).
@@ -203,13 +251,11 @@ pub fn assemble_passes(frames: &[FrameOccupancy], opts: &DischargeOptions) -> Ve
     let mut order: Vec<&FrameOccupancy> = frames.iter().collect();
     order.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
     let g = &opts.geometry;
-    let (lo, hi) = opts.search_tip_deg;
     let mut passes = Vec::new();
     for k in 0..g.count {
-        // (revolution, tip angle unwrapped, occupancy, empty level, held level, file)
-        let mut run: Vec<(f64, f64, f64, f64, &str)> = Vec::new();
+        let mut run: Vec<Sample> = Vec::new();
         let mut run_rev = None;
-        let mut flush = |run: &mut Vec<(f64, f64, f64, f64, &str)>, rev: Option<i64>| {
+        let mut flush = |run: &mut Vec<Sample>, rev: Option<i64>| {
             if let Some(rev) = rev
                 && let Some(p) = pass_in_run(run, k, rev, g, opts)
             {
@@ -218,23 +264,24 @@ pub fn assemble_passes(frames: &[FrameOccupancy], opts: &DischargeOptions) -> Ve
             run.clear();
         };
         for f in &order {
-            let tip = g.mounting_angle_deg(k, f.time_s, opts.phase_deg, opts.speed_rpm)
-                + g.tip_offset_deg();
-            let rev = ((tip - lo) / 360.0).floor() as i64;
-            let in_range = tip - lo - 360.0 * rev as f64 <= hi - lo;
-            let area = f.pocket_px[k] as f64;
-            if !in_range || area == 0.0 {
+            let Some((rev, tip)) = in_view(f, k, opts) else {
                 flush(&mut run, run_rev);
                 run_rev = None;
                 continue;
-            }
+            };
             if run_rev != Some(rev) {
                 flush(&mut run, run_rev);
                 run_rev = Some(rev);
             }
-            let empty = opts.empty_particles * f.particle_px / area;
-            let held = opts.held_particles * f.particle_px / area;
-            run.push((tip, f.occupancy[k], empty, held, f.file.as_str()));
+            let area = f.pocket_px[k] as f64;
+            run.push(Sample {
+                tip,
+                occupancy: f.occupancy[k],
+                clear: f.clear[k],
+                empty: opts.empty_particles * f.particle_px / area,
+                held: opts.held_particles * f.particle_px / area,
+                file: f.file.as_str(),
+            });
         }
         flush(&mut run, run_rev);
     }
@@ -246,29 +293,119 @@ pub fn assemble_passes(frames: &[FrameOccupancy], opts: &DischargeOptions) -> Ve
     passes
 }
 
+/// The first pass in one traverse: held, then empty, with the lifter seen holding particles
+/// apart from the bed in some frame from the first held one to the one before the empty one.
 fn pass_in_run(
-    run: &[(f64, f64, f64, f64, &str)],
+    run: &[Sample],
     k: usize,
     rev: i64,
     g: &LifterGeometry,
     opts: &DischargeOptions,
 ) -> Option<DischargePass> {
-    let start = run.iter().position(|s| s.1 >= s.3)?;
-    let j = start + run[start..].iter().position(|s| s.1 < s.2)?;
+    let mut from = 0;
+    let j = loop {
+        let start = from + run[from..].iter().position(|s| s.occupancy >= s.held)?;
+        let j = start + run[start..].iter().position(|s| s.occupancy < s.empty)?;
+        if run[start..j].iter().any(|s| s.clear >= s.held) {
+            break j;
+        }
+        // Filled only by the bed, then empty: not a discharge; look on.
+        from = j;
+    };
     let (before, after) = (run[j - 1], run[j]);
     // Interpolate the crossing of the empty level (taken as the mean of the two frames' levels).
-    let level = 0.5 * (before.2 + after.2);
-    let frac = ((before.1 - level) / (before.1 - after.1)).clamp(0.0, 1.0);
-    let tip = before.0 + frac * (after.0 - before.0);
+    let level = 0.5 * (before.empty + after.empty);
+    let frac = ((before.occupancy - level) / (before.occupancy - after.occupancy)).clamp(0.0, 1.0);
+    let tip = before.tip + frac * (after.tip - before.tip);
     let mounting = tip - g.tip_offset_deg();
     let angle = g.reported_angle_deg(mounting, opts.reference) - 360.0 * rev as f64;
     Some(DischargePass {
         lifter: k + 1,
         revolution: rev,
         angle_deg: angle,
-        file_before: before.4.to_string(),
-        file_after: after.4.to_string(),
+        file_before: before.file.to_string(),
+        file_after: after.file.to_string(),
     })
+}
+
+/// What one frame showed of the lifters in the search range (lifters numbered from 1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameSeen {
+    /// Frame name (file).
+    pub file: String,
+    /// Lifters in the search range with their pocket in view.
+    pub in_view: Vec<usize>,
+    /// Of those, the ones whose pocket held particles (at least `held_particles`' worth).
+    pub held: Vec<usize>,
+    /// Of those, the ones seen holding particles apart from the bed.
+    pub held_apart: Vec<usize>,
+}
+
+impl FrameSeen {
+    /// In words: which lifters were seen in view, holding particles, apart from the bed.
+    pub fn describe(&self) -> String {
+        let list = |v: &[usize]| {
+            v.iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if self.in_view.is_empty() {
+            format!("{}: no lifter in the search range", self.file)
+        } else if self.held.is_empty() {
+            format!(
+                "{}: lifters {} in the search range, every pocket empty",
+                self.file,
+                list(&self.in_view)
+            )
+        } else if self.held_apart.is_empty() {
+            format!(
+                "{}: lifters {} in the search range; the pocket of {} is filled by the bed \
+                 only, none is seen carrying particles out of it",
+                self.file,
+                list(&self.in_view),
+                list(&self.held)
+            )
+        } else {
+            format!(
+                "{}: lifters {} in the search range; {} seen holding particles",
+                self.file,
+                list(&self.in_view),
+                list(&self.held_apart)
+            )
+        }
+    }
+}
+
+/// What each frame showed of the lifters (see [`FrameSeen`]), in time order.
+pub fn frames_seen(frames: &[FrameOccupancy], opts: &DischargeOptions) -> Vec<FrameSeen> {
+    let mut order: Vec<&FrameOccupancy> = frames.iter().collect();
+    order.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    order
+        .into_iter()
+        .map(|f| {
+            let mut seen = FrameSeen {
+                file: f.file.clone(),
+                in_view: Vec::new(),
+                held: Vec::new(),
+                held_apart: Vec::new(),
+            };
+            for k in 0..opts.geometry.count {
+                if in_view(f, k, opts).is_none() {
+                    continue;
+                }
+                seen.in_view.push(k + 1);
+                let held = opts.held_particles * f.particle_px / f.pocket_px[k] as f64;
+                if f.occupancy[k] >= held {
+                    seen.held.push(k + 1);
+                }
+                if f.clear[k] >= held {
+                    seen.held_apart.push(k + 1);
+                }
+            }
+            seen
+        })
+        .collect()
 }
 
 /// A measured frame sequence.

@@ -115,7 +115,7 @@ fn a_negative_flag_value_is_named_not_taken_for_a_flag() {
             "--fill -0.1: give the fill level as a fraction in (0, 1)",
         ),
         ("--rpm", "-5", "--rpm -5: give the drum speed in rpm"),
-        ("--seconds", "-1", "--seconds -1: give a positive number"),
+        ("--seconds", "-1", "--seconds -1: give a positive duration"),
     ] {
         let mut args = vec!["simulate", "--drum", "0L+0I", "--fill", "0.1", "--rpm", "5"];
         args.extend(["--seconds", "1"]);

@@ -145,13 +145,20 @@ fn photos(a: &PhotoArgs, m: Option<&ExperimentManifest>) -> Result<Vec<PathBuf>,
             given.join(", ")
         )));
     }
+    let from = match (a.photos.is_empty(), m) {
+        (true, Some(m)) => format!(" (listed in the manifest {})", m.file.display()),
+        _ => String::new(),
+    };
     if let Some(p) = paths.iter().find(|p| !p.exists()) {
-        let from = match (a.photos.is_empty(), m) {
-            (true, Some(m)) => format!(" (listed in the manifest {})", m.file.display()),
-            _ => String::new(),
-        };
         return Err(bad(anyhow::anyhow!(
             "photo {} does not exist{from}; check the path",
+            p.display()
+        )));
+    }
+    if let Some(p) = paths.iter().find(|p| p.is_dir()) {
+        return Err(bad(anyhow::anyhow!(
+            "photo {} is a folder, not a photo{from}; name the photo files (or the folder \
+             itself on the command line, for all the images in it)",
             p.display()
         )));
     }

@@ -115,6 +115,12 @@ impl DischargeOptions {
             "give the drum speed as a positive rpm",
         )?;
         require(
+            self.phase_deg.is_finite(),
+            "phase_deg",
+            self.phase_deg,
+            "give the angle of lifter 1 at t = 0 in degrees (a finite number)",
+        )?;
+        require(
             self.particle_diameter_m > 0.0,
             "particle diameter (m)",
             self.particle_diameter_m,
@@ -481,4 +487,97 @@ pub fn measure_discharge_images(
         })
         .collect();
     Ok(finish(results, opts))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One lifter's pocket through 0.1 s frames at 10 rpm (6 deg per frame): full until the
+    /// frame at 0.4 s, empty from 0.5 s; `clear` of the full ones as given.
+    fn traverse(clear: f64) -> (Vec<FrameOccupancy>, DischargeOptions) {
+        let opts = DischargeOptions {
+            geometry: LifterGeometry {
+                count: 1,
+                ..LifterGeometry::default()
+            },
+            speed_rpm: 10.0,
+            ..DischargeOptions::default()
+        };
+        let circle = DrumCircle {
+            cx: 300.0,
+            cy: 300.0,
+            radius: 250.0,
+        };
+        let frames = (0..10)
+            .map(|i| {
+                let full = i <= 4;
+                FrameOccupancy {
+                    file: format!("f{i}"),
+                    time_s: f64::from(i) * 0.1,
+                    occupancy: vec![if full { 0.8 } else { 0.0 }],
+                    clear: vec![if full { clear } else { 0.0 }],
+                    pocket_px: vec![1000],
+                    particle_px: 10.0,
+                    circle,
+                }
+            })
+            .collect();
+        (frames, opts)
+    }
+
+    #[test]
+    fn a_phase_that_is_not_a_finite_angle_is_refused() {
+        // Before: a manifest's `lifter1_phase_deg = nan` put every lifter out of view.
+        for p in [f64::NAN, f64::INFINITY] {
+            let opts = DischargeOptions {
+                phase_deg: p,
+                ..DischargeOptions::default()
+            };
+            let e = opts.validate().unwrap_err();
+            assert_eq!(e.field, "phase_deg", "{e}");
+        }
+        assert!(DischargeOptions::default().validate().is_ok());
+    }
+
+    #[test]
+    fn a_pocket_filled_only_by_the_bed_is_no_discharge() {
+        // Held only while in the bed, as a plain drum measured as if it had lifters.
+        let (frames, opts) = traverse(0.0);
+        assert!(assemble_passes(&frames, &opts).is_empty());
+        let seen = frames_seen(&frames, &opts);
+        assert_eq!(seen[0].held, [1]);
+        assert!(seen[0].held_apart.is_empty());
+        assert!(
+            seen[0].describe().contains("filled by the bed only"),
+            "{seen:?}"
+        );
+        assert!(
+            seen[9].describe().contains("every pocket empty"),
+            "{seen:?}"
+        );
+    }
+
+    #[test]
+    fn a_pocket_seen_holding_particles_apart_from_the_bed_discharges() {
+        let (frames, opts) = traverse(0.8);
+        let passes = assemble_passes(&frames, &opts);
+        assert_eq!(passes.len(), 1, "{passes:?}");
+        let offset = opts.geometry.tip_offset_deg();
+        // Between the last full frame (24 deg mounting) and the first empty one (30 deg).
+        let p = &passes[0];
+        assert!(
+            p.angle_deg > 24.0 + offset && p.angle_deg < 30.0 + offset,
+            "{p:?}"
+        );
+        assert_eq!(
+            (p.file_before.as_str(), p.file_after.as_str()),
+            ("f4", "f5")
+        );
+        assert!(
+            frames_seen(&frames, &opts)[0]
+                .describe()
+                .contains("1 seen holding")
+        );
+    }
 }

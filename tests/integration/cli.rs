@@ -77,7 +77,7 @@ fn measure_repose_on_photos_with_a_bad_one() {
         &r,
         "--json",
     ]);
-    assert_eq!(code, 1, "a bad photo makes the batch exit 1");
+    assert_eq!(code, 2, "a photo that is not an image is bad input: exit 2");
     assert!(stderr.contains("broken.png"), "{stderr}");
     let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(v["images"].as_array().unwrap().len(), 3);
@@ -96,12 +96,13 @@ fn measure_repose_on_photos_with_a_bad_one() {
         "--drum-radius",
         &r,
     ]);
-    assert_eq!(code, 1, "{stderr}");
+    assert_eq!(code, 2, "{stderr}");
     assert!(stdout.trim().is_empty(), "{stdout}");
     assert!(
         stderr.contains("broken.png")
             && stderr.contains("empty.png")
-            && stderr.contains("none of the 2 photos could be measured"),
+            && stderr.contains("2 of 2 photos cannot be used as given")
+            && stderr.contains("nothing is reported"),
         "{stderr}"
     );
 }

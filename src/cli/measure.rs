@@ -249,6 +249,7 @@ fn is_bad_input(p: &PhotoProblem, circle_given: bool) -> bool {
         | PhotoProblem::RimNotFound(_)
         | PhotoProblem::EmptyDrum(_)
         | PhotoProblem::NoSurface { .. }
+        | PhotoProblem::WrongPolarity { .. }
         | PhotoProblem::DiscTooLarge { .. }
         | PhotoProblem::OverlayWrite { .. } => false,
         PhotoProblem::DrumOutsideImage { .. } => circle_given,

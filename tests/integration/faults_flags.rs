@@ -32,6 +32,7 @@ const NUMBER_FLAGS: &[(&[&str], &[&str])] = &[
         &["measure", "repose", "p.png", "--drum-radius", "10"],
         &["--drum-center"],
     ),
+    (&["measure", "repose", "p.png"], &["--window"]),
     (
         &["measure", "discharge", "p.png", "--configuration", "10L+0I"],
         &["--rpm", "--phase-deg", "--frame-rate", "--diameter"],

@@ -5,6 +5,7 @@ mod calibrate;
 mod cli;
 mod determinism;
 mod drum;
+mod faults;
 mod faults_flags;
 mod faults_sim;
 mod formats;

@@ -4,7 +4,8 @@
 //! - `--jpeg`: the photos are JPEG (quality 90) instead of PNG;
 //! - `--full-res`: analyse at full resolution (`max_analysis_diameter_px = None`) instead of
 //!   the default analysis resolution;
-//! - `--detect`: detect the rim in every photo instead of giving the drum circle;
+//! - `--detect`: detect the rim (once for the set, checked on every photo) instead of giving
+//!   the drum circle;
 //! - `--stages`: instead, time the hand-written opening + closing and bed region
 //!   (`vision::bed::{clean, find_bed}`) against imageproc's (`morphology::{open_mut, close_mut}`
 //!   with `Norm::L1`, `region_labelling::connected_components`) on the masks of 8 photos held in
@@ -226,6 +227,18 @@ fn main() {
         })
         .fold(0.0, f64::max);
     let threads = rayon::current_num_threads();
+    if detect {
+        // The rim detected once for the set (first photos) and checked on the others.
+        let own = batch
+            .measurements
+            .iter()
+            .filter(|m| m.1.circle_source == drumcal::vision::CircleSource::DetectedInPhoto)
+            .count();
+        println!(
+            "rim: set circle {:?}; detected afresh on {own} photos",
+            batch.set_circle.map(|s| s.circle)
+        );
+    }
     println!(
         "{} {ext}: measured {} photos ({} failed) in {secs:.2} s on {threads} threads \
          ({:.1} ms/photo per thread); analysis diameter {}; rim {}; mean {:.2} deg, std {:.2} \

@@ -13,7 +13,9 @@ use drumcal::vision::discharge::{
 use drumcal::vision::repose::{
     ReposeOptions, measure_repose_batch, measure_repose_batch_with_overlays,
 };
-use drumcal::vision::{DrumCircle, LifterGeometry, PhotoError, Polarity, expand_photo_paths};
+use drumcal::vision::{
+    CircleSource, DrumCircle, LifterGeometry, PhotoError, Polarity, expand_photo_paths,
+};
 
 /// Bed polarity flag.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -56,6 +58,10 @@ pub struct PhotoArgs {
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Largest photo decoded, megapixels (default 100): a larger size in a photo's header is
+    /// refused before decoding.
+    #[arg(long, allow_negative_numbers = true)]
+    pub max_megapixels: Option<f64>,
 }
 
 /// Arguments of `discharge` besides the photos.
@@ -127,7 +133,8 @@ fn photos(a: &PhotoArgs, m: Option<&ExperimentManifest>) -> Result<Vec<PathBuf>,
     if paths.is_empty() {
         let given: Vec<String> = a.photos.iter().map(|p| p.display().to_string()).collect();
         return Err(bad(anyhow::anyhow!(
-            "no image files (png, jpg, jpeg, tif, tiff) in {}",
+            "no image files ({}) in {}",
+            drumcal::vision::PHOTO_EXTENSIONS.join(", "),
             given.join(", ")
         )));
     }
@@ -205,6 +212,77 @@ fn report_detected(found: &[DrumCircle]) {
     );
 }
 
+/// The `--max-megapixels` flag, checked.
+fn max_megapixels(a: &PhotoArgs) -> Result<Option<f64>, CliError> {
+    match a.max_megapixels {
+        Some(m) if !(m.is_finite() && m > 0.0) => Err(bad(anyhow::anyhow!(
+            "--max-megapixels {m}: give the largest photo to decode in megapixels (> 0; default \
+             100)"
+        ))),
+        m => Ok(m),
+    }
+}
+
+/// Says on stderr which photos' drum circles reach outside the image (clipped, measured on the
+/// part inside).
+fn report_overflow(found: &[(&PathBuf, DrumCircle, f64)]) {
+    let over: Vec<_> = found.iter().filter(|f| f.2 > 0.0).collect();
+    let Some(worst) = over.iter().map(|f| f.2).reduce(f64::max) else {
+        return;
+    };
+    eprintln!(
+        "note: the drum circle reaches up to {worst:.1} px outside the image in {} of {} photos \
+         (e.g. {}); the drum is measured on the part inside the image (up to 3 % of the radius \
+         may lie outside)",
+        over.len(),
+        found.len(),
+        over[0].0.display()
+    );
+}
+
+/// Without a given circle, says on stderr how the rim was found: once for the set and
+/// confirmed on most photos, re-detected on the others (named).
+fn report_set_circle(
+    set: Option<&drumcal::vision::SetCircle>,
+    found: &[(&PathBuf, CircleSource, DrumCircle)],
+) {
+    let Some(s) = set else {
+        let circles: Vec<DrumCircle> = found.iter().map(|f| f.2).collect();
+        report_detected(&circles);
+        return;
+    };
+    let c = s.circle;
+    let own: Vec<_> = found
+        .iter()
+        .filter(|f| f.1 == CircleSource::DetectedInPhoto)
+        .collect();
+    eprintln!(
+        "drum circle detected from the rim once for the set (on its first {} photos, which \
+         agree): centre {:.2},{:.2}, radius {:.2} px; it matches {} of the {} measured photos; \
+         to give it: --drum-center {:.2},{:.2} --drum-radius {:.2}, or centre_px and radius_px \
+         in the manifest",
+        s.agreeing,
+        c.cx,
+        c.cy,
+        c.radius,
+        found.len() - own.len(),
+        found.len(),
+        c.cx,
+        c.cy,
+        c.radius
+    );
+    for f in own {
+        eprintln!(
+            "note: {}: the set's circle does not match its rim (camera or drum moved?); its own \
+             detected circle is used: centre {:.2},{:.2}, radius {:.2} px",
+            f.0.display(),
+            f.2.cx,
+            f.2.cy,
+            f.2.radius
+        );
+    }
+}
+
 fn circle(a: &PhotoArgs) -> Option<DrumCircle> {
     match (a.drum_center, a.drum_radius) {
         (Some((cx, cy)), Some(radius)) => Some(DrumCircle { cx, cy, radius }),
@@ -218,6 +296,12 @@ fn report_failures(failures: &[PhotoError], total: usize) -> Result<(), CliError
     }
     if failures.is_empty() {
         Ok(())
+    } else if failures.iter().any(|f| f.problem.is_bad_input()) {
+        Err(CliError::BadInput(anyhow::anyhow!(
+            "{} of {total} photos could not be measured (named above; the others are reported): \
+             fix the input as said",
+            failures.len()
+        )))
     } else if failures.len() == total {
         Err(CliError::Failed(format!(
             "none of the {total} photos could be measured (each is named above with the \
@@ -246,6 +330,9 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             if let Some(b) = photo.bed {
                 opts.photo.polarity = b.into();
             }
+            if let Some(mp) = max_megapixels(&photo)? {
+                opts.photo.max_megapixels = mp;
+            }
             circle_from_frames(&mut opts.photo.drum, &paths);
             let batch = match &overlay {
                 Some(dir) => {
@@ -262,10 +349,19 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             }
             .map_err(bad)?;
             if opts.photo.drum.is_none() {
-                let found: Vec<DrumCircle> =
-                    batch.measurements.iter().map(|m| m.1.circle).collect();
-                report_detected(&found);
+                let found: Vec<_> = batch
+                    .measurements
+                    .iter()
+                    .map(|(p, m)| (p, m.circle_source, m.circle))
+                    .collect();
+                report_set_circle(batch.set_circle.as_ref(), &found);
             }
+            let overflow: Vec<_> = batch
+                .measurements
+                .iter()
+                .map(|(p, m)| (p, m.circle, m.overflow_px))
+                .collect();
+            report_overflow(&overflow);
             if photo.json {
                 println!("{}", batch.to_json());
             } else if !batch.report.images.is_empty() {
@@ -324,6 +420,9 @@ pub fn run(cmd: MeasureCommand) -> Result<(), CliError> {
             }
             if let Some(b) = a.photo.bed {
                 opts.photo.polarity = b.into();
+            }
+            if let Some(mp) = max_megapixels(&a.photo)? {
+                opts.photo.max_megapixels = mp;
             }
             circle_from_frames(&mut opts.photo.drum, &paths);
             if let Some(r) = a.rpm {

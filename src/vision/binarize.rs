@@ -85,6 +85,9 @@ pub struct BinaryDrum {
     pub threshold: u8,
     /// Whether the bed was the light class.
     pub bed_is_light: bool,
+    /// How far the drum circle reaches outside the photo, photo pixels (0: it lies inside; the
+    /// part outside is not measured).
+    pub overflow_px: f64,
 }
 
 impl BinaryDrum {
@@ -192,7 +195,10 @@ fn separability(hist: &[u32; 256], level: u8) -> f64 {
 
 /// Binarize the drum interior of `grey` into bed / not bed.
 ///
-/// Fails with [`PhotoProblem::DrumOutsideImage`] if the circle does not fit in the image and
+/// A circle reaching outside the image by up to [`super::MAX_OVERFLOW_FRAC`] of its radius (a
+/// drum filling the frame) is clipped: only the part of the analysed disc inside the image is
+/// measured ([`BinaryDrum::overflow_px`] says how far it reached out). Fails with
+/// [`PhotoProblem::DrumOutsideImage`] (as a given circle) if it reaches farther and
 /// with [`PhotoProblem::EmptyDrum`] if the interior is not two-toned (Otsu separability below
 /// [`MIN_SEPARABILITY`]).
 pub fn binarize(
@@ -201,13 +207,15 @@ pub fn binarize(
     settings: &BinarizeSettings,
 ) -> Result<BinaryDrum, PhotoProblem> {
     let (width, height) = grey.dimensions();
-    if !circle.fits_in(width, height) {
+    if !circle.measurable_in(width, height) {
         return Err(PhotoProblem::DrumOutsideImage {
             circle: *circle,
             width,
             height,
+            given: true,
         });
     }
+    let overflow_px = circle.overflow_px(width, height).max(0.0);
     let r_in = circle.radius * (1.0 - settings.rim_exclusion);
     let f = analysis_factor(circle.radius, settings.max_analysis_diameter_px);
     let x0 = (circle.cx - r_in).floor().max(0.0) as u32;
@@ -322,6 +330,7 @@ pub fn binarize(
         bed: GrayImage::from_raw(w, h, mask).expect("buffer matches the dimensions"),
         threshold: level,
         bed_is_light,
+        overflow_px,
     })
 }
 

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::DrumCircle;
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
-use super::image_io::load_grey;
+use super::image_io::load_grey_limited;
 use super::lifters::{AngleReference, LifterGeometry, pocket_occupancy};
 use super::report::{DischargePass, DischargeReport, mean_and_std};
 use super::repose::PhotoOptions;
@@ -323,7 +323,7 @@ pub fn measure_discharge_sequence(
     let results: Vec<Result<FrameOccupancy, PhotoError>> = frames
         .par_iter()
         .map(|f| {
-            let grey = load_grey(&f.file)?;
+            let grey = load_grey_limited(&f.file, opts.photo.max_megapixels)?;
             frame_occupancy(&grey, f.time_s, &f.file.display().to_string(), opts)
                 .map_err(|p| PhotoError::new(&f.file, p))
         })

@@ -13,8 +13,8 @@ pub enum PhotoProblem {
     /// The file holds no bytes at all (a copy or a save that did not finish).
     #[error("the file is empty (0 bytes); copy or save the photo again")]
     EmptyFile,
-    /// The file content is not an image format we decode (png, jpeg, tiff).
-    #[error("not a supported image (png, jpeg or tiff): {0}")]
+    /// The file content is not an image format we decode (png, jpeg, bmp, tiff).
+    #[error("not a supported image (png, jpeg, bmp or tiff): {0}")]
     UnknownFormat(String),
     /// The format was recognised but decoding failed: truncated or corrupt data.
     #[error("truncated or corrupt {format} image data: {detail}")]
@@ -33,11 +33,21 @@ pub enum PhotoProblem {
         /// Spread of grey levels, 0..255.
         spread: u8,
     },
-    /// The drum circle does not lie inside the image.
+    /// The drum circle reaches farther outside the image than the clipping allows.
     #[error(
-        "drum circle (centre {:.1},{:.1}, radius {:.1} px) lies partly outside the \
-         {width}x{height} image; check the drum centre and radius",
-        circle.cx, circle.cy, circle.radius
+        "{} (centre {:.1},{:.1}, radius {:.1} px) reaches {:.1} px outside the {width}x{height} \
+         image, more than the {:.1} px (3 % of the radius) that is clipped; {}",
+        if *given { "the drum circle given" } else { "the drum circle detected from the rim" },
+        circle.cx, circle.cy, circle.radius, circle.overflow_px(*width, *height),
+        super::MAX_OVERFLOW_FRAC * circle.radius,
+        if *given {
+            "check --drum-center X,Y and --drum-radius R (or centre_px and radius_px in the \
+             manifest, or the frames' .json files): the centre in pixels from the top-left \
+             pixel, the inner radius in pixels"
+        } else {
+            "the detection is wrong: give the circle with --drum-center X,Y --drum-radius R \
+             (or centre_px and radius_px in the manifest)"
+        }
     )]
     DrumOutsideImage {
         /// The circle that was given or detected.
@@ -46,6 +56,24 @@ pub enum PhotoProblem {
         width: u32,
         /// Image height, pixels.
         height: u32,
+        /// True when the circle was given (flags, manifest, frame metadata), false when detected.
+        given: bool,
+    },
+    /// The image header claims more pixels than the decoding limit (checked before decoding).
+    #[error(
+        "the header claims {width}x{height} pixels ({:.1} megapixels), more than the limit of \
+         {max_megapixels} megapixels, so it is not decoded (a damaged or crafted file would take \
+         gigabytes of memory); if the photo really is that large, raise the limit with \
+         --max-megapixels",
+        f64::from(*width) * f64::from(*height) / 1e6
+    )]
+    TooManyPixels {
+        /// Width in the header, pixels.
+        width: u32,
+        /// Height in the header, pixels.
+        height: u32,
+        /// The limit, megapixels.
+        max_megapixels: f64,
     },
     /// The analysed disc holds more pixels than the Otsu threshold can count.
     #[error(
@@ -82,6 +110,17 @@ pub enum PhotoProblem {
         #[source]
         source: image::ImageError,
     },
+}
+
+impl PhotoProblem {
+    /// Whether the problem is the user's input to fix (exit code 2): a given circle far outside
+    /// the photo, or a photo over the pixel limit. Everything else is a failed measurement.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            PhotoProblem::DrumOutsideImage { given: true, .. } | PhotoProblem::TooManyPixels { .. }
+        )
+    }
 }
 
 /// A problem with one named photo.

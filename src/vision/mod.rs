@@ -36,6 +36,7 @@ pub mod report;
 pub mod repose;
 pub mod resample;
 pub mod rim;
+pub mod rim_set;
 pub mod synthetic;
 
 pub use discharge::{
@@ -43,6 +44,7 @@ pub use discharge::{
     measure_discharge_sequence,
 };
 pub use error::{OptionsError, PhotoError, PhotoProblem};
+pub use image_io::{DEFAULT_MAX_MEGAPIXELS, PHOTO_EXTENSIONS, load_grey_limited};
 pub use image_io::{expand_photo_paths, load_grey};
 pub use lifters::{AngleReference, LifterGeometry};
 pub use report::{DischargePass, DischargeReport, ImageAngle, ReposeReport, mean_and_std};
@@ -52,6 +54,7 @@ pub use repose::{
     measure_repose_image,
 };
 pub use rim::{RimOptions, detect_drum_circle};
+pub use rim_set::{SetCircle, rim_support};
 
 use serde::{Deserialize, Serialize};
 
@@ -84,6 +87,33 @@ impl DrumCircle {
         }
     }
 
+    /// How far the circle reaches outside a `width` x `height` image, pixels (0 when it lies
+    /// inside, with half a pixel of slack; infinite for a non-positive or non-finite circle).
+    pub fn overflow_px(&self, width: u32, height: u32) -> f64 {
+        if !(self.radius > 0.0
+            && self.radius.is_finite()
+            && self.cx.is_finite()
+            && self.cy.is_finite())
+        {
+            return f64::INFINITY;
+        }
+        let slack = 0.5;
+        let over = [
+            self.radius - self.cx,
+            self.radius - self.cy,
+            self.cx + self.radius - (f64::from(width) - 1.0),
+            self.cy + self.radius - (f64::from(height) - 1.0),
+        ];
+        over.into_iter().fold(0.0, f64::max) - slack
+    }
+
+    /// Whether the circle may be measured in a `width` x `height` image: it overflows the image
+    /// by at most [`MAX_OVERFLOW_FRAC`] of its radius (a drum filling the frame; the part
+    /// outside is clipped).
+    pub fn measurable_in(&self, width: u32, height: u32) -> bool {
+        self.overflow_px(width, height) <= MAX_OVERFLOW_FRAC * self.radius
+    }
+
     /// True when the whole circle lies inside a `width` x `height` image (half a pixel of slack).
     pub fn fits_in(&self, width: u32, height: u32) -> bool {
         let slack = 0.5;
@@ -93,6 +123,23 @@ impl DrumCircle {
             && self.cx + self.radius <= f64::from(width) - 1.0 + slack
             && self.cy + self.radius <= f64::from(height) - 1.0 + slack
     }
+}
+
+/// The most a drum circle may reach outside the photo, as a fraction of its radius: a drum
+/// filling the frame is measured on the part inside the image (the default rim exclusion, 3 %,
+/// keeps the analysed disc inside it). Beyond this the circle is taken as wrong.
+pub const MAX_OVERFLOW_FRAC: f64 = 0.03;
+
+/// Where the drum circle of a measured photo came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CircleSource {
+    /// Given: flags, manifest or the rendered frames' metadata.
+    Given,
+    /// Detected once for the photo set (on its first photos) and confirmed on this photo.
+    DetectedForSet,
+    /// Detected on this photo alone (no set circle, or it did not match this photo).
+    DetectedInPhoto,
 }
 
 /// Which grey-level class of the binarized drum interior is the bed.

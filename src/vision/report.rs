@@ -4,8 +4,8 @@
 
 use serde::Serialize;
 
-use super::DrumCircle;
 use super::fit::ImageLine;
+use super::{CircleSource, DrumCircle};
 
 /// The repose measurement of one photo.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,6 +24,11 @@ pub struct ReposeMeasurement {
     pub threshold: u8,
     /// Whether the bed was the light class.
     pub bed_is_light: bool,
+    /// Where the circle came from.
+    pub circle_source: CircleSource,
+    /// How far the circle reaches outside the photo, pixels (0: inside; the part outside is
+    /// clipped, up to 3 % of the radius).
+    pub overflow_px: f64,
 }
 
 /// One photo's repose angle, as printed by `drumcal measure repose --json`.

@@ -18,13 +18,14 @@ pub use super::binarize::{Illumination, ThresholdMethod};
 use super::error::{OptionsError, PhotoError, PhotoProblem, require};
 pub use super::fit::FitWindow;
 use super::fit::fit_surface_line;
-use super::image_io::{load_grey, load_rgb_or_grey};
+use super::image_io::{DEFAULT_MAX_MEGAPIXELS, load_grey_limited};
 use super::overlay::{overlay_paths, write_repose_overlay};
 pub use super::report::ReposeMeasurement;
 use super::report::{ImageAngle, ReposeReport, mean_and_std};
 use super::resample::{DEFAULT_MAX_ANALYSIS_DIAMETER_PX, MIN_ANALYSIS_DIAMETER_PX};
 use super::rim::{RimOptions, detect_drum_circle};
-use super::{DrumCircle, Polarity, RotationSense};
+use super::rim_set::{SET_SAMPLE, SetCircle};
+use super::{CircleSource, DrumCircle, Polarity, RotationSense};
 
 /// Settings shared by the repose and discharge measurements: how a photo becomes a binary
 /// bed mask.
@@ -58,6 +59,9 @@ pub struct PhotoOptions {
     /// [`super::resample`]). `clean_radius_frac` then applies to the reduced radius; the
     /// boundary points, the fitted line and `residual_px` stay in photo pixels.
     pub max_analysis_diameter_px: Option<u32>,
+    /// Largest photo decoded, megapixels (default [`DEFAULT_MAX_MEGAPIXELS`]): the size in a
+    /// photo's header is checked before decoding.
+    pub max_megapixels: f64,
 }
 
 impl Default for PhotoOptions {
@@ -72,6 +76,7 @@ impl Default for PhotoOptions {
             clean_radius_frac: 0.006,
             rim: RimOptions::default(),
             max_analysis_diameter_px: Some(DEFAULT_MAX_ANALYSIS_DIAMETER_PX),
+            max_megapixels: DEFAULT_MAX_MEGAPIXELS,
         }
     }
 }
@@ -107,6 +112,12 @@ impl PhotoOptions {
                 "use at least 100 px, or none for the full resolution",
             )?;
         }
+        require(
+            self.max_megapixels.is_finite() && self.max_megapixels > 0.0,
+            "max_megapixels",
+            self.max_megapixels,
+            "give the largest photo to decode in megapixels (> 0; default 100)",
+        )?;
         require(
             self.rim.iterations > 0,
             "rim.iterations",
@@ -150,11 +161,24 @@ impl PhotoOptions {
     /// at the analysis resolution of the returned [`BinaryDrum`]).
     pub fn binary_drum(&self, grey: &GrayImage) -> Result<(BinaryDrum, GrayImage), PhotoProblem> {
         check_contrast(grey)?;
-        let circle = match self.drum {
-            Some(c) => c,
-            None => detect_drum_circle(grey, &self.rim)?,
+        let (circle, given) = match self.drum {
+            Some(c) => (c, true),
+            None => (detect_drum_circle(grey, &self.rim)?, false),
         };
-        let drum = binarize(grey, &circle, &self.settings())?;
+        let drum = binarize(grey, &circle, &self.settings()).map_err(|e| match e {
+            PhotoProblem::DrumOutsideImage {
+                circle,
+                width,
+                height,
+                ..
+            } => PhotoProblem::DrumOutsideImage {
+                circle,
+                width,
+                height,
+                given,
+            },
+            other => other,
+        })?;
         let cleaned = clean(
             &drum,
             self.clean_radius_analysis_px(circle.radius, drum.factor),
@@ -234,6 +258,12 @@ pub fn measure_repose_image(
         residual_px: fit.residual_px,
         threshold: drum.threshold,
         bed_is_light: drum.bed_is_light,
+        circle_source: if opts.photo.drum.is_some() {
+            CircleSource::Given
+        } else {
+            CircleSource::DetectedInPhoto
+        },
+        overflow_px: drum.overflow_px,
     })
 }
 
@@ -242,24 +272,47 @@ pub fn measure_repose_file(
     path: &Path,
     opts: &ReposeOptions,
 ) -> Result<ReposeMeasurement, PhotoError> {
-    measure_one(path, opts, None)
+    measure_one(path, opts, None, None)
 }
 
+/// One photo of a batch: decoded once to grey (the same with or without an overlay, which is
+/// drawn on that grey image), measured with the set's circle where it matches the photo.
 fn measure_one(
     path: &Path,
     opts: &ReposeOptions,
+    set: Option<&SetCircle>,
     overlay: Option<&Path>,
 ) -> Result<ReposeMeasurement, PhotoError> {
-    let Some(overlay) = overlay else {
-        // No colour copy needed: decode straight to grey.
-        let grey = load_grey(path)?;
-        return measure_repose_image(&grey, opts).map_err(|p| PhotoError::new(path, p));
-    };
-    let img = load_rgb_or_grey(path)?;
-    let m = measure_repose_image(&img.to_luma8(), opts).map_err(|p| PhotoError::new(path, p))?;
-    write_repose_overlay(&img.into_rgb8(), &m, opts.wall_margin, overlay)
-        .map_err(|p| PhotoError::new(path, p))?;
+    let grey = load_grey_limited(path, opts.photo.max_megapixels)?;
+    let set = set.filter(|s| opts.photo.drum.is_none() && s.matches(&grey));
+    let mut o = *opts;
+    if let Some(s) = set {
+        o.photo.drum = Some(s.circle);
+    }
+    let mut m = measure_repose_image(&grey, &o).map_err(|p| PhotoError::new(path, p))?;
+    if set.is_some() {
+        m.circle_source = CircleSource::DetectedForSet;
+    }
+    if let Some(overlay) = overlay {
+        let rgb = image::DynamicImage::ImageLuma8(grey).into_rgb8();
+        write_repose_overlay(&rgb, &m, opts.wall_margin, overlay)
+            .map_err(|p| PhotoError::new(path, p))?;
+    }
     Ok(m)
+}
+
+/// Without a given circle, the set's circle from its first photos ([`SetCircle::detect`]);
+/// photos that do not decode are left to the batch to report.
+fn set_circle(paths: &[PathBuf], opts: &PhotoOptions) -> Option<SetCircle> {
+    if opts.drum.is_some() {
+        return None;
+    }
+    let sample: Vec<GrayImage> = paths
+        .par_iter()
+        .take(SET_SAMPLE)
+        .filter_map(|p| load_grey_limited(p, opts.max_megapixels).ok())
+        .collect();
+    SetCircle::detect(&sample, &opts.rim)
 }
 
 /// A measured batch: the report (what `--json` prints), the full measurements and the photos
@@ -272,6 +325,9 @@ pub struct ReposeBatch {
     pub measurements: Vec<(PathBuf, ReposeMeasurement)>,
     /// Photos that failed, in input order, each naming its file.
     pub failures: Vec<PhotoError>,
+    /// Without a given circle, the circle detected once for the set (`None`: given, or each
+    /// photo's rim detected on its own).
+    pub set_circle: Option<SetCircle>,
 }
 
 impl ReposeBatch {
@@ -307,10 +363,14 @@ fn batch(
 ) -> Result<ReposeBatch, OptionsError> {
     opts.validate()?;
     let overlays = overlay_dir.map(|d| overlay_paths(d, paths));
+    let set = set_circle(paths, &opts.photo);
     let results: Vec<_> = paths
         .par_iter()
         .enumerate()
-        .map(|(k, p)| measure_one(p, opts, overlays.as_ref().map(|o| o[k].as_path())))
+        .map(|(k, p)| {
+            let overlay = overlays.as_ref().map(|o| o[k].as_path());
+            measure_one(p, opts, set.as_ref(), overlay)
+        })
         .collect();
     let mut measurements = Vec::new();
     let mut failures = Vec::new();
@@ -339,5 +399,6 @@ fn batch(
         },
         measurements,
         failures,
+        set_circle: set,
     })
 }

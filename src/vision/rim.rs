@@ -18,15 +18,20 @@
 //!    complete one, that holds an edge round at least half the circle (the bed may lie over the
 //!    rest of it), as the median of the sectors' edge radii. Some ring must go round at least
 //!    3/4 of the circle, or no rim was found.
+//!
+//! A drum filling the frame: the circle may reach outside the image by up to
+//! [`super::MAX_OVERFLOW_FRAC`] of its radius; "round the circle" then counts only the sectors
+//! that lie in the image. A drawn outline ring (a few px of red or grey over the rim) has two
+//! complete edges; step 5 takes the inner one, the drum's inner circle.
 
 use image::{GrayImage, ImageBuffer, Luma};
 use imageproc::filter::gaussian_blur_f32;
 use imageproc::gradients::{horizontal_sobel, vertical_sobel};
 use nalgebra::{DMatrix, DVector};
 
-use super::DrumCircle;
 use super::error::PhotoProblem;
 use super::synthetic::{Draws, SplitMix64};
+use super::{DrumCircle, MAX_OVERFLOW_FRAC};
 use rand_xoshiro::rand_core::SeedableRng;
 
 /// Rim detection settings.
@@ -245,13 +250,13 @@ impl PolarProfile {
 /// the demo photos' 188 px).
 const RIM_BAND: f64 = 0.08;
 
-/// The profile of rings `lo..hi` round `centre`, and per ring the sectors that hold an edge
-/// in a 3-px band round it.
+/// The profile of rings `lo..hi` round `centre`, per ring the sectors that hold an edge in a
+/// 3-px band round it, and per ring the sectors that lie in the image.
 fn ring_coverage(
     g: &Gradients,
     centre: (f64, f64),
     (lo, hi): (f64, f64),
-) -> (PolarProfile, Vec<usize>) {
+) -> (PolarProfile, Vec<usize>, Vec<usize>) {
     let profile = PolarProfile::new(g, centre, lo, hi);
     let edge = profile.edges();
     let n = edge.len();
@@ -262,7 +267,12 @@ fn ring_coverage(
                 .count()
         })
         .collect();
-    (profile, cover)
+    let visible = profile
+        .mean
+        .iter()
+        .map(|ring| ring.iter().filter(|m| m.is_some()).count().max(1))
+        .collect();
+    (profile, cover, visible)
 }
 
 /// The centre of the rim's outer edge near `start`: in every sector the outermost edge of the
@@ -379,8 +389,14 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
         )));
     }
     let r_min = opts.min_radius_frac * w.min(h);
+    // Circles reaching out of the frame by up to the clipping allowance (and a pixel).
     let fits = |cx: f64, cy: f64, r: f64| {
-        r >= r_min && cx - r >= -2.0 && cy - r >= -2.0 && cx + r <= w + 1.0 && cy + r <= h + 1.0
+        let out = 1.0 + MAX_OVERFLOW_FRAC * r;
+        r >= r_min
+            && cx - r >= -out
+            && cy - r >= -out
+            && cx + r <= w - 1.0 + out
+            && cy + r <= h - 1.0 + out
     };
     let score_set: Vec<&EdgePoint> = pts.iter().step_by(pts.len().div_ceil(6000)).collect();
     let mut rng = SplitMix64::seed_from_u64(opts.seed);
@@ -436,8 +452,17 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
     if let Some(c) = outer_edge_centre(grads, (cx, cy), (lo, hi)) {
         (cx, cy) = c;
     }
-    let (profile, cover) = ring_coverage(grads, (cx, cy), (lo, hi));
-    if !cover.iter().any(|&c| c * 4 >= 3 * SECTORS) {
+    // The rings from the unblurred gradient: a drawn outline ring of 2 px keeps its two edges
+    // apart (the blur merges them into one at the stronger, often the outer, edge); averaging
+    // along the arc keeps the noise down.
+    let sharp = &Gradients {
+        hx: horizontal_sobel(grey),
+        hy: vertical_sobel(grey),
+    };
+    let (profile, cover, visible) = ring_coverage(sharp, (cx, cy), (lo, hi));
+    // Coverage as a share of the sectors in the image (a drum filling the frame).
+    let share = |i: usize| cover[i] as f64 / visible[i] as f64;
+    if !(0..cover.len()).any(|i| share(i) >= 0.75) {
         return Err(PhotoProblem::RimNotFound(format!(
             "the best circle (centre {cx:.0},{cy:.0}, radius {r:.0} px) has edges round less than \
              three quarters of it"
@@ -450,13 +475,13 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
     // (Of equally complete rings, the innermost: `max_by_key` keeps the last of the reversed.)
     let most = (0..cover.len())
         .rev()
-        .max_by_key(|&i| cover[i])
+        .max_by(|&i, &j| share(i).total_cmp(&share(j)))
         .unwrap_or(0);
     let band = profile.radius_of(most) * (1.0 - RIM_BAND);
     let peak = |i: usize| {
-        cover[i] * 2 >= SECTORS
-            && (i == 0 || cover[i] >= cover[i - 1])
-            && cover.get(i + 1).is_none_or(|&c| cover[i] >= c)
+        share(i) >= 0.5
+            && (i == 0 || share(i) >= share(i - 1))
+            && (i + 1 >= cover.len() || share(i) >= share(i + 1))
     };
     let inner = (0..=most).find(|&i| profile.radius_of(i) >= band && peak(i));
     let r_ring = profile.radius_of(inner.unwrap_or(most));
@@ -471,5 +496,14 @@ pub fn detect_drum_circle(grey: &GrayImage, opts: &RimOptions) -> Result<DrumCir
     } else {
         r_ring
     };
-    Ok(DrumCircle { cx, cy, radius: r })
+    let found = DrumCircle { cx, cy, radius: r };
+    if !found.measurable_in(grey.width(), grey.height()) {
+        return Err(PhotoProblem::DrumOutsideImage {
+            circle: found,
+            width: grey.width(),
+            height: grey.height(),
+            given: false,
+        });
+    }
+    Ok(found)
 }

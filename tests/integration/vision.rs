@@ -572,3 +572,456 @@ fn jpeg_photos_decode_straight_to_grey_and_truncated_ones_name_the_file() {
     let err = measure_repose_file(&cut, &opts_for(&scene)).unwrap_err();
     assert!(err.to_string().contains("cut.jpg"), "{err}");
 }
+
+// ---- Real lab photos (issue 29): formats, one decode path, rims of drums filling the frame.
+
+/// A 600x600 photo of a light bed at 30 degrees (truth: the drawn angle).
+fn lab_photo(seed: u64) -> (DrumScene, RgbImage) {
+    let scene = DrumScene::centred(600, 600);
+    let (img, _) = bed_photo(
+        &scene,
+        &BedSurface {
+            angle_deg: 30.0,
+            fill_fraction: 0.35,
+            ..Default::default()
+        },
+        &Effects {
+            noise_sigma: 5.0,
+            blur_sigma: 0.8,
+            ..Default::default()
+        },
+        seed,
+    );
+    (scene, img)
+}
+
+/// `img` written as each format the pipeline reads: (file name, path).
+fn write_every_format(img: &RgbImage, dir: &Path) -> Vec<PathBuf> {
+    use image::codecs::bmp::BmpEncoder;
+    use image::{ExtendedColorType, ImageBuffer, Luma, Rgb, Rgba};
+    let mut out = Vec::new();
+    let mut save = |name: &str, dynimg: DynamicImage| {
+        let p = dir.join(name);
+        dynimg.save(&p).unwrap();
+        out.push(p);
+    };
+    let rgb = DynamicImage::ImageRgb8(img.clone());
+    save("rgb24.bmp", rgb.clone());
+    save("rgb8.png", rgb.clone());
+    save("grey8.png", DynamicImage::ImageLuma8(rgb.to_luma8()));
+    save("grey16.png", DynamicImage::ImageLuma16(rgb.to_luma16()));
+    let rgb16: ImageBuffer<Rgb<u16>, Vec<u16>> = rgb.to_rgb16();
+    save("rgb16.png", DynamicImage::ImageRgb16(rgb16));
+    let rgba: ImageBuffer<Rgba<u8>, Vec<u8>> = rgb.to_rgba8();
+    save("rgba8.png", DynamicImage::ImageRgba8(rgba));
+    save("rgb8.tif", rgb.clone());
+    save("colour.jpg", rgb.clone());
+    // An 8-bit palette BMP: the synthetic photo's colours are (v, 0.93 v, 0.8 v), so the palette
+    // of those 256 colours indexed by v holds it exactly.
+    let palette: Vec<[u8; 3]> = (0..=255u8)
+        .map(|v| {
+            let v = f64::from(v);
+            [v as u8, (0.93 * v).round() as u8, (0.8 * v).round() as u8]
+        })
+        .collect();
+    let index: ImageBuffer<Luma<u8>, Vec<u8>> =
+        ImageBuffer::from_fn(img.width(), img.height(), |x, y| {
+            Luma([img.get_pixel(x, y)[0]])
+        });
+    let p = dir.join("palette8.BMP");
+    let mut f = std::fs::File::create(&p).unwrap();
+    BmpEncoder::new(&mut f)
+        .encode_with_palette(
+            index.as_raw(),
+            img.width(),
+            img.height(),
+            ExtendedColorType::L8,
+            Some(&palette),
+        )
+        .unwrap();
+    out.push(p);
+    out
+}
+
+#[test]
+fn every_photo_format_is_read_and_measured_and_folders_take_them_all() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, img) = lab_photo(41);
+    let paths = write_every_format(&img, dir.path());
+    // The palette BMP really is 8-bit indexed (bits per pixel at offset 28).
+    let bmp = std::fs::read(dir.path().join("palette8.BMP")).unwrap();
+    assert_eq!(u16::from_le_bytes([bmp[28], bmp[29]]), 8);
+    let mut found = drumcal::vision::expand_photo_paths(&[dir.path().to_path_buf()]).unwrap();
+    found.sort();
+    let mut want = paths.clone();
+    want.sort();
+    assert_eq!(
+        found, want,
+        "a folder takes every format, any case of extension"
+    );
+    let batch = measure_repose_batch(&paths, &opts_for(&scene)).unwrap();
+    assert!(batch.failures.is_empty(), "{:?}", batch.failures);
+    let angle = |name: &str| {
+        batch
+            .report
+            .images
+            .iter()
+            .find(|i| i.file.ends_with(name))
+            .unwrap()
+            .angle_deg
+    };
+    for i in &batch.report.images {
+        assert!(
+            (i.angle_deg - 30.0).abs() < 0.5,
+            "{}: {}",
+            i.file,
+            i.angle_deg
+        );
+    }
+    // Lossless formats of the same colours give the same grey image, hence the same angle.
+    for name in [
+        "rgb24.bmp",
+        "grey8.png",
+        "rgba8.png",
+        "rgb8.tif",
+        "palette8.BMP",
+    ] {
+        assert_eq!(angle(name), angle("rgb8.png"), "{name}");
+    }
+    for name in ["grey16.png", "rgb16.png"] {
+        assert!((angle(name) - angle("rgb8.png")).abs() < 0.05, "{name}");
+    }
+}
+
+#[test]
+fn the_overlay_does_not_change_the_measurement_of_a_jpeg_or_a_palette_bmp() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut paths = Vec::new();
+    for seed in [51, 52] {
+        let (_, img) = lab_photo(seed);
+        let sub = dir.path().join(format!("s{seed}"));
+        std::fs::create_dir(&sub).unwrap();
+        let all = write_every_format(&img, &sub);
+        paths.extend(
+            all.into_iter()
+                .filter(|p| p.ends_with("colour.jpg") || p.ends_with("palette8.BMP")),
+        );
+    }
+    // The rim detected (no circle given), as on a lab's photos.
+    let opts = ReposeOptions::default();
+    let plain = measure_repose_batch(&paths, &opts).unwrap();
+    let overlays = tempfile::tempdir().unwrap();
+    let drawn = measure_repose_batch_with_overlays(&paths, &opts, overlays.path()).unwrap();
+    assert!(plain.failures.is_empty(), "{:?}", plain.failures);
+    assert_eq!(
+        plain.report, drawn.report,
+        "bit-identical with and without overlays"
+    );
+    for ((_, a), (_, b)) in plain.measurements.iter().zip(&drawn.measurements) {
+        assert_eq!(a.circle, b.circle);
+        assert_eq!(a.boundary, b.boundary);
+    }
+    assert_eq!(
+        std::fs::read_dir(overlays.path()).unwrap().count(),
+        paths.len()
+    );
+}
+
+/// `img` with an outline ring drawn from radius `r` to `r + thickness` round `c` in `colour`
+/// (what a drum tester's software draws over the drum).
+fn with_ring(img: &RgbImage, c: DrumCircle, thickness: f64, colour: [u8; 3]) -> RgbImage {
+    let mut out = img.clone();
+    for (x, y, p) in out.enumerate_pixels_mut() {
+        let d = (f64::from(x) - c.cx).hypot(f64::from(y) - c.cy);
+        if d >= c.radius && d < c.radius + thickness {
+            *p = image::Rgb(colour);
+        }
+    }
+    out
+}
+
+/// A lab-like photo of `scene` with a 30-degree bed: light or dark bed, JPEG-compressed at
+/// `jpeg_quality` (0: none), with a lighting gradient.
+fn rim_case(scene: &DrumScene, gradient: f64, seed: u64) -> RgbImage {
+    bed_photo(
+        scene,
+        &BedSurface {
+            angle_deg: 30.0,
+            fill_fraction: 0.35,
+            ..Default::default()
+        },
+        &Effects {
+            noise_sigma: 6.0,
+            blur_sigma: 1.0,
+            lighting_gradient: gradient,
+            lighting_direction_deg: 20.0,
+            rim_reflections: 0,
+        },
+        seed,
+    )
+    .0
+}
+
+fn jpeg_round_trip(img: &RgbImage, quality: u8) -> GrayImage {
+    let mut bytes = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality)
+        .encode_image(img)
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("q.jpg");
+    std::fs::write(&p, &bytes).unwrap();
+    drumcal::vision::load_grey(&p).unwrap()
+}
+
+#[test]
+fn rims_of_drums_filling_the_frame_with_rings_and_artefacts_are_found_and_measured() {
+    // (what, bed light, overflow px beyond the frame, ring, gradient, jpeg quality)
+    type Case = (&'static str, bool, f64, Option<[u8; 3]>, f64, u8);
+    let cases: [Case; 10] = [
+        ("drum 1.5 px larger than the frame", true, 1.5, None, 0.0, 0),
+        ("drum 2 px larger, dark powder", false, 2.0, None, 0.0, 0),
+        (
+            "red ring, light bed",
+            true,
+            -8.0,
+            Some([220, 30, 30]),
+            0.0,
+            0,
+        ),
+        (
+            "red ring, dark bed",
+            false,
+            -8.0,
+            Some([220, 30, 30]),
+            0.0,
+            0,
+        ),
+        ("grey ring", true, -8.0, Some([128, 128, 128]), 0.0, 0),
+        (
+            "grey ring, dark bed, jpeg 70",
+            false,
+            -8.0,
+            Some([128, 128, 128]),
+            0.0,
+            70,
+        ),
+        ("uneven light, jpeg 60", true, -10.0, None, 0.5, 60),
+        (
+            "frame-filling, uneven light, jpeg 80",
+            false,
+            1.0,
+            None,
+            0.4,
+            80,
+        ),
+        (
+            "2 px red ring, frame-filling, light bed",
+            true,
+            1.5,
+            Some([220, 30, 30]),
+            0.0,
+            0,
+        ),
+        (
+            "2 px grey ring, frame-filling, dark bed, jpeg 80",
+            false,
+            1.5,
+            Some([128, 128, 128]),
+            0.0,
+            80,
+        ),
+    ];
+    for (k, (what, bed_light, overflow, ring, gradient, quality)) in cases.into_iter().enumerate() {
+        let (w, h) = (640u32, 600u32);
+        let mut scene = DrumScene {
+            bed_light,
+            ..DrumScene::centred(w, h)
+        };
+        // The circle reaches `overflow` px past the top and bottom of the frame.
+        scene.circle.radius = f64::from(h - 1) / 2.0 + overflow;
+        let truth = scene.circle;
+        let mut img = rim_case(&scene, gradient, 60 + k as u64);
+        if let Some(colour) = ring {
+            let thickness = if what.starts_with("2 px") { 2.0 } else { 4.0 };
+            img = with_ring(&img, truth, thickness, colour);
+        }
+        let g = if quality > 0 {
+            jpeg_round_trip(&img, quality)
+        } else {
+            grey(&img)
+        };
+        let c = detect_drum_circle(&g, &RimOptions::default())
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        // Under a drawn ring the photo's blurred rim spills a pixel inwards (the ring is drawn
+        // after the blur, as software draws it on a photo): the inner edge is a ramp ending at
+        // the ring, and is placed within 1.25 px; its outer edge lies 2-4 px out.
+        let reach = if ring.is_some() { 1.25 } else { 1.0 };
+        assert!(
+            (c.cx - truth.cx).hypot(c.cy - truth.cy) < 1.0
+                && (c.radius - truth.radius).abs() < reach,
+            "{what}: detected {c:?}, drawn {truth:?}"
+        );
+        let m = measure_repose_image(&g, &ReposeOptions::default())
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        let mut given = ReposeOptions::default();
+        given.photo.drum = Some(truth);
+        let with_truth = measure_repose_image(&g, &given).unwrap();
+        // The detected circle measures the angle that the drawn circle does, and both the drawn
+        // angle (the bed's particle-scale roughness under noise and JPEG: 0.75 degree).
+        assert!(
+            (m.angle_deg - with_truth.angle_deg).abs() < 0.15 && (m.angle_deg - 30.0).abs() < 0.75,
+            "{what}: {} with the detected circle, {} with the drawn one",
+            m.angle_deg,
+            with_truth.angle_deg
+        );
+        if ring.is_none() {
+            assert_eq!(
+                m.overflow_px > 0.0,
+                overflow > 0.5,
+                "{what}: {}",
+                m.overflow_px
+            );
+        }
+        assert_eq!(with_truth.overflow_px > 0.0, overflow > 0.5, "{what}");
+    }
+}
+
+#[test]
+fn the_rim_is_detected_once_per_set_and_again_only_where_the_drum_moved() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut paths = Vec::new();
+    let base = DrumScene::centred(640, 560);
+    for i in 0..6u64 {
+        let mut scene = base;
+        if i == 4 {
+            // The camera moved for this photo.
+            scene.circle.cx += 12.0;
+            scene.circle.cy -= 6.0;
+        }
+        let img = rim_case(&scene, 0.0, 80 + i);
+        paths.push(write(&img, dir.path(), &format!("p{i}.png")));
+    }
+    let batch = measure_repose_batch(&paths, &ReposeOptions::default()).unwrap();
+    assert!(batch.failures.is_empty(), "{:?}", batch.failures);
+    let set = batch.set_circle.expect("a set circle");
+    assert!(
+        (set.circle.cx - base.circle.cx).hypot(set.circle.cy - base.circle.cy) < 1.0,
+        "{set:?}"
+    );
+    for (k, (p, m)) in batch.measurements.iter().enumerate() {
+        let want = if k == 4 {
+            drumcal::vision::CircleSource::DetectedInPhoto
+        } else {
+            drumcal::vision::CircleSource::DetectedForSet
+        };
+        assert_eq!(m.circle_source, want, "{}", p.display());
+        // The angle is the one measured with the drawn circle given (the set's circle is
+        // within a fraction of a pixel of it).
+        let mut given = ReposeOptions::default();
+        given.photo.drum = Some(m.circle);
+        if k != 4 {
+            given.photo.drum = Some(base.circle);
+        }
+        let truth = measure_repose_file(p, &given).unwrap();
+        assert!(
+            (m.angle_deg - truth.angle_deg).abs() < 0.05,
+            "{}: {} vs {}",
+            p.display(),
+            m.angle_deg,
+            truth.angle_deg
+        );
+        assert!(
+            (m.angle_deg - 30.0).abs() < 0.75,
+            "{}: {}",
+            p.display(),
+            m.angle_deg
+        );
+    }
+    let moved = batch.measurements[4].1.circle;
+    assert!((moved.cx - base.circle.cx - 12.0).abs() < 1.0, "{moved:?}");
+}
+
+#[test]
+fn a_circle_given_far_outside_the_photo_is_bad_input_naming_it_and_the_image_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, img) = lab_photo(7);
+    let p = write(&img, dir.path(), "lab.png");
+    let (code, _, stderr) = crate::drumcal(&[
+        "measure",
+        "repose",
+        p.to_str().unwrap(),
+        "--drum-center",
+        "300,300",
+        "--drum-radius",
+        "340",
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    for part in [
+        "lab.png",
+        "300.0,300.0",
+        "radius 340.0",
+        "600x600",
+        "--drum-center",
+        "given",
+    ] {
+        assert!(stderr.contains(part), "no {part:?} in {stderr}");
+    }
+    // Slightly past the frame (2 px, under 3 % of the radius): clipped, measured, said so.
+    let (code, stdout, stderr) = crate::drumcal(&[
+        "measure",
+        "repose",
+        p.to_str().unwrap(),
+        "--drum-center",
+        "299.5,299.5",
+        "--drum-radius",
+        "302",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("lab.png") && stderr.contains("outside the image"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_photo_whose_header_claims_a_huge_size_is_refused_before_decoding() {
+    let dir = tempfile::tempdir().unwrap();
+    // A real 16x16 BMP whose header then claims 16000x16000 (offsets 18 and 22).
+    let p = dir.path().join("huge.bmp");
+    RgbImage::from_pixel(16, 16, image::Rgb([9, 9, 9]))
+        .save(&p)
+        .unwrap();
+    let mut bytes = std::fs::read(&p).unwrap();
+    bytes[18..22].copy_from_slice(&16000i32.to_le_bytes());
+    bytes[22..26].copy_from_slice(&16000i32.to_le_bytes());
+    std::fs::write(&p, &bytes).unwrap();
+    let t = std::time::Instant::now();
+    let (code, _, stderr) = crate::drumcal(&[
+        "measure",
+        "repose",
+        p.to_str().unwrap(),
+        "--drum-center",
+        "8,8",
+        "--drum-radius",
+        "7",
+    ]);
+    assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
+    assert_eq!(code, 2, "{stderr}");
+    for part in [
+        "huge.bmp",
+        "16000x16000",
+        "256.0 megapixels",
+        "--max-megapixels",
+    ] {
+        assert!(stderr.contains(part), "no {part:?} in {stderr}");
+    }
+    let (code, _, stderr) = crate::drumcal(&[
+        "measure",
+        "repose",
+        p.to_str().unwrap(),
+        "--max-megapixels",
+        "0",
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--max-megapixels 0"), "{stderr}");
+}

@@ -257,10 +257,10 @@ fn report_set_circle(
         .filter(|f| f.1 == CircleSource::DetectedInPhoto)
         .collect();
     eprintln!(
-        "drum circle detected from the rim once for the set (on its first {} photos, which \
-         agree): centre {:.2},{:.2}, radius {:.2} px; it matches {} of the {} measured photos; \
-         to give it: --drum-center {:.2},{:.2} --drum-radius {:.2}, or centre_px and radius_px \
-         in the manifest",
+        "drum circle detected from the rim in {} photos (the set's first, which agree) and \
+         used for the set: centre {:.2},{:.2}, radius {:.2} px (medians); it matches {} of the {} \
+         measured photos; to give it: --drum-center {:.2},{:.2} --drum-radius {:.2}, or \
+         centre_px and radius_px in the manifest",
         s.agreeing,
         c.cx,
         c.cy,

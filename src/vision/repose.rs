@@ -284,7 +284,9 @@ fn measure_one(
     overlay: Option<&Path>,
 ) -> Result<ReposeMeasurement, PhotoError> {
     let grey = load_grey_limited(path, opts.photo.max_megapixels)?;
-    let set = set.filter(|s| opts.photo.drum.is_none() && s.matches(&grey));
+    let (w, h) = grey.dimensions();
+    let set = set
+        .filter(|s| opts.photo.drum.is_none() && s.circle.measurable_in(w, h) && s.matches(&grey));
     let mut o = *opts;
     if let Some(s) = set {
         o.photo.drum = Some(s.circle);

@@ -242,6 +242,22 @@ impl ExperimentManifest {
             }
             _ => {}
         }
+        if let Some([x, y]) = p.centre_px
+            && !(x.is_finite() && y.is_finite())
+        {
+            return Err(self.invalid(
+                "photos.centre_px",
+                format!("[{x}, {y}]"),
+                "give the drum centre in pixels as two finite numbers",
+            ));
+        }
+        if !p.lifter1_phase_deg.is_finite() {
+            return Err(self.invalid(
+                "photos.lifter1_phase_deg",
+                p.lifter1_phase_deg,
+                "give the angle of lifter 1 at the first photo in degrees (a finite number)",
+            ));
+        }
         if let Some(w) = p.window
             && !FitWindow::Central(w).is_valid()
         {
@@ -577,6 +593,24 @@ angle_std_deg = 2.0
             .unwrap_err()
             .to_string();
         assert!(e.contains("photos.radius_px") && e.contains("-4"), "{e}");
+        // Non-finite values (TOML has nan and inf) are named with the file.
+        for (from, to, field) in [
+            (
+                "lifter1_phase_deg = 12.0",
+                "lifter1_phase_deg = nan",
+                "photos.lifter1_phase_deg",
+            ),
+            (
+                "centre_px = [960.0, 540.0]",
+                "centre_px = [inf, 540.0]",
+                "photos.centre_px",
+            ),
+        ] {
+            let e = ExperimentManifest::parse(&GOOD.replace(from, to), path)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("/x/op.toml") && e.contains(field), "{e}");
+        }
         let wrong_type = GOOD.replace("diameter_m = 0.5", "diameter_m = \"big\"");
         let e = ExperimentManifest::parse(&wrong_type, path)
             .unwrap_err()

@@ -463,11 +463,23 @@ pub fn measure_discharge_sequence(
     opts: &DischargeOptions,
 ) -> Result<DischargeBatch, OptionsError> {
     opts.validate()?;
+    // A fixed camera: without a given circle, the rim is detected once for the sequence and
+    // checked on each frame (detected afresh only where the check fails), as for repose sets.
+    let paths: Vec<PathBuf> = frames.iter().map(|f| f.file.clone()).collect();
+    let set = super::repose::set_circle(&paths, &opts.photo);
     let results: Vec<Result<FrameOccupancy, PhotoError>> = frames
         .par_iter()
         .map(|f| {
             let grey = load_grey_limited(&f.file, opts.photo.max_megapixels)?;
-            frame_occupancy(&grey, f.time_s, &f.file.display().to_string(), opts)
+            let (w, h) = grey.dimensions();
+            let mut o = *opts;
+            if let Some(s) = set
+                .as_ref()
+                .filter(|s| s.circle.measurable_in(w, h) && s.matches(&grey))
+            {
+                o.photo.drum = Some(s.circle);
+            }
+            frame_occupancy(&grey, f.time_s, &f.file.display().to_string(), &o)
                 .map_err(|p| PhotoError::new(&f.file, p))
         })
         .collect();

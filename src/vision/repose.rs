@@ -355,7 +355,7 @@ fn measure_one(
 
 /// Without a given circle, the set's circle from its first photos ([`SetCircle::detect`]);
 /// photos that do not decode are left to the batch to report.
-fn set_circle(paths: &[PathBuf], opts: &PhotoOptions) -> Option<SetCircle> {
+pub(crate) fn set_circle(paths: &[PathBuf], opts: &PhotoOptions) -> Option<SetCircle> {
     if opts.drum.is_some() {
         return None;
     }

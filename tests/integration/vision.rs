@@ -483,6 +483,16 @@ fn discharge_from_files_skips_a_bad_frame_and_reports_mounting_angles() {
     for (a, b) in batch.report.passes.iter().zip(&mounting.report.passes) {
         assert!((a.angle_deg - b.angle_deg - offset).abs() < 1e-9);
     }
+    // Without the circle the rim is detected once for the sequence (a fixed camera) and gives
+    // the same passes within a degree.
+    opts.reference = drumcal::vision::AngleReference::TipEnd;
+    opts.photo.drum = None;
+    let detected = measure_discharge_sequence(&frames, &opts).unwrap();
+    assert_eq!(detected.failures.len(), 1);
+    assert_eq!(detected.report.passes.len(), batch.report.passes.len());
+    for (a, b) in batch.report.passes.iter().zip(&detected.report.passes) {
+        assert!((a.angle_deg - b.angle_deg).abs() < 1.0, "{a:?} {b:?}");
+    }
 }
 
 #[test]

@@ -84,13 +84,7 @@ pub fn run_command(args: BenchArgs) -> Result<(), CliError> {
             args.seconds
         )));
     }
-    // A file where the folder should be: the settled bed could not be kept, and nobody said.
-    if args.cache.exists() && !args.cache.is_dir() {
-        return Err(CliError::BadInput(anyhow::anyhow!(
-            "--cache {}: a file, not a folder; give the folder of the settled beds",
-            args.cache.display()
-        )));
-    }
+    super::cache_folder(&args.cache)?;
     let s = BenchCase::from(args.case)
         .scenario(args.dt)
         .map_err(|e| CliError::BadInput(e.into()))?;

@@ -61,12 +61,7 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             args.out.display()
         )));
     }
-    if args.cache.exists() && !args.cache.is_dir() {
-        return Err(bad(format!(
-            "--cache {}: a file, not a folder; give the folder of the settled beds",
-            args.cache.display()
-        )));
-    }
+    super::cache_folder(&args.cache)?;
     // A file where a calibration's results or its store go.
     for c in &cals {
         let store = results_dir(&args.out, c).join("evaluations");

@@ -84,6 +84,18 @@ pub enum Command {
     },
 }
 
+/// Refuses a file where the settled-bed cache folder should be (the beds could not be kept,
+/// and nobody would say).
+pub fn cache_folder(cache: &std::path::Path) -> Result<(), CliError> {
+    if cache.exists() && !cache.is_dir() {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--cache {}: a file, not a folder; give the folder of the settled beds",
+            cache.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Parses nothing; runs the parsed command.
 pub fn run(cli: Cli) -> Result<(), CliError> {
     if cli.threads == Some(0) {

@@ -198,6 +198,7 @@ fn analyze_run(out: &Path) -> Result<(), CliError> {
 
 /// Runs the command.
 pub fn run_command(args: SimulateArgs) -> Result<(), CliError> {
+    super::cache_folder(&args.cache)?;
     let s = scenario(args.scenario.as_deref(), &args.flags)
         .map_err(|e| CliError::BadInput(e.into()))?;
     if !(args.checkpoint_interval.is_finite() && args.checkpoint_interval > 0.0) {

@@ -41,6 +41,7 @@ pub struct StudyArgs {
 
 /// Runs the command.
 pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
+    super::cache_folder(&args.cache)?;
     let file = StudyFile::load(&args.file).map_err(|e| CliError::BadInput(e.into()))?;
     let opts = StudyOptions {
         out: args.out,

@@ -292,6 +292,20 @@ const CASES: &[Case] = &[
         code: 2,
         names: &["--threads"],
     },
+    Case {
+        name: "simulate --cache is a file",
+        files: &[("s.toml", SCENARIO), ("beds", "x")],
+        args: &[
+            "simulate",
+            "{d}/s.toml",
+            "--out",
+            "{d}/run",
+            "--cache",
+            "{d}/beds",
+        ],
+        code: 2,
+        names: &["--cache", "beds"],
+    },
     // study
     Case {
         name: "study missing",
@@ -336,6 +350,26 @@ const CASES: &[Case] = &[
         ],
         code: 2,
         names: &["st.toml", "fill"],
+    },
+    Case {
+        name: "study --cache is a file",
+        files: &[
+            (
+                "st.toml",
+                "name = \"x\"\nmoisture = [\"dry\"]\nfill = [0.1]\nrpm = [5.0]\ngeometry = [\"0L+0I\"]\nrevolutions = 2.0\n",
+            ),
+            ("beds", "x"),
+        ],
+        args: &[
+            "study",
+            "{d}/st.toml",
+            "--out",
+            "{d}/out",
+            "--cache",
+            "{d}/beds",
+        ],
+        code: 2,
+        names: &["--cache", "beds"],
     },
     // analyze
     Case {

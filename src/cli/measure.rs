@@ -317,23 +317,6 @@ fn circle(a: &PhotoArgs) -> Option<DrumCircle> {
     }
 }
 
-/// Whether a photo's problem is bad input (exit 2: the file, or a drum circle that was given)
-/// rather than a measurement that failed on a readable photo (exit 1). File-level problems
-/// not listed here (a new decoding limit, say) count as bad input.
-fn is_bad_input(p: &PhotoProblem, circle_given: bool) -> bool {
-    match p {
-        PhotoProblem::Uniform { .. }
-        | PhotoProblem::RimNotFound(_)
-        | PhotoProblem::EmptyDrum(_)
-        | PhotoProblem::NoSurface { .. }
-        | PhotoProblem::WrongPolarity { .. }
-        | PhotoProblem::DiscTooLarge { .. }
-        | PhotoProblem::OverlayWrite { .. } => false,
-        PhotoProblem::DrumOutsideImage { .. } => circle_given,
-        _ => true,
-    }
-}
-
 /// Prints each failed photo; the error to end with, if any: bad input (exit 2) when a photo is
 /// unusable as input, else a failed measurement (exit 1). `circle` says who gave the drum
 /// circle (`None`: detected).
@@ -347,7 +330,7 @@ fn report_failures(
     }
     let bad_input: Vec<&PhotoError> = failures
         .iter()
-        .filter(|f| is_bad_input(&f.problem, circle.is_some()))
+        .filter(|f| f.problem.is_bad_input())
         .collect();
     let rest = if failures.len() == total {
         "nothing is reported"
@@ -382,12 +365,6 @@ fn report_failures(
     }
     if failures.is_empty() {
         Ok(())
-    } else if failures.iter().any(|f| f.problem.is_bad_input()) {
-        Err(CliError::BadInput(anyhow::anyhow!(
-            "{} of {total} photos could not be measured (named above; the others are reported): \
-             fix the input as said",
-            failures.len()
-        )))
     } else if failures.len() == total {
         Err(CliError::Failed(format!(
             "none of the {total} photos could be measured (each is named above with the \

@@ -128,13 +128,22 @@ pub enum PhotoProblem {
 }
 
 impl PhotoProblem {
-    /// Whether the problem is the user's input to fix (exit code 2): a given circle far outside
-    /// the photo, or a photo over the pixel limit. Everything else is a failed measurement.
+    /// Whether the problem is the user's input to fix (exit code 2: the file, its pixel count,
+    /// or a drum circle that was given) rather than a measurement that failed on a readable
+    /// photo (exit 1). Problems not listed as measurement failures (a new decoding limit, say)
+    /// count as bad input.
     pub fn is_bad_input(&self) -> bool {
-        matches!(
-            self,
-            PhotoProblem::DrumOutsideImage { given: true, .. } | PhotoProblem::TooManyPixels { .. }
-        )
+        match self {
+            PhotoProblem::Uniform { .. }
+            | PhotoProblem::RimNotFound(_)
+            | PhotoProblem::EmptyDrum(_)
+            | PhotoProblem::NoSurface { .. }
+            | PhotoProblem::WrongPolarity { .. }
+            | PhotoProblem::DiscTooLarge { .. }
+            | PhotoProblem::OverlayWrite { .. } => false,
+            PhotoProblem::DrumOutsideImage { given, .. } => *given,
+            _ => true,
+        }
     }
 }
 

@@ -471,13 +471,9 @@ pub fn measure_discharge_sequence(
         .par_iter()
         .map(|f| {
             let grey = load_grey_limited(&f.file, opts.photo.max_megapixels)?;
-            let (w, h) = grey.dimensions();
             let mut o = *opts;
-            if let Some(s) = set
-                .as_ref()
-                .filter(|s| s.circle.measurable_in(w, h) && s.matches(&grey))
-            {
-                o.photo.drum = Some(s.circle);
+            if let Some(c) = set.as_ref().and_then(|s| s.circle_for(&grey)) {
+                o.photo.drum = Some(c);
             }
             frame_occupancy(&grey, f.time_s, &f.file.display().to_string(), &o)
                 .map_err(|p| PhotoError::new(&f.file, p))

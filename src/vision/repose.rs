@@ -334,12 +334,12 @@ fn measure_one(
     overlay: Option<&Path>,
 ) -> Result<ReposeMeasurement, PhotoError> {
     let grey = load_grey_limited(path, opts.photo.max_megapixels)?;
-    let (w, h) = grey.dimensions();
     let set = set
-        .filter(|s| opts.photo.drum.is_none() && s.circle.measurable_in(w, h) && s.matches(&grey));
+        .filter(|_| opts.photo.drum.is_none())
+        .and_then(|s| s.circle_for(&grey));
     let mut o = *opts;
-    if let Some(s) = set {
-        o.photo.drum = Some(s.circle);
+    if set.is_some() {
+        o.photo.drum = set;
     }
     let mut m = measure_repose_image(&grey, &o).map_err(|p| PhotoError::new(path, p))?;
     if set.is_some() {

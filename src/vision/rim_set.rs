@@ -90,6 +90,13 @@ impl SetCircle {
     pub fn matches(&self, grey: &GrayImage) -> bool {
         rim_support(grey, &self.circle) >= MIN_SUPPORT_RATIO * self.support
     }
+
+    /// The set's circle for the photo `grey` if it fits the photo and the photo shows the rim
+    /// on it; `None`: detect this photo's rim afresh.
+    pub fn circle_for(&self, grey: &GrayImage) -> Option<DrumCircle> {
+        let (w, h) = grey.dimensions();
+        (self.circle.measurable_in(w, h) && self.matches(grey)).then_some(self.circle)
+    }
 }
 
 /// Bilinear grey level at (x, y), or `None` outside the image.

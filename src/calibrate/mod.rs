@@ -27,6 +27,7 @@ pub mod solve;
 pub mod space;
 pub mod store;
 pub mod synthetic;
+pub mod uncertainty;
 
 pub use crate::config::calibration::Calibration;
 pub use report::Outcome;

@@ -37,6 +37,10 @@ pub struct Outcome {
     pub wall_s: f64,
     /// Files written.
     pub files: Vec<PathBuf>,
+    /// Fitted values at a bound of their range.
+    pub at_bound: Vec<super::uncertainty::AtBound>,
+    /// What the data say about the fit (`None`: too few evaluations for a model).
+    pub uncertainty: Option<super::uncertainty::Uncertainty>,
 }
 
 /// How a search ended.
@@ -976,6 +980,8 @@ mod tests {
             stopped: SearchEnd::Budget,
             wall_s: 1.0,
             files: Vec::new(),
+            at_bound: Vec::new(),
+            uncertainty: None,
         };
         let dir = tempfile::tempdir().unwrap();
         let files = write_all(&cal, &o, dir.path()).unwrap();

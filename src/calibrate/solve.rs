@@ -443,6 +443,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         stopped: stopped_by,
         wall_s: t0.elapsed().as_secs_f64(),
         files: Vec::new(),
+        at_bound: Vec::new(),
+        uncertainty: None,
     };
     outcome.files = report::write_all(cal, &outcome, &opts.out)?;
     if let Some(first) = outcome.best.errors.first() {

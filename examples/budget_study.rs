@@ -21,7 +21,7 @@ use drumcal::calibrate::point;
 use drumcal::config::calibration::{CalibrationFile, Parameter};
 
 /// The truth the fit should find.
-const TRUTH: [(Parameter, f64); 4] = [
+pub const TRUTH: [(Parameter, f64); 4] = [
     (Parameter::SlidingFrictionPp, 0.41),
     (Parameter::SlidingFrictionPw, 0.55),
     (Parameter::RollingFrictionPp, 3.2e-5),

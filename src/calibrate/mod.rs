@@ -17,6 +17,7 @@
 //! - [`solve`]: design -> Nelder–Mead or particle swarm -> confirmation -> sensitivity ->
 //!   [`report`].
 
+pub mod bayes;
 pub mod confirm;
 pub mod objective;
 pub mod observe;
@@ -26,6 +27,7 @@ pub mod search;
 pub mod solve;
 pub mod space;
 pub mod store;
+pub mod surrogate;
 pub mod synthetic;
 pub mod uncertainty;
 

@@ -55,6 +55,8 @@ pub enum SearchEnd {
     Tolerance,
     /// The optimizer ran its most iterations.
     Iterations,
+    /// The surrogate expected less than `min_gain_deg` from another evaluation.
+    Gain,
     /// The optimizer stopped with this error or reason.
     Other(String),
 }
@@ -67,6 +69,7 @@ impl SearchEnd {
             SearchEnd::Converged => "converged",
             SearchEnd::Tolerance => "tolerance",
             SearchEnd::Iterations => "iterations",
+            SearchEnd::Gain => "expected-gain",
             SearchEnd::Other(why) => why,
         }
     }
@@ -281,6 +284,31 @@ struct CalibrationJson<'a> {
     wall_s: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     confirmation: Option<&'a Confirmation>,
+    /// The optimizer (`[solver] method`).
+    method: &'a str,
+    /// Fitted values at a bound of their range (empty: none).
+    at_bound: &'a [super::uncertainty::AtBound],
+    /// Per parameter, the values consistent with the data (absent: no model).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    uncertainty: Option<&'a BTreeMap<String, super::uncertainty::Interval>>,
+    /// The same with the other parameters held at their fitted values.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    uncertainty_given_others: Option<&'a BTreeMap<String, super::uncertainty::Interval>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    correlation: Option<&'a BTreeMap<String, BTreeMap<String, f64>>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    identifiability: Option<&'a BTreeMap<String, super::uncertainty::Verdict>>,
+    /// How the region is defined, its noise and best predicted score.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    uncertainty_model: Option<UncertaintyModel<'a>>,
+}
+
+/// The model behind `uncertainty` in `calibration.json`.
+#[derive(Serialize)]
+struct UncertaintyModel<'a> {
+    margin_deg: f64,
+    best_predicted_deg: f64,
+    definition: &'a str,
 }
 
 /// MAE per plot of an evaluation (points that failed are left out).
@@ -403,6 +431,11 @@ pub fn mae_markdown(
                                  costs agreed within `tolerance_deg`)"
             .to_string(),
         SearchEnd::Iterations => "the optimizer ran its most iterations".to_string(),
+        SearchEnd::Gain => format!(
+            "the model expected less than {} deg of improvement from another evaluation \
+             (`[solver] min_gain_deg`)",
+            cal.solver.min_gain_deg
+        ),
         SearchEnd::Other(why) => why.clone(),
     };
     let _ = writeln!(s, "\nThe search ended after {searched} evaluations: {why}.");
@@ -886,6 +919,17 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
         search_stopped: (o.stopped != SearchEnd::Budget).then_some(o.stopped.name()),
         wall_s: o.wall_s,
         confirmation: o.confirmation.as_ref(),
+        method: cal.solver.method.name(),
+        at_bound: &o.at_bound,
+        uncertainty: o.uncertainty.as_ref().map(|u| &u.intervals),
+        uncertainty_given_others: o.uncertainty.as_ref().map(|u| &u.intervals_given_others),
+        correlation: o.uncertainty.as_ref().map(|u| &u.correlation),
+        identifiability: o.uncertainty.as_ref().map(|u| &u.identifiability),
+        uncertainty_model: o.uncertainty.as_ref().map(|u| UncertaintyModel {
+            margin_deg: u.margin_deg,
+            best_predicted_deg: u.best_predicted_deg,
+            definition: &u.definition,
+        }),
     };
     let p = dir.join("calibration.json");
     let text = serde_json::to_string_pretty(&json).expect("serialisable") + "\n";

@@ -12,8 +12,8 @@ use std::collections::HashMap;
 use std::sync::Mutex;
 
 use argmin::core::{
-    CostFunction, Error, KV, Problem as ArgminProblem, Solver, State, TerminationReason,
-    TerminationStatus,
+    CostFunction, Error, KV, Problem as ArgminProblem, SendAlias, Solver, State, SyncAlias,
+    TerminationReason, TerminationStatus,
 };
 
 use super::objective::{Evaluation, Phase, Simulator, closed_in};
@@ -161,6 +161,17 @@ impl<'o> Record<'o> {
         if self.halt.is_set() {
             return Err(Halted);
         }
+        Ok(self.log_measured(sim, m, phase, set))
+    }
+
+    /// Logs a measurement for `phase` and tells the observers.
+    fn log_measured(
+        &self,
+        sim: &impl Simulator,
+        m: super::objective::Measured,
+        phase: Phase,
+        set: usize,
+    ) -> Evaluation {
         for n in m.points.iter().filter_map(|s| s.note.as_deref()) {
             self.observers.iter().for_each(|o| o.note(n));
         }
@@ -171,7 +182,47 @@ impl<'o> Record<'o> {
         for o in &self.observers {
             o.evaluated(&e, &log);
         }
-        Ok(e)
+        e
+    }
+
+    /// Scores a batch for the search (solver phase): recalled vectors from the memo, the
+    /// others, as many as the budget has room for, simulated side by side and logged in the
+    /// batch's order (so the log does not depend on which finishes first); +inf for those
+    /// beyond a limit, which is then marked reached.
+    pub fn search_batch(&self, sim: &impl Simulator, us: &[Vec<f64>]) -> Result<Vec<f64>, Halted> {
+        if self.halt.is_set() {
+            return Err(Halted);
+        }
+        let mut out: Vec<Option<f64>> = us.iter().map(|u| self.recall(u)).collect();
+        let todo: Vec<usize> = (0..us.len()).filter(|&k| out[k].is_none()).collect();
+        let room = match self.limit_reached() {
+            Some(_) => 0,
+            None => self.limits.budget.saturating_sub(self.budget_used()),
+        };
+        if todo.len() > room {
+            let stop = self.limit_reached().unwrap_or(Stop::Budget);
+            *self.stopped.lock().expect("stop lock") = Some(stop);
+        }
+        let run: Vec<usize> = todo.iter().copied().take(room).collect();
+        let measured: Vec<super::objective::Measured> = {
+            use rayon::prelude::*;
+            run.par_iter().map(|&k| sim.measure(&us[k], 0)).collect()
+        };
+        if self.halt.is_set() {
+            return Err(Halted);
+        }
+        for (&k, m) in run.iter().zip(measured) {
+            let s = self.log_measured(sim, m, Phase::Solver, 0).score_deg;
+            self.memo
+                .lock()
+                .expect("memo lock")
+                .insert(self.memo_key(&us[k]), s);
+            out[k] = Some(s);
+        }
+        Ok(out
+            .into_iter()
+            .map(|s| s.unwrap_or(f64::INFINITY))
+            .collect())
     }
 
     fn memo_key(&self, u: &[f64]) -> Vec<u64> {
@@ -220,12 +271,24 @@ impl<'o> Record<'o> {
 pub struct Search<'r, 'o, S> {
     record: &'r Record<'o>,
     sim: &'r S,
+    batched: bool,
 }
 
 impl<'r, 'o, S: Simulator> Search<'r, 'o, S> {
     /// The search of `sim`, logged in `record`.
     pub fn new(record: &'r Record<'o>, sim: &'r S) -> Self {
-        Search { record, sim }
+        Search {
+            record,
+            sim,
+            batched: false,
+        }
+    }
+
+    /// Evaluates the vectors of one `bulk_cost` side by side ([`Record::search_batch`]); off,
+    /// they are evaluated one after the other, each with the limits checked before it.
+    pub fn batched(mut self) -> Self {
+        self.batched = true;
+        self
     }
 }
 
@@ -254,6 +317,25 @@ impl<S: Simulator> CostFunction for Search<'_, '_, S> {
     /// points in parallel.
     fn parallelize(&self) -> bool {
         false
+    }
+
+    fn bulk_cost<P>(&self, params: &[P]) -> Result<Vec<f64>, Error>
+    where
+        P: std::borrow::Borrow<Vec<f64>> + SyncAlias,
+        f64: SendAlias,
+        Self: SyncAlias,
+    {
+        if !self.batched {
+            return params.iter().map(|p| self.cost(p.borrow())).collect();
+        }
+        let penalty = self.sim.problem().cal.solver.penalty_deg;
+        let us: Vec<Vec<f64>> = params.iter().map(|p| p.borrow().clone()).collect();
+        let scores = self.record.search_batch(self.sim, &us)?;
+        Ok(scores
+            .into_iter()
+            .zip(&us)
+            .map(|(s, u)| s + Space::outside(u) * penalty)
+            .collect())
     }
 }
 

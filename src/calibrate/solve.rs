@@ -14,6 +14,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::SeedableRng;
 use rayon::prelude::*;
 
+use super::bayes::{self, Bayesian};
 use super::confirm::{self, Confirmation};
 use super::objective::{Beds, Evaluation, Phase, Problem};
 use super::observe::{JsonLines, Progress, say};
@@ -22,6 +23,7 @@ use super::report::{self, Outcome, ReportError, SearchEnd, Sensitivity, Sensitiv
 use super::search::{Budgeted, Halted, Limits, Record, Search, Stop};
 use super::space::{latin_hypercube, random_vector};
 use super::store::{Cached, Store, StoreError, file_in_the_way};
+use super::uncertainty;
 use crate::config::calibration::{Calibration, Method, SimulationSpec};
 use crate::drum::fill::bed_key;
 use crate::output::safe::{self, Sink, WriteError};
@@ -322,6 +324,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
     let window = match cal.solver.method {
         Method::NelderMead => n + 1,
         Method::ParticleSwarm => k,
+        Method::Bayesian => (n + 1).max(bayes::batch_size(cal)),
     };
     let log_path = opts.out.join("evaluations.jsonl");
     let log =
@@ -371,6 +374,19 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
             );
             SearchEnd::Converged
         }
+        (None, Ok(Some(TerminationReason::SolverExit(why)))) if why == bayes::GAIN_STOP => {
+            say(
+                &pb,
+                format!(
+                    "{}: the model expects less than {} deg of gain from another evaluation: \
+                     stopped after {} evaluations",
+                    cal.name,
+                    cal.solver.min_gain_deg,
+                    record.budget_used()
+                ),
+            );
+            SearchEnd::Gain
+        }
         (None, Ok(Some(TerminationReason::SolverConverged))) => SearchEnd::Tolerance,
         (None, Ok(Some(TerminationReason::MaxItersReached))) => SearchEnd::Iterations,
         (None, Ok(other)) => SearchEnd::Other(format!("{other:?}")),
@@ -383,7 +399,13 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         }
     };
     pb.finish_and_clear();
-    let search_best = record.best().ok_or(CalibrateError::NoEvaluation)?;
+    // Under noise the surrogate's answer is the evaluation its model scores best, not the
+    // lowest draw of the noise.
+    let search_best = match cal.solver.method {
+        Method::Bayesian => bayes::answer(cal, &record.evaluations()).or_else(|| record.best()),
+        _ => record.best(),
+    }
+    .ok_or(CalibrateError::NoEvaluation)?;
     // Even the best evaluation failed at some point: nothing to fit, confirm or probe. The
     // reports are written (they show why), without a fitted material, and the run fails.
     let failed = !search_best.errors.is_empty();
@@ -434,6 +456,17 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         Some(c) => c.reported(&best),
         None => best,
     };
+    let at_bound = uncertainty::at_bound(cal, &best);
+    for w in uncertainty::at_bound_warnings(cal, &at_bound) {
+        eprintln!("warning: {w}");
+    }
+    let uncertainty = match uncertainty::assess(cal, &evaluations, &best) {
+        Ok(u) => Some(u),
+        Err(why) => {
+            eprintln!("{}: no uncertainty: {why}", cal.name);
+            None
+        }
+    };
     let mut outcome = Outcome {
         name: cal.name.clone(),
         best,
@@ -443,8 +476,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         stopped: stopped_by,
         wall_s: t0.elapsed().as_secs_f64(),
         files: Vec::new(),
-        at_bound: Vec::new(),
-        uncertainty: None,
+        at_bound,
+        uncertainty,
     };
     outcome.files = report::write_all(cal, &outcome, &opts.out)?;
     if let Some(first) = outcome.best.errors.first() {
@@ -477,6 +510,18 @@ fn search(
             let solver = NelderMead::new(simplex).with_sd_tolerance(cal.solver.tolerance_deg)?;
             Executor::new(cost, Budgeted::new(solver, record))
                 .configure(|s| s.max_iters(budget))
+                .ctrlc(false)
+                .run()
+                .map(|r| r.state().get_termination_reason().cloned())
+        }
+        Method::Bayesian => {
+            let solver = Bayesian::new(cal, record, bayes::batch_size(cal));
+            Executor::new(cost.batched(), Budgeted::new(solver, record))
+                .configure(|s| {
+                    s.param(ranked[0].1.clone())
+                        .cost(ranked[0].0)
+                        .max_iters(budget)
+                })
                 .ctrlc(false)
                 .run()
                 .map(|r| r.state().get_termination_reason().cloned())
@@ -785,5 +830,62 @@ mod tests {
             b
         });
         assert_eq!(again.evaluations.len(), full.evaluations.len());
+    }
+
+    #[test]
+    fn the_bayesian_search_is_the_same_at_any_thread_count_and_reports_its_uncertainty() {
+        let mut cal = tiny();
+        cal.solver.method = Method::Bayesian;
+        cal.solver.evaluations = 8;
+        cal.solver.batch = Some(2);
+        cal.solver.min_gain_deg = 0.0;
+        let root = tempfile::tempdir().unwrap();
+        let cache = root.path().join("cache");
+        let run = |threads: usize, name: &str| {
+            let out = root.path().join(name);
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| calibrate(&cal, &options(&out, &cache, Arc::new(safe::Disk))))
+                .unwrap()
+        };
+        let (a, b) = (run(1, "one"), run(2, "two"));
+        let key = |o: &Outcome| {
+            o.evaluations
+                .iter()
+                .map(|e| {
+                    (
+                        e.phase,
+                        e.unit.clone(),
+                        e.angles.clone(),
+                        e.score_deg.to_bits(),
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(key(&a), key(&b));
+        assert_eq!(a.best.unit, b.best.unit);
+        // The design (3), then the solver's batches within the budget of 8.
+        let phases: Vec<Phase> = a.evaluations.iter().map(|e| e.phase).collect();
+        assert_eq!(phases.len(), 8, "{phases:?}");
+        assert!(
+            phases[3..].iter().all(|p| *p == Phase::Solver),
+            "{phases:?}"
+        );
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(root.path().join("one/calibration.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(json["method"], "bayesian");
+        let u = &json["uncertainty"]["sliding_friction_pp"];
+        let (lo, hi) = (u["low"].as_f64().unwrap(), u["high"].as_f64().unwrap());
+        let fit = a.best.parameters["sliding_friction_pp"];
+        assert!(
+            lo <= fit && fit <= hi && (0.1..=0.8).contains(&lo),
+            "{lo} {fit} {hi}"
+        );
+        assert!(json["identifiability"]["sliding_friction_pp"].is_string());
+        assert!(json["at_bound"].is_array());
     }
 }

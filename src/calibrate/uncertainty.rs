@@ -85,11 +85,15 @@ pub struct Uncertainty {
     pub intervals: BTreeMap<String, Interval>,
     /// Correlation between the parameters over the region (unit-cube coordinates).
     pub correlation: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Per parameter, the values consistent with the data when the others keep their fitted
+    /// values (narrow here but wide in `intervals`: determined only together with another).
+    pub intervals_given_others: BTreeMap<String, Interval>,
     /// Per parameter, how well it is determined.
     pub identifiability: BTreeMap<String, Verdict>,
-    /// Noise of the score near the best (one standard deviation), degrees: the region is the
-    /// parameters whose predicted score is within it of the best predicted score.
-    pub noise_deg: f64,
+    /// The region's margin, degrees: 1.645 standard deviations of one evaluation's score at
+    /// the fit; the region is the parameters whose predicted score is within it of the best
+    /// predicted score.
+    pub margin_deg: f64,
     /// The best predicted score, degrees.
     pub best_predicted_deg: f64,
     /// How the region is defined, in words.
@@ -138,4 +142,358 @@ pub fn at_bound_warnings(cal: &Calibration, bounds: &[AtBound]) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// Interval width (unit-cube coordinates) up to which a parameter is determined: on its own
+/// (`intervals`), or else with the others held (`intervals_given_others`: weak).
+const DETERMINED_WIDTH: f64 = 0.35;
+/// Points of the line along each parameter's axis.
+const AXIS_GRID: usize = 200;
+/// The region's width in standard deviations of one evaluation's score (one-sided 90 %).
+const REGION_Z: f64 = 1.645;
+/// Grid of the score map, per axis.
+const MAP_GRID: usize = 41;
+
+/// How sure the fit `best` is, from the surrogate model of every evaluation in `evals`
+/// ([`super::surrogate`]): the region of the unit cube whose posterior expected score lies
+/// within one evaluation's noise of the best predicted score, sampled (uniformly and about the
+/// fit) and summarised per parameter. Any method's evaluations will do.
+pub fn assess(
+    cal: &Calibration,
+    evals: &[Evaluation],
+    best: &Evaluation,
+) -> Result<Uncertainty, String> {
+    use super::surrogate::{Model, cloud, uniform_points};
+    let n = cal.parameters.len();
+    let usable = evals.iter().filter(|e| e.errors.is_empty()).count();
+    if usable < n + 3 {
+        return Err(format!(
+            "{usable} evaluations without a failed point; a model of {n} parameters needs at \
+             least {}",
+            n + 3
+        ));
+    }
+    let model = Model::fit(cal, evals);
+    if model.noise_deg().iter().any(Option::is_none) {
+        return Err("some operating point has fewer than 3 measured evaluations".into());
+    }
+    let centre: Vec<f64> = best.unit.iter().map(|u| u.clamp(0.0, 1.0)).collect();
+    let seed = cal.solver.seed ^ 0x0A55;
+    let mut samples = vec![centre.clone()];
+    samples.extend(uniform_points(8192, n, seed));
+    samples.extend(cloud(&centre, 0.05, 4096, seed ^ 1));
+    samples.extend(cloud(&centre, 0.15, 4096, seed ^ 2));
+    let p = model.predict(&samples);
+    let scores = model.expected_score(&p, samples.len());
+    let best_predicted = scores.iter().copied().fold(f64::INFINITY, f64::min);
+    // One-sided 90 %: a score this much above the best is one evaluation's noise away.
+    let noise = REGION_Z * model.score_noise(&centre);
+    let region: Vec<&Vec<f64>> = samples
+        .iter()
+        .zip(&scores)
+        .filter(|(_, s)| **s <= best_predicted + noise)
+        .map(|(u, _)| u)
+        .collect();
+    let space = super::space::Space {
+        parameters: cal.parameters.clone(),
+    };
+    let names: Vec<String> = cal
+        .parameters
+        .iter()
+        .map(|p| p.parameter.name().to_string())
+        .collect();
+    let mut intervals = BTreeMap::new();
+    let mut intervals_given_others = BTreeMap::new();
+    let mut identifiability = BTreeMap::new();
+    for (j, name) in names.iter().enumerate() {
+        let (lo, hi) = region
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), u| {
+                (a.min(u[j]), b.max(u[j]))
+            });
+        let (lo, hi) = (lo.min(centre[j]), hi.max(centre[j]));
+        let mut at = centre.clone();
+        at[j] = lo;
+        let low = space.values(&at)[j];
+        at[j] = hi;
+        let high = space.values(&at)[j];
+        intervals.insert(name.clone(), Interval { low, high });
+        // Along the parameter's axis through the fit: the stretch about the fit inside the
+        // region.
+        let line: Vec<Vec<f64>> = (0..=AXIS_GRID)
+            .map(|k| {
+                let mut u = centre.clone();
+                u[j] = k as f64 / AXIS_GRID as f64;
+                u
+            })
+            .collect();
+        let pl = model.predict(&line);
+        let sl = model.expected_score(&pl, line.len());
+        let inside = |k: usize| sl[k] <= best_predicted + noise;
+        let c = ((centre[j] * AXIS_GRID as f64).round() as usize).min(AXIS_GRID);
+        let (mut a, mut b) = (c, c);
+        while a > 0 && inside(a - 1) {
+            a -= 1;
+        }
+        while b < AXIS_GRID && inside(b + 1) {
+            b += 1;
+        }
+        let (ca, cb) = (
+            (a as f64 / AXIS_GRID as f64).min(centre[j]),
+            (b as f64 / AXIS_GRID as f64).max(centre[j]),
+        );
+        at[j] = ca;
+        let clow = space.values(&at)[j];
+        at[j] = cb;
+        let chigh = space.values(&at)[j];
+        intervals_given_others.insert(
+            name.clone(),
+            Interval {
+                low: clow,
+                high: chigh,
+            },
+        );
+        let verdict = if hi - lo <= DETERMINED_WIDTH {
+            Verdict::Determined
+        } else if cb - ca <= DETERMINED_WIDTH {
+            Verdict::Weak
+        } else {
+            Verdict::Undetermined
+        };
+        identifiability.insert(name.clone(), verdict);
+    }
+    let mut correlation = BTreeMap::new();
+    let k = region.len() as f64;
+    let mean: Vec<f64> = (0..n)
+        .map(|j| region.iter().map(|u| u[j]).sum::<f64>() / k)
+        .collect();
+    for (a, na) in names.iter().enumerate() {
+        let mut row = BTreeMap::new();
+        for (b, nb) in names.iter().enumerate() {
+            let cov = |x: usize, y: usize| {
+                region
+                    .iter()
+                    .map(|u| (u[x] - mean[x]) * (u[y] - mean[y]))
+                    .sum::<f64>()
+                    / k
+            };
+            let r = if a == b {
+                1.0
+            } else {
+                let d = (cov(a, a) * cov(b, b)).sqrt();
+                if d > 0.0 { cov(a, b) / d } else { 0.0 }
+            };
+            row.insert(nb.clone(), (r * 1e4).round() / 1e4);
+        }
+        correlation.insert(na.clone(), row);
+    }
+    let map =
+        (n >= 2).then(|| score_map(cal, &model, &space, &centre, best_predicted + noise, evals));
+    Ok(Uncertainty {
+        intervals,
+        intervals_given_others,
+        correlation,
+        identifiability,
+        margin_deg: noise,
+        best_predicted_deg: best_predicted,
+        definition: format!(
+            "the parameters whose posterior expected score (the Gaussian-process model of \
+             every evaluation) lies within {REGION_Z} standard deviations of one evaluation's \
+             score ({noise:.3} deg, a one-sided 90 % range of its noise) of the best predicted \
+             score ({best_predicted:.3} deg), sampled at {} points of the unit cube \
+             ({} inside); a parameter is determined when its interval spans at most {:.0} % of \
+             its search range, weak when it does so only with the other parameters held at \
+             their fitted values (a trade-off with another), undetermined otherwise",
+            samples.len(),
+            region.len(),
+            DETERMINED_WIDTH * 100.0,
+        ),
+        map,
+    })
+}
+
+/// The model's expected score over the first two parameters, the others at the fit.
+fn score_map(
+    cal: &Calibration,
+    model: &super::surrogate::Model,
+    space: &super::space::Space,
+    centre: &[f64],
+    threshold: f64,
+    evals: &[Evaluation],
+) -> ScoreMap {
+    let g = MAP_GRID;
+    let axis: Vec<f64> = (0..g).map(|i| i as f64 / (g - 1) as f64).collect();
+    let mut grid = Vec::with_capacity(g * g);
+    for &y in &axis {
+        for &x in &axis {
+            let mut u = centre.to_vec();
+            u[0] = x;
+            u[1] = y;
+            grid.push(u);
+        }
+    }
+    let p = model.predict(&grid);
+    let s = model.expected_score(&p, grid.len());
+    let value = |j: usize, t: f64| {
+        let mut u = centre.to_vec();
+        u[j] = t;
+        space.values(&u)[j]
+    };
+    let score_deg: Vec<Vec<f64>> = s.chunks(g).map(|r| r.to_vec()).collect();
+    let within = score_deg
+        .iter()
+        .map(|r| r.iter().map(|v| *v <= threshold).collect())
+        .collect();
+    let names = (
+        cal.parameters[0].parameter.name(),
+        cal.parameters[1].parameter.name(),
+    );
+    ScoreMap {
+        x: names.0.into(),
+        y: names.1.into(),
+        x_values: axis.iter().map(|&t| value(0, t)).collect(),
+        y_values: axis.iter().map(|&t| value(1, t)).collect(),
+        log: (cal.parameters[0].log, cal.parameters[1].log),
+        score_deg,
+        within,
+        fitted: (value(0, centre[0]), value(1, centre[1])),
+        evaluated: evals
+            .iter()
+            .filter(|e| e.phase.in_search())
+            .filter_map(|e| Some((*e.parameters.get(names.0)?, *e.parameters.get(names.1)?)))
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibrate::objective::Phase;
+
+    /// Two plain-drum points measured at 30 and 34 deg; sliding and rolling friction free.
+    fn cal() -> Calibration {
+        let mut text = String::from("name = \"u\"\nmaterial = \"dry\"\n");
+        for (rpm, mean) in [(5, 30.0), (15, 34.0)] {
+            text += &format!(
+                "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = 0.2, \
+                 length_m = 0.05 }}\nfill = 0.15\nrpm = {rpm}\nmeasured = {{ mean_deg = \
+                 {mean} }}\n"
+            );
+        }
+        text += "[parameters]\nsliding_friction_pp = { min = 0.1, max = 0.8 }\n\
+                 rolling_friction_pp = { min = 1e-6, max = 1e-4 }\n";
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(&text, "<test>").unwrap();
+        f.resolve(std::path::Path::new("u.toml")).unwrap()
+    }
+
+    fn eval(cal: &Calibration, u: Vec<f64>, angles: Vec<Option<f64>>) -> Evaluation {
+        let space = super::super::space::Space {
+            parameters: cal.parameters.clone(),
+        };
+        let values = space.values(&u);
+        Evaluation {
+            index: 0,
+            phase: Phase::Design,
+            parameters: cal
+                .parameters
+                .iter()
+                .zip(values)
+                .map(|(p, v)| (p.parameter.name().to_string(), v))
+                .collect(),
+            unit: u,
+            stds: vec![None; angles.len()],
+            samples: vec![10; angles.len()],
+            angles,
+            score_deg: 0.0,
+            mae_deg: Some(0.0),
+            reused: false,
+            wall_s: 0.0,
+            errors: vec![],
+            bed_seed: None,
+        }
+    }
+
+    #[test]
+    fn a_fit_within_two_percent_of_a_bound_is_flagged_with_the_way_out() {
+        let c = cal();
+        let at = |u: Vec<f64>| at_bound(&c, &eval(&c, u, vec![None, None]));
+        assert!(at(vec![0.5, 0.5]).is_empty());
+        let low = at(vec![0.01, 0.5]);
+        assert_eq!(low.len(), 1);
+        assert_eq!(
+            (low[0].parameter.as_str(), low[0].bound.as_str()),
+            ("sliding_friction_pp", "min")
+        );
+        assert_eq!(low[0].limit, 0.1);
+        let high = at(vec![0.5, 0.99]);
+        assert_eq!(
+            (high[0].parameter.as_str(), high[0].bound.as_str()),
+            ("rolling_friction_pp", "max")
+        );
+        let w = at_bound_warnings(&c, &high);
+        assert!(
+            w[0].contains("raise the bound") && w[0].contains("rolling_friction_pp"),
+            "{w:?}"
+        );
+        assert!(at_bound_warnings(&c, &low)[0].contains("lower the bound"));
+    }
+
+    #[test]
+    fn a_parameter_the_angles_follow_is_determined_and_one_they_ignore_is_not() {
+        let c = cal();
+        // Both angles follow sliding friction (u0) only, with 0.3 deg of seeded noise: the
+        // measured 30 / 34 deg are met at u0 = 0.5.
+        let pts = super::super::surrogate::uniform_points(30, 2, 9);
+        let mut rng = 0x1234_5678_u64;
+        let mut noise = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.6
+        };
+        let evals: Vec<Evaluation> = pts
+            .iter()
+            .map(|u| {
+                let a = 20.0 + 20.0 * u[0];
+                eval(
+                    &c,
+                    u.clone(),
+                    vec![Some(a + noise()), Some(a + 4.0 + noise())],
+                )
+            })
+            .collect();
+        let best = eval(&c, vec![0.5, 0.5], vec![Some(30.0), Some(34.0)]);
+        let u = assess(&c, &evals, &best).unwrap();
+        assert_eq!(
+            u.identifiability["sliding_friction_pp"],
+            Verdict::Determined,
+            "{u:?}"
+        );
+        assert_eq!(
+            u.identifiability["rolling_friction_pp"],
+            Verdict::Undetermined,
+            "{u:?}"
+        );
+        let s = u.intervals["sliding_friction_pp"];
+        // The truth, 0.1 + 0.5 * 0.7, inside a narrow interval.
+        assert!(
+            s.low <= 0.45 && 0.45 <= s.high && s.high - s.low < 0.2,
+            "{s:?}"
+        );
+        assert!(u.margin_deg > 0.0 && u.margin_deg < 1.5, "{}", u.margin_deg);
+        let m = u.map.as_ref().unwrap();
+        assert_eq!(
+            (m.score_deg.len(), m.score_deg[0].len()),
+            (MAP_GRID, MAP_GRID)
+        );
+        assert!(m.log == (false, true) && m.evaluated.len() == 30);
+        assert!(m.within.iter().flatten().any(|w| *w));
+        // Too few evaluations for a model: said, not guessed.
+        assert!(
+            assess(&c, &evals[..3], &best)
+                .unwrap_err()
+                .contains("needs at least 5")
+        );
+    }
 }

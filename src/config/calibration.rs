@@ -31,8 +31,10 @@
 //! restitution_pp = 0.68
 //!
 //! [solver]
-//! method = "nelder-mead"                      # or "particle-swarm"
+//! method = "nelder-mead"                      # or "particle-swarm", "bayesian"
 //! evaluations = 60
+//! batch = 2                                   # bayesian: points proposed at a time
+//! min_gain_deg = 0.02                         # bayesian: stop below this expected gain
 //! x_tolerance = 0.01                          # stop when the search has closed in (0: off)
 //! confirm_candidates = 3                      # best 3 again on more beds (default 0: off)
 //! confirm_beds = 3                            # fill seeds seed + 1 ... seed + 3
@@ -283,6 +285,9 @@ pub enum Method {
     NelderMead,
     /// argmin's particle swarm, its swarm seeded by the initial design.
     ParticleSwarm,
+    /// A Gaussian-process model of every point's angle, with a noise term estimated from
+    /// the data, proposing `batch` points of highest expected improvement at a time.
+    Bayesian,
 }
 
 impl Method {
@@ -291,6 +296,7 @@ impl Method {
         match self {
             Method::NelderMead => "nelder-mead",
             Method::ParticleSwarm => "particle-swarm",
+            Method::Bayesian => "bayesian",
         }
     }
 }
@@ -345,6 +351,14 @@ pub struct SolverSpec {
     /// More beds for the confirmation (default 2).
     #[serde(default = "default_confirm_beds")]
     pub confirm_beds: usize,
+    /// Points the bayesian method proposes at a time (default: the parallel slots, the
+    /// cores divided by the points one evaluation simulates at once, at least 1).
+    #[serde(default)]
+    pub batch: Option<usize>,
+    /// The bayesian method stops when the improvement of the score its model expects of its
+    /// best proposal falls below this, degrees (default 0.02).
+    #[serde(default = "default_min_gain")]
+    pub min_gain_deg: f64,
 }
 
 impl SolverSpec {
@@ -381,6 +395,9 @@ fn default_sens_step() -> f64 {
 fn default_confirm_beds() -> usize {
     2
 }
+fn default_min_gain() -> f64 {
+    0.02
+}
 
 impl Default for SolverSpec {
     fn default() -> Self {
@@ -397,6 +414,8 @@ impl Default for SolverSpec {
             sensitivity_step: default_sens_step(),
             confirm_candidates: 0,
             confirm_beds: default_confirm_beds(),
+            batch: None,
+            min_gain_deg: default_min_gain(),
         }
     }
 }
@@ -734,6 +753,21 @@ impl CalibrationFile {
                  ({}) of candidates and at least 1 bed, or confirm_candidates = 0 to skip the \
                  confirmation",
                 s.confirm_candidates, s.confirm_beds, s.evaluations
+            )));
+        }
+        if s.batch == Some(0) || s.batch.is_some_and(|b| b > s.evaluations) {
+            return Err(err(format!(
+                "[solver] batch = {}: give from 1 to the budget ({}) of points proposed at a \
+                 time, or leave it out for the parallel slots of this machine",
+                s.batch.unwrap_or(0),
+                s.evaluations
+            )));
+        }
+        if !(s.min_gain_deg.is_finite() && s.min_gain_deg >= 0.0) {
+            return Err(err(format!(
+                "[solver] min_gain_deg = {}: give a non-negative number of degrees (0: run \
+                 the whole budget)",
+                s.min_gain_deg
             )));
         }
         let sim = &self.simulation;

@@ -1,0 +1,234 @@
+//! Nelder–Mead and the bayesian method side by side on the 4-parameter budget check (SYNTHETIC
+//! data whose truth only `budget_study.rs` knows), judged on the confirmed MAE.
+//!
+//!     cargo run --release --example compare_methods [-- --out results/compare] [--methods nelder-mead,bayesian]
+//!
+//! Each method runs the check's calibration file (its budget, its seed; confirmation and
+//! sensitivity off) into OUT/METHOD/ (a re-run reuses the store). Then, for every evaluation
+//! count k, the method's answer after k evaluations (Nelder–Mead: the lowest score so far; the
+//! bayesian method: the evaluation its model scores best) is simulated again on 3 more beds
+//! (fill seeds seed + 1 ... + 3), and its confirmed MAE is the MAE of its angles averaged over the
+//! 4 beds. The floor is the truth's confirmed MAE on the same beds + 0.1 deg; the command prints
+//! when each method first reaches it, in evaluations and in the wall time of those evaluations,
+//! and whether the truth lies in each interval the bayesian run reports.
+
+#[allow(dead_code)]
+#[path = "budget_study.rs"]
+mod budget_study;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use drumcal::calibrate::objective::{Beds, Evaluation, Problem, Simulator};
+use drumcal::calibrate::space::Space;
+use drumcal::calibrate::store::{Cached, Store};
+use drumcal::calibrate::{RunOptions, bayes, calibrate, point};
+use drumcal::config::calibration::{Calibration, Method, SimulationSpec};
+use drumcal::drum::fill::bed_key;
+use drumcal::output::safe::Disk;
+
+/// More beds for the confirmed MAE.
+const BEDS: u64 = 3;
+
+fn beds(cal: &Calibration, seed: u64, cache: &Path) -> anyhow::Result<Beds> {
+    let sim = SimulationSpec {
+        seed,
+        ..cal.simulation.clone()
+    };
+    cal.points
+        .iter()
+        .map(|p| {
+            let b = point::bed(p, &cal.material, &sim, Some(cache))?;
+            let k = bed_key(
+                &p.geometry,
+                &cal.material,
+                p.particles,
+                seed,
+                point::time_step(p, &cal.material, &sim),
+            );
+            Ok((b, k))
+        })
+        .collect()
+}
+
+/// MAE of per-point angles averaged over bed sets.
+fn mae_of_mean(cal: &Calibration, sets: &[Vec<Option<f64>>]) -> f64 {
+    let mut total = 0.0;
+    for (i, p) in cal.points.iter().enumerate() {
+        let a: Vec<f64> = sets.iter().map(|s| s[i].unwrap_or(f64::NAN)).collect();
+        let mean = a.iter().sum::<f64>() / a.len() as f64;
+        total += if mean.is_finite() {
+            (mean - p.measured_mean_deg).abs()
+        } else {
+            cal.solver.penalty_deg
+        };
+    }
+    total / cal.points.len() as f64
+}
+
+/// Angles at `u` on bed sets 0 ..= BEDS (0: the search's, from the store when evaluated).
+fn confirmed(cal: &Calibration, sim: &impl Simulator, u: &[f64]) -> f64 {
+    let sets: Vec<Vec<Option<f64>>> = (0..=BEDS as usize)
+        .map(|s| {
+            sim.measure(u, s)
+                .points
+                .iter()
+                .map(|p| p.result.angle_deg)
+                .collect()
+        })
+        .collect();
+    mae_of_mean(cal, &sets)
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let arg = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = arg("--out").map_or_else(|| root.join("results/compare"), PathBuf::from);
+    let methods = arg("--methods").unwrap_or_else(|| "nelder-mead,bayesian".into());
+    let file = root.join("calibration/checks/budget_4param.toml");
+    let base = Calibration::load(&file)?;
+    let cache = root.join("results/cache");
+    let space = Space {
+        parameters: base.parameters.clone(),
+    };
+    let truth: BTreeMap<&str, f64> = budget_study::TRUTH
+        .iter()
+        .map(|(p, v)| (p.name(), *v))
+        .collect();
+    let truth_values: Vec<f64> = base
+        .parameters
+        .iter()
+        .map(|p| truth[p.parameter.name()])
+        .collect();
+    let truth_unit = space.unit(&truth_values);
+
+    let mut rows = Vec::new();
+    let mut floor = None;
+    for m in methods.split(',') {
+        let method = match m {
+            "nelder-mead" => Method::NelderMead,
+            "particle-swarm" => Method::ParticleSwarm,
+            "bayesian" => Method::Bayesian,
+            other => anyhow::bail!("--methods: unknown method {other:?}"),
+        };
+        let mut cal = base.clone();
+        cal.name = m.to_string();
+        cal.solver.method = method;
+        cal.solver.confirm_candidates = 0;
+        cal.solver.sensitivity = false;
+        let dir = out.join(m);
+        eprintln!("{m}: calibrating into {}", dir.display());
+        let outcome = calibrate(
+            &cal,
+            &RunOptions {
+                out: dir.clone(),
+                cache: cache.clone(),
+                resume: false,
+                progress: true,
+                sink: Arc::new(Disk),
+            },
+        )?;
+        let search: Vec<Evaluation> = outcome
+            .evaluations
+            .iter()
+            .filter(|e| e.phase.in_search())
+            .cloned()
+            .collect();
+        let mut problem = Problem::new(&cal, beds(&cal, cal.simulation.seed, &cache)?);
+        for k in 1..=BEDS {
+            let s = cal.simulation.seed + k;
+            problem.add_beds(s, beds(&cal, s, &cache)?);
+        }
+        let store = Store::open(&dir.join("evaluations"))?;
+        let sim = Cached::new(&problem, store);
+        let floor = *floor.get_or_insert_with(|| {
+            let f = confirmed(&cal, &sim, &truth_unit);
+            eprintln!("the truth's confirmed MAE on these beds: {f:.3} deg");
+            f
+        });
+        // The answer after each evaluation count, and its confirmed MAE (computed once per
+        // distinct answer).
+        let mut memo: BTreeMap<usize, f64> = BTreeMap::new();
+        let mut reached = None;
+        let mut curve = Vec::new();
+        for k in 1..=search.len() {
+            let answer = match method {
+                Method::Bayesian => bayes::answer(&cal, &search[..k]),
+                _ => search[..k]
+                    .iter()
+                    .min_by(|a, b| a.score_deg.total_cmp(&b.score_deg))
+                    .cloned(),
+            };
+            let Some(a) = answer else { continue };
+            let c = *memo
+                .entry(a.index)
+                .or_insert_with(|| confirmed(&cal, &sim, &a.unit));
+            curve.push((k, a.index, c));
+            if reached.is_none() && c <= floor + 0.1 {
+                let wall: f64 = search[..k].iter().map(|e| e.wall_s).sum();
+                reached = Some((k, wall));
+            }
+        }
+        let wall_all: f64 = search.iter().map(|e| e.wall_s).sum();
+        println!(
+            "\n{m}: {} evaluations ({:.0} s of simulation), search end: {}",
+            search.len(),
+            wall_all,
+            outcome.stopped.name()
+        );
+        println!("  k  answer  confirmed MAE (deg)");
+        for (k, i, c) in &curve {
+            println!("  {k:>2}  {i:>6}  {c:.3}");
+        }
+        if let Some(u) = &outcome.uncertainty {
+            for (p, iv) in &u.intervals {
+                let t = truth[p.as_str()];
+                println!(
+                    "  {p}: fit {:.4e}, interval [{:.4e}, {:.4e}] ({}), truth {t:.4e} {}",
+                    outcome.best.parameters[p],
+                    iv.low,
+                    iv.high,
+                    u.identifiability[p].name(),
+                    if iv.low <= t && t <= iv.high {
+                        "inside"
+                    } else {
+                        "OUTSIDE"
+                    }
+                );
+            }
+        }
+        rows.push((
+            m.to_string(),
+            reached,
+            search.len(),
+            wall_all,
+            curve.last().map(|c| c.2),
+        ));
+    }
+    let floor = floor.unwrap_or(f64::NAN);
+    println!(
+        "\nfloor: the truth's confirmed MAE {:.3} + 0.1 = {:.3} deg (4 beds per point)",
+        floor,
+        floor + 0.1
+    );
+    println!(
+        "| method | evaluations to the floor | their wall time (s) | evaluations run | wall time (s) | final confirmed MAE (deg) |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (m, reached, n, wall, last) in rows {
+        let (k, w) = reached.map_or(("not reached".to_string(), "-".to_string()), |(k, w)| {
+            (k.to_string(), format!("{w:.0}"))
+        });
+        println!(
+            "| {m} | {k} | {w} | {n} | {wall:.0} | {} |",
+            last.map_or("-".into(), |l| format!("{l:.3}"))
+        );
+    }
+    Ok(())
+}

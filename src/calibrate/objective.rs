@@ -30,11 +30,19 @@ pub enum Phase {
     Sensitivity,
     /// A best candidate of the search on another settled bed (outside the budget).
     Confirm,
+    /// An earlier calibration's evaluation of the same simulations (`[solver] prior`),
+    /// scored against this one's measurements (outside the budget: nothing is simulated).
+    Prior,
 }
 
 impl Phase {
-    /// Part of the search: counts against the budget and may be its best.
+    /// Part of the search: may be its best, and is data of its model.
     pub fn in_search(self) -> bool {
+        matches!(self, Phase::Design | Phase::Solver | Phase::Prior)
+    }
+
+    /// Counts against the budget.
+    pub fn in_budget(self) -> bool {
         matches!(self, Phase::Design | Phase::Solver)
     }
 }

@@ -840,6 +840,7 @@ pub fn plot_objective(evals: &[Evaluation], path: &Path) -> Result<(), ReportErr
             .draw()?;
         let colour = |e: &Evaluation| match e.phase {
             Phase::Design => BLUE,
+            Phase::Prior => GREEN,
             _ => BLACK,
         };
         chart

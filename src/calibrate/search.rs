@@ -47,7 +47,7 @@ pub enum Stop {
 
 /// Evaluations that count against the budget (design and solver) in `log`.
 pub fn budget_used(log: &[Evaluation]) -> usize {
-    log.iter().filter(|e| e.phase.in_search()).count()
+    log.iter().filter(|e| e.phase.in_budget()).count()
 }
 
 /// The best evaluation of the search (design and solver; the first of equal scores).
@@ -135,7 +135,7 @@ impl<'o> Record<'o> {
     pub fn limit_reached(&self) -> Option<Stop> {
         let log = self.log.lock().expect("log lock");
         let search: Vec<&Evaluation> = log.iter().filter(|e| e.phase.in_search()).collect();
-        if search.len() >= self.limits.budget {
+        if budget_used(&log) >= self.limits.budget {
             Some(Stop::Budget)
         } else if closed_in(&search, self.limits.window, self.limits.x_tolerance) {
             Some(Stop::Converged)
@@ -245,6 +245,17 @@ impl<'o> Record<'o> {
             return Ok(s);
         }
         let s = self.evaluate(sim, u, phase, 0)?.score_deg;
+        self.memo
+            .lock()
+            .expect("memo lock")
+            .insert(self.memo_key(u), s);
+        Ok(s)
+    }
+
+    /// Logs an earlier calibration's evaluation at `u` ([`Phase::Prior`]: every point comes
+    /// from the prior store, outside the budget) and remembers it for the search.
+    pub fn evaluate_prior(&self, sim: &impl Simulator, u: &[f64]) -> Result<f64, Halted> {
+        let s = self.evaluate(sim, u, Phase::Prior, 0)?.score_deg;
         self.memo
             .lock()
             .expect("memo lock")

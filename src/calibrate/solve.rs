@@ -48,6 +48,20 @@ pub struct RunOptions {
 /// penalized and reported.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrateError {
+    /// `[solver] prior` names no readable calibration.
+    #[error(
+        "[solver] prior = {name:?}: {}: {why}; run that calibration first (in a batch: list it \
+         before this one) or correct the name",
+        .path.display()
+    )]
+    Prior {
+        /// The value given.
+        name: String,
+        /// Where it was looked for.
+        path: PathBuf,
+        /// What was wrong.
+        why: String,
+    },
     /// `--resume` with nothing stored.
     #[error("--resume: no stored evaluations in {}; run without --resume to start", .0.display())]
     NothingToResume(PathBuf),
@@ -223,7 +237,10 @@ fn halted(cal: &Calibration, record: &Record, store: &Store, pb: &ProgressBar) -
     } else {
         0
     };
-    let after_done = log.iter().filter(|e| !e.phase.in_search()).count();
+    let after_done = log
+        .iter()
+        .filter(|e| matches!(e.phase, Phase::Confirm | Phase::Sensitivity))
+        .count();
     let left =
         s.evaluations.saturating_sub(record.budget_used()) + after.saturating_sub(after_done);
     let entry_bytes = match store.entry_bytes() {
@@ -317,6 +334,10 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
             ),
         );
     }
+    let prior = match &cal.solver.prior {
+        Some(name) => Some(load_prior(name, &opts.out)?),
+        None => None,
+    };
     let mut problem = Problem::new(cal, beds);
     let n = problem.space.dim();
     let k = cal.solver.design_size(n);
@@ -345,13 +366,48 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         budget,
     });
     let search_result = {
-        let cached = Cached::new(&problem, store.clone());
-        let design = latin_hypercube(k, n, cal.solver.seed);
-        let Ok(costs) = record.evaluate_design(&cached, &design) else {
-            return Err(halted(cal, &record, &store, &pb));
-        };
-        let mut ranked: Vec<(f64, Vec<f64>)> = costs.into_iter().zip(design).collect();
+        let mut cached = Cached::new(&problem, store.clone());
+        let mut ranked: Vec<(f64, Vec<f64>)> = Vec::new();
+        if let Some((prior_store, prior_evals, path)) = &prior {
+            cached = cached.with_prior(prior_store.clone());
+            let units = prior_units(&problem.space, prior_evals);
+            for u in &units {
+                if cached.has_all(&problem.trial(u), 0) {
+                    let Ok(s) = record.evaluate_prior(&cached, u) else {
+                        return Err(halted(cal, &record, &store, &pb));
+                    };
+                    ranked.push((s, u.clone()));
+                }
+            }
+            say(
+                &pb,
+                format!(
+                    "{}: {} of the {} evaluations in {} are the same simulations and start the \
+                     search{}",
+                    cal.name,
+                    ranked.len(),
+                    units.len(),
+                    path.display(),
+                    if ranked.len() >= k {
+                        " (no initial design needed)"
+                    } else {
+                        ""
+                    }
+                ),
+            );
+        }
+        if ranked.len() < k {
+            let design = latin_hypercube(k, n, cal.solver.seed);
+            let Ok(costs) = record.evaluate_design(&cached, &design) else {
+                return Err(halted(cal, &record, &store, &pb));
+            };
+            ranked.extend(costs.into_iter().zip(design));
+        }
         ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+        ranked.truncate(ranked.len().max(k).min(match cal.solver.method {
+            Method::ParticleSwarm => k,
+            _ => usize::MAX,
+        }));
         search(cal, &record, &cached, &ranked)
     };
     if store.halt().is_set() {
@@ -703,6 +759,64 @@ fn sensitivity(
     Ok(report::sensitivity_from(rows, &noise, cal))
 }
 
+/// The earlier calibration `name` (`[solver] prior`): its store and logged evaluations, and
+/// its folder (beside `out`, this calibration's results folder, or a path).
+fn load_prior(name: &str, out: &Path) -> Result<(Store, Vec<Evaluation>, PathBuf), CalibrateError> {
+    let given = Path::new(name);
+    let dir = if given.is_absolute() {
+        given.to_path_buf()
+    } else {
+        out.parent().unwrap_or(Path::new(".")).join(given)
+    };
+    let fail = |why: String| CalibrateError::Prior {
+        name: name.to_string(),
+        path: dir.clone(),
+        why,
+    };
+    let log = dir.join("evaluations.jsonl");
+    let text = std::fs::read_to_string(&log)
+        .map_err(|e| fail(format!("cannot read {}: {e}", log.display())))?;
+    let evals = text
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(serde_json::from_str::<Evaluation>)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| fail(format!("{} is not an evaluation log: {e}", log.display())))?;
+    let store = Store::open(&dir.join("evaluations")).map_err(|e| fail(e.to_string()))?;
+    Ok((store, evals, dir))
+}
+
+/// The distinct search points of an earlier calibration's log in this calibration's unit cube:
+/// those on the search's beds whose values of this calibration's parameters are all given and
+/// inside its ranges.
+fn prior_units(space: &super::space::Space, evals: &[Evaluation]) -> Vec<Vec<f64>> {
+    let mut seen = std::collections::HashSet::new();
+    evals
+        .iter()
+        .filter(|e| e.phase.in_search() && e.bed_seed.is_none() && e.errors.is_empty())
+        .filter_map(|e| {
+            let values: Option<Vec<f64>> = space
+                .parameters
+                .iter()
+                .map(|p| e.parameters.get(p.parameter.name()).copied())
+                .collect();
+            let u = space.unit(&values?);
+            u.iter()
+                .all(|x| (-1e-9..=1.0 + 1e-9).contains(x))
+                .then(|| u.iter().map(|x| x.clamp(0.0, 1.0)).collect::<Vec<f64>>())
+        })
+        .filter(|u| {
+            seen.insert(
+                space
+                    .values(u)
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .collect()
+}
+
 /// The results folder of a calibration in `out`.
 pub fn results_dir(out: &Path, cal: &Calibration) -> PathBuf {
     out.join(&cal.name)
@@ -887,5 +1001,70 @@ mod tests {
         );
         assert!(json["identifiability"]["sliding_friction_pp"].is_string());
         assert!(json["at_bound"].is_array());
+    }
+
+    #[test]
+    fn a_prior_calibration_of_the_same_simulations_starts_the_search_without_a_design() {
+        let root = tempfile::tempdir().unwrap();
+        let cache = root.path().join("cache");
+        let opts = |name: &str| options(&root.path().join(name), &cache, Arc::new(safe::Disk));
+        let dry = tiny();
+        let first = calibrate(&dry, &opts("tiny")).unwrap();
+        // The next level: the same drums, material and settings, other measured angles.
+        let mut wet = tiny();
+        wet.name = "wet".into();
+        for p in &mut wet.points {
+            p.measured_mean_deg += 3.0;
+        }
+        wet.solver.prior = Some("tiny".into());
+        wet.solver.method = Method::Bayesian;
+        wet.solver.batch = Some(1);
+        let next = calibrate(&wet, &opts("wet")).unwrap();
+        let carried: Vec<&Evaluation> = next
+            .evaluations
+            .iter()
+            .filter(|e| e.phase == Phase::Prior)
+            .collect();
+        let space = super::super::space::Space {
+            parameters: dry.parameters.clone(),
+        };
+        let distinct = super::prior_units(&space, &first.evaluations);
+        assert_eq!(carried.len(), distinct.len());
+        assert!(carried.iter().all(|e| e.reused && e.wall_s == 0.0));
+        // Scored against the new measurements.
+        let e = carried[0];
+        let (score, _) = super::super::objective::score(&wet, &e.angles);
+        assert_eq!(e.score_deg, score);
+        // No design: the budget went to the solver.
+        assert!(!next.evaluations.iter().any(|e| e.phase == Phase::Design));
+        assert_eq!(
+            next.evaluations
+                .iter()
+                .filter(|e| e.phase == Phase::Solver)
+                .count(),
+            wet.solver.evaluations.min(
+                next.evaluations
+                    .iter()
+                    .filter(|e| e.phase.in_budget())
+                    .count()
+            )
+        );
+        // A prior of other simulations (another restitution) carries nothing.
+        let mut other = wet.clone();
+        other.name = "other".into();
+        crate::config::calibration::Parameter::RestitutionPp.set(&mut other.material, 0.3);
+        let o = calibrate(&other, &opts("other")).unwrap();
+        assert!(!o.evaluations.iter().any(|e| e.phase == Phase::Prior));
+        assert!(o.evaluations.iter().any(|e| e.phase == Phase::Design));
+        // A prior that does not exist: the value and where it was looked for.
+        let mut missing = wet.clone();
+        missing.solver.prior = Some("nowhere".into());
+        let err = calibrate(&missing, &opts("missing"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("prior = \"nowhere\"") && err.contains("evaluations.jsonl"),
+            "{err}"
+        );
     }
 }

@@ -368,6 +368,8 @@ pub struct Cached<'p, 'a> {
     store: Store,
     /// The settings of each operating point ([`Store::settings`]).
     settings: Vec<String>,
+    /// An earlier calibration's store, read when `store` misses (`[solver] prior`).
+    prior: Option<Store>,
 }
 
 impl<'p, 'a> Cached<'p, 'a> {
@@ -377,7 +379,29 @@ impl<'p, 'a> Cached<'p, 'a> {
             settings: Store::settings_of(problem.cal),
             problem,
             store,
+            prior: None,
         }
+    }
+
+    /// Also takes the points found in `prior` (copied into the run's own store).
+    pub fn with_prior(mut self, prior: Store) -> Self {
+        self.prior = Some(prior);
+        self
+    }
+
+    /// Whether every point of `trial` on bed set `set` is stored, here or in the prior.
+    pub fn has_all(&self, trial: &Trial, set: usize) -> bool {
+        let cal = self.problem.cal;
+        cal.points.iter().enumerate().all(|(i, p)| {
+            let key = Store::key(
+                p,
+                &trial.material,
+                &cal.simulation,
+                self.problem.bed(set, i).1,
+            );
+            self.store.get(&key).is_some()
+                || self.prior.as_ref().is_some_and(|s| s.get(&key).is_some())
+        })
     }
 }
 
@@ -392,6 +416,17 @@ impl Simulator for Cached<'_, '_> {
         let (_, bed_key) = self.problem.bed(set, i);
         let key = Store::key(p, &trial.material, &cal.simulation, bed_key);
         if let Some(s) = self.store.get(&key) {
+            return Simulated {
+                result: s.result,
+                reused: true,
+                note: None,
+            };
+        }
+        if let Some(s) = self.prior.as_ref().and_then(|p| p.get(&key)) {
+            // Kept in this run's store too, so its results folder stands on its own.
+            if let Err(e) = self.store.put(&s) {
+                self.store.halt.fail(e);
+            }
             return Simulated {
                 result: s.result,
                 reused: true,

@@ -35,6 +35,7 @@
 //! evaluations = 60
 //! batch = 2                                   # bayesian: points proposed at a time
 //! min_gain_deg = 0.02                         # bayesian: stop below this expected gain
+//! prior = "dry"                               # start from an earlier calibration's runs
 //! x_tolerance = 0.01                          # stop when the search has closed in (0: off)
 //! confirm_candidates = 3                      # best 3 again on more beds (default 0: off)
 //! confirm_beds = 3                            # fill seeds seed + 1 ... seed + 3
@@ -359,6 +360,11 @@ pub struct SolverSpec {
     /// best proposal falls below this, degrees (default 0.02).
     #[serde(default = "default_min_gain")]
     pub min_gain_deg: f64,
+    /// An earlier calibration's results folder (relative to the `--out` folder, e.g. the
+    /// name of the previous moisture level, or a path): its evaluations of the same
+    /// simulations start this search (guide 4.3, batches).
+    #[serde(default)]
+    pub prior: Option<String>,
 }
 
 impl SolverSpec {
@@ -416,6 +422,7 @@ impl Default for SolverSpec {
             confirm_beds: default_confirm_beds(),
             batch: None,
             min_gain_deg: default_min_gain(),
+            prior: None,
         }
     }
 }

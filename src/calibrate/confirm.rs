@@ -125,9 +125,13 @@ impl Confirmation {
     pub fn reported(&self, search: &Evaluation) -> Evaluation {
         let c = self.chosen();
         debug_assert_eq!(search.index, c.evaluation);
+        // The beds are independent: the averaged angle's standard error is the spread over
+        // the beds over the square root of their number.
+        let beds = (c.mae_deg_by_bed.len() as f64).sqrt();
         Evaluation {
             angles: c.angles_deg.clone(),
             stds: c.bed_std_deg.clone(),
+            stderrs: c.bed_std_deg.iter().map(|s| s.map(|s| s / beds)).collect(),
             score_deg: c.score_deg,
             mae_deg: c.mae_deg,
             ..search.clone()
@@ -163,6 +167,7 @@ mod tests {
             parameters: [("sliding_friction_pp".to_string(), mu)].into(),
             angles: angles.to_vec(),
             stds: vec![Some(1.0); 2],
+            stderrs: vec![],
             samples: vec![10; 2],
             score_deg,
             mae_deg,

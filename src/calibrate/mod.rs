@@ -23,6 +23,7 @@ pub mod observe;
 pub mod point;
 pub mod report;
 pub mod search;
+pub mod sequential;
 pub mod solve;
 pub mod space;
 pub mod store;

@@ -17,6 +17,7 @@ use super::space::Space;
 use crate::config::calibration::Calibration;
 use crate::config::material::MaterialFile;
 use crate::drum::fill::SettledBed;
+use crate::drum::steady::RollingState;
 
 /// What an evaluation was for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -54,6 +55,10 @@ pub struct Evaluation {
     pub angles: Vec<Option<f64>>,
     /// Simulated standard deviation per operating point.
     pub stds: Vec<Option<f64>>,
+    /// Standard error of each point's simulated mean angle over its correlated frames or
+    /// passes, degrees (the noise of the angle; empty in logs from before it).
+    #[serde(default)]
+    pub stderrs: Vec<Option<f64>>,
     /// Frames or passes measured per point.
     pub samples: Vec<usize>,
     /// The score the optimizer sees (weighted MAE with penalties), degrees.
@@ -178,6 +183,7 @@ impl Measured {
             parameters: self.trial.parameters,
             angles: self.points.iter().map(|s| s.result.angle_deg).collect(),
             stds: self.points.iter().map(|s| s.result.std_deg).collect(),
+            stderrs: self.points.iter().map(|s| s.result.stderr_deg).collect(),
             samples: self.points.iter().map(|s| s.result.samples).collect(),
             score_deg: self.score_deg,
             mae_deg: self.mae_deg,
@@ -233,6 +239,8 @@ pub struct Problem<'a> {
     pub space: Space,
     /// Bed sets: the search's first, then the confirmation's, with their fill seeds.
     beds: Vec<(Option<u64>, Beds)>,
+    /// Rolling steady states of each bed set's points (warm start), when given.
+    rolling: Vec<Vec<RollingState>>,
 }
 
 impl<'a> Problem<'a> {
@@ -245,7 +253,23 @@ impl<'a> Problem<'a> {
                 parameters: cal.parameters.clone(),
             },
             beds: vec![(None, beds)],
+            rolling: Vec::new(),
         }
+    }
+
+    /// Gives bed set `set` its points' rolling states (`[simulation] warm_start`; one per
+    /// point, made from its beds); without them a warm-started point makes its own each time.
+    pub fn set_rolling(&mut self, set: usize, states: Vec<RollingState>) {
+        assert_eq!(states.len(), self.cal.points.len(), "one state per point");
+        if self.rolling.len() <= set {
+            self.rolling.resize(set + 1, Vec::new());
+        }
+        self.rolling[set] = states;
+    }
+
+    /// The rolling state of point `i` in bed set `set`, when given.
+    pub fn rolling(&self, set: usize, i: usize) -> Option<&RollingState> {
+        self.rolling.get(set).and_then(|s| s.get(i))
     }
 
     /// Adds a set of beds (one per point, with its cache key) filled with `seed`; returns the
@@ -291,11 +315,12 @@ impl Simulator for Problem<'_> {
 
     fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated {
         let (bed, _) = self.bed(set, i);
-        let result = point::simulate(
+        let result = point::simulate_from(
             &self.cal.points[i],
             &self.cal.material,
             &trial.material,
             bed,
+            self.rolling(set, i),
             &self.cal.simulation,
             None,
         );
@@ -337,6 +362,7 @@ mod tests {
             parameters: BTreeMap::new(),
             angles: Vec::new(),
             stds: Vec::new(),
+            stderrs: Vec::new(),
             samples: Vec::new(),
             score_deg,
             mae_deg: Some(score_deg),

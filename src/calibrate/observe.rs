@@ -172,6 +172,7 @@ mod tests {
             parameters: BTreeMap::new(),
             angles: vec![Some(30.0)],
             stds: vec![None],
+            stderrs: vec![],
             samples: vec![3],
             score_deg: 1.0,
             mae_deg: Some(1.0),

@@ -17,6 +17,7 @@ use crate::drum::geometry::DrumGeometry;
 use crate::drum::measure::lifter_holdup;
 use crate::drum::outputs::{drum_angle, scene};
 use crate::drum::run::{Observer, run};
+use crate::drum::steady::{RollingState, rolling_state, warm_world};
 use crate::drum::{auto_dt, drum_world};
 use crate::render::{Camera, FrontView, render_frame};
 use crate::vision::{
@@ -31,6 +32,10 @@ pub struct PointResult {
     pub angle_deg: Option<f64>,
     /// Standard deviation over the frames (repose) or passes (discharge), degrees.
     pub std_deg: Option<f64>,
+    /// Standard error of the mean angle over the correlated frames or passes, degrees
+    /// ([`super::sequential::stderr_of_mean`]; absent in entries stored before it).
+    #[serde(default)]
+    pub stderr_deg: Option<f64>,
     /// Frames (repose) or lifter passes (discharge) measured.
     pub samples: usize,
     /// Frames that the pipeline could not measure.
@@ -79,6 +84,30 @@ pub fn bed(
     })
 }
 
+/// The rolling steady state of a point for warm starts (from the cache when present): its
+/// settled `bed` turned at its speed for its full `warmup_s` with the starting material.
+pub fn rolling(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    sim: &SimulationSpec,
+    bed: &SettledBed,
+    cache: Option<&Path>,
+) -> Result<RollingState, BedError> {
+    rolling_state(
+        &point.geometry,
+        base,
+        bed,
+        point.rpm,
+        point.warmup_s,
+        time_step(point, base, sim),
+        cache,
+    )
+    .map_err(|error| BedError {
+        point: point.name.clone(),
+        error,
+    })
+}
+
 /// The view used for simulated frames (square, `size` pixels), by the photos' camera.
 pub fn view(size: u32, camera: Camera) -> FrontView {
     FrontView::of_camera(camera, size, size)
@@ -100,6 +129,10 @@ struct Grabber<'a> {
     holdups: Vec<(f64, Vec<(f64, usize)>)>,
     write_dir: Option<&'a Path>,
     count: usize,
+    /// Sequential measurement's target standard error, degrees.
+    target: Option<f64>,
+    /// Discharge angles of the pocket holdups so far (for the stop rule).
+    passes: Vec<f64>,
 }
 
 impl Observer for Grabber<'_> {
@@ -119,6 +152,10 @@ impl Observer for Grabber<'_> {
                 world.time,
                 h.iter().map(|l| (l.tip_deg, l.particles)).collect(),
             ));
+            if self.target.is_some() {
+                let last = &self.holdups[self.holdups.len().saturating_sub(2)..];
+                self.passes.extend(discharge_from_holdups(last));
+            }
             if self.write_dir.is_none() {
                 return Ok(());
             }
@@ -153,6 +190,17 @@ impl Observer for Grabber<'_> {
             Measurement::Discharge => {}
         }
         Ok(())
+    }
+
+    /// Sequential measurement: enough frames (repose) or holdup passes (discharge) with a
+    /// small enough standard error; discharge from frames is measured only at the end.
+    fn done(&self) -> bool {
+        let values = match (self.kind, self.discharge) {
+            (Measurement::Repose, _) => &self.angles,
+            (Measurement::Discharge, DischargeMeasure::Holdup) => &self.passes,
+            (Measurement::Discharge, DischargeMeasure::Frames) => return false,
+        };
+        super::sequential::may_stop(values, self.target)
     }
 }
 
@@ -217,7 +265,9 @@ fn discharge_options(
 
 /// Simulates `point` with material `trial` from `bed`, and measures it. Never panics on bad
 /// physics: a blow-up or an unmeasurable run comes back as `error`. With `write_frames` the
-/// rendered frames are also written there as PNG + JSON (the demo data generator).
+/// rendered frames are also written there as PNG + JSON (the demo data generator). With
+/// `[simulation] warm_start` the point's rolling state is made now, uncached
+/// ([`simulate_from`] takes a cached one).
 pub fn simulate(
     point: &OperatingPoint,
     base: &MaterialFile,
@@ -226,24 +276,60 @@ pub fn simulate(
     sim: &SimulationSpec,
     write_frames: Option<&Path>,
 ) -> PointResult {
+    simulate_from(point, base, trial, bed, None, sim, write_frames)
+}
+
+/// [`simulate`] from `rolling`, the point's rolling state ([`rolling`]), when
+/// `[simulation] warm_start` is on: the trial turns `warm_start_s` from it before measuring
+/// (made now from `bed` when `None`). Off, the run starts from `bed` at rest and turns
+/// `warmup_s`. With `target_stderr_deg` it stops measuring once its mean is that certain.
+pub fn simulate_from(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    trial: &MaterialFile,
+    bed: &SettledBed,
+    rolling: Option<&RollingState>,
+    sim: &SimulationSpec,
+    write_frames: Option<&Path>,
+) -> PointResult {
     let t0 = Instant::now();
     let dt = time_step(point, base, sim);
     let fail = |e: String, t0: Instant| PointResult {
         angle_deg: None,
         std_deg: None,
+        stderr_deg: None,
         samples: 0,
         failed_frames: 0,
         wall_s: t0.elapsed().as_secs_f64(),
         error: Some(e),
     };
-    let mut world = match drum_world(&point.geometry, trial, bed, point.rpm, dt) {
+    // The start: the bed at rest and the full warm-up, or the rolling state and a short one.
+    let made;
+    let (world, start, lead) = if sim.warm_start {
+        let state = match rolling {
+            Some(s) => s,
+            None => match self::rolling(point, base, sim, bed, None) {
+                Ok(s) => {
+                    made = s;
+                    &made
+                }
+                Err(e) => return fail(e.to_string(), t0),
+            },
+        };
+        let w = warm_world(&point.geometry, trial, bed, state, point.rpm, dt);
+        (w, state.time + sim.warm_start_s, sim.warm_start_s)
+    } else {
+        let w = drum_world(&point.geometry, trial, bed, point.rpm, dt);
+        (w, point.warmup_s, point.warmup_s)
+    };
+    let mut world = match world {
         Ok(w) => w,
         Err(e) => return fail(e.to_string(), t0),
     };
     let mut grab = Grabber {
         interval: point.frame_interval_s,
         window: point.fit_window(),
-        start: point.warmup_s,
+        start,
         view: view(sim.frame_size, point.view),
         kind: point.kind,
         discharge: sim.discharge,
@@ -254,6 +340,8 @@ pub fn simulate(
         holdups: Vec::new(),
         write_dir: write_frames,
         count: 0,
+        target: sim.target_stderr_deg,
+        passes: Vec::new(),
     };
     if let Some(d) = write_frames
         && let Err(e) = std::fs::create_dir_all(d)
@@ -262,11 +350,11 @@ pub fn simulate(
     }
     let report = {
         let mut obs: [&mut dyn Observer; 1] = [&mut grab];
-        let first = vec![point.warmup_s];
+        let first = vec![start];
         run(
             &mut world,
             &point.geometry,
-            point.warmup_s + point.measure_s,
+            lead + point.measure_s,
             &mut obs,
             Some(first),
             None,
@@ -306,6 +394,7 @@ pub fn simulate(
     PointResult {
         angle_deg: mean,
         std_deg: std,
+        stderr_deg: super::sequential::stderr_of_mean(&values),
         samples: values.len(),
         failed_frames: failed,
         wall_s: t0.elapsed().as_secs_f64(),

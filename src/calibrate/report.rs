@@ -941,6 +941,7 @@ mod tests {
             parameters: BTreeMap::new(),
             angles: vec![],
             stds: vec![],
+            stderrs: vec![],
             samples: vec![],
             score_deg: mae,
             mae_deg: Some(mae),

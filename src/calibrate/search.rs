@@ -372,6 +372,7 @@ mod tests {
                 result: PointResult {
                     angle_deg: Some(30.0 + 20.0 * (x * x + y * y)),
                     std_deg: Some(1.0),
+                    stderr_deg: None,
                     samples: 10,
                     failed_frames: 0,
                     wall_s: 0.0,

@@ -18,6 +18,7 @@ use super::confirm::{self, Confirmation};
 use super::objective::{Beds, Evaluation, Phase, Problem};
 use super::observe::{JsonLines, Progress, say};
 use super::point::{self, BedError};
+use crate::drum::steady::RollingState;
 use super::report::{self, Outcome, ReportError, SearchEnd, Sensitivity, SensitivityRow};
 use super::search::{Budgeted, Halted, Limits, Record, Search, Stop};
 use super::space::{latin_hypercube, random_vector};
@@ -261,6 +262,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
     safe::sweep_temporaries(&opts.out);
     let store = Store::open_on(&evaluations_dir, opts.sink.clone())?;
     let beds = settle_beds(cal, &cal.simulation, opts)?;
+    let rolling = rolling_states(cal, &cal.simulation, &beds, opts)?;
 
     let budget = cal.solver.evaluations;
     let pb = bar(
@@ -316,6 +318,9 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         );
     }
     let mut problem = Problem::new(cal, beds);
+    if let Some(states) = rolling {
+        problem.set_rolling(0, states);
+    }
     let n = problem.space.dim();
     let k = cal.solver.design_size(n);
     // The convergence test looks at the last simplex (n + 1) or the last swarm (k).
@@ -535,6 +540,40 @@ fn settle_beds(
     Ok(beds)
 }
 
+/// With `[simulation] warm_start`, the rolling steady state of every point from its bed in
+/// `beds` (made once, then from the cache); `None` when warm start is off.
+fn rolling_states(
+    cal: &Calibration,
+    sim: &SimulationSpec,
+    beds: &Beds,
+    opts: &RunOptions,
+) -> Result<Option<Vec<RollingState>>, BedError> {
+    if !sim.warm_start {
+        return Ok(None);
+    }
+    let pb = bar(
+        cal.points.len() as u64,
+        opts.progress,
+        &format!(
+            "{{spinner}} rolling states for the warm start (seed {}) {{pos}}/{{len}} \
+             [{{elapsed_precise}}]",
+            sim.seed
+        ),
+    );
+    let states = cal
+        .points
+        .par_iter()
+        .zip(beds)
+        .map(|(p, (bed, _))| {
+            let s = point::rolling(p, &cal.material, sim, bed, Some(&opts.cache));
+            pb.inc(1);
+            s
+        })
+        .collect::<Result<Vec<_>, BedError>>()?;
+    pb.finish_and_clear();
+    Ok(Some(states))
+}
+
 /// Why the confirmation did not finish.
 #[derive(Debug, thiserror::Error)]
 enum Interrupted {
@@ -564,7 +603,12 @@ fn confirmation(
             ..cal.simulation.clone()
         };
         let beds = settle_beds(cal, &sim, opts)?;
-        sets.push(problem.add_beds(sim.seed, beds));
+        let rolling = rolling_states(cal, &sim, &beds, opts)?;
+        let set = problem.add_beds(sim.seed, beds);
+        if let Some(states) = rolling {
+            problem.set_rolling(set, states);
+        }
+        sets.push(set);
         seeds.push(sim.seed);
     }
     let cached = Cached::new(problem, store.clone());

@@ -66,6 +66,12 @@ struct KeyInputs<'a> {
     /// The camera of the frames (absent for the front view: older keys stay valid).
     #[serde(skip_serializing_if = "Camera::is_front")]
     view: Camera,
+    /// `warm_start_s` when the point starts warm (absent when off: older keys stay valid).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    warm_start: Option<u64>,
+    /// `target_stderr_deg` of sequential measurement (absent when off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    target_stderr: Option<u64>,
 }
 
 impl<'a> KeyInputs<'a> {
@@ -93,6 +99,8 @@ impl<'a> KeyInputs<'a> {
             bed,
             window: point.window.map(f64::to_bits),
             view: point.view,
+            warm_start: sim.warm_start.then_some(sim.warm_start_s.to_bits()),
+            target_stderr: sim.target_stderr_deg.map(f64::to_bits),
         }
     }
 
@@ -404,6 +412,7 @@ impl Simulator for Cached<'_, '_> {
                 result: PointResult {
                     angle_deg: None,
                     std_deg: None,
+                    stderr_deg: None,
                     samples: 0,
                     failed_frames: 0,
                     wall_s: 0.0,
@@ -497,6 +506,22 @@ mod tests {
             Store::settings(&c.points[0], &c.material, &c.parameters, &c.simulation)
         };
         assert_ne!(settings(&a), settings(&v), "the view's settings");
+        // Warm start and sequential measurement are inputs only when on: today's keys stay.
+        let mut ws = calibration(30.0);
+        ws.simulation.warm_start_s = 0.5;
+        assert_eq!(key(&a, 0.4), key(&ws, 0.4), "warm_start_s while warm start is off");
+        ws.simulation.warm_start = true;
+        assert_ne!(key(&a, 0.4), key(&ws, 0.4), "warm start");
+        let mut ws2 = ws.clone();
+        ws2.simulation.warm_start_s = 0.3;
+        assert_ne!(key(&ws, 0.4), key(&ws2, 0.4), "warm_start_s");
+        let mut se = calibration(30.0);
+        se.simulation.target_stderr_deg = Some(0.2);
+        assert_ne!(key(&a, 0.4), key(&se, 0.4), "the target standard error");
+        assert_ne!(settings(&a), settings(&se), "the target's settings");
+        for off in ["warm_start", "target_stderr"] {
+            assert!(!inputs(&a).contains(off), "{}", inputs(&a));
+        }
         let m = a.material.clone();
         assert_ne!(
             Store::key(&a.points[0], &m, &a.simulation, "bed"),
@@ -518,6 +543,7 @@ mod tests {
             result: PointResult {
                 angle_deg: Some(21.123456789012345),
                 std_deg: None,
+                stderr_deg: None,
                 samples: 3,
                 failed_frames: 0,
                 wall_s: 1.0,
@@ -551,6 +577,7 @@ mod tests {
             result: PointResult {
                 angle_deg: Some(angle),
                 std_deg: Some(0.5),
+                stderr_deg: None,
                 samples: 10,
                 failed_frames: 0,
                 wall_s: 2.0,

@@ -446,6 +446,17 @@ pub struct SimulationSpec {
     /// Discharge angle from rendered frames (default) or from the pocket holdup.
     #[serde(default)]
     pub discharge: DischargeMeasure,
+    /// Start each evaluation from the point's cached rolling steady state (made once with the
+    /// starting material over the point's full warm-up) instead of the bed at rest.
+    #[serde(default)]
+    pub warm_start: bool,
+    /// With `warm_start`: simulated time the trial material turns before measuring, s.
+    #[serde(default = "default_warm_start_s")]
+    pub warm_start_s: f64,
+    /// Sequential measurement: a point stops measuring once the standard error of its mean
+    /// angle is below this, degrees (default: off, it measures for `measure_s`).
+    #[serde(default)]
+    pub target_stderr_deg: Option<f64>,
 }
 
 fn default_warmup() -> f64 {
@@ -463,6 +474,9 @@ fn default_frame_size() -> u32 {
 fn default_packing() -> f64 {
     0.6
 }
+fn default_warm_start_s() -> f64 {
+    0.3
+}
 
 impl Default for SimulationSpec {
     fn default() -> Self {
@@ -477,6 +491,9 @@ impl Default for SimulationSpec {
             packing_fraction: default_packing(),
             threads: None,
             discharge: DischargeMeasure::default(),
+            warm_start: false,
+            warm_start_s: default_warm_start_s(),
+            target_stderr_deg: None,
         }
     }
 }
@@ -765,6 +782,20 @@ impl CalibrationFile {
         {
             return Err(err(format!(
                 "[simulation] max_impact_speed = {v} m/s must be positive and finite"
+            )));
+        }
+        if !(sim.warm_start_s.is_finite() && sim.warm_start_s >= 0.0) {
+            return Err(err(format!(
+                "[simulation] warm_start_s = {} s must be a finite time >= 0",
+                sim.warm_start_s
+            )));
+        }
+        if let Some(v) = sim.target_stderr_deg
+            && !finite_positive(v)
+        {
+            return Err(err(format!(
+                "[simulation] target_stderr_deg = {v} must be a positive angle in degrees \
+                 (leave it out to measure every point for its measure_s)"
             )));
         }
         if self.experiment.is_empty() {

@@ -707,6 +707,9 @@ pub enum FillError {
     /// The settling simulation failed.
     #[error("settling the bed: {0}")]
     Sim(SimError),
+    /// Turning the settled bed to its rolling state (warm start) failed.
+    #[error("turning the settled bed to its rolling state (warm start): {0}")]
+    Rolling(SimError),
 }
 
 impl FillError {

@@ -8,6 +8,7 @@ pub mod outputs;
 pub mod plan;
 pub mod run;
 pub mod session;
+pub mod steady;
 
 use nalgebra::Vector3;
 

@@ -32,6 +32,11 @@ pub trait Observer {
     fn resume(&mut self, _state: &serde_json::Value, _time: f64) -> std::io::Result<()> {
         Ok(())
     }
+    /// Whether the writer has all it needs: the run ends after the outputs of this time
+    /// (sequential measurement). Never, by default.
+    fn done(&self) -> bool {
+        false
+    }
 }
 
 /// A resumable run: the world, the writers' next output times and their states.
@@ -157,7 +162,8 @@ const BATCH: u64 = 64;
 /// `next_outputs` when resuming) and then every `interval`; with `checkpointing` the run writes
 /// a `RunCheckpoint` at its interval; `progress(simulated time done, steps done)` about every
 /// 0.2 s of wall time. On a simulation error the observers are still finished and the report
-/// carries the error.
+/// carries the error. The run ends early, without another output, once an observer is
+/// [`Observer::done`] after its output (the steps taken are those of a full run up to there).
 pub fn run(
     world: &mut World,
     geometry: &DrumGeometry,
@@ -177,12 +183,17 @@ pub fn run(
     let builds0 = world.neighbour_builds();
     let mut error: Option<SimError> = None;
     let mut done = 0;
+    let mut stopped = false;
     while done < steps_total {
         for (o, n) in observers.iter_mut().zip(next.iter_mut()) {
             if world.time + 0.5 * world.dt >= *n {
                 o.observe(world, geometry)?;
                 *n += o.interval();
             }
+        }
+        if observers.iter().any(|o| o.done()) {
+            stopped = true;
+            break;
         }
         // Steps up to the next output or checkpoint (at most BATCH), run in one call so that
         // the engine fuses the kicks between them; the same steps as one at a time.
@@ -214,7 +225,7 @@ pub fn run(
             last_report = Instant::now();
         }
     }
-    if error.is_none() {
+    if error.is_none() && !stopped {
         for o in observers.iter_mut() {
             o.observe(world, geometry)?;
         }

@@ -374,6 +374,15 @@ mod tests {
     }
 
     #[test]
+    fn an_evaluation_logged_before_stderrs_still_loads() {
+        let mut v = serde_json::to_value(eval([0.5, 0.5], 1.0)).unwrap();
+        v.as_object_mut().unwrap().remove("stderrs");
+        let e: Evaluation = serde_json::from_value(v).unwrap();
+        assert_eq!(e, eval([0.5, 0.5], 1.0));
+        assert!(e.stderrs.is_empty());
+    }
+
+    #[test]
     fn the_search_has_closed_in_when_its_last_points_sit_at_its_best() {
         let far = eval([0.9, 0.1], 3.0);
         let best = eval([0.5, 0.5], 1.0);

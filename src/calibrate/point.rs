@@ -474,6 +474,109 @@ mod tests {
         assert!((angles[0] - angles[1]).abs() < 8.0, "{angles:?}");
     }
 
+    /// A small plain drum (0.12 m x `length` m, fill 0.3, 10 rpm), with `sim` added to
+    /// `[simulation]` and frames every `interval` s for `measure` s.
+    fn small(
+        sim: &str,
+        interval: f64,
+        measure: f64,
+        length: f64,
+    ) -> crate::config::calibration::Calibration {
+        let text = format!(
+            "material = \"dry\"\n[[experiment]]\ndrum = {{ configuration = \"0L+0I\", \
+             diameter_m = 0.12, length_m = {length} }}\nfill = 0.3\nrpm = 10.0\n\
+             measured = {{ mean_deg = 30 }}\nwarmup_s = 0.3\nmeasure_s = {measure}\n\
+             frame_interval_s = {interval}\n[parameters]\n\
+             sliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n[simulation]\n\
+             frame_size = 200\n{sim}\n"
+        );
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(&text, "<test>").unwrap();
+        f.resolve(Path::new("t.toml")).unwrap()
+    }
+
+    fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(f)
+    }
+
+    /// What a point's result says, wall time aside, bit for bit.
+    fn bits(r: &PointResult) -> (Option<u64>, Option<u64>, Option<u64>, usize, usize) {
+        let b = |v: Option<f64>| v.map(f64::to_bits);
+        let (a, s, e) = (b(r.angle_deg), b(r.std_deg), b(r.stderr_deg));
+        (a, s, e, r.samples, r.failed_frames)
+    }
+
+    #[test]
+    fn a_warm_start_makes_its_state_once_and_is_the_same_run_at_any_thread_count() {
+        let c = small("warm_start = true\nwarm_start_s = 0.1", 0.1, 0.2, 0.07);
+        let (p, sim) = (&c.points[0], &c.simulation);
+        let dir = tempfile::tempdir().unwrap();
+        let bed = bed(p, &c.material, sim, Some(dir.path())).unwrap();
+        let made = rolling(p, &c.material, sim, &bed, Some(dir.path())).unwrap();
+        assert!(!made.from_cache && made.note.is_none());
+        let dt = time_step(p, &c.material, sim);
+        assert!((made.time - p.warmup_s).abs() <= 0.5 * dt, "{}", made.time);
+        let file = dir.path().join(format!("rolling-{}.json", made.key));
+        assert!(file.is_file(), "{}", file.display());
+        // The second time from the cache, the same state.
+        let again = rolling(p, &c.material, sim, &bed, Some(dir.path())).unwrap();
+        assert!(again.from_cache);
+        assert_eq!(RollingState { from_cache: false, ..again.clone() }, made);
+        // The drum has turned and the bed moves.
+        assert!(made.wall_angles[0] > 0.1 && made.velocity.iter().any(|v| v[0] != 0.0));
+        let mut trial = c.material.clone();
+        crate::config::calibration::Parameter::SlidingFrictionPp.set(&mut trial, 0.7);
+        let run = |state: Option<&RollingState>| {
+            simulate_from(p, &c.material, &trial, &bed, state, sim, None)
+        };
+        let one = on_threads(1, || run(Some(&again)));
+        let two = on_threads(2, || run(Some(&again)));
+        let uncached = run(None);
+        assert!(one.error.is_none() && one.samples == 3, "{one:?}");
+        assert!(p.particles >= 256, "{} particles: too few to share out", p.particles);
+        assert_eq!(bits(&one), bits(&two));
+        assert_eq!(bits(&one), bits(&uncached));
+        assert_eq!(bits(&one), bits(&run(Some(&made))));
+        // Not the cold start: another start state.
+        let cold = SimulationSpec { warm_start: false, ..sim.clone() };
+        assert_ne!(bits(&one), bits(&simulate(p, &c.material, &trial, &bed, &cold, None)));
+    }
+
+    #[test]
+    fn sequential_measurement_stops_early_on_a_calm_bed_and_never_after_measure_s() {
+        let off = small("", 0.04, 0.4, 0.03);
+        let (p, sim) = (&off.points[0], &off.simulation);
+        let dir = tempfile::tempdir().unwrap();
+        let bed = bed(p, &off.material, sim, Some(dir.path())).unwrap();
+        let with = |target: f64| SimulationSpec {
+            target_stderr_deg: Some(target),
+            ..sim.clone()
+        };
+        let full = simulate(p, &off.material, &off.material, &bed, sim, None);
+        assert!(full.error.is_none() && full.samples == 11, "{full:?}");
+        let se = full.stderr_deg.unwrap();
+        assert!(se > 0.0, "{full:?}");
+        // A target the bed reaches: it stops at the fewest samples, the same first frames.
+        let early = simulate(p, &off.material, &off.material, &bed, &with(100.0 * se), None);
+        assert_eq!(early.samples, super::super::sequential::MIN_SAMPLES, "{early:?}");
+        assert!(early.stderr_deg.unwrap() < 100.0 * se);
+        // One it never reaches: every frame up to measure_s, the run of no target.
+        let never = simulate(p, &off.material, &off.material, &bed, &with(1e-9), None);
+        assert_eq!(bits(&never), bits(&full));
+    }
+
+    #[test]
+    fn a_point_result_stored_before_stderrs_still_loads() {
+        let old = r#"{"angle_deg": 30.5, "std_deg": 1.0, "samples": 16, "failed_frames": 0,
+            "wall_s": 2.0, "error": null}"#;
+        let r: PointResult = serde_json::from_str(old).unwrap();
+        assert_eq!((r.angle_deg, r.stderr_deg, r.samples), (Some(30.5), None, 16));
+    }
+
     #[test]
     fn holdup_discharge_takes_the_emptying_step_over_the_top() {
         let h = vec![

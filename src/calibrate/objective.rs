@@ -240,7 +240,7 @@ pub struct Problem<'a> {
     /// Bed sets: the search's first, then the confirmation's, with their fill seeds.
     beds: Vec<(Option<u64>, Beds)>,
     /// Rolling steady states of each bed set's points (warm start), when given.
-    rolling: Vec<Vec<RollingState>>,
+    rolling: Vec<Vec<Option<RollingState>>>,
 }
 
 impl<'a> Problem<'a> {
@@ -258,8 +258,9 @@ impl<'a> Problem<'a> {
     }
 
     /// Gives bed set `set` its points' rolling states (`[simulation] warm_start`; one per
-    /// point, made from its beds); without them a warm-started point makes its own each time.
-    pub fn set_rolling(&mut self, set: usize, states: Vec<RollingState>) {
+    /// point, made from its beds, `None` for a point that starts cold); without them a
+    /// warm-started point makes its own each time.
+    pub fn set_rolling(&mut self, set: usize, states: Vec<Option<RollingState>>) {
         assert_eq!(states.len(), self.cal.points.len(), "one state per point");
         if self.rolling.len() <= set {
             self.rolling.resize(set + 1, Vec::new());
@@ -269,7 +270,7 @@ impl<'a> Problem<'a> {
 
     /// The rolling state of point `i` in bed set `set`, when given.
     pub fn rolling(&self, set: usize, i: usize) -> Option<&RollingState> {
-        self.rolling.get(set).and_then(|s| s.get(i))
+        self.rolling.get(set).and_then(|s| s.get(i)).and_then(Option::as_ref)
     }
 
     /// Adds a set of beds (one per point, with its cache key) filled with `seed`; returns the

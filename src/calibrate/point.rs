@@ -108,6 +108,18 @@ pub fn rolling(
     })
 }
 
+/// The warm-up of `point` from its rolling state when it starts warm: `warm_start_s`, for a
+/// discharge point at least half a revolution (a pocket filled before the switch empties
+/// within it: with less, its pass measures the starting material); `None` (the bed at rest
+/// and the full `warmup_s`) when warm start is off or would not be shorter.
+pub fn warm_lead(point: &OperatingPoint, sim: &SimulationSpec) -> Option<f64> {
+    let lead = match point.kind {
+        Measurement::Repose => sim.warm_start_s,
+        Measurement::Discharge => sim.warm_start_s.max(30.0 / point.rpm),
+    };
+    (sim.warm_start && lead < point.warmup_s).then_some(lead)
+}
+
 /// The view used for simulated frames (square, `size` pixels), by the photos' camera.
 pub fn view(size: u32, camera: Camera) -> FrontView {
     FrontView::of_camera(camera, size, size)
@@ -279,9 +291,9 @@ pub fn simulate(
     simulate_from(point, base, trial, bed, None, sim, write_frames)
 }
 
-/// [`simulate`] from `rolling`, the point's rolling state ([`rolling`]), when
-/// `[simulation] warm_start` is on: the trial turns `warm_start_s` from it before measuring
-/// (made now from `bed` when `None`). Off, the run starts from `bed` at rest and turns
+/// [`simulate`] from `rolling`, the point's rolling state ([`rolling`]), when it starts warm
+/// ([`warm_lead`]): the trial turns that lead from it before measuring (made now from `bed`
+/// when `None`). Off, the run starts from `bed` at rest and turns
 /// `warmup_s`. With `target_stderr_deg` it stops measuring once its mean is that certain.
 pub fn simulate_from(
     point: &OperatingPoint,
@@ -305,7 +317,7 @@ pub fn simulate_from(
     };
     // The start: the bed at rest and the full warm-up, or the rolling state and a short one.
     let made;
-    let (world, start, lead) = if sim.warm_start {
+    let (world, start, lead) = if let Some(lead) = warm_lead(point, sim) {
         let state = match rolling {
             Some(s) => s,
             None => match self::rolling(point, base, sim, bed, None) {
@@ -317,7 +329,7 @@ pub fn simulate_from(
             },
         };
         let w = warm_world(&point.geometry, trial, bed, state, point.rpm, dt);
-        (w, state.time + sim.warm_start_s, sim.warm_start_s)
+        (w, state.time + lead, lead)
     } else {
         let w = drum_world(&point.geometry, trial, bed, point.rpm, dt);
         (w, point.warmup_s, point.warmup_s)
@@ -567,6 +579,28 @@ mod tests {
         // One it never reaches: every frame up to measure_s, the run of no target.
         let never = simulate(p, &off.material, &off.material, &bed, &with(1e-9), None);
         assert_eq!(bits(&never), bits(&full));
+    }
+
+    #[test]
+    fn a_discharge_point_warms_half_a_revolution_and_no_shorter_warm_up_starts_warm() {
+        let c = small("warm_start = true\nwarm_start_s = 0.1", 0.1, 0.2, 0.03);
+        let mut sim = c.simulation.clone();
+        let mut p = c.points[0].clone();
+        assert_eq!(p.warmup_s, 0.3);
+        assert_eq!(warm_lead(&p, &sim), Some(0.1));
+        // Discharge at 10 rpm: half a revolution is 3 s, longer than the warm-up.
+        p.kind = Measurement::Discharge;
+        assert_eq!(warm_lead(&p, &sim), None);
+        p.warmup_s = 5.0;
+        assert_eq!(warm_lead(&p, &sim), Some(3.0));
+        // Off, or a warm lead as long as the warm-up: the bed at rest.
+        let mut q = c.points[0].clone();
+        sim.warm_start_s = 0.3;
+        assert_eq!(warm_lead(&q, &sim), None);
+        q.warmup_s = 0.31;
+        assert_eq!(warm_lead(&q, &sim), Some(0.3));
+        sim.warm_start = false;
+        assert_eq!(warm_lead(&q, &sim), None);
     }
 
     #[test]

@@ -540,14 +540,15 @@ fn settle_beds(
     Ok(beds)
 }
 
-/// With `[simulation] warm_start`, the rolling steady state of every point from its bed in
-/// `beds` (made once, then from the cache); `None` when warm start is off.
+/// With `[simulation] warm_start`, the rolling steady state of every point that starts warm
+/// ([`point::warm_lead`]) from its bed in `beds` (made once, then from the cache); `None`
+/// when warm start is off.
 fn rolling_states(
     cal: &Calibration,
     sim: &SimulationSpec,
     beds: &Beds,
     opts: &RunOptions,
-) -> Result<Option<Vec<RollingState>>, BedError> {
+) -> Result<Option<Vec<Option<RollingState>>>, BedError> {
     if !sim.warm_start {
         return Ok(None);
     }
@@ -565,7 +566,9 @@ fn rolling_states(
         .par_iter()
         .zip(beds)
         .map(|(p, (bed, _))| {
-            let s = point::rolling(p, &cal.material, sim, bed, Some(&opts.cache));
+            let s = point::warm_lead(p, sim)
+                .map(|_| point::rolling(p, &cal.material, sim, bed, Some(&opts.cache)))
+                .transpose();
             pb.inc(1);
             s
         })

@@ -474,8 +474,10 @@ fn default_frame_size() -> u32 {
 fn default_packing() -> f64 {
     0.6
 }
+/// The longest relaxation of the repose angle after the switch measured on the budget check's
+/// points (`examples/warm_start.rs`, docs/performance.md): 0.5 s.
 fn default_warm_start_s() -> f64 {
-    0.3
+    0.5
 }
 
 impl Default for SimulationSpec {

@@ -117,7 +117,9 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let warm_s: f64 = args.first().map_or(Ok(0.3), |a| a.parse())?;
     let target: f64 = args.get(1).map_or(Ok(1.0), |a| a.parse())?;
-    rayon::ThreadPoolBuilder::new().num_threads(1).build_global()?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build_global()?;
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let cal = Calibration::load(&root.join("calibration/checks/budget_4param.toml"))?;
     let cache = root.join("target/warm_start_cache");
@@ -142,7 +144,11 @@ fn main() -> anyhow::Result<()> {
             p.name,
             p.particles,
             state.time,
-            if state.from_cache { "from the cache" } else { "made" },
+            if state.from_cache {
+                "from the cache"
+            } else {
+                "made"
+            },
             t.elapsed().as_secs_f64()
         );
         prepared.push((bed, state));
@@ -189,7 +195,9 @@ fn main() -> anyhow::Result<()> {
                 totals[k] += cpu[k];
                 r
             };
-            let c = timed(0, &|| point::simulate(p, &cal.material, &trial, bed, &cold, None));
+            let c = timed(0, &|| {
+                point::simulate(p, &cal.material, &trial, bed, &cold, None)
+            });
             let h = timed(1, &|| {
                 point::simulate_from(p, &cal.material, &trial, bed, Some(state), &warm, None)
             });
@@ -208,7 +216,11 @@ fn main() -> anyhow::Result<()> {
             let agree = match (c.angle_deg, h.angle_deg, c.stderr_deg, h.stderr_deg) {
                 (Some(a), Some(b), Some(sa), Some(sb)) => {
                     let z = (a - b).abs() / (sa * sa + sb * sb).sqrt().max(1e-9);
-                    format!("diff {:+.2} deg = {z:.1} se: {}", b - a, if z <= 2.0 { "agree" } else { "DIFFER" })
+                    format!(
+                        "diff {:+.2} deg = {z:.1} se: {}",
+                        b - a,
+                        if z <= 2.0 { "agree" } else { "DIFFER" }
+                    )
                 }
                 _ => "no angle".into(),
             };

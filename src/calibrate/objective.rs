@@ -270,7 +270,10 @@ impl<'a> Problem<'a> {
 
     /// The rolling state of point `i` in bed set `set`, when given.
     pub fn rolling(&self, set: usize, i: usize) -> Option<&RollingState> {
-        self.rolling.get(set).and_then(|s| s.get(i)).and_then(Option::as_ref)
+        self.rolling
+            .get(set)
+            .and_then(|s| s.get(i))
+            .and_then(Option::as_ref)
     }
 
     /// Adds a set of beds (one per point, with its cache key) filled with `seed`; returns the

@@ -537,7 +537,13 @@ mod tests {
         // The second time from the cache, the same state.
         let again = rolling(p, &c.material, sim, &bed, Some(dir.path())).unwrap();
         assert!(again.from_cache);
-        assert_eq!(RollingState { from_cache: false, ..again.clone() }, made);
+        assert_eq!(
+            RollingState {
+                from_cache: false,
+                ..again.clone()
+            },
+            made
+        );
         // The drum has turned and the bed moves.
         assert!(made.wall_angles[0] > 0.1 && made.velocity.iter().any(|v| v[0] != 0.0));
         let mut trial = c.material.clone();
@@ -549,13 +555,23 @@ mod tests {
         let two = on_threads(2, || run(Some(&again)));
         let uncached = run(None);
         assert!(one.error.is_none() && one.samples == 3, "{one:?}");
-        assert!(p.particles >= 256, "{} particles: too few to share out", p.particles);
+        assert!(
+            p.particles >= 256,
+            "{} particles: too few to share out",
+            p.particles
+        );
         assert_eq!(bits(&one), bits(&two));
         assert_eq!(bits(&one), bits(&uncached));
         assert_eq!(bits(&one), bits(&run(Some(&made))));
         // Not the cold start: another start state.
-        let cold = SimulationSpec { warm_start: false, ..sim.clone() };
-        assert_ne!(bits(&one), bits(&simulate(p, &c.material, &trial, &bed, &cold, None)));
+        let cold = SimulationSpec {
+            warm_start: false,
+            ..sim.clone()
+        };
+        assert_ne!(
+            bits(&one),
+            bits(&simulate(p, &c.material, &trial, &bed, &cold, None))
+        );
     }
 
     #[test]
@@ -573,8 +589,19 @@ mod tests {
         let se = full.stderr_deg.unwrap();
         assert!(se > 0.0, "{full:?}");
         // A target the bed reaches: it stops at the fewest samples, the same first frames.
-        let early = simulate(p, &off.material, &off.material, &bed, &with(100.0 * se), None);
-        assert_eq!(early.samples, super::super::sequential::MIN_SAMPLES, "{early:?}");
+        let early = simulate(
+            p,
+            &off.material,
+            &off.material,
+            &bed,
+            &with(100.0 * se),
+            None,
+        );
+        assert_eq!(
+            early.samples,
+            super::super::sequential::MIN_SAMPLES,
+            "{early:?}"
+        );
         assert!(early.stderr_deg.unwrap() < 100.0 * se);
         // One it never reaches: every frame up to measure_s, the run of no target.
         let never = simulate(p, &off.material, &off.material, &bed, &with(1e-9), None);
@@ -608,7 +635,10 @@ mod tests {
         let old = r#"{"angle_deg": 30.5, "std_deg": 1.0, "samples": 16, "failed_frames": 0,
             "wall_s": 2.0, "error": null}"#;
         let r: PointResult = serde_json::from_str(old).unwrap();
-        assert_eq!((r.angle_deg, r.stderr_deg, r.samples), (Some(30.5), None, 16));
+        assert_eq!(
+            (r.angle_deg, r.stderr_deg, r.samples),
+            (Some(30.5), None, 16)
+        );
     }
 
     #[test]

@@ -51,7 +51,9 @@ mod tests {
     /// An AR(1) series x_t = phi x_(t-1) + e_t, e ~ N(0, 1), started from its stationary law.
     fn ar1(phi: f64, n: usize, rng: &mut Xoshiro256PlusPlus) -> Vec<f64> {
         let mut normal = || {
-            let u = |r: &mut Xoshiro256PlusPlus| ((r.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+            let u = |r: &mut Xoshiro256PlusPlus| {
+                ((r.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
             let (a, b) = (u(rng), u(rng));
             (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
         };
@@ -72,7 +74,10 @@ mod tests {
             let n = 40_000;
             let se = stderr_of_mean(&ar1(phi, n, &mut rng)).unwrap();
             let exact = 1.0 / ((1.0 - phi) * (n as f64).sqrt());
-            assert!((se / exact - 1.0).abs() < 0.05, "phi {phi}: {se} vs {exact}");
+            assert!(
+                (se / exact - 1.0).abs() < 0.05,
+                "phi {phi}: {se} vs {exact}"
+            );
         }
         // Short series of 30, as a point measures: the mean estimate against the spread of
         // the means over many series, within 25 %; std / sqrt(n) would be 1.7 times too small.

@@ -18,13 +18,13 @@ use super::confirm::{self, Confirmation};
 use super::objective::{Beds, Evaluation, Phase, Problem};
 use super::observe::{JsonLines, Progress, say};
 use super::point::{self, BedError};
-use crate::drum::steady::RollingState;
 use super::report::{self, Outcome, ReportError, SearchEnd, Sensitivity, SensitivityRow};
 use super::search::{Budgeted, Halted, Limits, Record, Search, Stop};
 use super::space::{latin_hypercube, random_vector};
 use super::store::{Cached, Store, StoreError, file_in_the_way};
 use crate::config::calibration::{Calibration, Method, SimulationSpec};
 use crate::drum::fill::bed_key;
+use crate::drum::steady::RollingState;
 use crate::output::safe::{self, Sink, WriteError};
 
 /// Where a calibration writes and what it may reuse.

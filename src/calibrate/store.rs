@@ -509,7 +509,11 @@ mod tests {
         // Warm start and sequential measurement are inputs only when on: today's keys stay.
         let mut ws = calibration(30.0);
         ws.simulation.warm_start_s = 0.5;
-        assert_eq!(key(&a, 0.4), key(&ws, 0.4), "warm_start_s while warm start is off");
+        assert_eq!(
+            key(&a, 0.4),
+            key(&ws, 0.4),
+            "warm_start_s while warm start is off"
+        );
         ws.simulation.warm_start = true;
         assert_ne!(key(&a, 0.4), key(&ws, 0.4), "warm start");
         let mut ws2 = ws.clone();

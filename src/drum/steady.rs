@@ -190,7 +190,8 @@ pub fn warm_world(
             state.key
         )));
     }
-    let v3 = |v: &[[f64; 3]]| -> Vec<Vector3<f64>> { v.iter().map(|x| Vector3::from(*x)).collect() };
+    let v3 =
+        |v: &[[f64; 3]]| -> Vec<Vector3<f64>> { v.iter().map(|x| Vector3::from(*x)).collect() };
     particles.position = v3(&state.position);
     particles.velocity = v3(&state.velocity);
     particles.angular_velocity = v3(&state.angular_velocity);

@@ -17,6 +17,7 @@ use crate::drum::geometry::DrumGeometry;
 use crate::drum::measure::lifter_holdup;
 use crate::drum::outputs::{drum_angle, scene};
 use crate::drum::run::{Observer, run};
+use crate::drum::steady::{RollingState, rolling_state, warm_world};
 use crate::drum::{auto_dt, drum_world};
 use crate::render::{Camera, FrontView, render_frame};
 use crate::vision::{
@@ -31,6 +32,10 @@ pub struct PointResult {
     pub angle_deg: Option<f64>,
     /// Standard deviation over the frames (repose) or passes (discharge), degrees.
     pub std_deg: Option<f64>,
+    /// Standard error of the mean angle over the correlated frames or passes, degrees
+    /// ([`super::sequential::stderr_of_mean`]; absent in entries stored before it).
+    #[serde(default)]
+    pub stderr_deg: Option<f64>,
     /// Frames (repose) or lifter passes (discharge) measured.
     pub samples: usize,
     /// Frames that the pipeline could not measure.
@@ -79,6 +84,42 @@ pub fn bed(
     })
 }
 
+/// The rolling steady state of a point for warm starts (from the cache when present): its
+/// settled `bed` turned at its speed for its full `warmup_s` with the starting material.
+pub fn rolling(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    sim: &SimulationSpec,
+    bed: &SettledBed,
+    cache: Option<&Path>,
+) -> Result<RollingState, BedError> {
+    rolling_state(
+        &point.geometry,
+        base,
+        bed,
+        point.rpm,
+        point.warmup_s,
+        time_step(point, base, sim),
+        cache,
+    )
+    .map_err(|error| BedError {
+        point: point.name.clone(),
+        error,
+    })
+}
+
+/// The warm-up of `point` from its rolling state when it starts warm: `warm_start_s`, for a
+/// discharge point at least half a revolution (a pocket filled before the switch empties
+/// within it: with less, its pass measures the starting material); `None` (the bed at rest
+/// and the full `warmup_s`) when warm start is off or would not be shorter.
+pub fn warm_lead(point: &OperatingPoint, sim: &SimulationSpec) -> Option<f64> {
+    let lead = match point.kind {
+        Measurement::Repose => sim.warm_start_s,
+        Measurement::Discharge => sim.warm_start_s.max(30.0 / point.rpm),
+    };
+    (sim.warm_start && lead < point.warmup_s).then_some(lead)
+}
+
 /// The view used for simulated frames (square, `size` pixels), by the photos' camera.
 pub fn view(size: u32, camera: Camera) -> FrontView {
     FrontView::of_camera(camera, size, size)
@@ -100,6 +141,10 @@ struct Grabber<'a> {
     holdups: Vec<(f64, Vec<(f64, usize)>)>,
     write_dir: Option<&'a Path>,
     count: usize,
+    /// Sequential measurement's target standard error, degrees.
+    target: Option<f64>,
+    /// Discharge angles of the pocket holdups so far (for the stop rule).
+    passes: Vec<f64>,
 }
 
 impl Observer for Grabber<'_> {
@@ -119,6 +164,10 @@ impl Observer for Grabber<'_> {
                 world.time,
                 h.iter().map(|l| (l.tip_deg, l.particles)).collect(),
             ));
+            if self.target.is_some() {
+                let last = &self.holdups[self.holdups.len().saturating_sub(2)..];
+                self.passes.extend(discharge_from_holdups(last));
+            }
             if self.write_dir.is_none() {
                 return Ok(());
             }
@@ -153,6 +202,17 @@ impl Observer for Grabber<'_> {
             Measurement::Discharge => {}
         }
         Ok(())
+    }
+
+    /// Sequential measurement: enough frames (repose) or holdup passes (discharge) with a
+    /// small enough standard error; discharge from frames is measured only at the end.
+    fn done(&self) -> bool {
+        let values = match (self.kind, self.discharge) {
+            (Measurement::Repose, _) => &self.angles,
+            (Measurement::Discharge, DischargeMeasure::Holdup) => &self.passes,
+            (Measurement::Discharge, DischargeMeasure::Frames) => return false,
+        };
+        super::sequential::may_stop(values, self.target)
     }
 }
 
@@ -217,7 +277,9 @@ fn discharge_options(
 
 /// Simulates `point` with material `trial` from `bed`, and measures it. Never panics on bad
 /// physics: a blow-up or an unmeasurable run comes back as `error`. With `write_frames` the
-/// rendered frames are also written there as PNG + JSON (the demo data generator).
+/// rendered frames are also written there as PNG + JSON (the demo data generator). With
+/// `[simulation] warm_start` the point's rolling state is made now, uncached
+/// ([`simulate_from`] takes a cached one).
 pub fn simulate(
     point: &OperatingPoint,
     base: &MaterialFile,
@@ -226,24 +288,60 @@ pub fn simulate(
     sim: &SimulationSpec,
     write_frames: Option<&Path>,
 ) -> PointResult {
+    simulate_from(point, base, trial, bed, None, sim, write_frames)
+}
+
+/// [`simulate`] from `rolling`, the point's rolling state ([`rolling`]), when it starts warm
+/// ([`warm_lead`]): the trial turns that lead from it before measuring (made now from `bed`
+/// when `None`). Off, the run starts from `bed` at rest and turns
+/// `warmup_s`. With `target_stderr_deg` it stops measuring once its mean is that certain.
+pub fn simulate_from(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    trial: &MaterialFile,
+    bed: &SettledBed,
+    rolling: Option<&RollingState>,
+    sim: &SimulationSpec,
+    write_frames: Option<&Path>,
+) -> PointResult {
     let t0 = Instant::now();
     let dt = time_step(point, base, sim);
     let fail = |e: String, t0: Instant| PointResult {
         angle_deg: None,
         std_deg: None,
+        stderr_deg: None,
         samples: 0,
         failed_frames: 0,
         wall_s: t0.elapsed().as_secs_f64(),
         error: Some(e),
     };
-    let mut world = match drum_world(&point.geometry, trial, bed, point.rpm, dt) {
+    // The start: the bed at rest and the full warm-up, or the rolling state and a short one.
+    let made;
+    let (world, start, lead) = if let Some(lead) = warm_lead(point, sim) {
+        let state = match rolling {
+            Some(s) => s,
+            None => match self::rolling(point, base, sim, bed, None) {
+                Ok(s) => {
+                    made = s;
+                    &made
+                }
+                Err(e) => return fail(e.to_string(), t0),
+            },
+        };
+        let w = warm_world(&point.geometry, trial, bed, state, point.rpm, dt);
+        (w, state.time + lead, lead)
+    } else {
+        let w = drum_world(&point.geometry, trial, bed, point.rpm, dt);
+        (w, point.warmup_s, point.warmup_s)
+    };
+    let mut world = match world {
         Ok(w) => w,
         Err(e) => return fail(e.to_string(), t0),
     };
     let mut grab = Grabber {
         interval: point.frame_interval_s,
         window: point.fit_window(),
-        start: point.warmup_s,
+        start,
         view: view(sim.frame_size, point.view),
         kind: point.kind,
         discharge: sim.discharge,
@@ -254,6 +352,8 @@ pub fn simulate(
         holdups: Vec::new(),
         write_dir: write_frames,
         count: 0,
+        target: sim.target_stderr_deg,
+        passes: Vec::new(),
     };
     if let Some(d) = write_frames
         && let Err(e) = std::fs::create_dir_all(d)
@@ -262,11 +362,11 @@ pub fn simulate(
     }
     let report = {
         let mut obs: [&mut dyn Observer; 1] = [&mut grab];
-        let first = vec![point.warmup_s];
+        let first = vec![start];
         run(
             &mut world,
             &point.geometry,
-            point.warmup_s + point.measure_s,
+            lead + point.measure_s,
             &mut obs,
             Some(first),
             None,
@@ -306,6 +406,7 @@ pub fn simulate(
     PointResult {
         angle_deg: mean,
         std_deg: std,
+        stderr_deg: super::sequential::stderr_of_mean(&values),
         samples: values.len(),
         failed_frames: failed,
         wall_s: t0.elapsed().as_secs_f64(),
@@ -383,6 +484,161 @@ mod tests {
         }
         // One bed seen two ways: about the same slope.
         assert!((angles[0] - angles[1]).abs() < 8.0, "{angles:?}");
+    }
+
+    /// A small plain drum (0.12 m x `length` m, fill 0.3, 10 rpm), with `sim` added to
+    /// `[simulation]` and frames every `interval` s for `measure` s.
+    fn small(
+        sim: &str,
+        interval: f64,
+        measure: f64,
+        length: f64,
+    ) -> crate::config::calibration::Calibration {
+        let text = format!(
+            "material = \"dry\"\n[[experiment]]\ndrum = {{ configuration = \"0L+0I\", \
+             diameter_m = 0.12, length_m = {length} }}\nfill = 0.3\nrpm = 10.0\n\
+             measured = {{ mean_deg = 30 }}\nwarmup_s = 0.3\nmeasure_s = {measure}\n\
+             frame_interval_s = {interval}\n[parameters]\n\
+             sliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n[simulation]\n\
+             frame_size = 200\n{sim}\n"
+        );
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(&text, "<test>").unwrap();
+        f.resolve(Path::new("t.toml")).unwrap()
+    }
+
+    fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(f)
+    }
+
+    /// What a point's result says, wall time aside, bit for bit.
+    fn bits(r: &PointResult) -> (Option<u64>, Option<u64>, Option<u64>, usize, usize) {
+        let b = |v: Option<f64>| v.map(f64::to_bits);
+        let (a, s, e) = (b(r.angle_deg), b(r.std_deg), b(r.stderr_deg));
+        (a, s, e, r.samples, r.failed_frames)
+    }
+
+    #[test]
+    fn a_warm_start_makes_its_state_once_and_is_the_same_run_at_any_thread_count() {
+        let c = small("warm_start = true\nwarm_start_s = 0.1", 0.1, 0.2, 0.07);
+        let (p, sim) = (&c.points[0], &c.simulation);
+        let dir = tempfile::tempdir().unwrap();
+        let bed = bed(p, &c.material, sim, Some(dir.path())).unwrap();
+        let made = rolling(p, &c.material, sim, &bed, Some(dir.path())).unwrap();
+        assert!(!made.from_cache && made.note.is_none());
+        let dt = time_step(p, &c.material, sim);
+        assert!((made.time - p.warmup_s).abs() <= 0.5 * dt, "{}", made.time);
+        let file = dir.path().join(format!("rolling-{}.json", made.key));
+        assert!(file.is_file(), "{}", file.display());
+        // The second time from the cache, the same state.
+        let again = rolling(p, &c.material, sim, &bed, Some(dir.path())).unwrap();
+        assert!(again.from_cache);
+        assert_eq!(
+            RollingState {
+                from_cache: false,
+                ..again.clone()
+            },
+            made
+        );
+        // The drum has turned and the bed moves.
+        assert!(made.wall_angles[0] > 0.1 && made.velocity.iter().any(|v| v[0] != 0.0));
+        let mut trial = c.material.clone();
+        crate::config::calibration::Parameter::SlidingFrictionPp.set(&mut trial, 0.7);
+        let run = |state: Option<&RollingState>| {
+            simulate_from(p, &c.material, &trial, &bed, state, sim, None)
+        };
+        let one = on_threads(1, || run(Some(&again)));
+        let two = on_threads(2, || run(Some(&again)));
+        let uncached = run(None);
+        assert!(one.error.is_none() && one.samples == 3, "{one:?}");
+        assert!(
+            p.particles >= 256,
+            "{} particles: too few to share out",
+            p.particles
+        );
+        assert_eq!(bits(&one), bits(&two));
+        assert_eq!(bits(&one), bits(&uncached));
+        assert_eq!(bits(&one), bits(&run(Some(&made))));
+        // Not the cold start: another start state.
+        let cold = SimulationSpec {
+            warm_start: false,
+            ..sim.clone()
+        };
+        assert_ne!(
+            bits(&one),
+            bits(&simulate(p, &c.material, &trial, &bed, &cold, None))
+        );
+    }
+
+    #[test]
+    fn sequential_measurement_stops_early_on_a_calm_bed_and_never_after_measure_s() {
+        let off = small("", 0.04, 0.4, 0.03);
+        let (p, sim) = (&off.points[0], &off.simulation);
+        let dir = tempfile::tempdir().unwrap();
+        let bed = bed(p, &off.material, sim, Some(dir.path())).unwrap();
+        let with = |target: f64| SimulationSpec {
+            target_stderr_deg: Some(target),
+            ..sim.clone()
+        };
+        let full = simulate(p, &off.material, &off.material, &bed, sim, None);
+        assert!(full.error.is_none() && full.samples == 11, "{full:?}");
+        let se = full.stderr_deg.unwrap();
+        assert!(se > 0.0, "{full:?}");
+        // A target the bed reaches: it stops at the fewest samples, the same first frames.
+        let early = simulate(
+            p,
+            &off.material,
+            &off.material,
+            &bed,
+            &with(100.0 * se),
+            None,
+        );
+        assert_eq!(
+            early.samples,
+            super::super::sequential::MIN_SAMPLES,
+            "{early:?}"
+        );
+        assert!(early.stderr_deg.unwrap() < 100.0 * se);
+        // One it never reaches: every frame up to measure_s, the run of no target.
+        let never = simulate(p, &off.material, &off.material, &bed, &with(1e-9), None);
+        assert_eq!(bits(&never), bits(&full));
+    }
+
+    #[test]
+    fn a_discharge_point_warms_half_a_revolution_and_no_shorter_warm_up_starts_warm() {
+        let c = small("warm_start = true\nwarm_start_s = 0.1", 0.1, 0.2, 0.03);
+        let mut sim = c.simulation.clone();
+        let mut p = c.points[0].clone();
+        assert_eq!(p.warmup_s, 0.3);
+        assert_eq!(warm_lead(&p, &sim), Some(0.1));
+        // Discharge at 10 rpm: half a revolution is 3 s, longer than the warm-up.
+        p.kind = Measurement::Discharge;
+        assert_eq!(warm_lead(&p, &sim), None);
+        p.warmup_s = 5.0;
+        assert_eq!(warm_lead(&p, &sim), Some(3.0));
+        // Off, or a warm lead as long as the warm-up: the bed at rest.
+        let mut q = c.points[0].clone();
+        sim.warm_start_s = 0.3;
+        assert_eq!(warm_lead(&q, &sim), None);
+        q.warmup_s = 0.31;
+        assert_eq!(warm_lead(&q, &sim), Some(0.3));
+        sim.warm_start = false;
+        assert_eq!(warm_lead(&q, &sim), None);
+    }
+
+    #[test]
+    fn a_point_result_stored_before_stderrs_still_loads() {
+        let old = r#"{"angle_deg": 30.5, "std_deg": 1.0, "samples": 16, "failed_frames": 0,
+            "wall_s": 2.0, "error": null}"#;
+        let r: PointResult = serde_json::from_str(old).unwrap();
+        assert_eq!(
+            (r.angle_deg, r.stderr_deg, r.samples),
+            (Some(30.5), None, 16)
+        );
     }
 
     #[test]

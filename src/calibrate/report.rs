@@ -986,6 +986,7 @@ mod tests {
             parameters: BTreeMap::new(),
             angles: vec![],
             stds: vec![],
+            stderrs: vec![],
             samples: vec![],
             score_deg: mae,
             mae_deg: Some(mae),

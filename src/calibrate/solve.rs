@@ -26,6 +26,7 @@ use super::store::{Cached, Store, StoreError, file_in_the_way};
 use super::uncertainty;
 use crate::config::calibration::{Calibration, Method, SimulationSpec};
 use crate::drum::fill::bed_key;
+use crate::drum::steady::RollingState;
 use crate::output::safe::{self, Sink, WriteError};
 
 /// Where a calibration writes and what it may reuse.
@@ -280,6 +281,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
     safe::sweep_temporaries(&opts.out);
     let store = Store::open_on(&evaluations_dir, opts.sink.clone())?;
     let beds = settle_beds(cal, &cal.simulation, opts)?;
+    let rolling = rolling_states(cal, &cal.simulation, &beds, opts)?;
 
     let budget = cal.solver.evaluations;
     let pb = bar(
@@ -339,6 +341,9 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         None => None,
     };
     let mut problem = Problem::new(cal, beds);
+    if let Some(states) = rolling {
+        problem.set_rolling(0, states);
+    }
     let n = problem.space.dim();
     let k = cal.solver.design_size(n);
     // The convergence test looks at the last simplex (n + 1) or the last swarm (k).
@@ -636,6 +641,43 @@ fn settle_beds(
     Ok(beds)
 }
 
+/// With `[simulation] warm_start`, the rolling steady state of every point that starts warm
+/// ([`point::warm_lead`]) from its bed in `beds` (made once, then from the cache); `None`
+/// when warm start is off.
+fn rolling_states(
+    cal: &Calibration,
+    sim: &SimulationSpec,
+    beds: &Beds,
+    opts: &RunOptions,
+) -> Result<Option<Vec<Option<RollingState>>>, BedError> {
+    if !sim.warm_start {
+        return Ok(None);
+    }
+    let pb = bar(
+        cal.points.len() as u64,
+        opts.progress,
+        &format!(
+            "{{spinner}} rolling states for the warm start (seed {}) {{pos}}/{{len}} \
+             [{{elapsed_precise}}]",
+            sim.seed
+        ),
+    );
+    let states = cal
+        .points
+        .par_iter()
+        .zip(beds)
+        .map(|(p, (bed, _))| {
+            let s = point::warm_lead(p, sim)
+                .map(|_| point::rolling(p, &cal.material, sim, bed, Some(&opts.cache)))
+                .transpose();
+            pb.inc(1);
+            s
+        })
+        .collect::<Result<Vec<_>, BedError>>()?;
+    pb.finish_and_clear();
+    Ok(Some(states))
+}
+
 /// Why the confirmation did not finish.
 #[derive(Debug, thiserror::Error)]
 enum Interrupted {
@@ -665,7 +707,12 @@ fn confirmation(
             ..cal.simulation.clone()
         };
         let beds = settle_beds(cal, &sim, opts)?;
-        sets.push(problem.add_beds(sim.seed, beds));
+        let rolling = rolling_states(cal, &sim, &beds, opts)?;
+        let set = problem.add_beds(sim.seed, beds);
+        if let Some(states) = rolling {
+            problem.set_rolling(set, states);
+        }
+        sets.push(set);
         seeds.push(sim.seed);
     }
     let cached = Cached::new(problem, store.clone());

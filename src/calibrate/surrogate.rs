@@ -256,12 +256,15 @@ pub fn expected_abs(mu: f64, sd: f64, m: f64) -> f64 {
 }
 
 /// The least noise of point `i`'s angle: the median over the evaluations of the standard
-/// error of its mean over the frames or passes (frames are correlated, so the true noise is
-/// larger, and bed-to-bed differences add to it); 0 when none is known.
+/// error of its mean over the frames or passes (the recorded one, which allows for correlated
+/// frames, else std / sqrt(n); bed-to-bed differences add to it); 0 when none is known.
 pub fn noise_floor(evals: &[Evaluation], i: usize) -> f64 {
     let mut se: Vec<f64> = evals
         .iter()
         .filter_map(|e| {
+            if let Some(se) = e.stderrs.get(i).copied().flatten() {
+                return Some(se);
+            }
             let sd = e.stds.get(i).copied().flatten()?;
             let n = *e.samples.get(i)?;
             (n > 1).then(|| sd / (n as f64).sqrt())

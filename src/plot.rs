@@ -93,6 +93,31 @@ where
     Ok(crate::output::safe::write_atomic(path, png.get_ref())?)
 }
 
+/// Draws a `width` x `height` plot with `draw` as SVG text to inline in HTML (report.html):
+/// text stays text, and the `xmlns` attribute (a URL, not needed inline in HTML) is left out.
+pub fn svg<F>(label: &str, width: u32, height: u32, draw: F) -> Result<String, PlotError>
+where
+    F: FnOnce(
+        DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    ) -> Result<(), Box<dyn std::error::Error + '_>>,
+{
+    ensure_font();
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, (width, height)).into_drawing_area();
+        let r = root
+            .fill(&WHITE)
+            .map_err(|e| e.to_string())
+            .and_then(|_| draw(root.clone()).map_err(|e| e.to_string()))
+            .and_then(|_| root.present().map_err(|e| e.to_string()));
+        r.map_err(|message| PlotError::Draw {
+            file: label.to_string(),
+            message,
+        })?;
+    }
+    Ok(buf.replacen(" xmlns=\"http://www.w3.org/2000/svg\"", "", 1))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,9 +15,10 @@
 //! - [`space`]: the unit cube, log space for rolling friction, the Latin-hypercube design.
 //! - [`confirm`]: the search's best candidates again on more beds; the best on average wins.
 //! - [`solve`]: design -> Nelder–Mead or particle swarm -> confirmation -> sensitivity ->
-//!   [`report`].
+//!   [`report`] (and [`html`]: report.html, the same in pictures).
 
 pub mod confirm;
+pub mod html;
 pub mod objective;
 pub mod observe;
 pub mod point;

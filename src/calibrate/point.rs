@@ -19,6 +19,7 @@ use crate::drum::outputs::{drum_angle, scene};
 use crate::drum::run::{Observer, run};
 use crate::drum::{auto_dt, drum_world};
 use crate::render::{Camera, FrontView, render_frame};
+use crate::vision::fit::ImageLine;
 use crate::vision::{
     DischargeOptions, DrumCircle, LifterGeometry, ReposeOptions, mean_and_std,
     measure_discharge_images, measure_repose_image,
@@ -39,6 +40,26 @@ pub struct PointResult {
     pub wall_s: f64,
     /// Why there is no angle.
     pub error: Option<String>,
+    /// The last measured frame of a repose point (kept in the store beside the entry, not in
+    /// its JSON).
+    #[serde(skip)]
+    pub frame: Option<KeptFrame>,
+}
+
+/// A rendered frame of a repose point with the line fitted to it: what report.html shows
+/// beside the photos without simulating again.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KeptFrame {
+    /// The grey frame as measured.
+    pub image: GrayImage,
+    /// The drum circle it was measured in, pixels.
+    pub circle: DrumCircle,
+    /// The fitted surface line, image pixels.
+    pub line: ImageLine,
+    /// Its repose angle, degrees.
+    pub angle_deg: f64,
+    /// Simulated time of the frame, s.
+    pub time_s: f64,
 }
 
 /// The time step of a point: `[simulation] dt` or the automatic one of its drum.
@@ -100,6 +121,8 @@ struct Grabber<'a> {
     holdups: Vec<(f64, Vec<(f64, usize)>)>,
     write_dir: Option<&'a Path>,
     count: usize,
+    /// The last frame measured (repose), with its line.
+    kept: Option<KeptFrame>,
 }
 
 impl Observer for Grabber<'_> {
@@ -142,7 +165,16 @@ impl Observer for Grabber<'_> {
             Measurement::Repose => {
                 let opts = frame_repose_options(self.window, circle, self.view.camera);
                 match measure_repose_image(&grey, &opts) {
-                    Ok(m) => self.angles.push(m.angle_deg),
+                    Ok(m) => {
+                        self.angles.push(m.angle_deg);
+                        self.kept = Some(KeptFrame {
+                            image: grey,
+                            circle: m.circle,
+                            line: m.line,
+                            angle_deg: m.angle_deg,
+                            time_s: world.time,
+                        });
+                    }
                     Err(_) => self.failed += 1,
                 }
             }
@@ -235,6 +267,7 @@ pub fn simulate(
         failed_frames: 0,
         wall_s: t0.elapsed().as_secs_f64(),
         error: Some(e),
+        frame: None,
     };
     let mut world = match drum_world(&point.geometry, trial, bed, point.rpm, dt) {
         Ok(w) => w,
@@ -254,6 +287,7 @@ pub fn simulate(
         holdups: Vec::new(),
         write_dir: write_frames,
         count: 0,
+        kept: None,
     };
     if let Some(d) = write_frames
         && let Err(e) = std::fs::create_dir_all(d)
@@ -281,6 +315,7 @@ pub fn simulate(
             }
         }
     }
+    let frame = grab.kept.take();
     let (values, failed) = match point.kind {
         Measurement::Repose => (grab.angles, grab.failed),
         Measurement::Discharge => match sim.discharge {
@@ -315,6 +350,7 @@ pub fn simulate(
                 "no lifter emptied during the measured time: lengthen measure_s".into()
             }
         }),
+        frame,
     }
 }
 
@@ -379,6 +415,27 @@ mod tests {
                 .to_luma8();
             // Above the bed: the backlight, or the front view's dark drum.
             assert_eq!(img.get_pixel(100, 30)[0] > 200, top_bright, "{view}");
+            // The last frame rendered is kept as measured, with the line fitted to it.
+            let mut written: Vec<_> = std::fs::read_dir(&frames)
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .filter(|p| p.extension().is_some_and(|x| x == "png"))
+                .collect();
+            written.sort();
+            let last = image::open(written.last().unwrap()).unwrap().to_luma8();
+            let kept = r
+                .frame
+                .as_ref()
+                .expect("a repose point keeps its last frame");
+            assert_eq!(kept.image, last, "{view}");
+            assert!(
+                (kept.time_s - 0.5).abs() < 0.05,
+                "the last frame: {}",
+                kept.time_s
+            );
+            let opts = frame_repose_options(p.fit_window(), kept.circle, p.view);
+            let m = measure_repose_image(&kept.image, &opts).unwrap();
+            assert_eq!((m.angle_deg, m.line), (kept.angle_deg, kept.line));
             angles.push(r.angle_deg.unwrap());
         }
         // One bed seen two ways: about the same slope.

@@ -41,6 +41,9 @@ pub struct Outcome {
     pub at_bound: Vec<super::uncertainty::AtBound>,
     /// What the data say about the fit (`None`: too few evaluations for a model).
     pub uncertainty: Option<super::uncertainty::Uncertainty>,
+    /// The frame kept of each point of the best evaluation on the search's beds (`None`: a
+    /// discharge point, or an entry stored before frames were kept), for report.html.
+    pub frames: Vec<Option<super::point::KeptFrame>>,
 }
 
 /// How a search ended.
@@ -392,19 +395,7 @@ pub fn mae_markdown(
         let _ = writeln!(s, "| {k} | {v} |");
     }
     let searched = evals.iter().filter(|e| e.phase.in_search()).count();
-    let why = match stopped {
-        SearchEnd::Budget => "its budget was spent".to_string(),
-        SearchEnd::Converged => format!(
-            "its last evaluations lay within {} of its best point in every unit-cube \
-             coordinate (`[solver] x_tolerance`)",
-            cal.solver.x_tolerance
-        ),
-        SearchEnd::Tolerance => "the optimizer's own test ended it (Nelder–Mead: the simplex \
-                                 costs agreed within `tolerance_deg`)"
-            .to_string(),
-        SearchEnd::Iterations => "the optimizer ran its most iterations".to_string(),
-        SearchEnd::Other(why) => why.clone(),
-    };
+    let why = search_end_words(cal, stopped);
     let _ = writeln!(s, "\nThe search ended after {searched} evaluations: {why}.");
     let _ = writeln!(
         s,
@@ -485,6 +476,23 @@ pub fn mae_markdown(
         }
     }
     s
+}
+
+/// Why the search ended, in words (mae.md, report.html).
+pub fn search_end_words(cal: &Calibration, stopped: &SearchEnd) -> String {
+    match stopped {
+        SearchEnd::Budget => "its budget was spent".to_string(),
+        SearchEnd::Converged => format!(
+            "its last evaluations lay within {} of its best point in every unit-cube \
+             coordinate (`[solver] x_tolerance`)",
+            cal.solver.x_tolerance
+        ),
+        SearchEnd::Tolerance => "the optimizer's own test ended it (Nelder–Mead: the simplex \
+                                 costs agreed within `tolerance_deg`)"
+            .to_string(),
+        SearchEnd::Iterations => "the optimizer ran its most iterations".to_string(),
+        SearchEnd::Other(why) => why.clone(),
+    }
 }
 
 fn confirmation_markdown(s: &mut String, c: &Confirmation, weighted: bool) {
@@ -926,6 +934,9 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
         write_atomic(&p, sensitivity_markdown(cal, s).as_bytes())?;
         files.push(p);
     }
+    let p = dir.join("report.html");
+    write_atomic(&p, super::html::report(cal, o)?.as_bytes())?;
+    files.push(p);
     Ok(files)
 }
 
@@ -982,10 +993,11 @@ mod tests {
             files: Vec::new(),
             at_bound: Vec::new(),
             uncertainty: None,
+            frames: vec![None],
         };
         let dir = tempfile::tempdir().unwrap();
         let files = write_all(&cal, &o, dir.path()).unwrap();
-        assert_eq!(files.len(), 8);
+        assert_eq!(files.len(), 9);
         for f in &files {
             // A write that fails (here: its temporary cannot be made) leaves the file of the
             // run before whole, where a direct write would have truncated it first.

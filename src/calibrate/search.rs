@@ -376,6 +376,7 @@ mod tests {
                     failed_frames: 0,
                     wall_s: 0.0,
                     error: None,
+                    frame: None,
                 },
                 reused: false,
                 note: None,

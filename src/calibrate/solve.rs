@@ -434,6 +434,8 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         Some(c) => c.reported(&best),
         None => best,
     };
+    // The best's frames as stored by the search (on its beds), for report.html.
+    let frames = Cached::new(&problem, store.clone()).frames_at(&best.unit);
     let mut outcome = Outcome {
         name: cal.name.clone(),
         best,
@@ -445,6 +447,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         files: Vec::new(),
         at_bound: Vec::new(),
         uncertainty: None,
+        frames,
     };
     outcome.files = report::write_all(cal, &outcome, &opts.out)?;
     if let Some(first) = outcome.best.errors.first() {
@@ -721,11 +724,24 @@ mod tests {
         // The run on a roomy disk: the size of an entry, and the answer.
         let full_out = root.path().join("roomy");
         let full = calibrate(&cal, &options(&full_out, &cache, Arc::new(safe::Disk))).unwrap();
+        // What one point takes on disk: its entry and the frame kept beside it.
+        let size = |p: &Path| std::fs::metadata(p).map_or(0, |m| m.len() as usize);
+        let json = |p: &PathBuf| p.extension().is_some_and(|x| x == "json");
         let entry = files(&full_out.join("evaluations"))
             .iter()
-            .map(|p| std::fs::metadata(p).unwrap().len() as usize)
+            .filter(|p| json(p))
+            .map(|p| size(p) + size(&p.with_extension("png")))
             .max()
             .unwrap();
+        // The best evaluation's frames came back from the store into the report.
+        assert!(full.frames.iter().all(Option::is_some), "{:?}", full.frames);
+        let html = std::fs::read_to_string(full_out.join("report.html")).unwrap();
+        assert_eq!(
+            super::super::html::data_uris(&html).len(),
+            2,
+            "a frame per point"
+        );
+        assert!(!html.contains("no-frame"));
 
         // Room for two entries: the first evaluation (two points) is stored, the second's
         // first write fails.
@@ -741,7 +757,11 @@ mod tests {
         assert_eq!(s.stored, 2);
         // Evaluations 2 to 6 are left, two points each.
         assert_eq!(s.points_left, 10);
-        assert!(s.entry_bytes.abs_diff(s.write.bytes) < 40, "{s:?}");
+        // One point's entry and frame (frames of other parameters compress differently).
+        assert!(
+            s.entry_bytes.abs_diff(entry) < entry / 4,
+            "{s:?} against {entry}"
+        );
         let msg = e.to_string();
         for part in [
             "is full",
@@ -763,7 +783,10 @@ mod tests {
                 .all(|p| !p.file_name().unwrap().to_string_lossy().contains(".tmp")),
             "{names:?}"
         );
-        let entries: Vec<&PathBuf> = names.iter().filter(|p| p.starts_with(&store)).collect();
+        let entries: Vec<&PathBuf> = names
+            .iter()
+            .filter(|p| p.starts_with(&store) && json(p))
+            .collect();
         assert_eq!(entries.len(), 2);
         for p in entries {
             let key = p.file_stem().unwrap().to_str().unwrap();
@@ -778,6 +801,11 @@ mod tests {
         // Space freed: the same run continues from the stored entries to the same answer.
         let again = calibrate(&cal, &options(&out, &cache, Arc::new(safe::Disk))).unwrap();
         assert!(again.evaluations[0].reused);
+        assert!(
+            again.frames.iter().all(Option::is_some),
+            "{:?}",
+            again.frames
+        );
         assert_eq!(again.best, {
             let mut b = full.best.clone();
             b.reused = again.best.reused;

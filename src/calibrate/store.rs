@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex};
 use serde::{Deserialize, Serialize};
 
 use super::objective::{Problem, Simulated, Simulator, Trial};
-use super::point::PointResult;
+use super::point::{KeptFrame, PointResult};
 use crate::config::calibration::{FittedParameter, OperatingPoint, SimulationSpec};
 use crate::config::material::MaterialFile;
 use crate::drum::fill::stable_hash;
@@ -41,6 +41,29 @@ pub struct StoredPoint {
     pub parameters: BTreeMap<String, f64>,
     /// Simulated angle, wall time, error.
     pub result: PointResult,
+    /// The last measured frame of a repose point, kept beside the entry (absent in entries
+    /// written before frames were kept, and for discharge points).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<StoredFrame>,
+}
+
+/// Where an entry's kept frame lies and what was fitted to it ([`KeptFrame`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredFrame {
+    /// The grey PNG, in the store's folder (`KEY.png`).
+    pub file: String,
+    /// FNV-1a 64 (hex) of the PNG's bytes: a file replaced or corrupted is not shown.
+    pub png_hash: String,
+    /// The drum circle in the frame, pixels.
+    pub circle: crate::vision::DrumCircle,
+    /// The fitted line `y = intercept + slope x`, image pixels.
+    pub slope: f64,
+    /// See `slope`.
+    pub intercept: f64,
+    /// The frame's repose angle, degrees.
+    pub angle_deg: f64,
+    /// Simulated time of the frame, s.
+    pub time_s: f64,
 }
 
 #[derive(Serialize)]
@@ -304,6 +327,74 @@ impl Store {
         (s.key == key).then_some(s)
     }
 
+    /// Stores an evaluation with the frame kept of its point: the frame first (a grey PNG
+    /// `KEY.png`, atomically), then the entry naming it. A frame that cannot be written is
+    /// left out of the entry, which is still written; the frame's error is returned.
+    pub fn put_with_frame(
+        &self,
+        s: &StoredPoint,
+        frame: Option<&KeptFrame>,
+    ) -> Result<(), WriteError> {
+        let Some(f) = frame else {
+            return self.put(s);
+        };
+        let path = self.dir.join(format!("{}.png", s.key));
+        let mut png = std::io::Cursor::new(Vec::new());
+        let written = f
+            .image
+            .write_to(&mut png, image::ImageFormat::Png)
+            .map_err(|e| WriteError {
+                path: path.clone(),
+                bytes: 0,
+                source: std::io::Error::other(e),
+            })
+            .and_then(|()| self.sink.write(&path, png.get_ref()));
+        let png = png.into_inner();
+        let mut entry = s.clone();
+        if written.is_ok() {
+            entry.frame = Some(StoredFrame {
+                file: format!("{}.png", s.key),
+                png_hash: format!("{:016x}", stable_hash(&png)),
+                circle: f.circle,
+                slope: f.line.slope,
+                intercept: f.line.intercept,
+                angle_deg: f.angle_deg,
+                time_s: f.time_s,
+            });
+        }
+        let put = self.put(&entry);
+        // What one point costs on disk: its entry and its frame.
+        self.entry_bytes.fetch_add(png.len(), Ordering::Relaxed);
+        written.and(put)
+    }
+
+    /// The frame kept with the entry `key`, if the entry names one and its PNG is there,
+    /// unchanged and readable.
+    pub fn frame(&self, key: &str) -> Option<KeptFrame> {
+        let f = self.get(key)?.frame?;
+        // Only a file of this folder (the name is the entry's own, never a path).
+        if f.file.contains(['/', '\\']) {
+            return None;
+        }
+        let bytes = std::fs::read(self.dir.join(&f.file)).ok()?;
+        if format!("{:016x}", stable_hash(&bytes)) != f.png_hash {
+            return None;
+        }
+        let image = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+            .ok()?
+            .into_luma8();
+        Some(KeptFrame {
+            image,
+            circle: f.circle,
+            line: crate::vision::fit::ImageLine {
+                slope: f.slope,
+                intercept: f.intercept,
+            },
+            angle_deg: f.angle_deg,
+            time_s: f.time_s,
+        })
+    }
+
     /// Stores an evaluation atomically, sealed with its checksum.
     pub fn put(&self, s: &StoredPoint) -> Result<(), WriteError> {
         let path = self.path(&s.key);
@@ -379,6 +470,22 @@ impl<'p, 'a> Cached<'p, 'a> {
             store,
         }
     }
+
+    /// The store key of point `i` at `trial` on bed set `set`.
+    pub fn key(&self, i: usize, trial: &Trial, set: usize) -> String {
+        let cal = self.problem.cal;
+        let (_, bed_key) = self.problem.bed(set, i);
+        Store::key(&cal.points[i], &trial.material, &cal.simulation, bed_key)
+    }
+
+    /// The frames kept of every point at unit-cube point `u` on the search's beds (`None`
+    /// where the store has none: a discharge point, an entry from before frames were kept).
+    pub fn frames_at(&self, u: &[f64]) -> Vec<Option<KeptFrame>> {
+        let trial = self.problem.trial(u);
+        (0..self.problem.cal.points.len())
+            .map(|i| self.store.frame(&self.key(i, &trial, 0)))
+            .collect()
+    }
 }
 
 impl Simulator for Cached<'_, '_> {
@@ -389,8 +496,7 @@ impl Simulator for Cached<'_, '_> {
     fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated {
         let cal = self.problem.cal;
         let p = &cal.points[i];
-        let (_, bed_key) = self.problem.bed(set, i);
-        let key = Store::key(p, &trial.material, &cal.simulation, bed_key);
+        let key = self.key(i, trial, set);
         if let Some(s) = self.store.get(&key) {
             return Simulated {
                 result: s.result,
@@ -408,20 +514,23 @@ impl Simulator for Cached<'_, '_> {
                     failed_frames: 0,
                     wall_s: 0.0,
                     error: Some("not simulated: the run stopped at a failed write".into()),
+                    frame: None,
                 },
                 reused: false,
                 note: None,
             };
         }
-        let sim = self.problem.point(i, trial, set);
+        let mut sim = self.problem.point(i, trial, set);
+        let frame = sim.result.frame.take();
         let stored = StoredPoint {
             key,
             point: p.name.clone(),
             settings: self.settings[i].clone(),
             parameters: trial.parameters.clone(),
             result: sim.result.clone(),
+            frame: None,
         };
-        if let Err(e) = self.store.put(&stored) {
+        if let Err(e) = self.store.put_with_frame(&stored, frame.as_ref()) {
             self.store.halt.fail(e);
         }
         sim
@@ -522,7 +631,9 @@ mod tests {
                 failed_frames: 0,
                 wall_s: 1.0,
                 error: None,
+                frame: None,
             },
+            frame: None,
         };
         store.put(&s).unwrap();
         assert_eq!(store.get("00ff"), Some(s.clone()), "bit-exact round trip");
@@ -555,8 +666,98 @@ mod tests {
                 failed_frames: 0,
                 wall_s: 2.0,
                 error: None,
+                frame: None,
             },
+            frame: None,
         }
+    }
+
+    fn frame() -> KeptFrame {
+        KeptFrame {
+            image: image::GrayImage::from_fn(40, 30, |x, y| image::Luma([(5 * x + y) as u8])),
+            circle: crate::vision::DrumCircle {
+                cx: 19.5,
+                cy: 14.5,
+                radius: 14.0,
+            },
+            line: crate::vision::fit::ImageLine {
+                slope: 0.5,
+                intercept: 3.0,
+            },
+            angle_deg: 26.5,
+            time_s: 1.2,
+        }
+    }
+
+    #[test]
+    fn a_kept_frame_is_stored_beside_its_entry_and_shown_only_while_intact() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        store
+            .put_with_frame(&entry("aaaa", 30.0), Some(&frame()))
+            .unwrap();
+        assert_eq!(store.frame("aaaa"), Some(frame()));
+        let s = store.get("aaaa").unwrap();
+        assert_eq!(s.frame.as_ref().map(|f| f.file.as_str()), Some("aaaa.png"));
+        assert_eq!(
+            s.result,
+            entry("aaaa", 30.0).result,
+            "the entry is the same"
+        );
+        assert_eq!(
+            store.entry_bytes(),
+            std::fs::metadata(dir.path().join("aaaa.json"))
+                .unwrap()
+                .len() as usize
+                + std::fs::metadata(dir.path().join("aaaa.png"))
+                    .unwrap()
+                    .len() as usize,
+            "what a point costs on disk: entry and frame"
+        );
+        // Without a frame the entry's JSON has no `frame` key: what it was before frames.
+        store.put(&entry("bbbb", 31.0)).unwrap();
+        assert_eq!(store.frame("bbbb"), None);
+        let text = std::fs::read_to_string(dir.path().join("bbbb.json")).unwrap();
+        assert!(!text.contains("\"frame\""), "{text}");
+        // A record of a store from before frames were kept (sealed, no `frame` anywhere)
+        // loads, and has none.
+        let old = serde_json::json!({
+            "key": "cccc", "point": "p", "settings": "s",
+            "parameters": { "sliding_friction_pp": 0.4 },
+            "result": { "angle_deg": 30.5, "std_deg": 0.5, "samples": 10,
+                        "failed_frames": 0, "wall_s": 2.0, "error": null }
+        });
+        std::fs::write(dir.path().join("cccc.json"), safe::seal(&old).unwrap()).unwrap();
+        assert_eq!(store.get("cccc").unwrap().result.angle_deg, Some(30.5));
+        assert_eq!(store.frame("cccc"), None);
+        assert_eq!(
+            Store::count_in(dir.path()).good,
+            3,
+            "frames are not entries"
+        );
+        // A frame replaced by another image, or gone, is not shown; the entry still is.
+        let other = image::GrayImage::from_pixel(40, 30, image::Luma([7]));
+        other.save(dir.path().join("aaaa.png")).unwrap();
+        assert_eq!(store.frame("aaaa"), None);
+        std::fs::remove_file(dir.path().join("aaaa.png")).unwrap();
+        assert_eq!(store.frame("aaaa"), None);
+        assert!(store.get("aaaa").is_some());
+    }
+
+    #[test]
+    fn a_frame_that_cannot_be_written_leaves_its_entry_stored_without_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        // The frame's temporary cannot be made: its write fails, the entry's does not.
+        let tmp = safe::temporary_of(&dir.path().join("aaaa.png"));
+        std::fs::create_dir(&tmp).unwrap();
+        let e = store
+            .put_with_frame(&entry("aaaa", 30.0), Some(&frame()))
+            .unwrap_err();
+        assert!(e.to_string().contains("aaaa.png"), "{e}");
+        let s = store.get("aaaa").expect("the entry is kept");
+        assert_eq!((s.result, s.frame), (entry("aaaa", 30.0).result, None));
+        assert_eq!(store.frame("aaaa"), None);
     }
 
     #[test]

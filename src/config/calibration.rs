@@ -565,6 +565,14 @@ pub struct OperatingPoint {
     /// The camera of the photos and of the simulated frames.
     #[serde(skip_serializing_if = "Camera::is_front")]
     pub view: Camera,
+    /// The manifest's photos of a repose point (empty without a manifest or for discharge),
+    /// shown in report.html beside the simulated frames.
+    #[serde(skip)]
+    pub photo_files: Vec<PathBuf>,
+    /// How those photos are measured (the manifest's settings with the point's window and
+    /// view), to draw their fitted line in report.html.
+    #[serde(skip)]
+    pub photo_options: Option<crate::vision::ReposeOptions>,
 }
 
 impl OperatingPoint {
@@ -910,6 +918,17 @@ fn resolve_point(
             ));
         }
     };
+    // The photos a report shows: a manifest's whose files can be listed, measured as above.
+    let (photo_files, photo_options) = match (&manifest, kind) {
+        (Some(m), Measurement::Repose) => (
+            m.photo_paths().unwrap_or_default(),
+            Some(crate::vision::ReposeOptions {
+                window: crate::vision::FitWindow::from_half_width(window),
+                ..m.repose_options_seen(view)
+            }),
+        ),
+        _ => (Vec::new(), None),
+    };
     let (lo, hi) = match kind {
         Measurement::Repose => (0.0, 90.0),
         Measurement::Discharge => (-360.0, 360.0),
@@ -977,6 +996,8 @@ fn resolve_point(
         frame_interval_s,
         window,
         view,
+        photo_files,
+        photo_options,
     })
 }
 

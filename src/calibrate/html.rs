@@ -93,7 +93,7 @@ svg { max-width: 100%; height: auto; }
 .pair { display: flex; flex-wrap: wrap; gap: 16px; align-items: flex-start;
   border-top: 1px solid #eee; padding-top: 8px; }
 .pair h3 { width: 100%; margin: 4px 0; }
-.pair img { border: 1px solid #999; max-width: 100%; }
+.pair img { border: 1px solid #999; width: 320px; max-width: 100%; height: auto; }
 .pair .missing { width: 320px; min-height: 120px; border: 1px dashed #999; padding: 12px; }
 dl { display: grid; grid-template-columns: max-content auto; gap: 4px 16px; }
 dt { font-weight: bold; }
@@ -127,6 +127,29 @@ fn sig(v: f64) -> String {
         format!("{v:.d$}")
     } else {
         format!("{v:.3e}")
+    }
+}
+
+/// `v` in full (the fitted values carry 6 significant digits), in scientific notation when
+/// very small or large ("0.517108", "1.08e-6").
+fn exact(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e4).contains(&v.abs()) {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// An axis label: [`sig`] without trailing zeros ("0.1", "3.162e-4").
+fn tick(v: f64) -> String {
+    let s = sig(v);
+    match s.split_once('e') {
+        None if s.contains('.') => s.trim_end_matches('0').trim_end_matches('.').to_string(),
+        None => s,
+        Some((m, e)) if m.contains('.') => {
+            format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+        }
+        Some(_) => s,
     }
 }
 
@@ -206,11 +229,16 @@ fn parameters(h: &mut String, cal: &Calibration, o: &Outcome) {
     let u = o.uncertainty.as_ref();
     for (j, p) in cal.parameters.iter().enumerate() {
         let name = p.name();
-        let value = o.best.parameters.get(name).map_or("-".into(), |v| sig(*v));
+        // As fitted (6 significant digits), and the range as given.
+        let value = o
+            .best
+            .parameters
+            .get(name)
+            .map_or("-".into(), |v| exact(*v));
         let range = format!(
             "{} to {}{}",
-            sig(p.min),
-            sig(p.max),
+            tick(p.min),
+            tick(p.max),
             if p.log { " (log)" } else { "" }
         );
         let interval = u
@@ -361,11 +389,8 @@ fn angles(h: &mut String, cal: &Calibration, best: &Evaluation) -> Result<(), Re
     );
     for (name, idx) in groups(cal) {
         let svg = angles_svg(cal, best, name, &idx).map_err(svg_error("angles"))?;
-        let _ = writeln!(
-            h,
-            "<figure>{svg}<figcaption>{}</figcaption></figure>",
-            esc(name)
-        );
+        // The plot's own caption names its group.
+        let _ = writeln!(h, "<figure>{svg}</figure>");
     }
     h.push_str(
         "</div>\n<table>\n<tr><th>point</th><th>plot</th><th>rpm</th><th>measured (deg)</th>\
@@ -477,7 +502,9 @@ fn parity(h: &mut String, cal: &Calibration, best: &Evaluation) -> Result<(), Re
          measured angle of each operating point (colour: its plot group), ± the standard \
          deviations of both; on the grey 1:1 line the simulation matches the measurement.{}\
          </figcaption></figure>\n</section>",
-        if failed > 0 {
+        if failed == 1 {
+            " 1 point failed and is not drawn.".to_string()
+        } else if failed > 1 {
             format!(" {failed} points failed and are not drawn.")
         } else {
             String::new()
@@ -579,8 +606,9 @@ fn history(h: &mut String, o: &Outcome) -> Result<(), ReportError> {
         h,
         "<section id=\"history\">\n<h2>Objective history</h2>\n<figure>{svg}<figcaption>The \
          score (mean absolute error, deg, with penalties for failed points) of every evaluation \
-         in order, coloured by what it was for; the red line is the best of the search so far, \
-         the red ring the evaluation reported.</figcaption></figure>\n</section>"
+         in order, coloured by what it was for (scores above the axis, penalized failures, are \
+         drawn at its top); the red line is the best of the search so far, the red ring the \
+         evaluation reported.</figcaption></figure>\n</section>"
     );
     Ok(())
 }
@@ -639,15 +667,17 @@ fn history_svg(o: &Outcome) -> Result<String, PlotError> {
                 .label(label.as_str())
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
         }
+        // A step: the best so far changes only at an evaluation that beats it.
         let mut best = f64::INFINITY;
-        let running: Vec<(f64, f64)> = evals
-            .iter()
-            .filter(|e| e.phase.in_search())
-            .map(|e| {
-                best = best.min(e.score_deg);
-                (e.index as f64, best.min(ymax))
-            })
-            .collect();
+        let mut running: Vec<(f64, f64)> = Vec::new();
+        for e in evals.iter().filter(|e| e.phase.in_search()) {
+            let x = e.index as f64;
+            if best.is_finite() {
+                running.push((x, best.min(ymax)));
+            }
+            best = best.min(e.score_deg);
+            running.push((x, best.min(ymax)));
+        }
         let red = RGBColor(200, 30, 30);
         chart
             .draw_series(LineSeries::new(running, red.stroke_width(2)))?
@@ -766,11 +796,7 @@ fn score_map_svg(m: &ScoreMap) -> Option<Result<String, PlotError>> {
     let smin = flat.clone().fold(f64::INFINITY, f64::min);
     let smax = flat.fold(f64::NEG_INFINITY, f64::max);
     let span = (smax - smin).max(1e-9);
-    let label_of = |log: bool| {
-        move |v: &f64| {
-            if log { sig(10f64.powf(*v)) } else { sig(*v) }
-        }
-    };
+    let label_of = |log: bool| move |v: &f64| tick(if log { 10f64.powf(*v) } else { *v });
     let axis_name = |name: &str, log: bool| format!("{name}{}", if log { " (log)" } else { "" });
     Some(crate::plot::svg(
         "uncertainty",
@@ -1063,7 +1089,13 @@ fn photos(h: &mut String, cal: &Calibration, o: &Outcome) {
             esc(&p.name),
             p.rpm
         );
-        match photo_of(p) {
+        let photo = photo_of(p);
+        let alone = if photo.is_ok() {
+            " The photo is shown alone."
+        } else {
+            ""
+        };
+        match photo {
             Ok((img, caption)) => {
                 let _ = writeln!(
                     h,
@@ -1091,8 +1123,8 @@ fn photos(h: &mut String, cal: &Calibration, o: &Outcome) {
                     h,
                     "<div class=\"missing no-frame\"><p class=\"note\">No stored frame of \
                      evaluation {} at this point: its store entry was written before frames \
-                     were kept (an older store), so the photo is shown alone. A calibration \
-                     that simulates the point again stores one.</p></div>",
+                     were kept (an older store).{alone} A calibration that simulates the point \
+                     again stores one.</p></div>",
                     o.best.index
                 );
             }
@@ -1474,6 +1506,7 @@ mod tests {
         // Verdicts and intervals of the uncertainty.
         assert!(html.contains("<span class=\"verdict undetermined\">undetermined</span>"));
         assert!(html.contains("0.3000 to 0.4500"));
+        assert!(html.contains("<td class=\"num\">1.08e-6</td><td>1e-6 to 3e-4 (log)</td>"));
         assert!(html.contains("-0.72"));
         // Names are escaped, never markup.
         assert!(html.contains("q &lt;b&gt; &amp; &quot;x&quot;"));

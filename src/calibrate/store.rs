@@ -47,6 +47,48 @@ pub struct StoredPoint {
     pub frame: Option<StoredFrame>,
 }
 
+/// Widest frame kept in the store, pixels: a larger one is scaled down (about 9 kB of PNG at
+/// this size, against 21 kB at the demo's 400 px; the report shows it at 320 px).
+pub const FRAME_PX: u32 = 256;
+
+/// `f` scaled down to at most `max` pixels wide, its circle and line with it (pixel centres
+/// at integer coordinates in both); `None` when it is not wider.
+fn shrunk(f: &KeptFrame, max: u32) -> Option<KeptFrame> {
+    let (w, h) = f.image.dimensions();
+    if w <= max {
+        return None;
+    }
+    let k = f64::from(max) / f64::from(w);
+    let nh = ((f64::from(h) * k).round() as u32).max(1);
+    let image = image::imageops::resize(&f.image, max, nh, image::imageops::Triangle);
+    // Pixel centre x maps to (x + 0.5) k - 0.5 (vertically with the height's own factor).
+    let ky = f64::from(nh) / f64::from(h);
+    let map = |v: f64, k: f64| (v + 0.5) * k - 0.5;
+    let c = f.circle;
+    let l = f.line;
+    // Two points of the line, mapped, give the line in the new pixels.
+    let (x0, x1) = (0.0, f64::from(w));
+    let (p0, p1) = (
+        (map(x0, k), map(l.y_at(x0), ky)),
+        (map(x1, k), map(l.y_at(x1), ky)),
+    );
+    let slope = (p1.1 - p0.1) / (p1.0 - p0.0);
+    Some(KeptFrame {
+        image,
+        circle: crate::vision::DrumCircle {
+            cx: map(c.cx, k),
+            cy: map(c.cy, ky),
+            radius: c.radius * k,
+        },
+        line: crate::vision::fit::ImageLine {
+            slope,
+            intercept: p0.1 - slope * p0.0,
+        },
+        angle_deg: f.angle_deg,
+        time_s: f.time_s,
+    })
+}
+
 /// Where an entry's kept frame lies and what was fitted to it ([`KeptFrame`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StoredFrame {
@@ -54,7 +96,7 @@ pub struct StoredFrame {
     pub file: String,
     /// FNV-1a 64 (hex) of the PNG's bytes: a file replaced or corrupted is not shown.
     pub png_hash: String,
-    /// The drum circle in the frame, pixels.
+    /// The drum circle in the frame (as stored, scaled down with it), pixels.
     pub circle: crate::vision::DrumCircle,
     /// The fitted line `y = intercept + slope x`, image pixels.
     pub slope: f64,
@@ -328,8 +370,9 @@ impl Store {
     }
 
     /// Stores an evaluation with the frame kept of its point: the frame first (a grey PNG
-    /// `KEY.png`, atomically), then the entry naming it. A frame that cannot be written is
-    /// left out of the entry, which is still written; the frame's error is returned.
+    /// `KEY.png` at most [`FRAME_PX`] wide, atomically), then the entry naming it. A frame
+    /// that cannot be written is left out of the entry, which is still written; the frame's
+    /// error is returned.
     pub fn put_with_frame(
         &self,
         s: &StoredPoint,
@@ -338,6 +381,8 @@ impl Store {
         let Some(f) = frame else {
             return self.put(s);
         };
+        let small = shrunk(f, FRAME_PX);
+        let f = small.as_ref().unwrap_or(f);
         let path = self.dir.join(format!("{}.png", s.key));
         let mut png = std::io::Cursor::new(Vec::new());
         let written = f
@@ -742,6 +787,46 @@ mod tests {
         std::fs::remove_file(dir.path().join("aaaa.png")).unwrap();
         assert_eq!(store.frame("aaaa"), None);
         assert!(store.get("aaaa").is_some());
+    }
+
+    #[test]
+    fn a_wide_frame_is_kept_small_with_its_circle_and_line_scaled() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        // A 512 px frame whose line passes through pixel centres (0, 100) and (511, 355.5).
+        let mut wide = frame();
+        wide.image = image::GrayImage::from_pixel(512, 512, image::Luma([90]));
+        wide.circle = crate::vision::DrumCircle {
+            cx: 255.5,
+            cy: 255.5,
+            radius: 240.0,
+        };
+        wide.line = crate::vision::fit::ImageLine {
+            slope: 0.5,
+            intercept: 100.0,
+        };
+        store
+            .put_with_frame(&entry("aaaa", 30.0), Some(&wide))
+            .unwrap();
+        let kept = store.frame("aaaa").unwrap();
+        assert_eq!(kept.image.dimensions(), (FRAME_PX, FRAME_PX));
+        // Half size: centres (i, j) -> ((i + 0.5) / 2 - 0.5, ...).
+        assert_eq!(
+            (kept.circle.cx, kept.circle.cy, kept.circle.radius),
+            (127.5, 127.5, 120.0)
+        );
+        assert!((kept.line.slope - 0.5).abs() < 1e-12);
+        assert!(
+            (kept.line.y_at(-0.25) - 49.75).abs() < 1e-9,
+            "{:?}",
+            kept.line
+        );
+        assert_eq!((kept.angle_deg, kept.time_s), (wide.angle_deg, wide.time_s));
+        // A frame no wider is kept as it is.
+        store
+            .put_with_frame(&entry("bbbb", 30.0), Some(&frame()))
+            .unwrap();
+        assert_eq!(store.frame("bbbb"), Some(frame()));
     }
 
     #[test]

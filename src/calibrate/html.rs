@@ -1452,6 +1452,18 @@ mod tests {
         }
     }
 
+    /// Gives `p` a photo of a bed at 28 degrees in `dir`, measured at report time as a
+    /// manifest's photos would be.
+    fn with_photo(p: &mut OperatingPoint, dir: &Path) {
+        let (img, circle, _) = photo(28.0);
+        let file = dir.join("photo_000.png");
+        img.save(&file).unwrap();
+        let mut opts = crate::vision::ReposeOptions::default();
+        opts.photo.drum = Some(circle);
+        p.photo_files = vec![file];
+        p.photo_options = Some(opts);
+    }
+
     /// Pixels of `img` in the fitted line's colour.
     fn line_pixels(img: &image::DynamicImage) -> usize {
         img.to_rgb8()
@@ -1464,14 +1476,7 @@ mod tests {
     fn a_report_shows_every_section_embeds_its_images_and_flags_a_fit_at_a_bound() {
         let dir = tempfile::tempdir().unwrap();
         let mut cal = calibration();
-        // The first point's photos, measured at report time as its manifest's would be.
-        let (img, circle, _) = photo(28.0);
-        let file = dir.path().join("photo_000.png");
-        img.save(&file).unwrap();
-        let mut opts = crate::vision::ReposeOptions::default();
-        opts.photo.drum = Some(circle);
-        cal.points[0].photo_files = vec![file];
-        cal.points[0].photo_options = Some(opts);
+        with_photo(&mut cal.points[0], dir.path());
         let o = outcome(&cal);
         let html = report(&cal, &o).unwrap();
         // DRUMCAL_REPORT_SAMPLE=PATH keeps the page, to look at it in a browser
@@ -1541,8 +1546,10 @@ mod tests {
     }
 
     #[test]
-    fn without_a_model_or_a_fit_at_a_bound_the_report_says_so() {
-        let cal = calibration();
+    fn without_a_model_a_fit_at_a_bound_or_a_stored_frame_the_report_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cal = calibration();
+        with_photo(&mut cal.points[0], dir.path());
         let mut o = outcome(&cal);
         o.at_bound.clear();
         o.uncertainty = None;
@@ -1554,8 +1561,10 @@ mod tests {
         assert!(html.contains("No model of the score was fitted: the 4 evaluations"));
         assert!(html.contains("no picture of the region"));
         assert_eq!(html.matches("<svg ").count(), 4, "no map");
-        assert!(data_uris(&html).is_empty());
+        // An evaluation without stored frames (an older store): the photo alone, with a note.
+        assert_eq!(data_uris(&html).len(), 1);
         assert_eq!(html.matches("class=\"missing no-frame\"").count(), 3);
+        assert_eq!(html.matches("The photo is shown alone.").count(), 1);
     }
 
     #[test]

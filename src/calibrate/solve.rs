@@ -196,9 +196,10 @@ impl std::fmt::Display for Stopped {
 impl std::error::Error for Stopped {}
 
 /// Rough bytes of a calibration's reports and log: the two plots and tables (the demo's are
-/// 330 kB), a log line and a CSV row per evaluation.
+/// 330 kB), report.html with its photos and frames (about 0.5 MB), a log line and a CSV row
+/// per evaluation.
 fn reports_bytes(cal: &Calibration, evaluations: usize) -> usize {
-    600_000 + evaluations * (512 + 256 * cal.points.len())
+    1_200_000 + evaluations * (512 + 256 * cal.points.len())
 }
 
 /// The error of a run stopped by a failed write of `store` or of its log: what the rest of

@@ -114,6 +114,21 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
     assert_eq!(m.particle_particle.sliding_friction, fitted);
     let png = image::open(res.join("angles.png")).unwrap();
     assert!(png.width() > 300);
+    // report.html: self-contained, its tags nested; the manifest's first photo (measured
+    // now) beside the best evaluation's kept frame, both PNGs that decode.
+    let html = std::fs::read_to_string(res.join("report.html")).unwrap();
+    assert_eq!(
+        drumcal::calibrate::html::check_page(&html),
+        Vec::<String>::new()
+    );
+    let uris = drumcal::calibrate::html::data_uris(&html);
+    assert_eq!(uris.len(), 2, "a photo and a frame");
+    for u in uris {
+        let img = drumcal::calibrate::html::decode_data_uri(u).expect("a PNG");
+        assert!(img.width() >= 200, "{}", img.width());
+    }
+    assert!(html.contains("Photo photo_000.jpg (the first of 11), measured now: "));
+    assert!(!html.contains("no-frame"));
 
     // A re-run (here with --resume) takes every evaluation from the store: same answer.
     let (code, stdout, stderr) = calibrate(root, &[cal_path.to_str().unwrap()], &["--resume"]);

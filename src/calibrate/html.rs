@@ -645,7 +645,15 @@ fn history_svg(o: &Outcome) -> Result<String, PlotError> {
         chart
             .configure_mesh()
             .x_desc("evaluation")
-            .x_label_formatter(&|x| format!("{x:.0}"))
+            // Whole evaluations only (a short run would repeat rounded labels).
+            .x_labels((n as usize + 2).min(16))
+            .x_label_formatter(&|x| {
+                if (x - x.round()).abs() < 1e-6 {
+                    format!("{x:.0}")
+                } else {
+                    String::new()
+                }
+            })
             .y_desc("score (deg)")
             .label_style(("sans-serif", 13))
             .draw()?;

@@ -47,7 +47,7 @@ pub struct StoredPoint {
     pub frame: Option<StoredFrame>,
 }
 
-/// Widest frame kept in the store, pixels: a larger one is scaled down (about 9 kB of PNG at
+/// Widest frame kept in the store, pixels: a larger one is scaled down (about 11 kB of PNG at
 /// this size, against 21 kB at the demo's 400 px; the report shows it at 320 px).
 pub const FRAME_PX: u32 = 256;
 

@@ -598,9 +598,12 @@ fn stored_evaluations_are_counted_by_what_matches_and_an_edited_one_is_computed_
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     let first = calibration_json(&res);
     let computed = first["evaluations_computed"].as_u64().unwrap();
+    // The entries (beside them, the frames kept of their points: KEY.png).
+    let json = |p: &std::path::PathBuf| p.extension().is_some_and(|x| x == "json");
     let first_entries: Vec<std::path::PathBuf> = std::fs::read_dir(&store)
         .unwrap()
         .map(|e| e.unwrap().path())
+        .filter(json)
         .collect();
     let entries = first_entries.len();
     assert_eq!(entries as u64, 2 * computed);
@@ -637,7 +640,11 @@ fn stored_evaluations_are_counted_by_what_matches_and_an_edited_one_is_computed_
     let truth = entry["result"]["angle_deg"].as_f64().unwrap();
     entry["result"]["angle_deg"] = (truth - 3.0).into();
     std::fs::write(&path, serde_json::to_string_pretty(&entry).unwrap()).unwrap();
-    let total = std::fs::read_dir(&store).unwrap().count();
+    let total = std::fs::read_dir(&store)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(json)
+        .count();
     let (code, stdout, stderr) = calibrate(root, &arg, &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(

@@ -114,6 +114,21 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
     assert_eq!(m.particle_particle.sliding_friction, fitted);
     let png = image::open(res.join("angles.png")).unwrap();
     assert!(png.width() > 300);
+    // report.html: self-contained, its tags nested; the manifest's first photo (measured
+    // now) beside the best evaluation's kept frame, both PNGs that decode.
+    let html = std::fs::read_to_string(res.join("report.html")).unwrap();
+    assert_eq!(
+        drumcal::calibrate::html::check_page(&html),
+        Vec::<String>::new()
+    );
+    let uris = drumcal::calibrate::html::data_uris(&html);
+    assert_eq!(uris.len(), 2, "a photo and a frame");
+    for u in uris {
+        let img = drumcal::calibrate::html::decode_data_uri(u).expect("a PNG");
+        assert!(img.width() >= 200, "{}", img.width());
+    }
+    assert!(html.contains("Photo photo_000.jpg (the first of 11), measured now: "));
+    assert!(!html.contains("no-frame"));
 
     // A re-run (here with --resume) takes every evaluation from the store: same answer.
     let (code, stdout, stderr) = calibrate(root, &[cal_path.to_str().unwrap()], &["--resume"]);
@@ -583,9 +598,12 @@ fn stored_evaluations_are_counted_by_what_matches_and_an_edited_one_is_computed_
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     let first = calibration_json(&res);
     let computed = first["evaluations_computed"].as_u64().unwrap();
+    // The entries (beside them, the frames kept of their points: KEY.png).
+    let json = |p: &std::path::PathBuf| p.extension().is_some_and(|x| x == "json");
     let first_entries: Vec<std::path::PathBuf> = std::fs::read_dir(&store)
         .unwrap()
         .map(|e| e.unwrap().path())
+        .filter(json)
         .collect();
     let entries = first_entries.len();
     assert_eq!(entries as u64, 2 * computed);
@@ -622,7 +640,11 @@ fn stored_evaluations_are_counted_by_what_matches_and_an_edited_one_is_computed_
     let truth = entry["result"]["angle_deg"].as_f64().unwrap();
     entry["result"]["angle_deg"] = (truth - 3.0).into();
     std::fs::write(&path, serde_json::to_string_pretty(&entry).unwrap()).unwrap();
-    let total = std::fs::read_dir(&store).unwrap().count();
+    let total = std::fs::read_dir(&store)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(json)
+        .count();
     let (code, stdout, stderr) = calibrate(root, &arg, &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(

@@ -1336,6 +1336,7 @@ mod tests {
                 ("rolling_friction_pp".into(), 1.08e-6),
             ]),
             angles: vec![Some(30.4), Some(32.1), None],
+            stderrs: Vec::new(),
             stds: vec![Some(0.9), Some(1.1), None],
             samples: vec![10, 10, 0],
             score_deg: score,

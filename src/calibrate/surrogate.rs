@@ -621,6 +621,7 @@ mod tests {
             phase: super::super::objective::Phase::Design,
             unit: u.to_vec(),
             parameters: Default::default(),
+            stderrs: Vec::new(),
             stds: vec![None; angles.len()],
             samples: vec![1; angles.len()],
             angles,

@@ -402,6 +402,7 @@ mod tests {
                 .map(|(p, v)| (p.parameter.name().to_string(), v))
                 .collect(),
             unit: u,
+            stderrs: Vec::new(),
             stds: vec![None; angles.len()],
             samples: vec![10; angles.len()],
             angles,

@@ -120,6 +120,11 @@ def main():
         print(f"{rpm} rpm: {cases[-1]['central_angle_deg']} +- {cases[-1]['std_deg']} deg "
               f"over {frames} frames", file=sys.stderr)
     a.summary.parent.mkdir(parents=True, exist_ok=True)
+    # Speeds not run this time keep their recorded case.
+    if a.summary.exists():
+        ran = {c["rpm"] for c in cases}
+        kept = [c for c in json.loads(a.summary.read_text()).get("cases", []) if c["rpm"] not in ran]
+        cases = sorted(cases + kept, key=lambda c: c["rpm"])
     a.summary.write_text(json.dumps({"cases": cases}, indent=2) + "\n")
     print(a.summary)
 

@@ -1,8 +1,10 @@
 //! Nelder–Mead and the bayesian method side by side on the 4-parameter budget check (SYNTHETIC
 //! data whose truth only `budget_study.rs` knows), judged on the confirmed MAE.
 //!
-//!     cargo run --release --example compare_methods [-- --out results/compare] [--methods nelder-mead,bayesian]
+//!     cargo run --release --example compare_methods [-- --out results/compare] [--methods nelder-mead,bayesian] [--cheaper]
 //!
+//! `--cheaper`: the methods other than Nelder–Mead run with warm start and sequential
+//! measurement (`warm_start = true`, `target_stderr_deg = 1.0`; guide 4.3).
 //! Each method runs the check's calibration file (its budget, its seed; confirmation and
 //! sensitivity off) into OUT/METHOD/ (a re-run reuses the store). Then, for every evaluation
 //! count k, the method's answer after k evaluations (Nelder–Mead: the lowest score so far; the
@@ -90,6 +92,7 @@ fn main() -> anyhow::Result<()> {
     };
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = arg("--out").map_or_else(|| root.join("results/compare"), PathBuf::from);
+    let cheaper = args.iter().any(|a| a == "--cheaper");
     let methods = arg("--methods").unwrap_or_else(|| "nelder-mead,bayesian".into());
     let file = root.join("calibration/checks/budget_4param.toml");
     let base = Calibration::load(&file)?;
@@ -122,6 +125,10 @@ fn main() -> anyhow::Result<()> {
         cal.solver.method = method;
         cal.solver.confirm_candidates = 0;
         cal.solver.sensitivity = false;
+        if cheaper && method != Method::NelderMead {
+            cal.simulation.warm_start = true;
+            cal.simulation.target_stderr_deg = Some(1.0);
+        }
         let dir = out.join(m);
         eprintln!("{m}: calibrating into {}", dir.display());
         let outcome = calibrate(

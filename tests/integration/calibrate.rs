@@ -85,14 +85,29 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
     assert_eq!(
         keys,
         [
+            "at_bound",
+            "correlation",
             "evaluations",
             "evaluations_computed",
             "evaluations_reused",
+            "identifiability",
             "mae_by_plot",
             "mae_deg",
+            "method",
             "parameters",
+            "uncertainty",
+            "uncertainty_given_others",
+            "uncertainty_model",
             "wall_s"
         ]
+    );
+    assert_eq!(j["method"], "nelder-mead");
+    // One parameter, 14 evaluations: the model's interval holds the fit.
+    let fit = j["parameters"]["sliding_friction_pp"].as_f64().unwrap();
+    let u = &j["uncertainty"]["sliding_friction_pp"];
+    assert!(
+        u["low"].as_f64().unwrap() <= fit && fit <= u["high"].as_f64().unwrap(),
+        "{u}"
     );
     let mae = j["mae_deg"].as_f64().unwrap();
     assert!(mae < 0.5, "MAE {mae} deg");

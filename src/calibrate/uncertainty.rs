@@ -98,7 +98,8 @@ pub struct Uncertainty {
     pub best_predicted_deg: f64,
     /// How the region is defined, in words.
     pub definition: String,
-    /// The picture of the region over the first two parameters.
+    /// The picture of the region over two parameters (particle–particle sliding and rolling
+    /// friction when both are fitted).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map: Option<ScoreMap>,
 }
@@ -312,7 +313,21 @@ pub fn assess(
     })
 }
 
-/// The model's expected score over the first two parameters, the others at the fit.
+/// The model's expected score over two parameters ([`map_axes`]), the others at the fit.
+/// The two parameters of the score map: particle–particle sliding and rolling friction when
+/// both are fitted (the known trade-off), else the first two.
+fn map_axes(cal: &Calibration) -> (usize, usize) {
+    use crate::config::calibration::Parameter;
+    let at = |q: Parameter| cal.parameters.iter().position(|p| p.parameter == q);
+    match (
+        at(Parameter::SlidingFrictionPp),
+        at(Parameter::RollingFrictionPp),
+    ) {
+        (Some(a), Some(b)) => (a, b),
+        _ => (0, 1),
+    }
+}
+
 fn score_map(
     cal: &Calibration,
     model: &super::surrogate::Model,
@@ -322,13 +337,14 @@ fn score_map(
     evals: &[Evaluation],
 ) -> ScoreMap {
     let g = MAP_GRID;
+    let (a, b) = map_axes(cal);
     let axis: Vec<f64> = (0..g).map(|i| i as f64 / (g - 1) as f64).collect();
     let mut grid = Vec::with_capacity(g * g);
     for &y in &axis {
         for &x in &axis {
             let mut u = centre.to_vec();
-            u[0] = x;
-            u[1] = y;
+            u[a] = x;
+            u[b] = y;
             grid.push(u);
         }
     }
@@ -345,18 +361,18 @@ fn score_map(
         .map(|r| r.iter().map(|v| *v <= threshold).collect())
         .collect();
     let names = (
-        cal.parameters[0].parameter.name(),
-        cal.parameters[1].parameter.name(),
+        cal.parameters[a].parameter.name(),
+        cal.parameters[b].parameter.name(),
     );
     ScoreMap {
         x: names.0.into(),
         y: names.1.into(),
-        x_values: axis.iter().map(|&t| value(0, t)).collect(),
-        y_values: axis.iter().map(|&t| value(1, t)).collect(),
-        log: (cal.parameters[0].log, cal.parameters[1].log),
+        x_values: axis.iter().map(|&t| value(a, t)).collect(),
+        y_values: axis.iter().map(|&t| value(b, t)).collect(),
+        log: (cal.parameters[a].log, cal.parameters[b].log),
         score_deg,
         within,
-        fitted: (value(0, centre[0]), value(1, centre[1])),
+        fitted: (value(a, centre[a]), value(b, centre[b])),
         evaluated: evals
             .iter()
             .filter(|e| e.phase.in_search())

@@ -12,7 +12,8 @@
 //! (fill seeds seed + 1 ... + 3), and its confirmed MAE is the MAE of its angles averaged over the
 //! 4 beds. The floor is the truth's confirmed MAE on the same beds + 0.1 deg; the command prints
 //! when each method first reaches it, in evaluations and in the wall time of those evaluations,
-//! and whether the truth lies in each interval the bayesian run reports.
+//! and whether the truth lies in each interval the bayesian run reports. Wall times are those of
+//! the evaluations computed in this run: 0 for a re-run that takes them all from the store.
 
 #[allow(dead_code)]
 #[path = "budget_study.rs"]
@@ -25,9 +26,8 @@ use std::sync::Arc;
 use drumcal::calibrate::objective::{Beds, Evaluation, Problem, Simulator};
 use drumcal::calibrate::space::Space;
 use drumcal::calibrate::store::{Cached, Store};
-use drumcal::calibrate::{RunOptions, bayes, calibrate, point};
+use drumcal::calibrate::{RunOptions, bayes, calibrate, solve};
 use drumcal::config::calibration::{Calibration, Method, SimulationSpec};
-use drumcal::drum::fill::bed_key;
 use drumcal::output::safe::Disk;
 
 /// More beds for the confirmed MAE.
@@ -38,20 +38,11 @@ fn beds(cal: &Calibration, seed: u64, cache: &Path) -> anyhow::Result<Beds> {
         seed,
         ..cal.simulation.clone()
     };
-    cal.points
+    Ok(cal
+        .points
         .iter()
-        .map(|p| {
-            let b = point::bed(p, &cal.material, &sim, Some(cache))?;
-            let k = bed_key(
-                &p.geometry,
-                &cal.material,
-                p.particles,
-                seed,
-                point::time_step(p, &cal.material, &sim),
-            );
-            Ok((b, k))
-        })
-        .collect()
+        .map(|p| solve::keyed_bed(cal, p, &sim, cache))
+        .collect::<Result<_, _>>()?)
 }
 
 /// MAE of per-point angles averaged over bed sets.

@@ -63,6 +63,19 @@ pub enum PlotError {
     Save(#[from] crate::output::safe::WriteError),
 }
 
+/// A white background, `draw`, then the backend's flush: plotters' message on failure.
+fn paint<'b, DB, F>(root: &DrawingArea<DB, plotters::coord::Shift>, draw: F) -> Result<(), String>
+where
+    DB: DrawingBackend + 'b,
+    F: FnOnce(
+        DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), Box<dyn std::error::Error + 'b>>,
+{
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    draw(root.clone()).map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
 /// Draws into a `width` x `height` RGB buffer with `draw` and saves it as PNG at `path`
 /// (encoded in memory, then written through a temporary and renamed).
 pub fn png<F>(path: &Path, width: u32, height: u32, draw: F) -> Result<(), PlotError>
@@ -76,12 +89,7 @@ where
     let mut buf = vec![255u8; (width * height * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
-        let r = root
-            .fill(&WHITE)
-            .map_err(|e| e.to_string())
-            .and_then(|_| draw(root.clone()).map_err(|e| e.to_string()))
-            .and_then(|_| root.present().map_err(|e| e.to_string()));
-        r.map_err(|message| PlotError::Draw {
+        paint(&root, draw).map_err(|message| PlotError::Draw {
             file: file.clone(),
             message,
         })?;
@@ -105,12 +113,7 @@ where
     let mut buf = String::new();
     {
         let root = SVGBackend::with_string(&mut buf, (width, height)).into_drawing_area();
-        let r = root
-            .fill(&WHITE)
-            .map_err(|e| e.to_string())
-            .and_then(|_| draw(root.clone()).map_err(|e| e.to_string()))
-            .and_then(|_| root.present().map_err(|e| e.to_string()));
-        r.map_err(|message| PlotError::Draw {
+        paint(&root, draw).map_err(|message| PlotError::Draw {
             file: label.to_string(),
             message,
         })?;

@@ -105,13 +105,6 @@ where
     }
 }
 
-impl Bayesian<'_, '_> {
-    /// The expected gain at which the search stopped ([`GAIN_STOP`]), degrees.
-    pub fn stopped_gain(&self) -> Option<f64> {
-        self.stopped_gain
-    }
-}
-
 /// The search's answer under noise: the evaluation of the search (design and solver, no failed
 /// point) whose posterior expected score is lowest on the model of every evaluation in `log`.
 pub fn answer(cal: &Calibration, log: &[Evaluation]) -> Option<Evaluation> {

@@ -213,16 +213,19 @@ impl<'o> Record<'o> {
         }
         for (&k, m) in run.iter().zip(measured) {
             let s = self.log_measured(sim, m, Phase::Solver, 0).score_deg;
-            self.memo
-                .lock()
-                .expect("memo lock")
-                .insert(self.memo_key(&us[k]), s);
+            self.remember(&us[k], s);
             out[k] = Some(s);
         }
         Ok(out
             .into_iter()
             .map(|s| s.unwrap_or(f64::INFINITY))
             .collect())
+    }
+
+    /// Remembers the search's score `s` of `u`.
+    fn remember(&self, u: &[f64], s: f64) {
+        let key = self.memo_key(u);
+        self.memo.lock().expect("memo lock").insert(key, s);
     }
 
     fn memo_key(&self, u: &[f64]) -> Vec<u64> {
@@ -245,10 +248,7 @@ impl<'o> Record<'o> {
             return Ok(s);
         }
         let s = self.evaluate(sim, u, phase, 0)?.score_deg;
-        self.memo
-            .lock()
-            .expect("memo lock")
-            .insert(self.memo_key(u), s);
+        self.remember(u, s);
         Ok(s)
     }
 
@@ -256,10 +256,7 @@ impl<'o> Record<'o> {
     /// from the prior store, outside the budget) and remembers it for the search.
     pub fn evaluate_prior(&self, sim: &impl Simulator, u: &[f64]) -> Result<f64, Halted> {
         let s = self.evaluate(sim, u, Phase::Prior, 0)?.score_deg;
-        self.memo
-            .lock()
-            .expect("memo lock")
-            .insert(self.memo_key(u), s);
+        self.remember(u, s);
         Ok(s)
     }
 

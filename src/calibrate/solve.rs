@@ -608,6 +608,25 @@ fn search(
     }
 }
 
+/// The settled bed of point `p` filled with `sim.seed` (from `cache` when there), with its
+/// cache key.
+pub fn keyed_bed(
+    cal: &Calibration,
+    p: &crate::config::calibration::OperatingPoint,
+    sim: &SimulationSpec,
+    cache: &Path,
+) -> Result<(crate::drum::fill::SettledBed, String), BedError> {
+    let b = point::bed(p, &cal.material, sim, Some(cache))?;
+    let k = bed_key(
+        &p.geometry,
+        &cal.material,
+        p.particles,
+        sim.seed,
+        point::time_step(p, &cal.material, sim),
+    );
+    Ok((b, k))
+}
+
 /// Settled beds of every point filled with `sim.seed`, with their cache keys (identical ones
 /// come from the cache after the first).
 fn settle_beds(
@@ -627,18 +646,9 @@ fn settle_beds(
         .points
         .par_iter()
         .map(|p| {
-            let b = point::bed(p, &cal.material, sim, Some(&opts.cache));
+            let b = keyed_bed(cal, p, sim, &opts.cache);
             pb.inc(1);
-            b.map(|b| {
-                let k = bed_key(
-                    &p.geometry,
-                    &cal.material,
-                    p.particles,
-                    sim.seed,
-                    point::time_step(p, &cal.material, sim),
-                );
-                (b, k)
-            })
+            b
         })
         .collect::<Result<Vec<_>, BedError>>()?;
     pb.finish_and_clear();

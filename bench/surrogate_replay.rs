@@ -3,7 +3,9 @@
 //!
 //!     cargo run --release --example surrogate_replay -- CALIBRATION.toml RESULTS/NAME/evaluations.jsonl [N]
 //!
-//! N: use only the first N evaluations (default all).
+//! N: use only the first N evaluations (default all). `--truth name=value,...` (a synthetic
+//! check's hidden material) says whether each interval holds it; `--answers` prints the answer
+//! after every evaluation count from the design on.
 
 use std::path::Path;
 use std::time::Instant;
@@ -13,7 +15,20 @@ use drumcal::calibrate::{bayes, surrogate, uncertainty};
 use drumcal::config::calibration::Calibration;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let answers = args.iter().any(|a| a == "--answers");
+    args.retain(|a| a != "--answers");
+    let mut truth = std::collections::BTreeMap::<String, f64>::new();
+    if let Some(i) = args.iter().position(|a| a == "--truth") {
+        let list = args.get(i + 1).cloned().unwrap_or_default();
+        for kv in list.split(',').filter(|s| !s.is_empty()) {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| anyhow::anyhow!("--truth {kv}: give name=value"))?;
+            truth.insert(k.to_string(), v.parse()?);
+        }
+        args.drain(i..(i + 2).min(args.len()));
+    }
     let [cal, log, rest @ ..] = args.as_slice() else {
         anyhow::bail!("usage: surrogate_replay CALIBRATION.toml EVALUATIONS.jsonl [N]");
     };
@@ -46,6 +61,14 @@ fn main() -> anyhow::Result<()> {
         prop.target_deg,
         t.elapsed().as_secs_f64()
     );
+    if answers {
+        let start = 2 * cal.parameters.len() + 1;
+        for k in start..=evals.len() {
+            if let Some(a) = bayes::answer(&cal, &evals[..k]) {
+                println!("  k {k:>3}: answer {:>3} {:?}", a.index, a.parameters);
+            }
+        }
+    }
     let Some(best) = bayes::answer(&cal, &evals) else {
         anyhow::bail!("no evaluation to answer with");
     };
@@ -63,8 +86,15 @@ fn main() -> anyhow::Result<()> {
             );
             for (k, i) in &u.intervals {
                 let g = u.intervals_given_others[k];
+                let holds = truth.get(k).map_or(String::new(), |t| {
+                    let inside = i.low <= *t && *t <= i.high;
+                    format!(
+                        ", truth {t:.4e} {}",
+                        if inside { "inside" } else { "OUTSIDE" }
+                    )
+                });
                 println!(
-                    "  {k}: [{:.4e}, {:.4e}], others held [{:.4e}, {:.4e}]: {}",
+                    "  {k}: [{:.4e}, {:.4e}], others held [{:.4e}, {:.4e}]: {}{holds}",
                     i.low,
                     i.high,
                     g.low,

@@ -11,7 +11,8 @@
 //! bayesian method: the evaluation its model scores best) is simulated again on 3 more beds
 //! (fill seeds seed + 1 ... + 3), and its confirmed MAE is the MAE of its angles averaged over the
 //! 4 beds. The floor is the truth's confirmed MAE on the same beds + 0.1 deg; the command prints
-//! when each method first reaches it, in evaluations and in the wall time of those evaluations,
+//! when each method first reaches it and from which evaluation on its answer stays there, in
+//! evaluations and in the wall time of those evaluations,
 //! and whether the truth lies in each interval the bayesian run reports. Wall times are those of
 //! the evaluations computed in this run: 0 for a re-run that takes them all from the store.
 
@@ -173,6 +174,14 @@ fn main() -> anyhow::Result<()> {
                 reached = Some((k, wall));
             }
         }
+        // From which k the answer stays at the floor to the end of the run.
+        let stays = curve
+            .iter()
+            .rposition(|c| c.2 > floor + 0.1)
+            .map_or(curve.first().map(|c| c.0), |i| {
+                curve.get(i + 1).map(|c| c.0)
+            })
+            .map(|k| (k, search[..k].iter().map(|e| e.wall_s).sum::<f64>()));
         let wall_all: f64 = search.iter().map(|e| e.wall_s).sum();
         println!(
             "\n{m}: {} evaluations ({:.0} s of simulation), search end: {}",
@@ -204,6 +213,7 @@ fn main() -> anyhow::Result<()> {
         rows.push((
             m.to_string(),
             reached,
+            stays,
             search.len(),
             wall_all,
             curve.last().map(|c| c.2),
@@ -216,15 +226,19 @@ fn main() -> anyhow::Result<()> {
         floor + 0.1
     );
     println!(
-        "| method | evaluations to the floor | their wall time (s) | evaluations run | wall time (s) | final confirmed MAE (deg) |"
+        "| method | evaluations to the floor | their wall time (s) | at the floor from then on | their wall time (s) | evaluations run | wall time (s) | final confirmed MAE (deg) |"
     );
-    println!("|---|---|---|---|---|---|");
-    for (m, reached, n, wall, last) in rows {
-        let (k, w) = reached.map_or(("not reached".to_string(), "-".to_string()), |(k, w)| {
+    println!("|---|---|---|---|---|---|---|---|");
+    let show = |r: Option<(usize, f64)>| {
+        r.map_or(("not reached".to_string(), "-".to_string()), |(k, w)| {
             (k.to_string(), format!("{w:.0}"))
-        });
+        })
+    };
+    for (m, reached, stays, n, wall, last) in rows {
+        let (k, w) = show(reached);
+        let (ks, ws) = show(stays);
         println!(
-            "| {m} | {k} | {w} | {n} | {wall:.0} | {} |",
+            "| {m} | {k} | {w} | {ks} | {ws} | {n} | {wall:.0} | {} |",
             last.map_or("-".into(), |l| format!("{l:.3}"))
         );
     }

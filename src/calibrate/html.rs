@@ -1466,7 +1466,8 @@ mod tests {
                     (names[0].into(), Verdict::Determined),
                     (names[1].into(), Verdict::Undetermined),
                 ]),
-                margin_deg: 0.3,
+                misfit_margin: 4.605,
+                best_misfit: 3.1,
                 best_predicted_deg: 0.45,
                 definition: "the parameters whose predicted score is within the noise of the \
                              best"

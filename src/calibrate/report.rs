@@ -309,7 +309,8 @@ struct CalibrationJson<'a> {
 /// The model behind `uncertainty` in `calibration.json`.
 #[derive(Serialize)]
 struct UncertaintyModel<'a> {
-    margin_deg: f64,
+    misfit_margin: f64,
+    best_misfit: f64,
     best_predicted_deg: f64,
     definition: &'a str,
 }
@@ -935,7 +936,8 @@ pub fn write_all(cal: &Calibration, o: &Outcome, dir: &Path) -> Result<Vec<PathB
         correlation: o.uncertainty.as_ref().map(|u| &u.correlation),
         identifiability: o.uncertainty.as_ref().map(|u| &u.identifiability),
         uncertainty_model: o.uncertainty.as_ref().map(|u| UncertaintyModel {
-            margin_deg: u.margin_deg,
+            misfit_margin: u.misfit_margin,
+            best_misfit: u.best_misfit,
             best_predicted_deg: u.best_predicted_deg,
             definition: &u.definition,
         }),

@@ -45,6 +45,8 @@ const NUGGETS: [f64; 29] = {
 };
 /// Starts of egobox's length-scale optimization (besides its own initial guess).
 const STARTS: usize = 4;
+/// Log-normal width of the noise prior below the frames' standard error (a factor 2).
+const NOISE_PRIOR_LN: f64 = std::f64::consts::LN_2;
 /// Draws of the Monte Carlo expected improvement.
 const DRAWS: usize = 256;
 
@@ -59,7 +61,7 @@ pub struct PointModel {
 }
 
 impl PointModel {
-    /// Fits the angles `y` at unit-cube points `x` (rows), with a noise of at least
+    /// Fits the angles `y` at unit-cube points `x` (rows), the noise held softly at or above
     /// `floor_deg`; `None` with fewer than 3.
     fn fit(x: Array2<f64>, y: Array1<f64>, floor_deg: f64) -> Option<PointModel> {
         if x.nrows() < 3 {
@@ -78,34 +80,21 @@ impl PointModel {
             .filter(|gp| gp.likelihood().is_finite())
         };
         let noise = |gp: &Gp, nugget: f64| (nugget * gp.variance()).max(0.0).sqrt();
-        let mut best: Option<(f64, Gp, f64)> = None;
-        let keep = |gp: Gp, nugget: f64, best: &mut Option<(f64, Gp, f64)>| {
-            let l = gp.likelihood();
-            if best.as_ref().is_none_or(|b| l > b.0) {
-                *best = Some((l, gp, nugget));
-            }
+        // The profile log-likelihood (egobox's reduced likelihood is -2 / ln 10 times it, up to
+        // a constant) plus a one-sided log-normal prior on the noise: none above the floor, a
+        // factor 2 below it costs half a unit, so a few evaluations cannot read the frames'
+        // scatter as signal while many may still find less noise.
+        let posterior = |gp: &Gp, nugget: f64| {
+            let l = gp.likelihood() * std::f64::consts::LN_10 / 2.0;
+            let below = (floor_deg / noise(gp, nugget).max(1e-12)).ln().max(0.0);
+            l - 0.5 * (below / NOISE_PRIOR_LN).powi(2)
         };
-        let mut fallback = None;
+        let mut best: Option<(f64, Gp, f64)> = None;
         for nugget in NUGGETS {
             let Some(gp) = fit(nugget) else { continue };
-            // Below the floor the model would read the frames' own scatter as signal.
-            if noise(&gp, nugget) >= floor_deg * 0.999 {
-                keep(gp, nugget, &mut best);
-            } else if fallback.is_none() {
-                fallback = Some(gp);
-            }
-        }
-        if best.is_none()
-            && let Some(gp) = fallback
-        {
-            // The nugget that puts the noise at the floor (the variance moves with the
-            // nugget: twice is close enough).
-            let mut nugget = (floor_deg * floor_deg / gp.variance().max(1e-300)).min(1e6);
-            if let Some(g) = fit(nugget) {
-                nugget = (floor_deg * floor_deg / g.variance().max(1e-300)).min(1e6);
-            }
-            if let Some(g) = fit(nugget) {
-                keep(g, nugget, &mut best);
+            let l = posterior(&gp, nugget);
+            if best.as_ref().is_none_or(|b| l > b.0) {
+                best = Some((l, gp, nugget));
             }
         }
         let (_, gp, nugget) = best?;
@@ -368,6 +357,31 @@ impl Model {
             .collect()
     }
 
+    /// The misfit of every candidate of `p` to the measured angles: the chi-squared sum over
+    /// points of r^2 / v, with r the measured angle minus the posterior mean and v the
+    /// posterior variance of the noise-free angle plus the point's noise (the measured angle is
+    /// one filling's draw, as noisy as one evaluation). Where the model is unsure v is large:
+    /// unexplored parameters are not ruled out. A point without a model adds the penalty
+    /// squared over unit variance.
+    pub fn misfit(&self, p: &Prediction, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|j| {
+                let mut d = 0.0;
+                for i in 0..self.measured.len() {
+                    d += match (&p.mean[i], &p.sd[i], &self.points[i]) {
+                        (Some(m), Some(sd), Some(pm)) if m[j].is_finite() => {
+                            let v = (sd[j] * sd[j] + pm.noise_deg * pm.noise_deg).max(1e-6);
+                            let r = self.measured[i] - m[j];
+                            r * r / v
+                        }
+                        _ => self.penalty * self.penalty,
+                    };
+                }
+                d
+            })
+            .collect()
+    }
+
     /// The expected improvement of the noise-free score over `target` at every candidate:
     /// E[max(0, target - S)], with S drawn from the points' posteriors (common draws, so the
     /// value is a smooth, deterministic function of the candidate).
@@ -557,7 +571,7 @@ pub fn propose(model: &Model, evaluated: &[Vec<f64>], q: usize, seed: u64) -> Pr
 pub fn best_predicted(model: &Model, evals: &[&Evaluation]) -> Option<usize> {
     let at: Vec<Vec<f64>> = evals.iter().map(|e| clamped(&e.unit)).collect();
     let p = model.predict(&at);
-    let s = model.expected_score(&p, at.len());
+    let s = model.misfit(&p, at.len());
     s.iter()
         .enumerate()
         .filter(|(i, v)| v.is_finite() && evals[*i].errors.is_empty())

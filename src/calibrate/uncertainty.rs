@@ -90,10 +90,12 @@ pub struct Uncertainty {
     pub intervals_given_others: BTreeMap<String, Interval>,
     /// Per parameter, how well it is determined.
     pub identifiability: BTreeMap<String, Verdict>,
-    /// The region's margin, degrees: 1.645 standard deviations of one evaluation's score at
-    /// the fit; the region is the parameters whose predicted score is within it of the best
-    /// predicted score.
-    pub margin_deg: f64,
+    /// The region's margin on the misfit (the 90 % quantile of chi-squared with as many
+    /// degrees of freedom as parameters): the region is the parameters whose misfit lies
+    /// within it of the least misfit.
+    pub misfit_margin: f64,
+    /// The least misfit over the samples (chi-squared, [`super::surrogate::Model::misfit`]).
+    pub best_misfit: f64,
     /// The best predicted score, degrees.
     pub best_predicted_deg: f64,
     /// How the region is defined, in words.
@@ -150,8 +152,22 @@ pub fn at_bound_warnings(cal: &Calibration, bounds: &[AtBound]) -> Vec<String> {
 const DETERMINED_WIDTH: f64 = 0.35;
 /// Points of the line along each parameter's axis.
 const AXIS_GRID: usize = 200;
-/// The region's width in standard deviations of one evaluation's score (one-sided 90 %).
-const REGION_Z: f64 = 1.645;
+/// The region's confidence level.
+const LEVEL: &str = "90 %";
+
+/// The 90 % quantile of chi-squared with `k` degrees of freedom (a table to 6, beyond it the
+/// Wilson–Hilferty approximation, within 0.1 % there).
+pub fn chi2_90(k: usize) -> f64 {
+    const TABLE: [f64; 6] = [
+        2.705_543, 4.605_170, 6.251_389, 7.779_440, 9.236_357, 10.644_641,
+    ];
+    if (1..=6).contains(&k) {
+        return TABLE[k - 1];
+    }
+    let k = k.max(1) as f64;
+    let h = 2.0 / (9.0 * k);
+    k * (1.0 - h + 1.281_551_6 * h.sqrt()).powi(3)
+}
 /// Grid of the score map, per axis.
 const MAP_GRID: usize = 41;
 
@@ -187,12 +203,15 @@ pub fn assess(
     let p = model.predict(&samples);
     let scores = model.expected_score(&p, samples.len());
     let best_predicted = scores.iter().copied().fold(f64::INFINITY, f64::min);
-    // One-sided 90 %: a score this much above the best is one evaluation's noise away.
-    let noise = REGION_Z * model.score_noise(&centre);
+    // The likelihood-ratio region: misfit within chi-squared(n, 90 %) of the least.
+    let misfit = model.misfit(&p, samples.len());
+    let best_misfit = misfit.iter().copied().fold(f64::INFINITY, f64::min);
+    let margin = chi2_90(n);
+    let threshold = best_misfit + margin;
     let region: Vec<&Vec<f64>> = samples
         .iter()
-        .zip(&scores)
-        .filter(|(_, s)| **s <= best_predicted + noise)
+        .zip(&misfit)
+        .filter(|(_, d)| **d <= threshold)
         .map(|(u, _)| u)
         .collect();
     let space = super::space::Space {
@@ -228,9 +247,11 @@ pub fn assess(
                 u
             })
             .collect();
+        // The conditional region: one degree of freedom, from the line's least misfit.
         let pl = model.predict(&line);
-        let sl = model.expected_score(&pl, line.len());
-        let inside = |k: usize| sl[k] <= best_predicted + noise;
+        let dl = model.misfit(&pl, line.len());
+        let line_best = dl.iter().copied().fold(f64::INFINITY, f64::min);
+        let inside = |k: usize| dl[k] <= line_best + chi2_90(1);
         let c = ((centre[j] * AXIS_GRID as f64).round() as usize).min(AXIS_GRID);
         let (mut a, mut b) = (c, c);
         while a > 0 && inside(a - 1) {
@@ -288,25 +309,29 @@ pub fn assess(
         }
         correlation.insert(na.clone(), row);
     }
-    let map =
-        (n >= 2).then(|| score_map(cal, &model, &space, &centre, best_predicted + noise, evals));
+    let map = (n >= 2).then(|| score_map(cal, &model, &space, &centre, threshold, evals));
     Ok(Uncertainty {
         intervals,
         intervals_given_others,
         correlation,
         identifiability,
-        margin_deg: noise,
+        misfit_margin: margin,
+        best_misfit,
         best_predicted_deg: best_predicted,
         definition: format!(
-            "the parameters whose posterior expected score (the Gaussian-process model of \
-             every evaluation) lies within {REGION_Z} standard deviations of one evaluation's \
-             score ({noise:.3} deg, a one-sided 90 % range of its noise) of the best predicted \
-             score ({best_predicted:.3} deg), sampled at {} points of the unit cube \
-             ({} inside); a parameter is determined when its interval spans at most {:.0} % of \
-             its search range, weak when it does so only with the other parameters held at \
-             their fitted values (a trade-off with another), undetermined otherwise",
+            "the {LEVEL} likelihood-ratio region: the parameters whose misfit (the sum over \
+             the points of the squared difference of measured and predicted angle over its \
+             variance: the Gaussian-process model's of the predicted angle plus the noise of \
+             one evaluation, each measured angle being one filling's draw) lies within {margin:.3} (chi-squared, {n} degrees of freedom, \
+             {LEVEL}) of the least ({best_misfit:.3}), sampled at {} points of the unit cube \
+             ({} inside); with the other parameters held at their fitted values, within \
+             {:.3} (one degree of freedom) of the least along the line; a parameter is \
+             determined when its interval spans at most {:.0} % of its search range, weak when \
+             it does so only with the others held (a trade-off with another), undetermined \
+             otherwise",
             samples.len(),
             region.len(),
+            chi2_90(1),
             DETERMINED_WIDTH * 100.0,
         ),
         map,
@@ -350,14 +375,15 @@ fn score_map(
     }
     let p = model.predict(&grid);
     let s = model.expected_score(&p, grid.len());
+    let d = model.misfit(&p, grid.len());
     let value = |j: usize, t: f64| {
         let mut u = centre.to_vec();
         u[j] = t;
         space.values(&u)[j]
     };
     let score_deg: Vec<Vec<f64>> = s.chunks(g).map(|r| r.to_vec()).collect();
-    let within = score_deg
-        .iter()
+    let within = d
+        .chunks(g)
         .map(|r| r.iter().map(|v| *v <= threshold).collect())
         .collect();
     let names = (
@@ -388,8 +414,13 @@ mod tests {
 
     /// Two plain-drum points measured at 30 and 34 deg; sliding and rolling friction free.
     fn cal() -> Calibration {
+        cal_measured(&[(5, 30.0), (15, 34.0)])
+    }
+
+    /// Plain-drum points (rpm, measured mean); sliding and rolling friction free.
+    fn cal_measured(points: &[(u32, f64)]) -> Calibration {
         let mut text = String::from("name = \"u\"\nmaterial = \"dry\"\n");
-        for (rpm, mean) in [(5, 30.0), (15, 34.0)] {
+        for &(rpm, mean) in points {
             text += &format!(
                 "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = 0.2, \
                  length_m = 0.05 }}\nfill = 0.15\nrpm = {rpm}\nmeasured = {{ mean_deg = \
@@ -498,7 +529,8 @@ mod tests {
             s.low <= 0.45 && 0.45 <= s.high && s.high - s.low < 0.2,
             "{s:?}"
         );
-        assert!(u.margin_deg > 0.0 && u.margin_deg < 1.5, "{}", u.margin_deg);
+        assert_eq!(u.misfit_margin, chi2_90(2));
+        assert!(u.best_misfit.is_finite());
         let m = u.map.as_ref().unwrap();
         assert_eq!(
             (m.score_deg.len(), m.score_deg[0].len()),
@@ -511,6 +543,60 @@ mod tests {
             assess(&c, &evals[..3], &best)
                 .unwrap_err()
                 .contains("needs at least 5")
+        );
+    }
+
+    /// Seeded standard normal draws.
+    fn draws(n: usize, seed: u64) -> Vec<f64> {
+        let z = super::super::surrogate::uniform_points(n, 2, seed);
+        z.iter()
+            .map(|u| (-2.0 * u[0].ln()).sqrt() * (std::f64::consts::TAU * u[1]).cos())
+            .collect()
+    }
+
+    #[test]
+    fn the_region_holds_the_truth_when_the_measured_angles_are_one_filling_draws() {
+        // Four points whose angles follow both parameters (the valley of the sliding-rolling
+        // trade-off), 1 deg of noise in every evaluation and in every "lab" angle: the lab
+        // filled its drum once. Over 8 labs the 90 % region holds the truth (0.5, 0.5) in
+        // nearly all.
+        let slopes = [(20.0, 6.0), (16.0, 8.0), (12.0, 10.0), (18.0, 3.0)];
+        let angle = |k: usize, u: &[f64]| 20.0 + slopes[k].0 * u[0] + slopes[k].1 * u[1];
+        let pts = super::super::surrogate::uniform_points(32, 2, 21);
+        let mut held = 0;
+        for lab in 0..8u64 {
+            let z = draws(4, 100 + lab);
+            let measured: Vec<(u32, f64)> = (0..4)
+                .map(|k| (5 + 5 * k as u32, angle(k, &[0.5, 0.5]) + z[k]))
+                .collect();
+            let c = cal_measured(&measured);
+            let noise = draws(32 * 4, 200 + lab);
+            let evals: Vec<Evaluation> = pts
+                .iter()
+                .enumerate()
+                .map(|(j, u)| {
+                    let a = (0..4)
+                        .map(|k| Some(angle(k, u) + noise[4 * j + k]))
+                        .collect();
+                    eval(&c, u.clone(), a)
+                })
+                .collect();
+            let best = super::super::bayes::answer(&c, &evals).unwrap();
+            let u = assess(&c, &evals, &best).unwrap();
+            let space = super::super::space::Space {
+                parameters: c.parameters.clone(),
+            };
+            let truth = space.values(&[0.5, 0.5]);
+            let inside = c.parameters.iter().zip(&truth).all(|(p, t)| {
+                let i = u.intervals[p.parameter.name()];
+                i.low <= *t && *t <= i.high
+            });
+            held += usize::from(inside);
+        }
+        eprintln!("the truth inside the region for {held} of 8 labs");
+        assert!(
+            held >= 6,
+            "the truth inside the region for {held} of 8 labs"
         );
     }
 }

@@ -24,6 +24,7 @@ pub mod calibrate;
 pub mod config;
 pub mod dem;
 pub mod drum;
+pub mod exec;
 pub mod output;
 pub mod plot;
 pub mod render;

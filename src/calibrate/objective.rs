@@ -212,9 +212,15 @@ pub trait Simulator: Sync {
     /// Operating point `i` at `trial`, from bed set `set` (0: the search's).
     fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated;
 
+    /// Told what is about to be measured: unit-cube points `u` on bed sets `set`. An executor
+    /// that simulates elsewhere (a cluster) fills the store with them here, all at once, so
+    /// that the measurements that follow find every point stored; in-process, nothing to do.
+    fn prepare(&self, _requests: &[(Vec<f64>, usize)]) {}
+
     /// Every operating point at unit-cube point `u` (clamped into the cube) from bed set
     /// `set`, in parallel, scored.
     fn measure(&self, u: &[f64], set: usize) -> Measured {
+        self.prepare(&[(u.to_vec(), set)]);
         let pb = self.problem();
         let trial = pb.trial(u);
         let t0 = Instant::now();

@@ -204,6 +204,7 @@ impl<'o> Record<'o> {
             *self.stopped.lock().expect("stop lock") = Some(stop);
         }
         let run: Vec<usize> = todo.iter().copied().take(room).collect();
+        sim.prepare(&run.iter().map(|&k| (us[k].clone(), 0)).collect::<Vec<_>>());
         let measured: Vec<super::objective::Measured> = {
             use rayon::prelude::*;
             run.par_iter().map(|&k| sim.measure(&us[k], 0)).collect()
@@ -267,6 +268,15 @@ impl<'o> Record<'o> {
         sim: &impl Simulator,
         points: &[Vec<f64>],
     ) -> Result<Vec<f64>, Halted> {
+        // Those not recalled, all at once (one job array on a cluster).
+        let todo: Vec<(Vec<f64>, usize)> = points
+            .iter()
+            .filter(|u| self.recall(u).is_none())
+            .map(|u| (u.clone(), 0))
+            .collect();
+        if !self.halt.is_set() {
+            sim.prepare(&todo);
+        }
         points
             .iter()
             .map(|u| self.search_score(sim, u, Phase::Design))

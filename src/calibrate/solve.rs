@@ -271,6 +271,16 @@ fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
 /// Runs `cal`; errors are about the setup (a bed that cannot be filled, an unwritable
 /// folder) — failed evaluations are penalized inside.
 pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, CalibrateError> {
+    calibrate_with(cal, opts, None)
+}
+
+/// [`calibrate`], the points missing from the store made by `remote` (a Slurm cluster) when
+/// given, else in this process.
+pub fn calibrate_with(
+    cal: &Calibration,
+    opts: &RunOptions,
+    remote: Option<Arc<dyn super::store::Remote>>,
+) -> Result<Outcome, CalibrateError> {
     let t0 = Instant::now();
     let evaluations_dir = opts.out.join("evaluations");
     let counts = Store::count_in(&evaluations_dir);
@@ -372,7 +382,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         budget,
     });
     let search_result = {
-        let mut cached = Cached::new(&problem, store.clone());
+        let mut cached = Cached::new(&problem, store.clone()).with_remote(remote.clone());
         let mut ranked: Vec<(f64, Vec<f64>)> = Vec::new();
         if let Some((prior_store, prior_evals, path)) = &prior {
             cached = cached.with_prior(prior_store.clone());
@@ -476,7 +486,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
     let confirmed = match cal.solver.confirm_candidates {
         _ if failed => None,
         0 => None,
-        _ => match confirmation(&mut problem, &record, &store, opts) {
+        _ => match confirmation(&mut problem, &record, &store, opts, remote.clone()) {
             Ok(c) => Some(c),
             Err(Interrupted::Halted(_)) => return Err(halted(cal, &record, &store, &pb)),
             Err(Interrupted::Bed(e)) => {
@@ -500,7 +510,7 @@ pub fn calibrate(cal: &Calibration, opts: &RunOptions) -> Result<Outcome, Calibr
         None => (search_best, None),
     };
     let sensitivity = if cal.solver.sensitivity && !failed {
-        let cached = Cached::new(&problem, store.clone());
+        let cached = Cached::new(&problem, store.clone()).with_remote(remote.clone());
         match sensitivity(&record, &cached, &best, opts.progress) {
             Ok(s) => Some(s),
             Err(Halted) => return Err(halted(cal, &record, &store, &pb)),
@@ -710,6 +720,7 @@ fn confirmation(
     record: &Record,
     store: &Store,
     opts: &RunOptions,
+    remote: Option<Arc<dyn super::store::Remote>>,
 ) -> Result<Confirmation, Interrupted> {
     let cal = problem.cal;
     let cands = confirm::candidates(&record.evaluations(), cal.solver.confirm_candidates);
@@ -729,12 +740,18 @@ fn confirmation(
         sets.push(set);
         seeds.push(sim.seed);
     }
-    let cached = Cached::new(problem, store.clone());
+    let cached = Cached::new(problem, store.clone()).with_remote(remote);
     let pb = bar(
         (cands.len() * sets.len()) as u64,
         opts.progress,
         "{spinner} [{elapsed_precise}] confirmation {pos}/{len} {wide_bar} {msg} ETA {eta}",
     );
+    // Every candidate on every set at once (one job array on a cluster).
+    let requests: Vec<(Vec<f64>, usize)> = cands
+        .iter()
+        .flat_map(|c| sets.iter().map(|&set| (c.unit.clone(), set)))
+        .collect();
+    super::objective::Simulator::prepare(&cached, &requests);
     let mut combined = Vec::new();
     for c in &cands {
         let others = sets
@@ -777,12 +794,24 @@ fn sensitivity(
         progress,
         "{spinner} sensitivity {pos}/{len} [{elapsed_precise}] ETA {eta}",
     );
-    let mut rows = Vec::new();
-    for j in 0..n {
+    let probes = |j: usize| {
         let mut lo = best.unit.clone();
         let mut hi = best.unit.clone();
         lo[j] = (lo[j] - h).max(0.0);
         hi[j] = (hi[j] + h).min(1.0);
+        (lo, hi)
+    };
+    // Every probe at once (one job array on a cluster).
+    let requests: Vec<(Vec<f64>, usize)> = (0..n)
+        .flat_map(|j| {
+            let (lo, hi) = probes(j);
+            [(lo, 0), (hi, 0)]
+        })
+        .collect();
+    super::objective::Simulator::prepare(cached, &requests);
+    let mut rows = Vec::new();
+    for j in 0..n {
+        let (lo, hi) = probes(j);
         let a = record
             .evaluate(cached, &lo, Phase::Sensitivity, 0)
             .inspect_err(|_| pb.finish_and_clear())?;

@@ -305,6 +305,21 @@ impl Store {
         })
     }
 
+    /// The store in `dir` (created if missing) without sweeping temporaries: for a task of a
+    /// job array, beside other tasks (on other hosts, whose pids mean nothing here) writing.
+    pub fn attach(dir: &Path) -> Result<Self, StoreError> {
+        std::fs::create_dir_all(dir).map_err(|source| StoreError::Create {
+            dir: dir.to_path_buf(),
+            source,
+        })?;
+        Ok(Store {
+            dir: dir.to_path_buf(),
+            sink: Arc::new(Disk),
+            halt: Halt::default(),
+            entry_bytes: Arc::new(AtomicUsize::new(0)),
+        })
+    }
+
     /// The store's folder.
     pub fn dir(&self) -> &Path {
         &self.dir
@@ -503,6 +518,49 @@ impl Store {
     }
 }
 
+/// One point evaluation to be made elsewhere and written into the store ([`Remote`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RemotePoint {
+    /// Its store key (the task checks it computes the same).
+    pub key: String,
+    /// The operating point's index in the calibration.
+    pub point: usize,
+    /// The unit-cube point of the trial.
+    pub unit: Vec<f64>,
+    /// The fill seed of its bed.
+    pub bed_seed: u64,
+}
+
+/// An executor that makes point evaluations outside this process (a Slurm cluster) and
+/// writes them into the store.
+pub trait Remote: Send + Sync {
+    /// Makes `todo` and returns once each is in the store or has failed for good: the
+    /// failures, by key, with why.
+    fn fill(&self, todo: Vec<RemotePoint>) -> HashMap<String, String>;
+}
+
+/// Stores `sim`, the evaluation of point `p` (under `key`, with the calibration's `settings`
+/// of the point) at `parameters`, with its kept frame; the frame is taken out of `sim`.
+pub fn store_simulated(
+    store: &Store,
+    key: String,
+    p: &OperatingPoint,
+    settings: String,
+    parameters: &BTreeMap<String, f64>,
+    sim: &mut Simulated,
+) -> Result<(), WriteError> {
+    let frame = sim.result.frame.take();
+    let stored = StoredPoint {
+        key,
+        point: p.name.clone(),
+        settings,
+        parameters: parameters.clone(),
+        result: sim.result.clone(),
+        frame: None,
+    };
+    store.put_with_frame(&stored, frame.as_ref())
+}
+
 /// The store as a caching layer over the problem: a point found under its key is taken from
 /// the store, any other is simulated by the problem and stored. Once a store write has failed
 /// ([`Store::halt`]) no point is simulated any more: the run stops at the end of the
@@ -514,6 +572,12 @@ pub struct Cached<'p, 'a> {
     settings: Vec<String>,
     /// An earlier calibration's store, read when `store` misses (`[solver] prior`).
     prior: Option<Store>,
+    /// Makes the missing points elsewhere ([`Simulator::prepare`]); `None`: here.
+    remote: Option<Arc<dyn Remote>>,
+    /// Points the remote executor failed to make, by key, with why: scored as failed.
+    failed: Mutex<HashMap<String, String>>,
+    /// Points the remote executor made for this run, not yet read: computed, not reused.
+    made: Mutex<std::collections::HashSet<String>>,
 }
 
 impl<'p, 'a> Cached<'p, 'a> {
@@ -524,7 +588,21 @@ impl<'p, 'a> Cached<'p, 'a> {
             problem,
             store,
             prior: None,
+            remote: None,
+            failed: Mutex::new(HashMap::new()),
+            made: Mutex::new(std::collections::HashSet::new()),
         }
+    }
+
+    /// Has the points missing from the store made by `remote` before they are measured.
+    pub fn with_remote(mut self, remote: Option<Arc<dyn Remote>>) -> Self {
+        self.remote = remote;
+        self
+    }
+
+    /// Whether point `key` is stored here or in the prior.
+    fn stored(&self, key: &str) -> bool {
+        self.store.get(key).is_some() || self.prior.as_ref().is_some_and(|s| s.get(key).is_some())
     }
 
     /// Also takes the points found in `prior` (copied into the run's own store).
@@ -535,11 +613,7 @@ impl<'p, 'a> Cached<'p, 'a> {
 
     /// Whether every point of `trial` on bed set `set` is stored, here or in the prior.
     pub fn has_all(&self, trial: &Trial, set: usize) -> bool {
-        (0..self.problem.cal.points.len()).all(|i| {
-            let key = self.key(i, trial, set);
-            self.store.get(&key).is_some()
-                || self.prior.as_ref().is_some_and(|s| s.get(&key).is_some())
-        })
+        (0..self.problem.cal.points.len()).all(|i| self.stored(&self.key(i, trial, set)))
     }
 
     /// The store key of point `i` at `trial` on bed set `set`.
@@ -564,14 +638,61 @@ impl Simulator for Cached<'_, '_> {
         self.problem
     }
 
+    /// With a remote executor: every point of `requests` missing from the store (and the
+    /// prior), once each, handed to it in one go; those it could not make are remembered as
+    /// failed.
+    fn prepare(&self, requests: &[(Vec<f64>, usize)]) {
+        let Some(remote) = &self.remote else {
+            return;
+        };
+        if self.store.halt.is_set() {
+            return;
+        }
+        let mut todo: Vec<RemotePoint> = Vec::new();
+        for (u, set) in requests {
+            let trial = self.problem.trial(u);
+            let seed = self
+                .problem
+                .bed_seed(*set)
+                .unwrap_or(self.problem.cal.simulation.seed);
+            for i in 0..self.problem.cal.points.len() {
+                let key = self.key(i, &trial, *set);
+                let known = todo.iter().any(|t| t.key == key)
+                    || self.failed.lock().expect("failed lock").contains_key(&key);
+                if known || self.stored(&key) {
+                    continue;
+                }
+                todo.push(RemotePoint {
+                    key,
+                    point: i,
+                    unit: trial.unit.clone(),
+                    bed_seed: seed,
+                });
+            }
+        }
+        if todo.is_empty() {
+            return;
+        }
+        let failed = remote.fill(todo.clone());
+        let mut made = self.made.lock().expect("made lock");
+        made.extend(
+            todo.into_iter()
+                .map(|t| t.key)
+                .filter(|k| !failed.contains_key(k)),
+        );
+        self.failed.lock().expect("failed lock").extend(failed);
+    }
+
     fn point(&self, i: usize, trial: &Trial, set: usize) -> Simulated {
         let cal = self.problem.cal;
         let p = &cal.points[i];
         let key = self.key(i, trial, set);
         if let Some(s) = self.store.get(&key) {
+            // Made by the remote executor for this run: computed now, as it would be here.
+            let made = self.made.lock().expect("made lock").remove(&key);
             return Simulated {
                 result: s.result,
-                reused: true,
+                reused: !made,
                 note: None,
             };
         }
@@ -603,17 +724,27 @@ impl Simulator for Cached<'_, '_> {
                 note: None,
             };
         }
+        if let Some(why) = self.failed.lock().expect("failed lock").get(&key) {
+            // Not stored: a later run asks the executor again.
+            return Simulated {
+                result: PointResult {
+                    angle_deg: None,
+                    std_deg: None,
+                    stderr_deg: None,
+                    samples: 0,
+                    failed_frames: 0,
+                    wall_s: 0.0,
+                    error: Some(why.clone()),
+                    frame: None,
+                },
+                reused: false,
+                note: None,
+            };
+        }
         let mut sim = self.problem.point(i, trial, set);
-        let frame = sim.result.frame.take();
-        let stored = StoredPoint {
-            key,
-            point: p.name.clone(),
-            settings: self.settings[i].clone(),
-            parameters: trial.parameters.clone(),
-            result: sim.result.clone(),
-            frame: None,
-        };
-        if let Err(e) = self.store.put_with_frame(&stored, frame.as_ref()) {
+        let settings = self.settings[i].clone();
+        if let Err(e) = store_simulated(&self.store, key, p, settings, &trial.parameters, &mut sim)
+        {
             self.store.halt.fail(e);
         }
         sim

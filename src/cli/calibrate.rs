@@ -8,10 +8,11 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use drumcal::calibrate::solve::{CalibrateError, RunOptions, calibrate, results_dir};
+use drumcal::calibrate::solve::{CalibrateError, RunOptions, calibrate_with, results_dir};
 use drumcal::calibrate::store::{Store, file_in_the_way};
 use drumcal::calibrate::{Outcome, report};
 use drumcal::config::calibration::{Calibration, Parameter};
+use drumcal::config::executor::ExecutorKind;
 use drumcal::output::safe::{self, FolderLock, LockError};
 
 /// Arguments of `calibrate`.
@@ -34,6 +35,9 @@ pub struct CalibrateArgs {
     /// JSON object per line; a failed one is `{"calibration": .., "error": ..}`).
     #[arg(long)]
     pub json: bool,
+    /// Where the simulations run.
+    #[command(flatten)]
+    pub exec: super::ExecutorArgs,
 }
 
 /// Runs the command; `threads` is the global --threads flag.
@@ -52,6 +56,31 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
                 c.name
             )));
         }
+    }
+    let kind = |c: &Calibration| args.exec.executor.unwrap_or(c.executor.kind);
+    if args.exec.dry_run {
+        for c in &cals {
+            if kind(c) != ExecutorKind::Slurm {
+                return Err(CliError::BadInput(anyhow::anyhow!(
+                    "--dry-run prints the Slurm batch script, and {} runs locally: give \
+                     --executor slurm (or [executor] kind = \"slurm\")",
+                    c.file.display()
+                )));
+            }
+            let k = c.solver.design_size(c.parameters.len());
+            super::dry_run(
+                &c.executor,
+                &results_dir(&args.out, c).join("slurm"),
+                &format!("drumcal-{}", c.name),
+                k * c.points.len(),
+                &format!(
+                    "{}: the initial design, {k} evaluations x {} points",
+                    c.name,
+                    c.points.len()
+                ),
+            )?;
+        }
+        return Ok(());
     }
     // The folders, before any work: a run that could not write would lose its evaluations.
     let bad = |m: String| CliError::BadInput(anyhow::anyhow!(m));
@@ -139,7 +168,29 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
             cal.solver.evaluations,
             opts.out.display()
         );
-        let run = || calibrate(&cal, &opts);
+        // On Slurm, the points missing from the store are made by array tasks.
+        let remote: Option<std::sync::Arc<dyn drumcal::calibrate::store::Remote>> = match kind(&cal)
+        {
+            ExecutorKind::Local => None,
+            ExecutorKind::Slurm => {
+                let out = drumcal::exec::absolute(&opts.out);
+                let slurm = super::slurm_executor(
+                    &cal.executor,
+                    &out.join("slurm"),
+                    &format!("drumcal-{}", cal.name),
+                    args.exec.detach,
+                    &cal.file,
+                )?;
+                Some(std::sync::Arc::new(drumcal::exec::SlurmPoints {
+                    slurm,
+                    calibration: drumcal::exec::absolute(&cal.file),
+                    name: cal.name.clone(),
+                    cache: drumcal::exec::absolute(&args.cache),
+                    store: out.join("evaluations"),
+                }))
+            }
+        };
+        let run = || calibrate_with(&cal, &opts, remote.clone());
         let r = match (threads, cal.simulation.threads) {
             (None, Some(n)) => rayon::ThreadPoolBuilder::new()
                 .num_threads({

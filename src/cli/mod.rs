@@ -8,6 +8,7 @@ pub mod liggghts;
 pub mod measure;
 pub mod simulate;
 pub mod study;
+pub mod task;
 pub mod values;
 pub mod verify;
 
@@ -95,6 +96,9 @@ pub enum Command {
         #[command(subcommand)]
         what: liggghts::ExportCommand,
     },
+    /// One task of a Slurm job array (run by the batch scripts of `--executor slurm`).
+    #[command(hide = true)]
+    Task(task::TaskArgs),
 }
 
 /// Refuses a file where the settled-bed cache folder should be (the beds could not be kept,
@@ -107,6 +111,79 @@ pub fn cache_folder(cache: &std::path::Path) -> Result<(), CliError> {
         )));
     }
     Ok(())
+}
+
+/// The `--executor`, `--dry-run` and `--detach` flags of `calibrate` and `study`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExecutorArgs {
+    /// Where the simulations run: `local` (this process) or `slurm` (job arrays; the
+    /// results folder, the cache and drumcal must be on a filesystem the nodes share).
+    /// Default: the file's `[executor] kind`, else local.
+    #[arg(long, value_parser = parse_kind)]
+    pub executor: Option<drumcal::config::executor::ExecutorKind>,
+    /// Print the batch script of the first job array that would be submitted; submit and
+    /// simulate nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// On Ctrl-C, leave the submitted Slurm jobs running (else they are cancelled);
+    /// `--resume` re-attaches to them.
+    #[arg(long)]
+    pub detach: bool,
+}
+
+/// The Slurm executor of `spec` writing in `dir` (its arrays named `job_name`), checked
+/// against the cluster (`sbatch --test-only`), with Ctrl-C handled; `what` names the file
+/// of the settings in errors.
+pub fn slurm_executor(
+    spec: &drumcal::config::executor::ExecutorSpec,
+    dir: &std::path::Path,
+    job_name: &str,
+    detach: bool,
+    what: &std::path::Path,
+) -> Result<std::sync::Arc<drumcal::exec::slurm::Slurm>, CliError> {
+    if let Some(w) = &spec.workdir {
+        if !w.is_dir() {
+            return Err(CliError::BadInput(anyhow::anyhow!(
+                "{}: [executor] workdir = {:?}: not a folder here; give a folder of the \
+                 filesystem the nodes share",
+                what.display(),
+                w.display().to_string()
+            )));
+        }
+    }
+    let binary = std::env::current_exe().map_err(|e| CliError::Other(e.into()))?;
+    let slurm = drumcal::exec::slurm::Slurm::new(spec.clone(), dir, job_name, binary, detach)
+        .map_err(|e| CliError::BadInput(e.into()))?;
+    slurm
+        .check()
+        .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", what.display())))?;
+    drumcal::exec::interrupt::install();
+    Ok(std::sync::Arc::new(slurm))
+}
+
+/// `--dry-run`: prints the batch script of an array of `n` tasks (`what` says of what) that
+/// the Slurm executor of `spec` would submit from `dir`.
+pub fn dry_run(
+    spec: &drumcal::config::executor::ExecutorSpec,
+    dir: &std::path::Path,
+    job_name: &str,
+    n: usize,
+    what: &str,
+) -> Result<(), CliError> {
+    let binary = std::env::current_exe().map_err(|e| CliError::Other(e.into()))?;
+    let dir = drumcal::exec::absolute(dir);
+    let slurm = drumcal::exec::slurm::Slurm::unopened(spec.clone(), &dir, job_name, binary, false);
+    eprintln!(
+        "dry run: the first job array ({what}: {n} tasks) would be submitted with this script \
+         (sbatch --parsable {}); nothing submitted, nothing simulated",
+        dir.join("job-1.sh").display()
+    );
+    print!("{}", slurm.script(&dir.join("job-1.json"), n));
+    Ok(())
+}
+
+fn parse_kind(s: &str) -> Result<drumcal::config::executor::ExecutorKind, String> {
+    s.parse()
 }
 
 /// Parses nothing; runs the parsed command.
@@ -141,5 +218,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Study(a) => study::run_command(a),
         Command::Import { what } => liggghts::run_import(what),
         Command::Export { what } => liggghts::run_export(what),
+        Command::Task(a) => task::run_command(a),
     })
 }

@@ -550,6 +550,9 @@ pub struct CalibrationFile {
     /// Simulation settings.
     #[serde(default)]
     pub simulation: SimulationSpec,
+    /// Where the simulations run (`local` or `slurm`).
+    #[serde(default)]
+    pub executor: crate::config::executor::ExecutorSpec,
 }
 
 /// One fitted parameter, validated: its search range.
@@ -644,6 +647,8 @@ pub struct Calibration {
     pub solver: SolverSpec,
     /// Simulation settings.
     pub simulation: SimulationSpec,
+    /// Where the simulations run.
+    pub executor: crate::config::executor::ExecutorSpec,
 }
 
 impl Calibration {
@@ -663,6 +668,7 @@ impl CalibrationFile {
     pub fn resolve(&self, path: &Path) -> Result<Calibration, ConfigError> {
         let fname = path.display().to_string();
         let err = |m: String| ConfigError::new(&fname, m);
+        self.executor.validate(&fname)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let name = match &self.name {
             Some(n) => n.clone(),
@@ -883,6 +889,7 @@ impl CalibrationFile {
             points,
             solver: self.solver.clone(),
             simulation: self.simulation.clone(),
+            executor: self.executor.clone(),
         })
     }
 }

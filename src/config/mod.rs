@@ -3,6 +3,7 @@
 
 pub mod calibration;
 pub mod drum;
+pub mod executor;
 pub mod experiment;
 pub mod liggghts;
 pub mod material;

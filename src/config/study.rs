@@ -63,6 +63,9 @@ pub struct StudyFile {
     /// Filling seed.
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// Where the runs are simulated (`local` or `slurm`).
+    #[serde(default)]
+    pub executor: super::executor::ExecutorSpec,
 }
 
 impl StudyFile {
@@ -75,6 +78,7 @@ impl StudyFile {
 
     /// Checks the values that are the file's alone; `file` names it in errors.
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        self.executor.validate(file)?;
         if !(self.revolutions >= 2.0 && self.revolutions.is_finite()) {
             return Err(ConfigError::new(
                 file,

@@ -10,6 +10,7 @@ use crate::config::short;
 use crate::config::study::StudyFile;
 
 /// One run of the grid.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Run {
     /// Run folder name.
     pub name: String,

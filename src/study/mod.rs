@@ -6,4 +6,7 @@ mod grid;
 mod run;
 
 pub use grid::{Run, complete, scenario_text, summary_markdown, write_csv};
-pub use run::{StudyError, StudyEvent, StudyOptions, run_study};
+pub use run::{
+    RemoteRuns, StudyError, StudyEvent, StudyOptions, run_study, run_study_with,
+    simulate_and_analyze,
+};

@@ -85,12 +85,31 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StudyError + '_ {
     }
 }
 
+/// An executor that simulates and analyses runs outside this process (a Slurm cluster).
+pub trait RemoteRuns {
+    /// Simulates and analyses each `(run, its folder)` and returns once each is complete or
+    /// has failed for good: the failures, by run name, with why.
+    fn run(&self, runs: Vec<(Run, PathBuf)>) -> std::collections::HashMap<String, String>;
+}
+
 /// Runs the study in `path` (read as `file`) with `opts`: checks the whole grid, simulates
 /// and analyses the selected runs not yet complete, writes the study's tables and plots.
 pub fn run_study(
     path: &Path,
     file: &StudyFile,
     opts: &StudyOptions,
+    progress: &mut dyn FnMut(StudyEvent),
+) -> Result<(), StudyError> {
+    run_study_with(path, file, opts, None, progress)
+}
+
+/// [`run_study`], the runs to simulate handed to `remote` (a Slurm cluster) when given, all
+/// at once, before the study's own pass finds them complete.
+pub fn run_study_with(
+    path: &Path,
+    file: &StudyFile,
+    opts: &StudyOptions,
+    remote: Option<&dyn RemoteRuns>,
     progress: &mut dyn FnMut(StudyEvent),
 ) -> Result<(), StudyError> {
     let fname = path.display().to_string();
@@ -254,8 +273,22 @@ pub fn run_study(
     let t0 = std::time::Instant::now();
     let mut failed = Vec::new();
     let mut simulated = 0usize;
+    // Runs the remote executor could not make: failed, not simulated here.
+    let remote_failed = match remote {
+        Some(x) if !todo.is_empty() => x.run(
+            todo.iter()
+                .map(|&k| (all[k].clone(), dir.join(&all[k].name)))
+                .collect(),
+        ),
+        _ => Default::default(),
+    };
     for (k, r) in runs.iter().enumerate() {
         let rd = dir.join(&r.name);
+        if let Some(why) = remote_failed.get(&r.name) {
+            progress(StudyEvent::Line(format!("run {}: failed: {why}", r.name)));
+            failed.push(format!("{}: {why}", r.name));
+            continue;
+        }
         if complete(&rd, r, file) {
             progress(StudyEvent::Line(format!(
                 "run {}/{}: {} complete, skipped",
@@ -376,8 +409,8 @@ fn scenario_of(r: &Run, file: &StudyFile) -> Result<Scenario, crate::config::Con
 }
 
 /// Simulates run `r` into `rd` (continuing its checkpoint when the folder holds the same
-/// scenario) and analyses it.
-fn simulate_and_analyze(
+/// scenario) and analyses it: one run of a study, as a task of a job array runs it.
+pub fn simulate_and_analyze(
     r: &Run,
     rd: &Path,
     file: &StudyFile,

@@ -10,6 +10,7 @@ mod faults_flags;
 mod faults_sim;
 mod formats;
 mod liggghts;
+mod slurm;
 mod surface;
 mod verify_suite;
 mod views;

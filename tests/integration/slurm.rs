@@ -1,0 +1,452 @@
+//! The Slurm executor against a real Slurm (one node on localhost: `ci/slurm-up.sh`, which
+//! `.ci/run` calls first). These tests fail, not skip, without it: a calibration and a study
+//! through Slurm give the local executor's answers, a cancelled task is submitted again, a
+//! driver killed with -9 re-attaches to its jobs, `--dry-run` submits nothing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use super::drumcal;
+
+/// Panics unless Slurm's commands are there and the node takes work.
+fn cluster() {
+    let up = Command::new("sinfo")
+        .args(["-h", "-o", "%t"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).to_string());
+    let ok = up.as_deref().is_some_and(|s| {
+        s.split_whitespace()
+            .any(|t| ["idle", "mix", "alloc"].contains(&t))
+    }) && Command::new("sbatch")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        ok,
+        "Slurm is not up here (sinfo said {up:?}): run ci/slurm-up.sh as root first (it \
+         installs slurm-wlm and munge and starts a one-node cluster)"
+    );
+}
+
+/// A calibration of two points on a small drum (`measure_s` of simulation each) with
+/// `executor` as its `[executor]` lines.
+fn tiny(root: &Path, name: &str, measure_s: f64, executor: &str) -> PathBuf {
+    let point = |rpm: f64, mean: f64| {
+        format!(
+            "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = 0.1, length_m = \
+             0.03 }}\nparticles = 40\nrpm = {rpm}\nmeasured = {{ mean_deg = {mean} }}\n"
+        )
+    };
+    let p = root.join(format!("{name}.toml"));
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"{name}\"\nmaterial = \"dry\"\n{}{}[parameters]\nsliding_friction_pp = \
+             {{ min = 0.1, max = 0.8 }}\n[solver]\nevaluations = 5\ninitial_points = 3\n\
+             sensitivity = false\nx_tolerance = 0.0\n[simulation]\nwarmup_s = 0.1\n\
+             measure_s = {measure_s}\nframe_interval_s = 0.1\nframe_size = 64\n\
+             [executor]\npoll_s = 0.3\n{executor}",
+            point(10.0, 30.0),
+            point(20.0, 33.0)
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn calibrate_args<'a>(file: &'a str, out: &'a str, cache: &'a str) -> Vec<&'a str> {
+    vec!["calibrate", file, "--out", out, "--cache", cache]
+}
+
+/// calibration.json without its wall times.
+fn answer(res: &Path) -> serde_json::Value {
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.retain(|k, _| !k.contains("wall"));
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    let text = std::fs::read_to_string(res.join("calibration.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    strip(&mut v);
+    v
+}
+
+fn jobs(res: &Path) -> serde_json::Value {
+    let p = res.join("slurm/jobs.json");
+    std::fs::read_to_string(&p)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(serde_json::json!({ "arrays": [] }))
+}
+
+fn arrays(res: &Path) -> Vec<serde_json::Value> {
+    jobs(res)["arrays"].as_array().cloned().unwrap_or_default()
+}
+
+/// Waits (at most 120 s) until `f` holds.
+fn until(what: &str, mut f: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "timed out: {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_drumcal"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(child: Child) -> (i32, String) {
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The ids of the running tasks of array `id` (`ID_INDEX`).
+fn running(id: &str) -> Vec<String> {
+    let out = Command::new("squeue")
+        .args(["-h", "-j", id, "-t", "RUNNING", "-o", "%i"])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .map(String::from)
+        .collect()
+}
+
+/// Whether array `id` has tasks in the queue.
+fn queued(id: &str) -> bool {
+    let out = Command::new("squeue")
+        .args([
+            "-h",
+            "-j",
+            id,
+            "-t",
+            "PENDING,RUNNING,COMPLETING",
+            "-o",
+            "%i",
+        ])
+        .output()
+        .unwrap();
+    !String::from_utf8_lossy(&out.stdout).trim().is_empty()
+}
+
+#[test]
+fn a_calibration_through_slurm_is_the_local_one_even_with_a_task_cancelled() {
+    cluster();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    // One task at a time, so that one is caught running.
+    let file = tiny(root, "cal", 1.0, "throttle = 1\n");
+    let (f, cache) = (file.to_str().unwrap(), root.join("cache"));
+    let cache = cache.to_str().unwrap();
+    let local = root.join("local");
+    let (code, _, stderr) = drumcal(&calibrate_args(f, local.to_str().unwrap(), cache));
+    assert_eq!(code, 0, "{stderr}");
+    let want = answer(&local.join("cal"));
+
+    let plain = root.join("slurm");
+    let mut args = calibrate_args(f, plain.to_str().unwrap(), cache);
+    args.extend(["--executor", "slurm"]);
+    let (code, _, stderr) = drumcal(&args);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(answer(&plain.join("cal")), want, "{stderr}");
+    // The design in one array, then one per Nelder-Mead evaluation.
+    let a = arrays(&plain.join("cal"));
+    assert_eq!(a[0]["keys"].as_array().unwrap().len(), 6, "{a:?}");
+    assert!(stderr.contains("slurm: submitted job array"), "{stderr}");
+
+    // A task cancelled while it runs is submitted again, and the answer does not change.
+    let out = root.join("cancel");
+    let res = out.join("cal");
+    let mut args = calibrate_args(f, out.to_str().unwrap(), cache);
+    args.extend(["--executor", "slurm"]);
+    let child = spawn(&args);
+    let mut id = String::new();
+    until("the first array", || {
+        if let Some(a) = arrays(&res).first() {
+            id = a["job_id"].as_str().unwrap().to_string();
+        }
+        !id.is_empty()
+    });
+    let mut task = String::new();
+    until("a running task", || {
+        task = running(&id).into_iter().next().unwrap_or_default();
+        !task.is_empty()
+    });
+    let ok = Command::new("scancel").arg(&task).status().unwrap();
+    assert!(ok.success());
+    let (code, stderr) = finish(child);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains(&format!("task {task} (")) && stderr.contains("ended without its result"),
+        "{task} in {stderr}"
+    );
+    assert!(stderr.contains("CANCELLED"), "{stderr}");
+    let again = arrays(&res)
+        .iter()
+        .flat_map(|a| a["tries"].as_array().unwrap().clone())
+        .filter(|t| t.as_u64() == Some(2))
+        .count();
+    assert_eq!(
+        again,
+        1,
+        "one task submitted a second time: {:?}",
+        jobs(&res)
+    );
+    assert_eq!(answer(&res), want);
+}
+
+#[test]
+fn a_driver_killed_with_9_is_resumed_without_submitting_its_jobs_again() {
+    cluster();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let file = tiny(root, "kill", 0.6, "throttle = 1\n");
+    let (out, cache) = (root.join("out"), root.join("cache"));
+    let res = out.join("kill");
+    let args = |extra: &[&'static str]| {
+        let mut a: Vec<String> = ["calibrate", file.to_str().unwrap(), "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.extend([out.display().to_string(), "--cache".into()]);
+        a.push(cache.display().to_string());
+        a.extend(["--executor".into(), "slurm".into()]);
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let first = args(&[]);
+    let mut child = spawn(&first.iter().map(String::as_str).collect::<Vec<_>>());
+    let stored = || {
+        std::fs::read_dir(res.join("evaluations"))
+            .map(|d| {
+                d.filter_map(Result::ok)
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    until("the design's array and its first result", || {
+        !arrays(&res).is_empty() && stored() >= 1
+    });
+    // A second driver on the same folder is refused while the first runs.
+    let (code, _, stderr) = drumcal(&first.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("pid"), "{stderr}");
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let id = arrays(&res)[0]["job_id"].as_str().unwrap().to_string();
+    assert!(
+        stored() < 6 && queued(&id),
+        "killed while its array ran: {} stored",
+        stored()
+    );
+
+    let resumed = args(&["--resume"]);
+    let (code, _, stderr) = drumcal(&resumed.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains(&format!("re-attaching to job arrays {id}")),
+        "{stderr}"
+    );
+    // Every point submitted once: the killed driver's array was not submitted again.
+    let a = arrays(&res);
+    let keys: Vec<String> = a
+        .iter()
+        .flat_map(|a| a["keys"].as_array().unwrap().clone())
+        .map(|k| k.as_str().unwrap().to_string())
+        .collect();
+    let mut distinct = keys.clone();
+    distinct.sort();
+    distinct.dedup();
+    assert_eq!(distinct.len(), keys.len(), "a key submitted twice: {a:?}");
+    assert_eq!(keys.len(), 10, "5 evaluations x 2 points: {a:?}");
+    assert_eq!(stored(), 10);
+    // One task log per task submitted.
+    let logs = std::fs::read_dir(res.join("slurm"))
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "out")
+        })
+        .count();
+    assert_eq!(logs, 10);
+    let j = answer(&res);
+    assert_eq!(j["evaluations"].as_u64(), Some(5), "{j}");
+}
+
+#[test]
+fn ctrl_c_of_a_driver_cancels_its_jobs_and_says_so() {
+    cluster();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let file = tiny(root, "int", 0.6, "throttle = 1\n");
+    let (out, cache) = (root.join("out"), root.join("cache"));
+    let res = out.join("int");
+    let mut args = calibrate_args(
+        file.to_str().unwrap(),
+        out.to_str().unwrap(),
+        cache.to_str().unwrap(),
+    );
+    args.extend(["--executor", "slurm"]);
+    let child = spawn(&args);
+    until("the first array", || !arrays(&res).is_empty());
+    let id = arrays(&res)[0]["job_id"].as_str().unwrap().to_string();
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let (code, stderr) = finish(child);
+    assert_eq!(code, 130, "{stderr}");
+    assert!(
+        stderr.contains(&format!("cancelled Slurm jobs {id} (scancel)")),
+        "{stderr}"
+    );
+    until("the array gone from the queue", || !queued(&id));
+}
+
+#[test]
+fn a_study_through_slurm_writes_the_local_summary() {
+    cluster();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("grid.toml");
+    std::fs::write(
+        &p,
+        "moisture = [\"dry\"]\nfill = [0.01]\nrpm = [60.0, 40.0]\ngeometry = [\"0L+0I\"]\n\
+         revolutions = 2\n[executor]\npoll_s = 0.3\n",
+    )
+    .unwrap();
+    let cache = dir.path().join("cache");
+    let run = |out: &str, extra: &[&str]| {
+        let out = dir.path().join(out);
+        let mut args = vec![
+            "study",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--cache",
+            cache.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (code, _, stderr) = drumcal(&args);
+        assert_eq!(code, 0, "{stderr}");
+        (out, stderr)
+    };
+    let (local, _) = run("local", &[]);
+    let (slurm, stderr) = run("slurm", &["--executor", "slurm"]);
+    let csv = |d: &Path| std::fs::read_to_string(d.join("grid/summary.csv")).unwrap();
+    assert_eq!(csv(&local), csv(&slurm), "{stderr}");
+    assert_eq!(csv(&slurm).lines().count(), 3);
+    let a = arrays(&slurm.join("grid"));
+    assert_eq!(a.len(), 1, "both runs in one array: {a:?}");
+    assert!(
+        stderr.contains("complete, skipped"),
+        "the study's own pass finds the runs done: {stderr}"
+    );
+}
+
+#[test]
+fn a_dry_run_prints_the_script_and_submits_nothing_and_bad_settings_name_their_key() {
+    cluster();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let file = tiny(
+        root,
+        "dry",
+        0.2,
+        "partition = \"debug\"\nthrottle = 3\nprelude = [\"echo prelude-ran\"]\n",
+    );
+    let out = root.join("out");
+    let cache = root.join("cache");
+    let mut args = calibrate_args(
+        file.to_str().unwrap(),
+        out.to_str().unwrap(),
+        cache.to_str().unwrap(),
+    );
+    args.extend(["--executor", "slurm", "--dry-run"]);
+    let (code, stdout, stderr) = drumcal(&args);
+    assert_eq!(code, 0, "{stderr}");
+    for part in [
+        "#SBATCH --partition=debug",
+        "#SBATCH --array=0-5%3",
+        "echo prelude-ran",
+        "task ",
+    ] {
+        assert!(stdout.contains(part), "{part:?} in {stdout}");
+    }
+    assert!(stderr.contains("nothing submitted"), "{stderr}");
+    assert!(!out.exists() && !cache.exists(), "nothing written");
+    // A study's dry run too.
+    let p = root.join("grid.toml");
+    std::fs::write(
+        &p,
+        "moisture = [\"dry\"]\nfill = [0.01]\nrpm = [60.0, 40.0]\ngeometry = [\"0L+0I\"]\n\
+         revolutions = 2\n[executor]\nkind = \"slurm\"\nthrottle = 1\n",
+    )
+    .unwrap();
+    let (code, stdout, stderr) = drumcal(&[
+        "study",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--dry-run",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("#SBATCH --array=0-1%1"), "{stdout}");
+    assert!(!out.exists());
+
+    // Bad values: exit 2, naming the key; a partition the cluster does not have, too.
+    for (lines, key) in [
+        ("kind = \"pbs\"\n", "kind"),
+        ("throttle = 0\n", "throttle"),
+        ("time = \"4h\"\n", "time"),
+        ("colour = 1\n", "colour"),
+        ("partition = \"nope\"\n", "partition"),
+    ] {
+        let file = tiny(root, "bad", 0.2, lines);
+        let (code, _, stderr) = drumcal(&[
+            "calibrate",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--cache",
+            cache.to_str().unwrap(),
+            "--executor",
+            "slurm",
+        ]);
+        assert_eq!(code, 2, "{lines}: {stderr}");
+        assert!(stderr.contains(key), "{key} in {stderr}");
+    }
+    assert!(
+        !out.join("bad/evaluations").exists()
+            || std::fs::read_dir(out.join("bad/evaluations"))
+                .unwrap()
+                .next()
+                .is_none(),
+        "nothing simulated"
+    );
+    // --executor takes local or slurm only.
+    let (code, _, stderr) = drumcal(&["calibrate", file.to_str().unwrap(), "--executor", "pbs"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("local or slurm"), "{stderr}");
+}

@@ -1133,4 +1133,43 @@ mod tests {
         c.parameters.clear();
         assert_ne!(settings(&a, 0.2), settings(&c, 0.2), "what is fitted");
     }
+
+    /// Fails every point it is given, counting them.
+    struct Refusing(AtomicUsize);
+
+    impl Remote for Refusing {
+        fn fill(&self, todo: Vec<RemotePoint>) -> HashMap<String, String> {
+            self.0.fetch_add(todo.len(), Ordering::Relaxed);
+            todo.into_iter()
+                .map(|t| (t.key, "no result after 3 submissions to Slurm".into()))
+                .collect()
+        }
+    }
+
+    #[test]
+    fn points_the_remote_executor_could_not_make_are_scored_as_failed_and_not_stored() {
+        let cal = calibration(30.0);
+        let bed = crate::drum::fill::SettledBed {
+            key: "b".into(),
+            radii: Vec::new(),
+            positions: Vec::new(),
+            settle_time: 0.0,
+            note: None,
+        };
+        let problem = Problem::new(&cal, vec![(bed, "b".into())]);
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let remote = Arc::new(Refusing(AtomicUsize::new(0)));
+        let cached = Cached::new(&problem, store.clone()).with_remote(Some(remote.clone()));
+        let m = cached.measure(&[0.5], 0);
+        assert_eq!(remote.0.load(Ordering::Relaxed), 1);
+        let e = m.points[0].result.error.as_deref().unwrap();
+        assert!(e.contains("no result after 3 submissions"), "{e}");
+        assert_eq!(m.score_deg, cal.solver.penalty_deg, "the penalty");
+        assert!(store.is_empty());
+        // Asked once per run: the same point again is the same failure, not a new task.
+        let again = cached.measure(&[0.5], 0);
+        assert_eq!(remote.0.load(Ordering::Relaxed), 1);
+        assert!(again.points[0].result.error.is_some());
+    }
 }

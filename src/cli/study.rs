@@ -78,7 +78,7 @@ pub fn run_command(args: StudyArgs) -> Result<(), CliError> {
     // On Slurm, the runs to simulate are array tasks (not when --out is a file: the study
     // says so itself).
     let remote = match kind {
-        ExecutorKind::Slurm if !(args.out.exists() && !args.out.is_dir()) => {
+        ExecutorKind::Slurm if !args.out.exists() || args.out.is_dir() => {
             let slurm = super::slurm_executor(
                 &file.executor,
                 &slurm_dir,

@@ -132,7 +132,9 @@ fn every_key_the_loaders_accept_is_documented() {
         ("Calibration file", "[parameters]\nx = { zzz = 1 }"),
         ("Calibration file", "[solver]\nzzz = 1"),
         ("Calibration file", "[simulation]\nzzz = 1"),
+        ("Calibration file", "[executor]\nzzz = 1"),
         ("Study file", "zzz = 1"),
+        ("Study file", "[executor]\nzzz = 1"),
     ];
     let mut missing = Vec::new();
     for (section, probe) in probes {

@@ -34,6 +34,11 @@ fn cluster() {
 /// A calibration of two points on a small drum (`measure_s` of simulation each) with
 /// `executor` as its `[executor]` lines.
 fn tiny(root: &Path, name: &str, measure_s: f64, executor: &str) -> PathBuf {
+    tiny_with(root, name, measure_s, "sensitivity = false\n", executor)
+}
+
+/// [`tiny`] with `solver` as its last `[solver]` lines.
+fn tiny_with(root: &Path, name: &str, measure_s: f64, solver: &str, executor: &str) -> PathBuf {
     let point = |rpm: f64, mean: f64| {
         format!(
             "[[experiment]]\ndrum = {{ configuration = \"0L+0I\", diameter_m = 0.1, length_m = \
@@ -46,7 +51,7 @@ fn tiny(root: &Path, name: &str, measure_s: f64, executor: &str) -> PathBuf {
         format!(
             "name = \"{name}\"\nmaterial = \"dry\"\n{}{}[parameters]\nsliding_friction_pp = \
              {{ min = 0.1, max = 0.8 }}\n[solver]\nevaluations = 5\ninitial_points = 3\n\
-             sensitivity = false\nx_tolerance = 0.0\n[simulation]\nwarmup_s = 0.1\n\
+             {solver}x_tolerance = 0.0\n[simulation]\nwarmup_s = 0.1\n\
              measure_s = {measure_s}\nframe_interval_s = 0.1\nframe_size = 64\n\
              [executor]\npoll_s = 0.3\n{executor}",
             point(10.0, 30.0),
@@ -151,8 +156,15 @@ fn a_calibration_through_slurm_is_the_local_one_even_with_a_task_cancelled() {
     cluster();
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    // One task at a time, so that one is caught running.
-    let file = tiny(root, "cal", 1.0, "throttle = 1\n");
+    // One task at a time, so that one is caught running; the confirmation on another bed
+    // set and the sensitivity probes too.
+    let file = tiny_with(
+        root,
+        "cal",
+        1.0,
+        "confirm_candidates = 2\nconfirm_beds = 1\nsensitivity = true\n",
+        "throttle = 1\n",
+    );
     let (f, cache) = (file.to_str().unwrap(), root.join("cache"));
     let cache = cache.to_str().unwrap();
     let local = root.join("local");
@@ -166,9 +178,26 @@ fn a_calibration_through_slurm_is_the_local_one_even_with_a_task_cancelled() {
     let (code, _, stderr) = drumcal(&args);
     assert_eq!(code, 0, "{stderr}");
     assert_eq!(answer(&plain.join("cal")), want, "{stderr}");
-    // The design in one array, then one per Nelder-Mead evaluation.
+    // The design in one array, one per Nelder-Mead evaluation, the confirmation's two
+    // candidates on the other bed set in one, the sensitivity's two probes in one (less a
+    // probe that lands on a point already stored).
     let a = arrays(&plain.join("cal"));
-    assert_eq!(a[0]["keys"].as_array().unwrap().len(), 6, "{a:?}");
+    let sizes: Vec<usize> = a
+        .iter()
+        .map(|a| a["keys"].as_array().unwrap().len())
+        .collect();
+    assert_eq!(sizes[..4], [6, 2, 2, 4], "{a:?}");
+    assert!(sizes.len() == 5 && sizes[4] <= 4, "{a:?}");
+    let read = |d: &Path, f: &str| std::fs::read_to_string(d.join("cal").join(f)).unwrap();
+    let log = read(&plain, "evaluations.jsonl");
+    assert!(
+        log.contains("\"phase\":\"confirm\"") && log.contains("\"phase\":\"sensitivity\""),
+        "{log}"
+    );
+    assert_eq!(
+        read(&plain, "sensitivity.md"),
+        read(&local, "sensitivity.md")
+    );
     assert!(stderr.contains("slurm: submitted job array"), "{stderr}");
 
     // A task cancelled while it runs is submitted again, and the answer does not change.
@@ -449,4 +478,44 @@ fn a_dry_run_prints_the_script_and_submits_nothing_and_bad_settings_name_their_k
     let (code, _, stderr) = drumcal(&["calibrate", file.to_str().unwrap(), "--executor", "pbs"]);
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("local or slurm"), "{stderr}");
+}
+
+#[test]
+fn a_task_that_keeps_failing_is_scored_as_a_failed_run_and_the_search_goes_on() {
+    cluster();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    // Every task dies in its prelude, before drumcal starts.
+    let file = tiny(root, "dies", 0.2, "retries = 1\nprelude = [\"exit 3\"]\n");
+    let (out, cache) = (root.join("out"), root.join("cache"));
+    let mut args = calibrate_args(
+        file.to_str().unwrap(),
+        out.to_str().unwrap(),
+        cache.to_str().unwrap(),
+    );
+    args.extend(["--executor", "slurm"]);
+    let (code, _, stderr) = drumcal(&args);
+    // Every evaluation failed: the reports are written, no material fitted.
+    assert_eq!(code, 1, "{stderr}");
+    assert!(
+        stderr.contains("no result after 2 submissions to Slurm"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("submitting it again (2 of 2)"), "{stderr}");
+    let res = out.join("dies");
+    let log = std::fs::read_to_string(res.join("evaluations.jsonl")).unwrap();
+    // The search went on past the design (whatever the optimizer made of equal scores).
+    let n = log.lines().count();
+    assert!(n >= 3, "{log}");
+    assert!(log.contains("no result after 2 submissions"), "{log}");
+    assert!(log.contains("FAILED"), "the task's state: {log}");
+    // Each point twice: the design's 6 in two arrays, then two per evaluation.
+    let a = arrays(&res);
+    let tasks: usize = a.iter().map(|a| a["keys"].as_array().unwrap().len()).sum();
+    assert_eq!((a.len(), tasks), (2 + 2 * (n - 3), 4 * n), "{a:?}");
+    let stored = std::fs::read_dir(res.join("evaluations")).unwrap().count();
+    assert_eq!(
+        stored, 0,
+        "a failed task stores nothing: a later run asks again"
+    );
 }

@@ -13,9 +13,11 @@ trap 'rm -rf "$T"' EXIT
 now() { date +%s%N; }
 ms() { echo $(( ($2 - $1) / 1000000 )); }
 
+# (Not `sbatch --wait`: it polls at growing intervals.)
 for n in 1 "$N"; do
     t0=$(now)
-    sbatch --parsable --wait --output=/dev/null --array=0-$((n - 1)) --wrap true >/dev/null
+    id=$(sbatch --parsable --output=/dev/null --array=0-$((n - 1)) --wrap true)
+    while [ -n "$(squeue -h -j "${id%%;*}" -o %i 2>/dev/null)" ]; do sleep 0.05; done
     t1=$(now)
     echo "trivial array of $n tasks: $(ms "$t0" "$t1") ms from sbatch to its end"
 done

@@ -110,7 +110,14 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
     // mistyped); those without any (a batch stopped before they began) start afresh.
     let stored =
         |c: &Calibration| Store::count_in(&results_dir(&args.out, c).join("evaluations")).good > 0;
-    if args.resume && !cals.iter().any(stored) {
+    // Slurm jobs recorded by a driver stopped before any result came in are resumed too.
+    let jobs = |c: &Calibration| {
+        results_dir(&args.out, c)
+            .join("slurm")
+            .join(drumcal::exec::slurm::JOBS_FILE)
+            .exists()
+    };
+    if args.resume && !cals.iter().any(|c| stored(c) || jobs(c)) {
         return Err(bad(format!(
             "--resume: no stored evaluations under {} for {}; run without --resume to start",
             args.out.display(),
@@ -149,7 +156,15 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
     for (i, cal) in cals.into_iter().enumerate() {
         let resume = args.resume && stored(&cal);
         if args.resume && !resume {
-            eprintln!("{}: nothing stored yet, starting afresh", cal.name);
+            if jobs(&cal) {
+                eprintln!(
+                    "{}: nothing stored yet; its recorded Slurm jobs still in the queue are \
+                     re-attached",
+                    cal.name
+                );
+            } else {
+                eprintln!("{}: nothing stored yet, starting afresh", cal.name);
+            }
         }
         let opts = RunOptions {
             out: results_dir(&args.out, &cal),

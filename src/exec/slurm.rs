@@ -335,6 +335,7 @@ impl Slurm {
     fn wait(&self, ids: &[String], tasks: &[Task], done: &(dyn Fn(&Task) -> bool + Sync)) {
         interrupt::waiting(true);
         let (mut told, mut unsure_since) = (usize::MAX, None::<Instant>);
+        let mut told_at = Instant::now();
         loop {
             self.on_signal(ids);
             let states: Vec<Option<bool>> = ids.iter().map(|id| Self::active(id)).collect();
@@ -352,7 +353,13 @@ impl Slurm {
                 unsure_since = None;
             }
             let n = tasks.iter().filter(|t| done(t)).count();
-            if n != told {
+            // Each change, at most every 10 s, and the first and the last.
+            let due = told == usize::MAX
+                || n == tasks.len()
+                || queued == 0
+                || told_at.elapsed() >= Duration::from_secs(10);
+            if n != told && due {
+                told_at = Instant::now();
                 eprintln!(
                     "slurm: {n}/{} results in (jobs {}: {queued} in the queue)",
                     tasks.len(),

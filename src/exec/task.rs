@@ -137,11 +137,31 @@ pub fn run_task(
         } => {
             let file = StudyFile::load(&study).map_err(|e| bad(e.to_string()))?;
             say(format!("study run {} into {}", run.name, dir.display()));
+            // The simulated time every tenth of the run, for `tail -f` of the task's log.
+            let (mut duration, mut next) = (0.0, 0.0);
             simulate_and_analyze(&run, &dir, &file, &cache, &mut |e| match e {
                 StudyEvent::Line(l) => say(l),
                 StudyEvent::Analyzed { files, .. } => {
                     say(format!("analysed: {} files", files.len()))
                 }
+                StudyEvent::Simulation(crate::simulation::Event::Running {
+                    duration: d,
+                    from_s,
+                    ..
+                }) => {
+                    duration = d;
+                    next = from_s;
+                }
+                StudyEvent::Simulation(crate::simulation::Event::Step { t, .. })
+                    if duration > 0.0 && t >= next =>
+                {
+                    say(format!("simulated {t:.1} of {duration:.1} s"));
+                    next = t + duration / 10.0;
+                }
+                StudyEvent::Simulation(crate::simulation::Event::Resuming { t, .. }) => {
+                    say(format!("continuing its checkpoint at {t:.1} s"))
+                }
+                StudyEvent::Simulation(crate::simulation::Event::Note(n)) => say(n.to_string()),
                 StudyEvent::Simulation(_) => {}
             })
             .map_err(|e| TaskError::Failed(format!("run {}: {e}", run.name)))

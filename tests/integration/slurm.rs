@@ -352,6 +352,37 @@ fn ctrl_c_of_a_driver_cancels_its_jobs_and_says_so() {
         "{stderr}"
     );
     until("the array gone from the queue", || !queued(&id));
+
+    // With --detach the jobs are left running, and a resumed driver picks them up.
+    let mut args = calibrate_args(
+        file.to_str().unwrap(),
+        out.to_str().unwrap(),
+        cache.to_str().unwrap(),
+    );
+    args.extend(["--executor", "slurm", "--detach"]);
+    let child = spawn(&args);
+    until("a second array", || arrays(&res).len() >= 2);
+    let id = arrays(&res)[1]["job_id"].as_str().unwrap().to_string();
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let (code, stderr) = finish(child);
+    assert_eq!(code, 130, "{stderr}");
+    assert!(
+        stderr.contains(&format!("--detach: Slurm jobs {id} left running")),
+        "{stderr}"
+    );
+    assert!(queued(&id), "still in the queue");
+    args.pop();
+    args.push("--resume");
+    let (code, _, stderr) = drumcal(&args);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains(&format!("re-attaching to job arrays {id}")),
+        "{stderr}"
+    );
 }
 
 #[test]

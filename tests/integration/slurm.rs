@@ -516,8 +516,13 @@ fn a_task_that_keeps_failing_is_scored_as_a_failed_run_and_the_search_goes_on() 
     cluster();
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    // Every task dies in its prelude, before drumcal starts.
-    let file = tiny(root, "dies", 0.2, "retries = 1\nprelude = [\"exit 3\"]\n");
+    // The first task of every array dies in its prelude, before drumcal starts, each time.
+    let file = tiny(
+        root,
+        "dies",
+        0.2,
+        "retries = 1\nprelude = ['[ \"$SLURM_ARRAY_TASK_ID\" = 0 ] && exit 3']\n",
+    );
     let (out, cache) = (root.join("out"), root.join("cache"));
     let mut args = calibrate_args(
         file.to_str().unwrap(),
@@ -526,8 +531,8 @@ fn a_task_that_keeps_failing_is_scored_as_a_failed_run_and_the_search_goes_on() 
     );
     args.extend(["--executor", "slurm"]);
     let (code, _, stderr) = drumcal(&args);
-    // Every evaluation failed: the reports are written, no material fitted.
-    assert_eq!(code, 1, "{stderr}");
+    // The best evaluation has no failed point: the fit is made.
+    assert_eq!(code, 0, "{stderr}");
     assert!(
         stderr.contains("no result after 2 submissions to Slurm"),
         "{stderr}"
@@ -535,18 +540,47 @@ fn a_task_that_keeps_failing_is_scored_as_a_failed_run_and_the_search_goes_on() 
     assert!(stderr.contains("submitting it again (2 of 2)"), "{stderr}");
     let res = out.join("dies");
     let log = std::fs::read_to_string(res.join("evaluations.jsonl")).unwrap();
-    // The search went on past the design (whatever the optimizer made of equal scores).
-    let n = log.lines().count();
-    assert!(n >= 3, "{log}");
+    let evals: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // The whole budget: the search went on past the failed points.
+    assert_eq!(evals.len(), 5, "{log}");
+    let failed: Vec<u64> = evals
+        .iter()
+        .filter(|e| !e["errors"].as_array().unwrap().is_empty())
+        .map(|e| e["index"].as_u64().unwrap())
+        .collect();
+    // The design's first evaluation and both Nelder-Mead ones each lost one point.
+    assert_eq!(failed, [1, 4, 5], "{log}");
+    for e in evals
+        .iter()
+        .filter(|e| failed.contains(&e["index"].as_u64().unwrap()))
+    {
+        assert_eq!(e["errors"].as_array().unwrap().len(), 1, "{e}");
+        assert!(
+            e["score_deg"].as_f64().unwrap() > 45.0,
+            "the penalty in it: {e}"
+        );
+    }
     assert!(log.contains("no result after 2 submissions"), "{log}");
     assert!(log.contains("FAILED"), "the task's state: {log}");
-    // Each point twice: the design's 6 in two arrays, then two per evaluation.
-    let a = arrays(&res);
-    let tasks: usize = a.iter().map(|a| a["keys"].as_array().unwrap().len()).sum();
-    assert_eq!((a.len(), tasks), (2 + 2 * (n - 3), 4 * n), "{a:?}");
-    let stored = std::fs::read_dir(res.join("evaluations")).unwrap().count();
-    assert_eq!(
-        stored, 0,
-        "a failed task stores nothing: a later run asks again"
-    );
+    // Each array's first task submitted again alone.
+    let sizes: Vec<usize> = arrays(&res)
+        .iter()
+        .map(|a| a["keys"].as_array().unwrap().len())
+        .collect();
+    assert_eq!(sizes, [6, 1, 2, 1, 2, 1]);
+    // A failed task stores nothing: a later run asks for it again.
+    let stored = std::fs::read_dir(res.join("evaluations"))
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "json")
+        })
+        .count();
+    assert_eq!(stored, 7);
 }

@@ -125,8 +125,8 @@ pub struct ExecutorArgs {
     /// simulate nothing.
     #[arg(long)]
     pub dry_run: bool,
-    /// On Ctrl-C, leave the submitted Slurm jobs running (else they are cancelled);
-    /// `--resume` re-attaches to them.
+    /// On Ctrl-C, leave the submitted Slurm jobs running (else they are cancelled); the
+    /// same command again (with --resume for a calibration) re-attaches to them.
     #[arg(long)]
     pub detach: bool,
 }

@@ -388,7 +388,8 @@ impl Slurm {
         if self.detach {
             eprintln!(
                 "interrupted: --detach: Slurm jobs {list} left running; their results go into \
-                 the store, and the same command with --resume re-attaches to them"
+                 the store (a study: the run folders), and the same command again (with \
+                 --resume for a calibration) re-attaches to them"
             );
         } else {
             let ok = Command::new("scancel")

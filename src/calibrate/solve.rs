@@ -290,7 +290,9 @@ pub fn calibrate_with(
     std::fs::create_dir_all(&opts.out).map_err(folder("the results folder", &opts.out))?;
     // The temporaries of a run killed while it wrote its reports or its log.
     safe::sweep_temporaries(&opts.out);
-    let store = Store::open_on(&evaluations_dir, opts.sink.clone())?;
+    // With a remote executor its tasks may be writing into the store right now (a driver
+    // started again while its jobs run): their temporaries are theirs.
+    let store = Store::open_with(&evaluations_dir, opts.sink.clone(), remote.is_none())?;
     let beds = settle_beds(cal, &cal.simulation, opts)?;
     let rolling = rolling_states(cal, &cal.simulation, &beds, opts)?;
 

@@ -281,6 +281,12 @@ impl Store {
 
     /// Opens (creates) the store in `dir`, writing through `sink`.
     pub fn open_on(dir: &Path, sink: Arc<dyn Sink>) -> Result<Self, StoreError> {
+        Self::open_with(dir, sink, true)
+    }
+
+    /// [`Store::open_on`]; with `sweep` false the temporaries are left alone: tasks on other
+    /// hosts (whose pids mean nothing here) may be writing there.
+    pub fn open_with(dir: &Path, sink: Arc<dyn Sink>, sweep: bool) -> Result<Self, StoreError> {
         let in_the_way = || {
             file_in_the_way(dir).map(|file| StoreError::NotAFolder {
                 file,
@@ -296,7 +302,9 @@ impl Store {
                 source,
             })
         })?;
-        safe::sweep_temporaries(dir);
+        if sweep {
+            safe::sweep_temporaries(dir);
+        }
         Ok(Store {
             dir: dir.to_path_buf(),
             sink,
@@ -1171,5 +1179,20 @@ mod tests {
         let again = cached.measure(&[0.5], 0);
         assert_eq!(remote.0.load(Ordering::Relaxed), 1);
         assert!(again.points[0].result.error.is_some());
+    }
+
+    #[test]
+    fn a_store_opened_beside_remote_tasks_leaves_their_temporaries() {
+        let dir = tempfile::tempdir().unwrap();
+        // A write in progress by a task on another host: its pid is no process here.
+        let tmp = dir.path().join(".abc.json.tmp4294967");
+        std::fs::write(&tmp, b"{").unwrap();
+        Store::open_with(dir.path(), Arc::new(Disk), false).unwrap();
+        assert!(tmp.exists());
+        Store::attach(dir.path()).unwrap();
+        assert!(tmp.exists());
+        // Without tasks elsewhere it is a dead run's, and swept.
+        Store::open(dir.path()).unwrap();
+        assert!(!tmp.exists());
     }
 }

@@ -106,7 +106,7 @@ where
 }
 
 /// The search's answer under noise: the evaluation of the search (design and solver, no failed
-/// point) whose posterior expected score is lowest on the model of every evaluation in `log`.
+/// point) of least misfit on the model of every evaluation in `log`.
 pub fn answer(cal: &Calibration, log: &[Evaluation]) -> Option<Evaluation> {
     let model = Model::fit(cal, log);
     let search: Vec<&Evaluation> = log.iter().filter(|e| e.phase.in_search()).collect();

@@ -51,6 +51,22 @@ pub struct PointResult {
     pub frame: Option<KeptFrame>,
 }
 
+impl PointResult {
+    /// A point that gave no angle, and why.
+    pub fn failed(error: String, wall_s: f64) -> PointResult {
+        PointResult {
+            angle_deg: None,
+            std_deg: None,
+            stderr_deg: None,
+            samples: 0,
+            failed_frames: 0,
+            wall_s,
+            error: Some(error),
+            frame: None,
+        }
+    }
+}
+
 /// A rendered frame of a repose point with the line fitted to it: what report.html shows
 /// beside the photos without simulating again.
 #[derive(Clone, Debug, PartialEq)]
@@ -338,16 +354,7 @@ pub fn simulate_from(
 ) -> PointResult {
     let t0 = Instant::now();
     let dt = time_step(point, base, sim);
-    let fail = |e: String, t0: Instant| PointResult {
-        angle_deg: None,
-        std_deg: None,
-        stderr_deg: None,
-        samples: 0,
-        failed_frames: 0,
-        wall_s: t0.elapsed().as_secs_f64(),
-        error: Some(e),
-        frame: None,
-    };
+    let fail = |e: String, t0: Instant| PointResult::failed(e, t0.elapsed().as_secs_f64());
     // The start: the bed at rest and the full warm-up, or the rolling state and a short one.
     let made;
     let (world, start, lead) = if let Some(lead) = warm_lead(point, sim) {
@@ -564,13 +571,7 @@ mod tests {
         f.resolve(Path::new("t.toml")).unwrap()
     }
 
-    fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(f)
-    }
+    use crate::drum::fill::tests::on_threads;
 
     /// What a point's result says, wall time aside, bit for bit.
     fn bits(r: &PointResult) -> (Option<u64>, Option<u64>, Option<u64>, usize, usize) {

@@ -718,16 +718,10 @@ impl Simulator for Cached<'_, '_> {
         if self.store.halt.is_set() {
             // The evaluation is dropped (`Record::evaluate`): simulating would be lost work.
             return Simulated {
-                result: PointResult {
-                    angle_deg: None,
-                    std_deg: None,
-                    stderr_deg: None,
-                    samples: 0,
-                    failed_frames: 0,
-                    wall_s: 0.0,
-                    error: Some("not simulated: the run stopped at a failed write".into()),
-                    frame: None,
-                },
+                result: PointResult::failed(
+                    "not simulated: the run stopped at a failed write".into(),
+                    0.0,
+                ),
                 reused: false,
                 note: None,
             };
@@ -735,16 +729,7 @@ impl Simulator for Cached<'_, '_> {
         if let Some(why) = self.failed.lock().expect("failed lock").get(&key) {
             // Not stored: a later run asks the executor again.
             return Simulated {
-                result: PointResult {
-                    angle_deg: None,
-                    std_deg: None,
-                    stderr_deg: None,
-                    samples: 0,
-                    failed_frames: 0,
-                    wall_s: 0.0,
-                    error: Some(why.clone()),
-                    frame: None,
-                },
+                result: PointResult::failed(why.clone(), 0.0),
                 reused: false,
                 note: None,
             };

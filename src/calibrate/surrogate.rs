@@ -407,32 +407,6 @@ impl Model {
             .collect()
     }
 
-    /// The standard deviation of one evaluation's score at `u` (its points' noise drawn about
-    /// their predicted angles), degrees.
-    pub fn score_noise(&self, u: &[f64]) -> f64 {
-        let p = self.predict(&[u.to_vec()]);
-        let total: f64 = self.weights.iter().sum();
-        let z = normals(4096, self.points.len(), 0x5C0E);
-        let scores: Vec<f64> = z
-            .rows()
-            .into_iter()
-            .map(|z| {
-                let mut s = 0.0;
-                for (i, w) in self.weights.iter().enumerate() {
-                    s += w * match (&p.mean[i], &self.points[i]) {
-                        (Some(m), Some(pm)) if m[0].is_finite() => {
-                            (m[0] + pm.noise_deg * z[i] - self.measured[i]).abs()
-                        }
-                        _ => self.penalty,
-                    };
-                }
-                s / total
-            })
-            .collect();
-        let mean = scores.iter().sum::<f64>() / scores.len() as f64;
-        (scores.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / (scores.len() - 1) as f64).sqrt()
-    }
-
     /// The model with the pseudo-observations of its own mean at `u` (kriging believer).
     fn believing(&self, u: &[f64]) -> Model {
         let p = self.predict(&[u.to_vec()]);
@@ -566,8 +540,8 @@ pub fn propose(model: &Model, evaluated: &[Vec<f64>], q: usize, seed: u64) -> Pr
     }
 }
 
-/// The index in `evals` of the evaluation whose posterior expected score is lowest: the
-/// search's answer under noise (not the lowest draw of it).
+/// The index in `evals` of the evaluation of least misfit ([`Model::misfit`]): the search's
+/// answer under noise (not the lowest draw of it).
 pub fn best_predicted(model: &Model, evals: &[&Evaluation]) -> Option<usize> {
     let at: Vec<Vec<f64>> = evals.iter().map(|e| clamped(&e.unit)).collect();
     let p = model.predict(&at);

@@ -720,7 +720,7 @@ impl FillError {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::config::material::MaterialFile;
 
@@ -762,7 +762,8 @@ mod tests {
         worst
     }
 
-    fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    /// `f` on a pool of `threads` threads (tests of thread-count independence use it too).
+    pub(crate) fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()

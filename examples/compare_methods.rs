@@ -1,8 +1,11 @@
 //! Nelder–Mead and the bayesian method side by side on the 4-parameter budget check (SYNTHETIC
 //! data whose truth only `budget_study.rs` knows), judged on the confirmed MAE.
 //!
-//!     cargo run --release --example compare_methods [-- --out results/compare] [--methods nelder-mead,bayesian] [--cheaper]
+//!     cargo run --release --example compare_methods [-- --out results/compare] [--methods nelder-mead,bayesian] [--cheaper] [--fresh]
 //!
+//! `--fresh`: the confirmed MAE leaves out the search's own bed (3 beds, not 4). Nelder–Mead's
+//! answer is the lowest score on that bed, one draw of its noise chosen for being low, so a
+//! confirmation that includes it is biased in its favour; the truth's is not.
 //! `--cheaper`: the methods other than Nelder–Mead run with warm start and sequential
 //! measurement (`warm_start = true`, `target_stderr_deg = 1.0`; guide 4.3).
 //! Each method runs the check's calibration file (its budget, its seed; confirmation and
@@ -61,9 +64,9 @@ fn mae_of_mean(cal: &Calibration, sets: &[Vec<Option<f64>>]) -> f64 {
     total / cal.points.len() as f64
 }
 
-/// Angles at `u` on bed sets 0 ..= BEDS (0: the search's, from the store when evaluated).
-fn confirmed(cal: &Calibration, sim: &impl Simulator, u: &[f64]) -> f64 {
-    let sets: Vec<Vec<Option<f64>>> = (0..=BEDS as usize)
+/// Angles at `u` on bed sets `first` ..= BEDS (0: the search's, from the store when evaluated).
+fn confirmed(cal: &Calibration, sim: &impl Simulator, u: &[f64], first: usize) -> f64 {
+    let sets: Vec<Vec<Option<f64>>> = (first..=BEDS as usize)
         .map(|s| {
             sim.measure(u, s)
                 .points
@@ -85,6 +88,7 @@ fn main() -> anyhow::Result<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = arg("--out").map_or_else(|| root.join("results/compare"), PathBuf::from);
     let cheaper = args.iter().any(|a| a == "--cheaper");
+    let first = usize::from(args.iter().any(|a| a == "--fresh"));
     let methods = arg("--methods").unwrap_or_else(|| "nelder-mead,bayesian".into());
     let file = root.join("calibration/checks/budget_4param.toml");
     let base = Calibration::load(&file)?;
@@ -147,7 +151,7 @@ fn main() -> anyhow::Result<()> {
         let store = Store::open(&dir.join("evaluations"))?;
         let sim = Cached::new(&problem, store);
         let floor = *floor.get_or_insert_with(|| {
-            let f = confirmed(&cal, &sim, &truth_unit);
+            let f = confirmed(&cal, &sim, &truth_unit, first);
             eprintln!("the truth's confirmed MAE on these beds: {f:.3} deg");
             f
         });
@@ -167,7 +171,7 @@ fn main() -> anyhow::Result<()> {
             let Some(a) = answer else { continue };
             let c = *memo
                 .entry(a.index)
-                .or_insert_with(|| confirmed(&cal, &sim, &a.unit));
+                .or_insert_with(|| confirmed(&cal, &sim, &a.unit, first));
             curve.push((k, a.index, c));
             if reached.is_none() && c <= floor + 0.1 {
                 let wall: f64 = search[..k].iter().map(|e| e.wall_s).sum();
@@ -221,9 +225,15 @@ fn main() -> anyhow::Result<()> {
     }
     let floor = floor.unwrap_or(f64::NAN);
     println!(
-        "\nfloor: the truth's confirmed MAE {:.3} + 0.1 = {:.3} deg (4 beds per point)",
+        "\nfloor: the truth's confirmed MAE {:.3} + 0.1 = {:.3} deg ({} beds per point{})",
         floor,
-        floor + 0.1
+        floor + 0.1,
+        BEDS as usize + 1 - first,
+        if first == 1 {
+            ", the search's left out"
+        } else {
+            ""
+        }
     );
     println!(
         "| method | evaluations to the floor | their wall time (s) | at the floor from then on | their wall time (s) | evaluations run | wall time (s) | final confirmed MAE (deg) |"

@@ -41,7 +41,7 @@ type PointOutcome = anyhow::Result<Option<(f64, f64)>>;
 
 /// The truth: sliding friction uniform in [0.2, 0.7], rolling friction log-uniform in [3e-6,
 /// 1e-4] m, both well inside the calibration's ranges.
-fn truth() -> [(Parameter, f64); 4] {
+pub fn truth() -> [(Parameter, f64); 4] {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(TRUTH_SEED);
     let mut u = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
     let sliding = |u: f64| 0.2 + 0.5 * u;

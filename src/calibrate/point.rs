@@ -89,6 +89,37 @@ pub fn time_step(point: &OperatingPoint, base: &MaterialFile, sim: &SimulationSp
         .unwrap_or_else(|| auto_dt(&point.geometry, base, sim.max_impact_speed))
 }
 
+/// Simulated seconds of a run of `point` that measured `samples` values and `failed`
+/// unmeasurable frames: its warm-up (the warm start's lead, else the cold one) plus the frames
+/// (repose: one frame interval each, up to `measure_s`, so sequential measurement's early stop
+/// shows) or the whole measurement (discharge: its passes do not tell when it stopped). An
+/// upper bound: an early stop came at most one frame interval sooner.
+pub fn simulated_s(
+    point: &OperatingPoint,
+    sim: &SimulationSpec,
+    samples: usize,
+    failed: usize,
+) -> f64 {
+    let lead = warm_lead(point, sim).unwrap_or(point.warmup_s);
+    let measured = match point.kind {
+        Measurement::Repose => {
+            ((samples + failed) as f64 * point.frame_interval_s).min(point.measure_s)
+        }
+        Measurement::Discharge => point.measure_s,
+    };
+    lead + measured
+}
+
+/// Particle-steps of `simulated` seconds of `point`: its particles times its time steps.
+pub fn particle_steps(
+    point: &OperatingPoint,
+    base: &MaterialFile,
+    sim: &SimulationSpec,
+    simulated: f64,
+) -> f64 {
+    point.particles as f64 * (simulated / time_step(point, base, sim)).round()
+}
+
 /// Why a point's settled bed could not be made.
 #[derive(Debug, thiserror::Error)]
 #[error("{point}: filling failed: {error}")]
@@ -686,6 +717,33 @@ mod tests {
         assert_eq!(warm_lead(&q, &sim), Some(0.3));
         sim.warm_start = false;
         assert_eq!(warm_lead(&q, &sim), None);
+    }
+
+    #[test]
+    fn the_simulated_time_of_a_run_follows_its_warm_up_and_frames() {
+        let c = small("warm_start = true\nwarm_start_s = 0.1", 0.03, 0.2, 0.03);
+        let mut p = c.points[0].clone();
+        let sim = &c.simulation;
+        // Every frame of 0.2 s at 0.03 s (7, from the start of the measurement): all of it,
+        // after the warm start's 0.1 s.
+        assert!((simulated_s(&p, sim, 7, 0) - 0.3).abs() < 1e-12);
+        assert!((simulated_s(&p, sim, 5, 2) - 0.3).abs() < 1e-12);
+        // Stopped after 3 frames: within one interval above the last frame's time.
+        let early = simulated_s(&p, sim, 3, 0);
+        assert!(
+            (0.1 + 2.0 * 0.03..=0.1 + 3.0 * 0.03 + 1e-12).contains(&early),
+            "{early}"
+        );
+        let cold = SimulationSpec {
+            warm_start: false,
+            ..sim.clone()
+        };
+        assert!((simulated_s(&p, &cold, 7, 0) - 0.5).abs() < 1e-12);
+        p.kind = Measurement::Discharge;
+        assert!((simulated_s(&p, &cold, 1, 0) - 0.5).abs() < 1e-12);
+        let dt = time_step(&p, &c.material, &cold);
+        let steps = particle_steps(&p, &c.material, &cold, 0.5);
+        assert_eq!(steps, p.particles as f64 * (0.5 / dt).round());
     }
 
     #[test]

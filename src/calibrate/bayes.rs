@@ -3,7 +3,11 @@
 //! ([`super::surrogate`]), proposes `batch` points of highest expected improvement of the
 //! score, and evaluates them through the problem (the memo, store, log and budget of
 //! [`super::search`]). It stops when the improvement the model expects of its best proposal
-//! falls below `min_gain_deg`, or on the budget ([`super::search::Budgeted`]).
+//! falls below `min_gain_deg`, or on the budget ([`super::search::Budgeted`]). Its last
+//! evaluation (the last of the budget, or the one after the gain fell too low) is the model's
+//! recommendation ([`super::surrogate::recommend`]) when that has not been evaluated: the
+//! parameters it is surest fit, simulated once, so that the answer can be a point the
+//! expected improvement never had reason to visit.
 
 use argmin::core::{
     CostFunction, Error, IterState, KV, Problem, Solver, SyncAlias, TerminationReason,
@@ -12,7 +16,7 @@ use argmin::core::{
 
 use super::objective::Evaluation;
 use super::search::Record;
-use super::surrogate::{Model, propose};
+use super::surrogate::{MIN_SPACING, Model, near, propose, recommend};
 use crate::config::calibration::Calibration;
 
 /// The argmin state of the search: the best unit-cube point and its score.
@@ -73,16 +77,28 @@ where
             .saturating_sub(self.record.budget_used());
         let q = self.batch.min(left.max(1));
         let model = Model::fit(self.cal, &log);
-        let proposal = propose(
-            &model,
-            &search_points(&log),
-            q,
-            self.cal.solver.seed ^ self.round.wrapping_mul(0x2545_F491),
-        );
+        let evaluated = search_points(&log);
+        let seed = self.cal.solver.seed ^ self.round.wrapping_mul(0x2545_F491);
+        let mut proposal = propose(&model, &evaluated, q, seed);
         self.round += 1;
-        if proposal.points.is_empty() || proposal.gain_deg < self.cal.solver.min_gain_deg {
+        let low_gain =
+            proposal.points.is_empty() || proposal.gain_deg < self.cal.solver.min_gain_deg;
+        // The last round (of the budget, or of a gain too low to go on) evaluates the
+        // recommendation first, when it is new.
+        let last = low_gain || left <= q;
+        let fresh = last
+            .then(|| recommend(&model, &evaluated, seed))
+            .flatten()
+            .filter(|r| !near(r, &evaluated, MIN_SPACING));
+        if low_gain {
             self.stopped_gain = Some(proposal.gain_deg);
-            return Ok((state, None));
+            match fresh {
+                Some(r) => proposal.points = vec![r],
+                None => return Ok((state, None)),
+            }
+        } else if let Some(r) = fresh {
+            proposal.points.insert(0, r);
+            proposal.points.truncate(q);
         }
         let costs = problem.bulk_cost(&proposal.points)?;
         let (i, c) = costs

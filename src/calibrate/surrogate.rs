@@ -432,7 +432,7 @@ impl Model {
 }
 
 /// Whether `u` lies within `tol` of any of `others` in every coordinate.
-fn near(u: &[f64], others: &[Vec<f64>], tol: f64) -> bool {
+pub fn near(u: &[f64], others: &[Vec<f64>], tol: f64) -> bool {
     others
         .iter()
         .any(|o| o.iter().zip(u).all(|(a, b)| (a - b).abs() <= tol))
@@ -451,7 +451,48 @@ pub struct Proposal {
 
 /// Spacing below which a proposal repeats an evaluated point (the same bed and nearly the same
 /// parameters give no new information).
-const MIN_SPACING: f64 = 0.005;
+pub const MIN_SPACING: f64 = 0.005;
+
+/// Compass search for the maximum of `f` (evaluated on a batch of points at a time) from `x`
+/// of value `fx`, over the points `allowed`: steps halve from 0.05 to below 0.002.
+fn compass(
+    mut x: Vec<f64>,
+    mut fx: f64,
+    f: &dyn Fn(&[Vec<f64>]) -> Vec<f64>,
+    allowed: &dyn Fn(&[f64]) -> bool,
+) -> (f64, Vec<f64>) {
+    let dim = x.len();
+    let mut step = 0.05;
+    while step > 0.002 {
+        let trials: Vec<Vec<f64>> = (0..dim)
+            .flat_map(|d| {
+                [-1.0, 1.0].map(|sgn| {
+                    let mut t = x.clone();
+                    t[d] = (t[d] + sgn * step).clamp(0.0, 1.0);
+                    t
+                })
+            })
+            .filter(|t| allowed(t))
+            .collect();
+        let v = if trials.is_empty() {
+            Vec::new()
+        } else {
+            f(&trials)
+        };
+        match v
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0)))
+        {
+            Some((i, &y)) if y > fx => {
+                x = trials[i].clone();
+                fx = y;
+            }
+            _ => step *= 0.5,
+        }
+    }
+    (fx, x)
+}
 
 /// `q` points of highest expected improvement (the first on the model, each next on the model
 /// believing its own mean at the points already chosen), over a seeded candidate set and a
@@ -490,39 +531,11 @@ pub fn propose(model: &Model, evaluated: &[Vec<f64>], q: usize, seed: u64) -> Pr
         let ei = ei_of(&cands);
         let mut order: Vec<usize> = (0..cands.len()).collect();
         order.sort_by(|&a, &b| ei[b].total_cmp(&ei[a]).then(a.cmp(&b)));
-        // Compass search from the 3 best candidates: steps halve from 0.05 to below 0.002.
+        // Compass search from the 3 best candidates.
+        let allowed = |t: &[f64]| !near(t, &avoid, MIN_SPACING) && !near(t, &chosen, MIN_SPACING);
         let mut best = (ei[order[0]], cands[order[0]].clone());
         for &start in order.iter().take(3) {
-            let (mut x, mut fx) = (cands[start].clone(), ei[start]);
-            let mut step = 0.05;
-            while step > 0.002 {
-                let trials: Vec<Vec<f64>> = (0..dim)
-                    .flat_map(|d| {
-                        [-1.0, 1.0].map(|sgn| {
-                            let mut t = x.clone();
-                            t[d] = (t[d] + sgn * step).clamp(0.0, 1.0);
-                            t
-                        })
-                    })
-                    .filter(|t| !near(t, &avoid, MIN_SPACING) && !near(t, &chosen, MIN_SPACING))
-                    .collect();
-                let f = if trials.is_empty() {
-                    Vec::new()
-                } else {
-                    ei_of(&trials)
-                };
-                match f
-                    .iter()
-                    .enumerate()
-                    .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0)))
-                {
-                    Some((i, &v)) if v > fx => {
-                        x = trials[i].clone();
-                        fx = v;
-                    }
-                    _ => step *= 0.5,
-                }
-            }
+            let (fx, x) = compass(cands[start].clone(), ei[start], &ei_of, &allowed);
             if fx > best.0 {
                 best = (fx, x);
             }
@@ -538,6 +551,45 @@ pub fn propose(model: &Model, evaluated: &[Vec<f64>], q: usize, seed: u64) -> Pr
         gain_deg: gain_first,
         target_deg: target,
     }
+}
+
+/// The point of least posterior expected score ([`Model::expected_score`]: the weighted MAE of
+/// the noise-free angles, in which the model's doubt costs up to 0.8 of its standard deviation)
+/// over a seeded candidate set, clouds about the evaluated point of least misfit, and a compass
+/// search from the 3 best: the parameters the model expects to fit best, evaluated or not
+/// (`evaluated`: the search's points). `None` when no point has a model.
+pub fn recommend(model: &Model, evaluated: &[Vec<f64>], seed: u64) -> Option<Vec<f64>> {
+    if model.points.iter().all(Option::is_none) {
+        return None;
+    }
+    let at: Vec<Vec<f64>> = evaluated.iter().map(|u| clamped(u)).collect();
+    let mut cands = uniform_points(1024, model.dim, seed ^ 0x5EC0);
+    let p = model.predict(&at);
+    let fit = model.misfit(&p, at.len());
+    if let Some((ib, _)) = fit.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)) {
+        cands.extend(cloud(&at[ib], 0.05, 256, seed ^ 0x5EC1));
+        cands.extend(cloud(&at[ib], 0.15, 256, seed ^ 0x5EC2));
+    }
+    cands.extend(at.iter().cloned());
+    let neg = |c: &[Vec<f64>]| -> Vec<f64> {
+        let p = model.predict(c);
+        model
+            .expected_score(&p, c.len())
+            .into_iter()
+            .map(|v| -v)
+            .collect()
+    };
+    let v = neg(&cands);
+    let mut order: Vec<usize> = (0..cands.len()).filter(|&i| v[i].is_finite()).collect();
+    order.sort_by(|&a, &b| v[b].total_cmp(&v[a]).then(a.cmp(&b)));
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for &start in order.iter().take(3) {
+        let (fx, x) = compass(cands[start].clone(), v[start], &neg, &|_| true);
+        if best.as_ref().is_none_or(|b| fx > b.0) {
+            best = Some((fx, x));
+        }
+    }
+    best.map(|b| b.1)
 }
 
 /// The index in `evals` of the evaluation of least misfit ([`Model::misfit`]): the search's
@@ -669,5 +721,31 @@ mod tests {
         // The batch spreads: no two proposals coincide.
         assert!(!near(&a.points[1], &a.points[..1], MIN_SPACING));
         assert!(a.gain_deg >= 0.0 && a.target_deg.is_finite());
+    }
+
+    #[test]
+    fn the_recommendation_finds_the_fit_between_the_evaluated_points() {
+        // Two points, both measured at 30 deg: 20 + 20 u0 + 5 u1 and 20 + 5 u0 + 20 u1 meet it
+        // only at (0.4, 0.4).
+        let c = cal(2);
+        let x = uniform_points(12, 2, 5);
+        let z = normals(x.len(), 2, 7);
+        let evals: Vec<Evaluation> = x
+            .iter()
+            .enumerate()
+            .map(|(k, u)| {
+                let a = 20.0 + 20.0 * u[0] + 5.0 * u[1] + 0.3 * z[[k, 0]];
+                let b = 20.0 + 5.0 * u[0] + 20.0 * u[1] + 0.3 * z[[k, 1]];
+                eval(u, vec![Some(a), Some(b)])
+            })
+            .collect();
+        let m = Model::fit(&c, &evals);
+        let r = recommend(&m, &x, 3).expect("a model");
+        assert_eq!(Some(&r), recommend(&Model::fit(&c, &evals), &x, 3).as_ref());
+        let off = |u: &[f64]| (u[0] - 0.4).abs().max((u[1] - 0.4).abs());
+        assert!(off(&r) < 0.05, "{r:?}");
+        // Closer than any evaluated point, the answer among them included.
+        let nearest = x.iter().map(|u| off(u)).fold(f64::INFINITY, f64::min);
+        assert!(off(&r) < nearest, "{r:?} against {nearest}");
     }
 }

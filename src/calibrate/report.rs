@@ -176,7 +176,8 @@ pub fn plan(cal: &Calibration) -> String {
             1000.0 * g.length,
             p.rpm,
             p.particles,
-            p.warmup_s + p.measure_s,
+            // Rounded so that 0.1 + 0.2 reads 0.3.
+            ((p.warmup_s + p.measure_s) * 1e9).round() / 1e9,
             p.warmup_s,
             p.measure_s,
             p.frame_interval_s

@@ -542,9 +542,19 @@ pub struct RemotePoint {
 /// An executor that makes point evaluations outside this process (a Slurm cluster) and
 /// writes them into the store.
 pub trait Remote: Send + Sync {
-    /// Makes `todo` and returns once each is in the store or has failed for good: the
-    /// failures, by key, with why.
-    fn fill(&self, todo: Vec<RemotePoint>) -> HashMap<String, String>;
+    /// Makes `todo` and returns once each is in the store, has failed for good, or a result
+    /// could not be written.
+    fn fill(&self, todo: Vec<RemotePoint>) -> Filled;
+}
+
+/// What a [`Remote`] executor made of a batch of points.
+#[derive(Debug, Default)]
+pub struct Filled {
+    /// The points it could not make, by key, with why: scored as failed runs.
+    pub failures: HashMap<String, String>,
+    /// A result that could not be written into the store: the run stops, as at a failed
+    /// write of its own.
+    pub write_failed: Option<WriteError>,
 }
 
 /// Stores `sim`, the evaluation of point `p` (under `key`, with the calibration's `settings`
@@ -681,7 +691,13 @@ impl Simulator for Cached<'_, '_> {
         if todo.is_empty() {
             return;
         }
-        let failed = remote.fill(todo.clone());
+        let Filled {
+            failures: failed,
+            write_failed,
+        } = remote.fill(todo.clone());
+        if let Some(e) = write_failed {
+            self.store.halt.fail(e);
+        }
         let mut made = self.made.lock().expect("made lock");
         made.extend(
             todo.into_iter()
@@ -1131,11 +1147,15 @@ mod tests {
     struct Refusing(AtomicUsize);
 
     impl Remote for Refusing {
-        fn fill(&self, todo: Vec<RemotePoint>) -> HashMap<String, String> {
+        fn fill(&self, todo: Vec<RemotePoint>) -> Filled {
             self.0.fetch_add(todo.len(), Ordering::Relaxed);
-            todo.into_iter()
-                .map(|t| (t.key, "no result after 3 submissions to Slurm".into()))
-                .collect()
+            Filled {
+                failures: todo
+                    .into_iter()
+                    .map(|t| (t.key, "no result after 3 submissions to Slurm".into()))
+                    .collect(),
+                write_failed: None,
+            }
         }
     }
 

@@ -28,6 +28,8 @@ pub enum CliError {
     BadInput(anyhow::Error),
     /// Anything else (exit 1).
     Other(anyhow::Error),
+    /// A failure with its own exit code (a Slurm task's failed write, which its driver reads).
+    Exit(i32, String),
 }
 
 impl CliError {
@@ -36,6 +38,7 @@ impl CliError {
         match self {
             CliError::Failed(_) | CliError::Other(_) => EXIT_FAILED,
             CliError::BadInput(_) => EXIT_BAD_INPUT,
+            CliError::Exit(code, _) => *code,
         }
     }
 }
@@ -43,7 +46,7 @@ impl CliError {
 impl std::fmt::Display for CliError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            CliError::Failed(m) => write!(f, "{m}"),
+            CliError::Failed(m) | CliError::Exit(_, m) => write!(f, "{m}"),
             CliError::BadInput(e) => write!(f, "bad input: {e:#}"),
             CliError::Other(e) => write!(f, "{e:#}"),
         }

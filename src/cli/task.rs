@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use drumcal::exec::task::{TaskError, run_task};
+use drumcal::exec::task::{EXIT_DISK_FULL, EXIT_WRITE, TaskError, run_task};
 
 /// Arguments of `task`.
 #[derive(Debug, Args)]
@@ -35,5 +35,13 @@ pub fn run_command(args: TaskArgs) -> Result<(), CliError> {
     run_task(&args.job_file, index, &mut |l| println!("{l}")).map_err(|e| match e {
         TaskError::BadInput(m) => CliError::BadInput(anyhow::anyhow!(m)),
         TaskError::Failed(m) => CliError::Failed(m),
+        TaskError::Write { message, disk_full } => CliError::Exit(
+            if disk_full {
+                EXIT_DISK_FULL
+            } else {
+                EXIT_WRITE
+            },
+            message,
+        ),
     })
 }

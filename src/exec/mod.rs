@@ -18,7 +18,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::calibrate::store::{Remote, RemotePoint, Store};
+use crate::calibrate::store::{Filled, Remote, RemotePoint, Store};
+use crate::output::safe::WriteError;
 use crate::study::{RemoteRuns, Run, complete};
 use task::TaskSpec;
 
@@ -46,8 +47,8 @@ pub struct SlurmPoints {
 }
 
 impl Remote for SlurmPoints {
-    fn fill(&self, todo: Vec<RemotePoint>) -> HashMap<String, String> {
-        let tasks = todo
+    fn fill(&self, todo: Vec<RemotePoint>) -> Filled {
+        let tasks: Vec<Task> = todo
             .into_iter()
             .map(|p| Task {
                 key: p.key.clone(),
@@ -67,12 +68,30 @@ impl Remote for SlurmPoints {
             Ok(s) => s,
             Err(e) => {
                 let why = format!("slurm: {e}");
-                let keys: Vec<Task> = tasks;
-                return keys.into_iter().map(|t| (t.key, why.clone())).collect();
+                return Filled {
+                    failures: tasks.into_iter().map(|t| (t.key, why.clone())).collect(),
+                    write_failed: None,
+                };
             }
         };
-        self.slurm
-            .run(tasks, &|t: &Task| store.get(&t.key).is_some())
+        let ran = self
+            .slurm
+            .run(tasks, &|t: &Task| store.get(&t.key).is_some());
+        Filled {
+            failures: ran.failures,
+            write_failed: ran.write_failed.map(|w| WriteError {
+                path: self.store.join(format!("{}.json", w.key)),
+                bytes: 0,
+                source: std::io::Error::new(
+                    if w.disk_full {
+                        std::io::ErrorKind::StorageFull
+                    } else {
+                        std::io::ErrorKind::Other
+                    },
+                    w.why,
+                ),
+            }),
+        }
     }
 }
 
@@ -102,10 +121,12 @@ impl RemoteRuns for SlurmRuns {
                 },
             })
             .collect();
-        self.slurm.run(tasks, &|t: &Task| match &t.spec {
-            TaskSpec::StudyRun { dir, run, .. } => complete(dir, run, &self.file),
-            TaskSpec::Point { .. } => false,
-        })
+        self.slurm
+            .run(tasks, &|t: &Task| match &t.spec {
+                TaskSpec::StudyRun { dir, run, .. } => complete(dir, run, &self.file),
+                TaskSpec::Point { .. } => false,
+            })
+            .failures
     }
 }
 

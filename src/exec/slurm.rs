@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Task;
 use super::interrupt;
-use super::task::JobFile;
+use super::task::{EXIT_DISK_FULL, EXIT_WRITE, JobFile};
 use crate::config::executor::ExecutorSpec;
 use crate::output::safe;
 
@@ -309,13 +309,14 @@ impl Slurm {
             .then_some(false)
     }
 
-    /// What Slurm says of task `index` of array `id`: its state and exit code.
-    fn task_state(id: &str, index: usize) -> String {
+    /// What Slurm says of task `index` of array `id`: its state and exit code, and the exit
+    /// code as a number when Slurm knows it.
+    fn task_state(id: &str, index: usize) -> (String, Option<i32>) {
         let out = Command::new("scontrol")
             .args(["show", "job", "-o", &format!("{id}_{index}")])
             .output();
         let Some(out) = out.ok().filter(|o| o.status.success()) else {
-            return "state no longer known to Slurm".into();
+            return ("state no longer known to Slurm".into(), None);
         };
         let text = String::from_utf8_lossy(&out.stdout);
         let field = |name: &str| {
@@ -324,9 +325,12 @@ impl Slurm {
                 .map(str::to_string)
         };
         match (field("JobState="), field("ExitCode=")) {
-            (Some(s), Some(c)) => format!("{s}, exit code {c}"),
-            (Some(s), None) => s,
-            _ => "state unknown".into(),
+            (Some(s), Some(c)) => {
+                let code = c.split(':').next().and_then(|n| n.parse().ok());
+                (format!("{s}, exit code {c}"), code)
+            }
+            (Some(s), None) => (s, None),
+            _ => ("state unknown".into(), None),
         }
     }
 
@@ -414,16 +418,16 @@ impl Slurm {
     /// Makes every task of `tasks` not yet `done`: re-attaches to the recorded arrays still
     /// in the queue that hold some of them, submits the others as arrays, waits, and submits
     /// again those that ended without their result, up to `retries` times. Returns the
-    /// failures, by key, with why.
-    pub fn run(
-        &self,
-        tasks: Vec<Task>,
-        done: &(dyn Fn(&Task) -> bool + Sync),
-    ) -> HashMap<String, String> {
+    /// failures, by key, with why; a task that could not write its result (exit code
+    /// [`EXIT_WRITE`] or [`EXIT_DISK_FULL`]) ends it at once: nothing more is submitted.
+    pub fn run(&self, tasks: Vec<Task>, done: &(dyn Fn(&Task) -> bool + Sync)) -> Ran {
         let mut failures = HashMap::new();
         let mut pending: Vec<Task> = tasks.into_iter().filter(|t| !done(t)).collect();
         if pending.is_empty() {
-            return failures;
+            return Ran {
+                failures,
+                write_failed: None,
+            };
         }
         // Where each key's last task ran, and what Slurm said of it.
         let mut last: HashMap<String, (String, usize)> = HashMap::new();
@@ -517,7 +521,22 @@ impl Slurm {
                 let Some((id, i)) = last.get(&t.key) else {
                     continue;
                 };
-                let s = Self::task_state(id, *i);
+                let (s, code) = Self::task_state(id, *i);
+                if let Some(c @ (EXIT_WRITE | EXIT_DISK_FULL)) = code {
+                    let why = format!(
+                        "a Slurm task could not write it (task {id}_{i}, {s}; its log: {}/{id}_{i}.out)",
+                        self.dir.display()
+                    );
+                    eprintln!("slurm: {}: {why}; the run stops", t.key);
+                    return Ran {
+                        failures,
+                        write_failed: Some(WriteFailed {
+                            key: t.key.clone(),
+                            why,
+                            disk_full: c == EXIT_DISK_FULL,
+                        }),
+                    };
+                }
                 let n = tries.get(&t.key).copied().unwrap_or(0);
                 let next = if n < allowed {
                     format!("; submitting it again ({} of {allowed})", n + 1)
@@ -532,8 +551,31 @@ impl Slurm {
                 state.insert(t.key.clone(), s);
             }
         }
-        failures
+        Ran {
+            failures,
+            write_failed: None,
+        }
     }
+}
+
+/// What [`Slurm::run`] made of its tasks.
+#[derive(Debug, Default)]
+pub struct Ran {
+    /// The tasks that ended without their result every time, by key, with why.
+    pub failures: HashMap<String, String>,
+    /// The task whose result could not be written, which ended the run.
+    pub write_failed: Option<WriteFailed>,
+}
+
+/// A task that could not write its result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WriteFailed {
+    /// The task's key.
+    pub key: String,
+    /// Where and how, with the task's log.
+    pub why: String,
+    /// The task said the disk or quota is full.
+    pub disk_full: bool,
 }
 
 #[cfg(test)]

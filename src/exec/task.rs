@@ -66,10 +66,25 @@ pub enum TaskError {
     /// The job file, the index or the files it names are wrong (exit 2).
     #[error("{0}")]
     BadInput(String),
-    /// The simulation or the write of its result failed (exit 1).
+    /// The simulation failed (exit 1).
     #[error("{0}")]
     Failed(String),
+    /// Its result could not be written into the store (exit [`EXIT_WRITE`], or
+    /// [`EXIT_DISK_FULL`] when the disk or quota is full): the driver stops as a local run
+    /// stops at a failed write, rather than scoring the point as a failed run.
+    #[error("{message}")]
+    Write {
+        /// What failed, naming the file.
+        message: String,
+        /// The disk or the quota is full.
+        disk_full: bool,
+    },
 }
+
+/// Exit code of a task whose result could not be written (sysexits' EX_IOERR).
+pub const EXIT_WRITE: i32 = 74;
+/// Exit code of a task whose result could not be written because the disk or quota is full.
+pub const EXIT_DISK_FULL: i32 = 75;
 
 /// `run` with its material file, when it names one, made absolute (the task may run in
 /// another folder; the scenario a run is given names it absolute anyway).
@@ -258,8 +273,12 @@ fn point_task(
         note: None,
     };
     let settings = Store::settings(p, &cal.material, &cal.parameters, &cal.simulation);
-    store_simulated(&store, key.to_string(), p, settings, &parameters, &mut sim)
-        .map_err(|e| TaskError::Failed(e.to_string()))?;
+    store_simulated(&store, key.to_string(), p, settings, &parameters, &mut sim).map_err(|e| {
+        TaskError::Write {
+            message: e.to_string(),
+            disk_full: e.is_disk_full(),
+        }
+    })?;
     match (&sim.result.angle_deg, &sim.result.error) {
         (_, Some(e)) => say(format!(
             "stored a failed point (scored with the penalty): {e}"

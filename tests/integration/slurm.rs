@@ -584,3 +584,54 @@ fn a_task_that_keeps_failing_is_scored_as_a_failed_run_and_the_search_goes_on() 
         .count();
     assert_eq!(stored, 7);
 }
+
+#[test]
+fn a_task_that_cannot_write_its_result_stops_the_run_as_a_local_write_failure_does() {
+    cluster();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let file = tiny(root, "nowrite", 0.2, "");
+    let (out, cache) = (root.join("out"), root.join("cache"));
+    let local = calibrate_args(
+        file.to_str().unwrap(),
+        out.to_str().unwrap(),
+        cache.to_str().unwrap(),
+    );
+    let (code, _, stderr) = drumcal(&local);
+    assert_eq!(code, 0, "{stderr}");
+    let store = out.join("nowrite/evaluations");
+    let entries = || {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&store)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        v.sort();
+        v
+    };
+    let before = entries();
+    // One entry replaced by a folder: writing it again (a rename onto it) fails, as on a full
+    // disk, while the search asks for it.
+    let blocked = before[0].clone();
+    std::fs::remove_file(&blocked).unwrap();
+    let _ = std::fs::remove_file(blocked.with_extension("png"));
+    std::fs::create_dir_all(blocked.join("in_the_way")).unwrap();
+    let (local_code, _, local_err) = drumcal(&local);
+    assert_ne!(local_code, 0, "{local_err}");
+    let mut slurm = local.clone();
+    slurm.extend(["--executor", "slurm"]);
+    let (code, _, stderr) = drumcal(&slurm);
+    // The same stop as the local run's: not a failed run scored with the penalty.
+    assert_eq!(code, local_code, "{stderr}");
+    let name = blocked.file_name().unwrap().to_str().unwrap();
+    assert!(stderr.contains(name), "names the file: {stderr}");
+    assert!(stderr.contains("could not write it"), "{stderr}");
+    assert!(!stderr.contains("scored as a failed run"), "{stderr}");
+    // Submitted once, not again; everything else stored is kept.
+    let sizes: Vec<usize> = arrays(&out.join("nowrite"))
+        .iter()
+        .map(|a| a["keys"].as_array().unwrap().len())
+        .collect();
+    assert_eq!(sizes, [1], "{stderr}");
+    assert_eq!(entries().len(), before.len() - 1);
+}

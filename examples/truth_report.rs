@@ -238,18 +238,39 @@ fn main() -> anyhow::Result<()> {
             plots_fit.get(k).copied().unwrap_or(f64::NAN)
         );
     }
+    // The fit's simulated angles, from mae.csv (point, ..., simulated_deg in column 10).
+    let fit_angles: BTreeMap<String, String> = std::fs::read_to_string(results.join("mae.csv"))
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            let a: f64 = c.get(9)?.parse().ok()?;
+            Some((c[0].to_string(), format!("{a:.2}")))
+        })
+        .collect();
     let _ = writeln!(
         md,
-        "\n| point | measured (deg) | truth on the calibration's beds (deg) |\n|---|---|---|"
+        "\n| point | measured (deg) | the fit (deg) | the truth on the calibration's beds (deg) |\n|---|---|---|---|"
     );
     for (p, a) in cal.points.iter().zip(&at_truth.angles) {
         let _ = writeln!(
             md,
-            "| {} | {:.2} +- {:.2} | {} |",
+            "| {} | {:.2} +- {:.2} | {} | {} |",
             p.name,
             p.measured_mean_deg,
             p.measured_std_deg.unwrap_or(f64::NAN),
+            fit_angles.get(&p.name).map_or("-", String::as_str),
             a.map_or("failed".into(), |a| format!("{a:.2}"))
+        );
+    }
+    // The sensitivity near the fit (which points move which parameter), as the run wrote it.
+    if let Ok(text) = std::fs::read_to_string(results.join("sensitivity.md")) {
+        let body: Vec<&str> = text.lines().skip_while(|l| l.starts_with("# ")).collect();
+        let _ = writeln!(
+            md,
+            "\n## Sensitivity near the fit (sensitivity.md)\n{}",
+            body.join("\n")
         );
     }
 

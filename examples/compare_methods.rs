@@ -19,12 +19,15 @@
 //! and whether the truth lies in each interval the bayesian run reports. Wall times are those of
 //! the evaluations computed in this run: 0 for a re-run that takes them all from the store.
 
+#[path = "common/args.rs"]
+mod args;
+
 #[allow(dead_code)]
 #[path = "budget_study.rs"]
 mod budget_study;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use drumcal::calibrate::objective::{Beds, Evaluation, Problem, Simulator};
@@ -79,17 +82,14 @@ fn confirmed(cal: &Calibration, sim: &impl Simulator, u: &[f64], first: usize) -
 }
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
+    let args = args::Args::from_env();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = arg("--out").map_or_else(|| root.join("results/compare"), PathBuf::from);
-    let cheaper = args.iter().any(|a| a == "--cheaper");
-    let first = usize::from(args.iter().any(|a| a == "--fresh"));
-    let methods = arg("--methods").unwrap_or_else(|| "nelder-mead,bayesian".into());
+    let out = args.path_or("--out", root.join("results/compare"));
+    let cheaper = args.flag("--cheaper");
+    let first = usize::from(args.flag("--fresh"));
+    let methods = args
+        .value("--methods")
+        .unwrap_or_else(|| "nelder-mead,bayesian".into());
     let file = root.join("calibration/checks/budget_4param.toml");
     let base = Calibration::load(&file)?;
     let cache = root.join("results/cache");

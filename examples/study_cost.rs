@@ -1,14 +1,15 @@
 //! The cost of the study's full calibration (issue 33), projected from measured point times.
 //!
 //!     cargo run --release --example study_cost [-- --store DIR] [--cal FILE] [--evaluations N]
-//!           [--nodes 1,2,4,8,16] [--cores 32]
+//!           [--nodes 1,2,4,8,16] [--cores 32] [--fastest]
 //!
 //! The measured rate: every point evaluation in the store (default: the seed twin's,
 //! `results/reference/seed_twin/evaluations`, made with `calibration/seed_twin.toml`) gives
 //! particle-steps per second of its wall time on one thread (each point of an evaluation runs
 //! on its own thread): particles x simulated time / dt, the simulated time being its warm-up
 //! (the warm start's lead or the cold warm-up) plus the frames it measured. Repose and
-//! discharge points get their own median rate.
+//! discharge points get their own median rate (`--fastest`: their fastest run's, the rate of a
+//! core nothing else wants, as a cluster node's is: wall times here include other work).
 //!
 //! The projection: the study's 24 operating points per moisture level (the plain drum at fill
 //! 10, 15 and 20 % and the three lifter drums (10L+0I, 10L+1I, 10L+4I) at 20 %, each at 3, 5, 10 and 15 rpm), timed
@@ -20,6 +21,9 @@
 //! job array of one-thread tasks, so a round takes its longest point (or more waves of
 //! them when the tasks outnumber the cores) plus the executor's overhead (4 s an array and
 //! 1.2 s a task, measured in docs/performance.md).
+
+#[path = "common/args.rs"]
+mod args;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -102,30 +106,26 @@ fn hours(s: f64) -> String {
 }
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
+    let args = args::Args::from_env();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let cal_file =
-        arg("--cal").map_or_else(|| root.join("calibration/seed_twin.toml"), PathBuf::from);
-    let store = arg("--store").map_or_else(
-        || root.join("results/reference/seed_twin/evaluations"),
-        PathBuf::from,
+    let cal_file = args.path_or("--cal", root.join("calibration/seed_twin.toml"));
+    let store = args.path_or(
+        "--store",
+        root.join("results/reference/seed_twin/evaluations"),
     );
     let twin = Calibration::load(&cal_file)?;
-    let evaluations: usize = match arg("--evaluations") {
+    let evaluations: usize = match args.value("--evaluations") {
         Some(n) => n.parse()?,
         None => twin.solver.evaluations + 8,
     };
-    let nodes: Vec<usize> = arg("--nodes")
+    let nodes: Vec<usize> = args
+        .value("--nodes")
         .unwrap_or_else(|| "1,2,4,8,16".into())
         .split(',')
         .map(str::parse)
         .collect::<Result<_, _>>()?;
-    let cores: usize = arg("--cores").map_or(Ok(32), |c| c.parse())?;
+    let cores: usize = args.value("--cores").map_or(Ok(32), |c| c.parse())?;
+    let fastest = args.flag("--fastest");
 
     // The measured rates.
     let by_name: BTreeMap<&str, &OperatingPoint> =
@@ -184,9 +184,21 @@ fn main() -> anyhow::Result<()> {
             v.len(),
             median(v.clone())
         );
-        rate.insert(*k, median(v.clone()));
+        rate.insert(*k, if fastest { hi } else { median(v.clone()) });
     }
 
+    println!(
+        "\nRates used ({}): {}",
+        if fastest {
+            "each kind's fastest run"
+        } else {
+            "medians"
+        },
+        rate.iter()
+            .map(|(k, r)| format!("{k} {r:.3e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     // The study's points at those rates, for each moisture level (the wet spheres are larger:
     // fewer of them fill the drum).
     let levels = ["beech_dry", "beech_wet"].map(|m| study(&twin, &cal_file, m));

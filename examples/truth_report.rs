@@ -13,13 +13,16 @@
 //! friction within a factor 1.5); the MAE per plot of the fit and of the truth; the
 //! evaluations, their thread time, the calendar span of the store and the particle-steps spent.
 
+#[path = "common/args.rs"]
+mod args;
+
 #[allow(dead_code)]
 #[path = "make_seed_twin.rs"]
 mod make_seed_twin;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use drumcal::calibrate::objective::{Phase, Problem, Simulator};
 use drumcal::calibrate::point;
@@ -59,18 +62,11 @@ fn stored(dir: &Path) -> anyhow::Result<Vec<StoredRun>> {
 }
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
+    let args = args::Args::from_env();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let cal_file =
-        arg("--cal").map_or_else(|| root.join("calibration/seed_twin.toml"), PathBuf::from);
-    let results =
-        arg("--results").map_or_else(|| root.join("results/reference/seed_twin"), PathBuf::from);
-    if let Some(t) = arg("--threads") {
+    let cal_file = args.path_or("--cal", root.join("calibration/seed_twin.toml"));
+    let results = args.path_or("--results", root.join("results/reference/seed_twin"));
+    if let Some(t) = args.value("--threads") {
         rayon::ThreadPoolBuilder::new()
             .num_threads(t.parse()?)
             .build_global()?;
@@ -84,7 +80,7 @@ fn main() -> anyhow::Result<()> {
             cal_file.display()
         )
     })?)?;
-    let truth: BTreeMap<String, f64> = match arg("--truth") {
+    let truth: BTreeMap<String, f64> = match args.value("--truth") {
         Some(t) => t
             .split(',')
             .map(|kv| {

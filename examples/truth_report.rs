@@ -290,18 +290,26 @@ fn main() -> anyhow::Result<()> {
         _ => 0.0,
     };
     let evaluations = fit["evaluations"].as_u64().unwrap_or(0);
-    let _ = writeln!(
-        md,
-        "\n**Cost**: {evaluations} evaluations ({} point runs stored); {:.2} thread-hours of \
-         simulation (each point on one thread; {:.0} s simulated, {:.3e} particle-steps, \
-         {:.2e} particle-steps per thread-second); the stored runs span {span_h:.1} h of \
-         calendar time from the first to the last (interrupted and resumed runs included).",
-        entries.len(),
-        thread_s / 3600.0,
-        simulated,
-        steps,
-        steps / thread_s.max(1e-9)
-    );
+    if entries.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n**Cost**: {evaluations} evaluations; their store is not kept beside this report, so \
+             no thread time or particle-steps are given."
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "\n**Cost**: {evaluations} evaluations ({} point runs stored); {:.2} thread-hours of \
+             simulation (each point on one thread; {:.0} s simulated, {:.3e} particle-steps, \
+             {:.2e} particle-steps per thread-second); the stored runs span {span_h:.1} h of \
+             calendar time from the first to the last (interrupted and resumed runs included).",
+            entries.len(),
+            thread_s / 3600.0,
+            simulated,
+            steps,
+            steps / thread_s.max(1e-9)
+        );
+    }
     let out_md = results.join("against_truth.md");
     std::fs::write(&out_md, &md)?;
     let report = json!({

@@ -155,6 +155,17 @@ const AXIS_GRID: usize = 200;
 /// The region's confidence level.
 const LEVEL: &str = "90 %";
 
+/// The grid stretch `(first, last)` of a line's misfits `dl` at or below `limit`, widened to
+/// hold the fit's grid point `c`: the hull, not the run about `c`, which shrinks to `c` alone
+/// when the fit's neighbours lie above the limit.
+fn line_interval(dl: &[f64], c: usize, limit: f64) -> (usize, usize) {
+    let inside: Vec<usize> = (0..dl.len()).filter(|&k| dl[k] <= limit).collect();
+    (
+        inside.first().map_or(c, |&k| k.min(c)),
+        inside.last().map_or(c, |&k| k.max(c)),
+    )
+}
+
 /// The 90 % quantile of chi-squared with `k` degrees of freedom (a table to 6, beyond it the
 /// Wilson–Hilferty approximation, within 0.1 % there).
 pub fn chi2_90(k: usize) -> f64 {
@@ -238,8 +249,10 @@ pub fn assess(
         at[j] = hi;
         let high = space.values(&at)[j];
         intervals.insert(name.clone(), Interval { low, high });
-        // Along the parameter's axis through the fit: the stretch about the fit inside the
-        // region.
+        // Along the parameter's axis through the fit: the values inside the line's region,
+        // as their hull with the fit (the fit's own neighbours may lie outside it when the
+        // line's least misfit is elsewhere: a stretch grown from the fit would then shrink to
+        // the fit alone and read as determined).
         let line: Vec<Vec<f64>> = (0..=AXIS_GRID)
             .map(|k| {
                 let mut u = centre.clone();
@@ -251,15 +264,8 @@ pub fn assess(
         let pl = model.predict(&line);
         let dl = model.misfit(&pl, line.len());
         let line_best = dl.iter().copied().fold(f64::INFINITY, f64::min);
-        let inside = |k: usize| dl[k] <= line_best + chi2_90(1);
         let c = ((centre[j] * AXIS_GRID as f64).round() as usize).min(AXIS_GRID);
-        let (mut a, mut b) = (c, c);
-        while a > 0 && inside(a - 1) {
-            a -= 1;
-        }
-        while b < AXIS_GRID && inside(b + 1) {
-            b += 1;
-        }
+        let (a, b) = line_interval(&dl, c, line_best + chi2_90(1));
         let (ca, cb) = (
             (a as f64 / AXIS_GRID as f64).min(centre[j]),
             (b as f64 / AXIS_GRID as f64).max(centre[j]),
@@ -324,8 +330,9 @@ pub fn assess(
              variance: the Gaussian-process model's of the predicted angle plus the noise of \
              one evaluation, each measured angle being one filling's draw) lies within {margin:.3} (chi-squared, {n} degrees of freedom, \
              {LEVEL}) of the least ({best_misfit:.3}), sampled at {} points of the unit cube \
-             ({} inside); with the other parameters held at their fitted values, within \
-             {:.3} (one degree of freedom) of the least along the line; a parameter is \
+             ({} inside); with the other parameters held at their fitted values, the hull of \
+             the values within {:.3} (one degree of freedom) of the least along the line, and \
+             the fit; a parameter is \
              determined when its interval spans at most {:.0} % of its search range, weak when \
              it does so only with the others held (a trade-off with another), undetermined \
              otherwise",
@@ -598,5 +605,23 @@ mod tests {
             held >= 6,
             "the truth inside the region for {held} of 8 labs"
         );
+    }
+
+    #[test]
+    fn the_interval_along_a_line_is_its_whole_region_even_when_the_fit_lies_outside_it() {
+        // The least misfit at 20-40, the fit at 100 with its neighbours above the limit.
+        let mut dl = vec![10.0; 201];
+        for v in &mut dl[20..=40] {
+            *v = 0.5;
+        }
+        dl[100] = 4.0;
+        assert_eq!(line_interval(&dl, 100, 0.5 + 2.706), (20, 100));
+        // A fit inside a run of its own: the run (and any other inside point) is held.
+        dl[99] = 1.0;
+        dl[101] = 1.0;
+        dl[100] = 1.0;
+        assert_eq!(line_interval(&dl, 100, 3.2), (20, 101));
+        // Nothing inside but the fit: the fit alone.
+        assert_eq!(line_interval(&[9.0, 1.0, 9.0], 1, 2.0), (1, 1));
     }
 }

@@ -27,9 +27,10 @@ mod args;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use drumcal::calibrate::point;
+use drumcal::calibrate::store::Store;
 use drumcal::config::calibration::{Calibration, CalibrationFile, Measurement, OperatingPoint};
 
 /// Slurm overhead, s (docs/performance.md, "The Slurm executor").
@@ -38,6 +39,14 @@ const TASK_S: f64 = 1.2;
 
 fn steps(p: &OperatingPoint, cal: &Calibration, simulated: f64) -> f64 {
     point::particle_steps(p, &cal.material, &cal.simulation, simulated)
+}
+
+/// The kind of a point, as its rate is listed.
+fn kind(p: &OperatingPoint) -> &'static str {
+    match p.kind {
+        Measurement::Repose => "repose",
+        Measurement::Discharge => "discharge",
+    }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -131,46 +140,34 @@ fn main() -> anyhow::Result<()> {
     let by_name: BTreeMap<&str, &OperatingPoint> =
         twin.points.iter().map(|p| (p.name.as_str(), p)).collect();
     let mut rates: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    let mut rows = Vec::new();
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(&store)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", store.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    entries.sort();
-    for path in &entries {
-        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(path)?)?;
-        let name = v["point"].as_str().unwrap_or_default();
-        let r = &v["result"];
-        let (Some(p), Some(wall)) = (by_name.get(name), r["wall_s"].as_f64()) else {
+    let (mut runs, mut total_steps, mut total_s) = (0, 0.0, 0.0);
+    let entries = if store.is_dir() {
+        Store::attach(&store)?.entries()
+    } else {
+        Vec::new()
+    };
+    for e in &entries {
+        let (r, Some(p)) = (&e.result, by_name.get(e.point.as_str())) else {
             continue;
         };
-        if r["angle_deg"].is_null() || wall <= 0.0 {
+        if r.angle_deg.is_none() || r.wall_s <= 0.0 {
             continue;
         }
-        let samples = r["samples"].as_u64().unwrap_or(0) as usize;
-        let failed = r["failed_frames"].as_u64().unwrap_or(0) as usize;
-        let sim = point::simulated_s(p, &twin.simulation, samples, failed);
+        let sim = point::simulated_s(p, &twin.simulation, r.samples, r.failed_frames);
         let ps = steps(p, &twin, sim);
-        let kind = match p.kind {
-            Measurement::Repose => "repose",
-            Measurement::Discharge => "discharge",
-        };
-        rates.entry(kind).or_default().push(ps / wall);
-        rows.push((name.to_string(), sim, ps, wall));
+        rates.entry(kind(p)).or_default().push(ps / r.wall_s);
+        (runs, total_steps, total_s) = (runs + 1, total_steps + ps, total_s + r.wall_s);
     }
     anyhow::ensure!(
-        !rows.is_empty(),
+        runs > 0,
         "{}: no stored point evaluation of {} to time",
         store.display(),
         cal_file.display()
     );
     println!(
-        "Measured: {} point evaluations in {} ({} particle-steps in {:.0} thread-s)\n",
-        rows.len(),
+        "Measured: {runs} point evaluations in {} ({total_steps:.3e} particle-steps in \
+         {total_s:.0} thread-s)\n",
         store.display(),
-        format_args!("{:.3e}", rows.iter().map(|r| r.2).sum::<f64>()),
-        rows.iter().map(|r| r.3).sum::<f64>()
     );
     println!("| point kind | runs | particle-steps/s on one thread (median, min-max) |");
     println!("|---|---|---|");
@@ -204,14 +201,7 @@ fn main() -> anyhow::Result<()> {
     let levels = ["beech_dry", "beech_wet"].map(|m| study(&twin, &cal_file, m));
     let [dry, wet] = levels;
     let (dry, wet) = (dry?, wet?);
-    let rate_of = |p: &OperatingPoint| {
-        match p.kind {
-            Measurement::Repose => rate.get("repose"),
-            Measurement::Discharge => rate.get("discharge"),
-        }
-        .copied()
-        .unwrap_or(f64::NAN)
-    };
+    let rate_of = |p: &OperatingPoint| rate.get(kind(p)).copied().unwrap_or(f64::NAN);
     let cost = |st: &Calibration, p: &OperatingPoint| {
         let sim = point::warm_lead(p, &st.simulation).unwrap_or(p.warmup_s) + p.measure_s;
         (sim, steps(p, st, sim) / rate_of(p))

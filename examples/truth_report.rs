@@ -23,42 +23,36 @@ mod make_seed_twin;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
+use std::sync::Arc;
+use std::time::SystemTime;
 
-use drumcal::calibrate::objective::{Phase, Problem, Simulator};
+use drumcal::calibrate::RunOptions;
+use drumcal::calibrate::objective::{Phase, Simulator};
 use drumcal::calibrate::point;
 use drumcal::calibrate::report::mae_by_plot;
 use drumcal::calibrate::solve;
 use drumcal::calibrate::space::Space;
-use drumcal::calibrate::store::{Cached, Store};
+use drumcal::calibrate::store::{Cached, Store, StoredPoint};
 use drumcal::config::calibration::{Calibration, OperatingPoint};
+use drumcal::output::safe::Disk;
 use serde_json::{Value, json};
 
-/// A stored point evaluation: point name, wall s, samples, failed frames, when written.
-type StoredRun = (String, f64, usize, usize, std::time::SystemTime);
-
-/// The stored point evaluations of a store folder.
-fn stored(dir: &Path) -> anyhow::Result<Vec<StoredRun>> {
-    let mut out = Vec::new();
-    let Ok(list) = std::fs::read_dir(dir) else {
+/// The stored point evaluations of a store folder, each with when it was written (none when
+/// the folder is not there: the store is not always kept beside a report).
+fn stored(dir: &Path) -> anyhow::Result<Vec<(StoredPoint, SystemTime)>> {
+    if !dir.is_dir() {
         eprintln!("{}: no store, so no cost figures", dir.display());
-        return Ok(out);
-    };
-    for e in list {
-        let path = e?.path();
-        if path.extension().is_none_or(|x| x != "json") {
-            continue;
-        }
-        let v: Value = serde_json::from_slice(&std::fs::read(&path)?)?;
-        let r = &v["result"];
-        out.push((
-            v["point"].as_str().unwrap_or_default().to_string(),
-            r["wall_s"].as_f64().unwrap_or(0.0),
-            r["samples"].as_u64().unwrap_or(0) as usize,
-            r["failed_frames"].as_u64().unwrap_or(0) as usize,
-            std::fs::metadata(&path)?.modified()?,
-        ));
+        return Ok(Vec::new());
     }
-    Ok(out)
+    let store = Store::attach(dir)?;
+    store
+        .entries()
+        .into_iter()
+        .map(|e| {
+            let written = std::fs::metadata(store.path(&e.key))?.modified()?;
+            Ok((e, written))
+        })
+        .collect()
 }
 
 fn main() -> anyhow::Result<()> {
@@ -105,34 +99,16 @@ fn main() -> anyhow::Result<()> {
     }
 
     // The truth on the calibration's own beds (and rolling states), stored apart.
-    let cache = root.join("results/cache");
-    let beds = cal
-        .points
-        .iter()
-        .map(|p| solve::keyed_bed(&cal, p, &cal.simulation, &cache))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut problem = Problem::new(&cal, beds);
-    if cal.simulation.warm_start {
-        let states = cal
-            .points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                point::warm_lead(p, &cal.simulation)
-                    .map(|_| {
-                        point::rolling(
-                            p,
-                            &cal.material,
-                            &cal.simulation,
-                            problem.bed(0, i).0,
-                            Some(&cache),
-                        )
-                    })
-                    .transpose()
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        problem.set_rolling(0, states);
-    }
+    let problem = solve::search_problem(
+        &cal,
+        &RunOptions {
+            out: results.clone(),
+            cache: root.join("results/cache"),
+            resume: false,
+            progress: true,
+            sink: Arc::new(Disk),
+        },
+    )?;
     let space = Space {
         parameters: cal.parameters.clone(),
     };
@@ -275,16 +251,17 @@ fn main() -> anyhow::Result<()> {
         cal.points.iter().map(|p| (p.name.as_str(), p)).collect();
     let entries = stored(&results.join("evaluations"))?;
     let (mut thread_s, mut steps, mut simulated) = (0.0, 0.0, 0.0);
-    for (name, wall, samples, failed, _) in &entries {
-        if let Some(p) = by_name.get(name.as_str()) {
-            let s = point::simulated_s(p, &cal.simulation, *samples, *failed);
-            thread_s += wall;
+    for (e, _) in &entries {
+        if let Some(p) = by_name.get(e.point.as_str()) {
+            let r = &e.result;
+            let s = point::simulated_s(p, &cal.simulation, r.samples, r.failed_frames);
+            thread_s += r.wall_s;
             simulated += s;
             steps += point::particle_steps(p, &cal.material, &cal.simulation, s);
         }
     }
-    let first = entries.iter().map(|e| e.4).min();
-    let last = entries.iter().map(|e| e.4).max();
+    let first = entries.iter().map(|e| e.1).min();
+    let last = entries.iter().map(|e| e.1).max();
     let span_h = match (first, last) {
         (Some(a), Some(b)) => b.duration_since(a).unwrap_or_default().as_secs_f64() / 3600.0,
         _ => 0.0,

@@ -293,8 +293,7 @@ pub fn calibrate_with(
     // With a remote executor its tasks may be writing into the store right now (a driver
     // started again while its jobs run): their temporaries are theirs.
     let store = Store::open_with(&evaluations_dir, opts.sink.clone(), remote.is_none())?;
-    let beds = settle_beds(cal, &cal.simulation, opts)?;
-    let rolling = rolling_states(cal, &cal.simulation, &beds, opts)?;
+    let mut problem = search_problem(cal, opts)?;
 
     let budget = cal.solver.evaluations;
     let pb = bar(
@@ -353,10 +352,6 @@ pub fn calibrate_with(
         Some(name) => Some(load_prior(name, &opts.out)?),
         None => None,
     };
-    let mut problem = Problem::new(cal, beds);
-    if let Some(states) = rolling {
-        problem.set_rolling(0, states);
-    }
     let n = problem.space.dim();
     let k = cal.solver.design_size(n);
     // The convergence test looks at the last simplex (n + 1) or the last swarm (k).
@@ -637,6 +632,21 @@ pub fn keyed_bed(
         point::time_step(p, &cal.material, sim),
     );
     Ok((b, k))
+}
+
+/// The problem of `cal` on its search's beds (fill seed `[simulation] seed`), with its warm
+/// start's rolling states: settled and turned once, then taken from the cache `opts.cache`.
+pub fn search_problem<'a>(
+    cal: &'a Calibration,
+    opts: &RunOptions,
+) -> Result<Problem<'a>, BedError> {
+    let beds = settle_beds(cal, &cal.simulation, opts)?;
+    let rolling = rolling_states(cal, &cal.simulation, &beds, opts)?;
+    let mut problem = Problem::new(cal, beds);
+    if let Some(states) = rolling {
+        problem.set_rolling(0, states);
+    }
+    Ok(problem)
 }
 
 /// Settled beds of every point filled with `sim.seed`, with their cache keys (identical ones

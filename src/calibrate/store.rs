@@ -388,7 +388,8 @@ impl Store {
             .collect()
     }
 
-    fn path(&self, key: &str) -> PathBuf {
+    /// The file of the entry under `key`.
+    pub fn path(&self, key: &str) -> PathBuf {
         self.dir.join(format!("{key}.json"))
     }
 
@@ -498,21 +499,7 @@ impl Store {
     /// not match their checksum; the last two are computed again.
     pub fn count_in(dir: &Path) -> StoreCount {
         let mut count = StoreCount::default();
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return count;
-        };
-        for e in entries.filter_map(Result::ok) {
-            let path = e.path();
-            if path.extension().is_none_or(|x| x != "json") {
-                continue;
-            }
-            let key = path
-                .file_stem()
-                .and_then(|k| k.to_str())
-                .unwrap_or_default();
-            let read = std::fs::read(&path)
-                .map_err(|e| Unseal::Unreadable(e.to_string()))
-                .and_then(|b| safe::unseal::<StoredPoint>(&b));
+        for (key, read) in Self::read_all(dir) {
             match read {
                 Ok(s) if s.key == key => {
                     count.good += 1;
@@ -523,6 +510,40 @@ impl Store {
             }
         }
         count
+    }
+
+    /// Every entry of the store that can be reused (readable, under its own key, checksum
+    /// matching), in key order.
+    pub fn entries(&self) -> Vec<StoredPoint> {
+        let mut v: Vec<StoredPoint> = Self::read_all(&self.dir)
+            .into_iter()
+            .filter_map(|(key, read)| read.ok().filter(|s| s.key == key))
+            .collect();
+        v.sort_by(|a, b| a.key.cmp(&b.key));
+        v
+    }
+
+    /// Every `.json` file of `dir` (which may not exist), by its key, read and unsealed.
+    fn read_all(dir: &Path) -> Vec<(String, Result<StoredPoint, Unseal>)> {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return Vec::new();
+        };
+        entries
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|path| path.extension().is_some_and(|x| x == "json"))
+            .map(|path| {
+                let key = path
+                    .file_stem()
+                    .and_then(|k| k.to_str())
+                    .unwrap_or_default()
+                    .to_string();
+                let read = std::fs::read(&path)
+                    .map_err(|e| Unseal::Unreadable(e.to_string()))
+                    .and_then(|b| safe::unseal::<StoredPoint>(&b));
+                (key, read)
+            })
+            .collect()
     }
 }
 

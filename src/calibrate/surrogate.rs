@@ -494,6 +494,27 @@ fn compass(
     (fx, x)
 }
 
+/// The highest of `f` from `cands` (not empty) of values `v`: a compass search over the
+/// points `allowed` from each of the 3 best candidates, the best of them (the first candidate
+/// on ties).
+fn climb(
+    cands: Vec<Vec<f64>>,
+    v: Vec<f64>,
+    f: &dyn Fn(&[Vec<f64>]) -> Vec<f64>,
+    allowed: &dyn Fn(&[f64]) -> bool,
+) -> (f64, Vec<f64>) {
+    let mut order: Vec<usize> = (0..cands.len()).collect();
+    order.sort_by(|&a, &b| v[b].total_cmp(&v[a]).then(a.cmp(&b)));
+    let mut best = (v[order[0]], cands[order[0]].clone());
+    for &start in order.iter().take(3) {
+        let (fx, x) = compass(cands[start].clone(), v[start], f, allowed);
+        if fx > best.0 {
+            best = (fx, x);
+        }
+    }
+    best
+}
+
 /// `q` points of highest expected improvement (the first on the model, each next on the model
 /// believing its own mean at the points already chosen), over a seeded candidate set and a
 /// compass search from its best candidates. `evaluated` are the search's points so far.
@@ -528,18 +549,9 @@ pub fn propose(model: &Model, evaluated: &[Vec<f64>], q: usize, seed: u64) -> Pr
             let p = cur.predict(c);
             cur.expected_improvement(&p, c.len(), target)
         };
-        let ei = ei_of(&cands);
-        let mut order: Vec<usize> = (0..cands.len()).collect();
-        order.sort_by(|&a, &b| ei[b].total_cmp(&ei[a]).then(a.cmp(&b)));
-        // Compass search from the 3 best candidates.
         let allowed = |t: &[f64]| !near(t, &avoid, MIN_SPACING) && !near(t, &chosen, MIN_SPACING);
-        let mut best = (ei[order[0]], cands[order[0]].clone());
-        for &start in order.iter().take(3) {
-            let (fx, x) = compass(cands[start].clone(), ei[start], &ei_of, &allowed);
-            if fx > best.0 {
-                best = (fx, x);
-            }
-        }
+        let ei = ei_of(&cands);
+        let best = climb(cands, ei, &ei_of, &allowed);
         if k == 0 {
             gain_first = best.0;
         }
@@ -580,16 +592,12 @@ pub fn recommend(model: &Model, evaluated: &[Vec<f64>], seed: u64) -> Option<Vec
             .collect()
     };
     let v = neg(&cands);
-    let mut order: Vec<usize> = (0..cands.len()).filter(|&i| v[i].is_finite()).collect();
-    order.sort_by(|&a, &b| v[b].total_cmp(&v[a]).then(a.cmp(&b)));
-    let mut best: Option<(f64, Vec<f64>)> = None;
-    for &start in order.iter().take(3) {
-        let (fx, x) = compass(cands[start].clone(), v[start], &neg, &|_| true);
-        if best.as_ref().is_none_or(|b| fx > b.0) {
-            best = Some((fx, x));
-        }
-    }
-    best.map(|b| b.1)
+    let (finite, v): (Vec<Vec<f64>>, Vec<f64>) = cands
+        .into_iter()
+        .zip(v)
+        .filter(|(_, v)| v.is_finite())
+        .unzip();
+    (!finite.is_empty()).then(|| climb(finite, v, &neg, &|_| true).1)
 }
 
 /// The index in `evals` of the evaluation of least misfit ([`Model::misfit`]): the search's

@@ -9,6 +9,20 @@ use std::time::{Duration, Instant};
 
 use super::drumcal;
 
+/// The files of `dir` named `*.EXT`, sorted (none when `dir` is missing).
+fn files(dir: &Path, ext: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == ext))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
 /// Panics unless Slurm's commands are there and the node takes work.
 fn cluster() {
     let up = Command::new("sinfo")
@@ -262,15 +276,7 @@ fn a_driver_killed_with_9_is_resumed_without_submitting_its_jobs_again() {
     };
     let first = args(&[]);
     let mut child = spawn(&first.iter().map(String::as_str).collect::<Vec<_>>());
-    let stored = || {
-        std::fs::read_dir(res.join("evaluations"))
-            .map(|d| {
-                d.filter_map(Result::ok)
-                    .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
-                    .count()
-            })
-            .unwrap_or(0)
-    };
+    let stored = || files(&res.join("evaluations"), "json").len();
     until("the design's array and its first result", || {
         !arrays(&res).is_empty() && stored() >= 1
     });
@@ -308,17 +314,7 @@ fn a_driver_killed_with_9_is_resumed_without_submitting_its_jobs_again() {
     assert_eq!(keys.len(), 10, "5 evaluations x 2 points: {a:?}");
     assert_eq!(stored(), 10);
     // One task log per task submitted.
-    let logs = std::fs::read_dir(res.join("slurm"))
-        .unwrap()
-        .filter(|e| {
-            e.as_ref()
-                .unwrap()
-                .path()
-                .extension()
-                .is_some_and(|x| x == "out")
-        })
-        .count();
-    assert_eq!(logs, 10);
+    assert_eq!(files(&res.join("slurm"), "out").len(), 10);
     let j = answer(&res);
     assert_eq!(j["evaluations"].as_u64(), Some(5), "{j}");
 }
@@ -572,17 +568,7 @@ fn a_task_that_keeps_failing_is_scored_as_a_failed_run_and_the_search_goes_on() 
         .collect();
     assert_eq!(sizes, [6, 1, 2, 1, 2, 1]);
     // A failed task stores nothing: a later run asks for it again.
-    let stored = std::fs::read_dir(res.join("evaluations"))
-        .unwrap()
-        .filter(|e| {
-            e.as_ref()
-                .unwrap()
-                .path()
-                .extension()
-                .is_some_and(|x| x == "json")
-        })
-        .count();
-    assert_eq!(stored, 7);
+    assert_eq!(files(&res.join("evaluations"), "json").len(), 7);
 }
 
 #[test]
@@ -600,15 +586,7 @@ fn a_task_that_cannot_write_its_result_stops_the_run_as_a_local_write_failure_do
     let (code, _, stderr) = drumcal(&local);
     assert_eq!(code, 0, "{stderr}");
     let store = out.join("nowrite/evaluations");
-    let entries = || {
-        let mut v: Vec<PathBuf> = std::fs::read_dir(&store)
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "json"))
-            .collect();
-        v.sort();
-        v
-    };
+    let entries = || files(&store, "json");
     let before = entries();
     // One entry replaced by a folder: writing it again (a rename onto it) fails, as on a full
     // disk, while the search asks for it.

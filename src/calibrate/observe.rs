@@ -4,6 +4,7 @@
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use indicatif::ProgressBar;
 
@@ -102,8 +103,61 @@ impl Observer for &JsonLines {
     }
 }
 
-/// The search's progress bar (position: the budget used; message: the best MAE), or, when it
-/// is hidden, a line per evaluation on stderr; failed points are reported either way.
+/// The pace of the evaluations computed by this run (those from the store or a prior take no
+/// time and are left out): wall time since the first computed one began, over their count.
+/// It holds for any executor (a batch's evaluations share its wall time).
+#[derive(Clone, Copy, Debug)]
+pub struct Pace {
+    /// When the last evaluation was reported (at first, when the run started).
+    last: Instant,
+    /// When the first computed evaluation began (the report before it).
+    first: Option<Instant>,
+    /// Computed evaluations reported.
+    computed: usize,
+}
+
+impl Pace {
+    /// The pace of a run that starts at `now`.
+    pub fn new(now: Instant) -> Self {
+        Pace {
+            last: now,
+            first: None,
+            computed: 0,
+        }
+    }
+
+    /// An evaluation reported at `now`; `computed`: simulated by this run.
+    pub fn observe(&mut self, now: Instant, computed: bool) {
+        if computed {
+            self.first.get_or_insert(self.last);
+            self.computed += 1;
+        }
+        self.last = now;
+    }
+
+    /// The time `left` more evaluations take at the pace so far (`None` before any computed).
+    pub fn eta(&self, now: Instant, left: usize) -> Option<Duration> {
+        let first = self.first?;
+        let each = now.saturating_duration_since(first).as_secs_f64() / self.computed as f64;
+        Some(Duration::from_secs_f64(each * left as f64))
+    }
+}
+
+/// A duration for a progress line: seconds, minutes or hours.
+pub fn human(d: Duration) -> String {
+    let s = d.as_secs_f64();
+    if s < 90.0 {
+        format!("{s:.0} s")
+    } else if s < 5400.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
+}
+
+/// The search's progress bar (position: the budget used; message: the best MAE and the
+/// budget's ETA), or, when it is hidden, a line per evaluation on stderr; failed points are
+/// reported either way.
 pub struct Progress {
     /// The bar.
     pub bar: ProgressBar,
@@ -111,6 +165,20 @@ pub struct Progress {
     pub name: String,
     /// The evaluation budget.
     pub budget: usize,
+    /// The pace of the computed evaluations, for the ETA.
+    pub pace: Mutex<Pace>,
+}
+
+impl Progress {
+    /// The progress of a search of `budget` evaluations named `name`, starting now.
+    pub fn new(bar: ProgressBar, name: &str, budget: usize) -> Self {
+        Progress {
+            bar,
+            name: name.to_string(),
+            budget,
+            pace: Mutex::new(Pace::new(Instant::now())),
+        }
+    }
 }
 
 impl Observer for Progress {
@@ -123,11 +191,24 @@ impl Observer for Progress {
         }
         let used = budget_used(log);
         let best = best(log);
+        let now = Instant::now();
+        let eta = {
+            let mut pace = self.pace.lock().unwrap_or_else(|p| p.into_inner());
+            pace.observe(now, !e.reused && e.phase.in_budget());
+            pace.eta(now, self.budget.saturating_sub(used))
+        };
+        // At most: a bayesian search may stop sooner on its expected gain.
+        let eta = match eta {
+            Some(d) if e.phase.in_search() && used < self.budget => {
+                format!(", budget ETA {}", human(d))
+            }
+            _ => String::new(),
+        };
         if e.phase.in_search() {
             self.bar.set_position(used as u64);
             if let Some(b) = best {
                 self.bar.set_message(format!(
-                    "best MAE {:.2} deg",
+                    "best MAE {:.2} deg{eta}",
                     b.mae_deg.unwrap_or(b.score_deg)
                 ));
             }
@@ -136,7 +217,7 @@ impl Observer for Progress {
             // No bar (stderr is not a terminal: a log file, a batch job): a line each.
             let best = best.map_or(f64::NAN, |b| b.score_deg);
             eprintln!(
-                "{}: evaluation {} ({:?}{}): score {:.2} deg, best {best:.2} deg, {:.0} s{}",
+                "{}: evaluation {} ({:?}{}): score {:.2} deg, best {best:.2} deg, {:.0} s{}{eta}",
                 self.name,
                 e.index,
                 e.phase,
@@ -181,6 +262,29 @@ mod tests {
             errors: Vec::new(),
             bed_seed: None,
         }
+    }
+
+    #[test]
+    fn the_eta_counts_only_the_evaluations_this_run_computed() {
+        let t0 = Instant::now();
+        let at = |s: u64| t0 + Duration::from_secs(s);
+        let mut pace = Pace::new(t0);
+        // Ten from the store at once: no pace yet.
+        for _ in 0..10 {
+            pace.observe(at(5), false);
+        }
+        assert_eq!(pace.eta(at(5), 30), None);
+        // Two computed, 600 s each, after the stored ones ended at 5 s.
+        pace.observe(at(605), true);
+        pace.observe(at(1205), true);
+        assert_eq!(pace.eta(at(1205), 28), Some(Duration::from_secs(600 * 28)));
+        // A stored one between them adds nothing to the count, its time stays in the pace.
+        pace.observe(at(1205), false);
+        pace.observe(at(1805), true);
+        assert_eq!(pace.eta(at(1805), 1), Some(Duration::from_secs(600)));
+        assert_eq!(human(Duration::from_secs(45)), "45 s");
+        assert_eq!(human(Duration::from_secs(600)), "10 min");
+        assert_eq!(human(Duration::from_secs(600 * 28)), "4.7 h");
     }
 
     #[test]

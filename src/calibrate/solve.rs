@@ -299,7 +299,7 @@ pub fn calibrate_with(
     let pb = bar(
         budget as u64,
         opts.progress,
-        "{spinner} [{elapsed_precise}] evaluation {pos}/{len} {wide_bar} {msg} ETA {eta}",
+        "{spinner} [{elapsed_precise}] evaluation {pos}/{len} {wide_bar} {msg}",
     );
     let dir = evaluations_dir.display();
     if counts.good > 0 {
@@ -373,11 +373,7 @@ pub fn calibrate_with(
     )
     .halt_on(store.halt().clone())
     .observe(&log)
-    .observe(Progress {
-        bar: pb.clone(),
-        name: cal.name.clone(),
-        budget,
-    });
+    .observe(Progress::new(pb.clone(), &cal.name, budget));
     let search_result = {
         let mut cached = Cached::new(&problem, store.clone()).with_remote(remote.clone());
         let mut ranked: Vec<(f64, Vec<f64>)> = Vec::new();

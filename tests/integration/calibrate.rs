@@ -102,6 +102,20 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
         ]
     );
     assert_eq!(j["method"], "nelder-mead");
+    // A line per evaluation (stderr is not a terminal), with the budget's ETA while some is left.
+    assert!(
+        stderr.contains("fit: evaluation 1 (Design, 1/14 of the budget): score ")
+            && stderr.contains(" s, budget ETA "),
+        "{stderr}"
+    );
+    let last = stderr
+        .lines()
+        .find(|l| l.contains("14/14 of the budget"))
+        .expect("the budget's last evaluation");
+    assert!(
+        !last.contains("ETA"),
+        "none once the budget is spent: {last}"
+    );
     // One parameter, 14 evaluations: the model's interval holds the fit.
     let fit = j["parameters"]["sliding_friction_pp"].as_f64().unwrap();
     let u = &j["uncertainty"]["sliding_friction_pp"];
@@ -152,6 +166,11 @@ fn calibration_from_generated_photos_recovers_the_angle_and_resumes_without_rewo
         serde_json::from_str(&std::fs::read_to_string(res.join("calibration.json")).unwrap())
             .unwrap();
     assert_eq!(k["evaluations_computed"].as_u64(), Some(0));
+    // Nothing computed: no pace to give an ETA from.
+    assert!(
+        stderr.contains(", stored") && !stderr.contains("budget ETA"),
+        "{stderr}"
+    );
     assert_eq!(k["evaluations_reused"].as_u64(), Some(14));
     assert_eq!(k["parameters"], j["parameters"]);
     assert_eq!(k["mae_deg"], j["mae_deg"]);

@@ -28,6 +28,7 @@ use crate::config::calibration::{Calibration, Method, SimulationSpec};
 use crate::drum::fill::bed_key;
 use crate::drum::steady::RollingState;
 use crate::output::safe::{self, Sink, WriteError};
+use crate::output::term;
 
 /// Where a calibration writes and what it may reuse.
 #[derive(Clone, Debug)]
@@ -259,13 +260,32 @@ fn halted(cal: &Calibration, record: &Record, store: &Store, pb: &ProgressBar) -
     }))
 }
 
-fn bar(len: u64, show: bool, template: &str) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
+/// A progress bar, registered while it lives as the one [`term::line`] prints above (the
+/// Slurm executor's lines).
+struct Bar {
+    pb: ProgressBar,
+    _drawn: term::Drawn,
+}
+
+impl std::ops::Deref for Bar {
+    type Target = ProgressBar;
+    fn deref(&self) -> &ProgressBar {
+        &self.pb
     }
-    let pb = ProgressBar::new(len);
-    pb.set_style(ProgressStyle::with_template(template).expect("valid template"));
-    pb
+}
+
+fn bar(len: u64, show: bool, template: &str) -> Bar {
+    let pb = if show {
+        let pb = ProgressBar::new(len);
+        pb.set_style(ProgressStyle::with_template(template).expect("valid template"));
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    Bar {
+        _drawn: term::drawn(&pb),
+        pb,
+    }
 }
 
 /// Runs `cal`; errors are about the setup (a bed that cannot be filled, an unwritable

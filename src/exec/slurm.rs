@@ -18,7 +18,7 @@ use super::Task;
 use super::interrupt;
 use super::task::{EXIT_DISK_FULL, EXIT_WRITE, JobFile};
 use crate::config::executor::ExecutorSpec;
-use crate::output::safe;
+use crate::output::{safe, term};
 
 /// Why the executor could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -112,11 +112,11 @@ impl Slurm {
         let jobs = match std::fs::read(&path) {
             Err(_) => Jobs::default(),
             Ok(b) => serde_json::from_slice(&b).unwrap_or_else(|e| {
-                eprintln!(
+                term::line(&format!(
                     "slurm: {} is unreadable ({e}): the arrays it recorded are not re-attached \
                      (see `squeue --me` for any still running)",
                     path.display()
-                );
+                ));
                 Jobs::default()
             }),
         };
@@ -230,7 +230,9 @@ impl Slurm {
         let path = self.dir.join(JOBS_FILE);
         let bytes = serde_json::to_vec_pretty(jobs).expect("serialisable");
         if let Err(e) = safe::write_atomic(&path, &bytes) {
-            eprintln!("slurm: {e}: a restarted driver will not re-attach to the jobs since");
+            term::line(&format!(
+                "slurm: {e}: a restarted driver will not re-attach to the jobs since"
+            ));
         }
     }
 
@@ -280,12 +282,12 @@ impl Slurm {
             tries: tasks.iter().map(|(_, n)| *n).collect(),
         });
         self.save(&jobs);
-        eprintln!(
+        term::line(&format!(
             "slurm: submitted job array {id} ({} tasks); follow it with `squeue -j {id}`, task \
              logs in {}/{id}_INDEX.out",
             tasks.len(),
             self.dir.display()
-        );
+        ));
         Ok(id)
     }
 
@@ -347,10 +349,10 @@ impl Slurm {
             if states.iter().any(Option::is_none) {
                 let since = *unsure_since.get_or_insert_with(Instant::now);
                 if since.elapsed() > Duration::from_secs(60) {
-                    eprintln!(
+                    term::line(&format!(
                         "slurm: squeue has not answered for a minute; still waiting on jobs {}",
                         ids.join(", ")
-                    );
+                    ));
                     unsure_since = Some(Instant::now());
                 }
             } else {
@@ -364,11 +366,11 @@ impl Slurm {
                 || told_at.elapsed() >= Duration::from_secs(10);
             if n != told && due {
                 told_at = Instant::now();
-                eprintln!(
+                term::line(&format!(
                     "slurm: {n}/{} results in (jobs {}: {queued} in the queue)",
                     tasks.len(),
                     ids.join(", ")
-                );
+                ));
                 told = n;
             }
             if queued == 0 {
@@ -390,26 +392,26 @@ impl Slurm {
         };
         let list = ids.join(", ");
         if self.detach {
-            eprintln!(
+            term::line(&format!(
                 "interrupted: --detach: Slurm jobs {list} left running; their results go into \
                  the store (a study: the run folders), and the same command again (with \
                  --resume for a calibration) re-attaches to them"
-            );
+            ));
         } else {
             let ok = Command::new("scancel")
                 .args(ids)
                 .status()
                 .is_ok_and(|s| s.success());
             if ok {
-                eprintln!(
+                term::line(&format!(
                     "interrupted: cancelled Slurm jobs {list} (scancel); the results already in \
                      are kept, and the same command continues from them"
-                );
+                ));
             } else {
-                eprintln!(
+                term::line(&format!(
                     "interrupted: scancel {list} failed: cancel them yourself (`scancel {}`)",
                     ids.join(" ")
-                );
+                ));
             }
         }
         std::process::exit(128 + sig);
@@ -453,12 +455,12 @@ impl Slurm {
             }
         }
         if !attach.is_empty() {
-            eprintln!(
+            term::line(&format!(
                 "slurm: re-attaching to job arrays {} (recorded in {}, still in the queue): \
                  their tasks are not submitted again",
                 attach.join(", "),
                 self.dir.join(JOBS_FILE).display()
-            );
+            ));
             self.wait(&attach, &pending, done);
             pending.retain(|t| !done(t));
         }
@@ -478,7 +480,7 @@ impl Slurm {
                     None => state.get(&t.key).cloned().unwrap_or_default(),
                 };
                 let why = format!("no result after {n} submissions to Slurm ({at})");
-                eprintln!("slurm: {}: {why}; scored as a failed run", t.key);
+                term::line(&format!("slurm: {}: {why}; scored as a failed run", t.key));
                 failures.insert(t.key, why);
             }
             if go.is_empty() {
@@ -502,7 +504,7 @@ impl Slurm {
                         ids.push(id);
                     }
                     Err(e) => {
-                        eprintln!("slurm: {e}");
+                        term::line(&format!("slurm: {e}"));
                         for t in chunk {
                             last.remove(&t.key);
                             state.insert(t.key.clone(), e.clone());
@@ -527,7 +529,7 @@ impl Slurm {
                         "a Slurm task could not write it (task {id}_{i}, {s}; its log: {}/{id}_{i}.out)",
                         self.dir.display()
                     );
-                    eprintln!("slurm: {}: {why}; the run stops", t.key);
+                    term::line(&format!("slurm: {}: {why}; the run stops", t.key));
                     return Ran {
                         failures,
                         write_failed: Some(WriteFailed {
@@ -543,11 +545,11 @@ impl Slurm {
                 } else {
                     String::new()
                 };
-                eprintln!(
+                term::line(&format!(
                     "slurm: task {id}_{i} ({}) ended without its result ({s}; log {}/{id}_{i}.out){next}",
                     t.key,
                     self.dir.display()
-                );
+                ));
                 state.insert(t.key.clone(), s);
             }
         }

@@ -30,27 +30,15 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use drumcal::calibrate::objective::{Beds, Evaluation, Problem, Simulator};
+use drumcal::calibrate::objective::{Evaluation, Simulator};
 use drumcal::calibrate::space::Space;
 use drumcal::calibrate::store::{Cached, Store};
 use drumcal::calibrate::{RunOptions, bayes, calibrate, solve};
-use drumcal::config::calibration::{Calibration, Method, SimulationSpec};
+use drumcal::config::calibration::{Calibration, Method};
 use drumcal::output::safe::Disk;
 
 /// More beds for the confirmed MAE.
 const BEDS: u64 = 3;
-
-fn beds(cal: &Calibration, seed: u64, cache: &Path) -> anyhow::Result<Beds> {
-    let sim = SimulationSpec {
-        seed,
-        ..cal.simulation.clone()
-    };
-    Ok(cal
-        .points
-        .iter()
-        .map(|p| solve::keyed_bed(cal, p, &sim, cache))
-        .collect::<Result<_, _>>()?)
-}
 
 /// MAE of per-point angles averaged over bed sets.
 fn mae_of_mean(cal: &Calibration, sets: &[Vec<Option<f64>>]) -> f64 {
@@ -143,10 +131,17 @@ fn main() -> anyhow::Result<()> {
             .filter(|e| e.phase.in_search())
             .cloned()
             .collect();
-        let mut problem = Problem::new(&cal, beds(&cal, cal.simulation.seed, &cache)?);
+        // The search's beds and BEDS more, each with its warm start's rolling states (cached).
+        let opts = RunOptions {
+            out: dir.clone(),
+            cache: cache.clone(),
+            resume: false,
+            progress: false,
+            sink: Arc::new(Disk),
+        };
+        let mut problem = solve::search_problem(&cal, &opts)?;
         for k in 1..=BEDS {
-            let s = cal.simulation.seed + k;
-            problem.add_beds(s, beds(&cal, s, &cache)?);
+            solve::add_bed_set(&mut problem, cal.simulation.seed + k, &opts)?;
         }
         let store = Store::open(&dir.join("evaluations"))?;
         let sim = Cached::new(&problem, store);

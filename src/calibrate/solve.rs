@@ -665,6 +665,24 @@ pub fn search_problem<'a>(
     Ok(problem)
 }
 
+/// Adds to `problem` the bed set of fill seed `seed` (settled, and turned for the warm start
+/// when it is on; from the cache `opts.cache` when there): its index, as the confirmation's
+/// beds are made.
+pub fn add_bed_set(problem: &mut Problem, seed: u64, opts: &RunOptions) -> Result<usize, BedError> {
+    let cal = problem.cal;
+    let sim = SimulationSpec {
+        seed,
+        ..cal.simulation.clone()
+    };
+    let beds = settle_beds(cal, &sim, opts)?;
+    let rolling = rolling_states(cal, &sim, &beds, opts)?;
+    let set = problem.add_beds(seed, beds);
+    if let Some(states) = rolling {
+        problem.set_rolling(set, states);
+    }
+    Ok(set)
+}
+
 /// Settled beds of every point filled with `sim.seed`, with their cache keys (identical ones
 /// come from the cache after the first).
 fn settle_beds(
@@ -755,18 +773,9 @@ fn confirmation(
     let mut seeds = vec![cal.simulation.seed];
     let mut sets = Vec::new();
     for k in 1..=cal.solver.confirm_beds as u64 {
-        let sim = SimulationSpec {
-            seed: cal.simulation.seed.wrapping_add(k),
-            ..cal.simulation.clone()
-        };
-        let beds = settle_beds(cal, &sim, opts)?;
-        let rolling = rolling_states(cal, &sim, &beds, opts)?;
-        let set = problem.add_beds(sim.seed, beds);
-        if let Some(states) = rolling {
-            problem.set_rolling(set, states);
-        }
-        sets.push(set);
-        seeds.push(sim.seed);
+        let seed = cal.simulation.seed.wrapping_add(k);
+        sets.push(add_bed_set(problem, seed, opts)?);
+        seeds.push(seed);
     }
     let cached = Cached::new(problem, store.clone()).with_remote(remote);
     let pb = bar(

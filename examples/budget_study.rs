@@ -77,7 +77,7 @@ fn file_text(measured: &[(f64, f64)]) -> String {
          [solver]\nmethod = \"nelder-mead\"\nevaluations = 60\ntolerance_deg = 0.02\n\
          confirm_candidates = 3\nconfirm_beds = 3\n\n\
          [simulation]\nwarmup_s = 1.0\nmeasure_s = 1.5\nframe_interval_s = 0.1\nframe_size = 400\n\
-         discharge = \"holdup\"\n",
+         discharge = \"holdup\"\nholdup_step_deg = 0    # the pockets seen at the frames, as when it was made\n",
         experiments(measured)
     )
 }

@@ -117,7 +117,8 @@ fn file_text(lab: bool, measured: &[(f64, f64)]) -> String {
          rolling_friction_pw = {{ min = 1e-6, max = 3e-4 }}    # log space\n\n\
          [solver]\nmethod = \"bayesian\"\nevaluations = 40\nseed = 1\n\n\
          [simulation]\nwarmup_s = 3.0\nmeasure_s = 4.0\nframe_interval_s = 0.2\nframe_size = 400\n\
-         discharge = \"holdup\"\nwarm_start = true\nwarm_start_s = 1.0\ntarget_stderr_deg = 0.5\nseed = 1\n",
+         discharge = \"holdup\"\nholdup_step_deg = 0    # the pockets seen at the frames, as when it was made\n\
+         warm_start = true\nwarm_start_s = 1.0\ntarget_stderr_deg = 0.5\nseed = 1\n",
         experiments(lab, measured, if lab { 2.0 } else { 1.0 })
     )
 }

@@ -197,6 +197,9 @@ pub fn view(size: u32, camera: Camera) -> FrontView {
 /// discharge pipeline, pocket holdups for the direct discharge measurement.
 struct Grabber<'a> {
     interval: f64,
+    /// With a direct (holdup) discharge measurement looked at more often than the frames:
+    /// the frames' interval and the time of the next one (frames written for the demo only).
+    frames_every: Option<(f64, f64)>,
     window: crate::vision::FitWindow,
     start: f64,
     view: FrontView,
@@ -206,13 +209,11 @@ struct Grabber<'a> {
     failed: usize,
     frames: Vec<(String, f64, GrayImage)>,
     circle: Option<DrumCircle>,
-    holdups: Vec<(f64, Vec<(f64, usize)>)>,
+    holdups: HoldupPasses,
     write_dir: Option<&'a Path>,
     count: usize,
     /// Sequential measurement's target standard error, degrees.
     target: Option<f64>,
-    /// Discharge angles of the pocket holdups so far (for the stop rule).
-    passes: Vec<f64>,
     /// The last frame measured (repose), with its line.
     kept: Option<KeptFrame>,
 }
@@ -230,16 +231,16 @@ impl Observer for Grabber<'_> {
             self.kind == Measurement::Discharge && self.discharge == DischargeMeasure::Holdup;
         if direct {
             let h = lifter_holdup(&world.particles.position, geometry, drum_angle(world));
-            self.holdups.push((
-                world.time,
-                h.iter().map(|l| (l.tip_deg, l.particles)).collect(),
-            ));
-            if self.target.is_some() {
-                let last = &self.holdups[self.holdups.len().saturating_sub(2)..];
-                self.passes.extend(discharge_from_holdups(last));
-            }
+            self.holdups
+                .push(h.iter().map(|l| (l.tip_deg, l.particles)).collect());
             if self.write_dir.is_none() {
                 return Ok(());
+            }
+            if let Some((every, next)) = &mut self.frames_every {
+                if world.time + 0.5 * world.dt < *next {
+                    return Ok(());
+                }
+                *next += *every;
             }
         }
         let (rgb, meta) = render_frame(
@@ -288,7 +289,7 @@ impl Observer for Grabber<'_> {
     fn done(&self) -> bool {
         let values = match (self.kind, self.discharge) {
             (Measurement::Repose, _) => &self.angles,
-            (Measurement::Discharge, DischargeMeasure::Holdup) => &self.passes,
+            (Measurement::Discharge, DischargeMeasure::Holdup) => &self.holdups.angles,
             (Measurement::Discharge, DischargeMeasure::Frames) => return false,
         };
         super::sequential::may_stop(values, self.target)
@@ -312,21 +313,70 @@ fn frame_repose_options(
     o
 }
 
-/// Final discharge angles from pocket holdups over time: for each lifter, each time its count
-/// drops from at least one particle to zero while its tip is in `(0, 180)` degrees, the tip
-/// angle halfway between the last held and the first empty sample.
-pub fn discharge_from_holdups(holdups: &[(f64, Vec<(f64, usize)>)]) -> Vec<f64> {
-    let mut out = Vec::new();
-    for w in holdups.windows(2) {
-        let (a, b) = (&w[0].1, &w[1].1);
-        for (la, lb) in a.iter().zip(b) {
-            let (ta, tb) = (la.0, lb.0);
-            if la.1 > 0 && lb.1 == 0 && ta > 0.0 && tb < 180.0 && tb > ta {
-                out.push(0.5 * (ta + tb));
-            }
+/// The time between two looks at the pockets of a discharge point measured by its holdup,
+/// when more often than its frames: `holdup_step_deg` of turn (`None`: at the frames).
+pub fn holdup_interval(point: &OperatingPoint, sim: &SimulationSpec) -> Option<f64> {
+    (point.kind == Measurement::Discharge
+        && sim.discharge == DischargeMeasure::Holdup
+        && sim.holdup_step_deg > 0.0)
+        .then(|| sim.holdup_step_deg / (6.0 * point.rpm))
+        .filter(|&h| h < point.frame_interval_s)
+}
+
+/// Final discharge angles from the pockets' holdups, sample by sample: each time a lifter's
+/// count drops from at least one particle to zero while its tip is in `(0, 180)` degrees, the
+/// tip angle halfway between the last held and the first empty sample. With `first_only` a
+/// pass counts its first emptying only, as the photo pipeline does (a pocket refilled by the
+/// cascade above it and emptied again is the same pass, until its tip leaves the range).
+#[derive(Clone, Debug, Default)]
+pub struct HoldupPasses {
+    first_only: bool,
+    /// The previous sample: (tip angle, particles in the pocket) per lifter.
+    last: Option<Vec<(f64, usize)>>,
+    /// Whether each lifter's pass has emptied already (with `first_only`).
+    emptied: Vec<bool>,
+    /// The discharge angles so far, degrees.
+    pub angles: Vec<f64>,
+}
+
+impl HoldupPasses {
+    /// No samples yet; `first_only`: see the type.
+    pub fn new(first_only: bool) -> Self {
+        HoldupPasses {
+            first_only,
+            ..Default::default()
         }
     }
-    out
+
+    /// The next sample: (tip angle, particles in the pocket) per lifter.
+    pub fn push(&mut self, lifters: Vec<(f64, usize)>) {
+        self.emptied.resize(lifters.len(), false);
+        if let Some(before) = &self.last {
+            for (k, (la, lb)) in before.iter().zip(&lifters).enumerate() {
+                let (ta, tb) = (la.0, lb.0);
+                let again = self.first_only && self.emptied[k];
+                if la.1 > 0 && lb.1 == 0 && ta > 0.0 && tb < 180.0 && tb > ta && !again {
+                    self.angles.push(0.5 * (ta + tb));
+                    self.emptied[k] = true;
+                }
+            }
+        }
+        for (k, l) in lifters.iter().enumerate() {
+            if !(l.0 > 0.0 && l.0 < 180.0) {
+                self.emptied[k] = false;
+            }
+        }
+        self.last = Some(lifters);
+    }
+}
+
+/// [`HoldupPasses`] counting every emptying, over samples `(time, lifters)`.
+pub fn discharge_from_holdups(holdups: &[(f64, Vec<(f64, usize)>)]) -> Vec<f64> {
+    let mut p = HoldupPasses::new(false);
+    for (_, h) in holdups {
+        p.push(h.clone());
+    }
+    p.angles
 }
 
 fn discharge_options(
@@ -409,8 +459,10 @@ pub fn simulate_from(
         Ok(w) => w,
         Err(e) => return fail(e.to_string(), t0),
     };
+    let holdup_every = holdup_interval(point, sim);
     let mut grab = Grabber {
-        interval: point.frame_interval_s,
+        interval: holdup_every.unwrap_or(point.frame_interval_s),
+        frames_every: holdup_every.map(|_| (point.frame_interval_s, start)),
         window: point.fit_window(),
         start,
         view: view(sim.frame_size, point.view),
@@ -420,11 +472,13 @@ pub fn simulate_from(
         failed: 0,
         frames: Vec::new(),
         circle: None,
-        holdups: Vec::new(),
+        // Looked at more often than the frames, a pass counts its first emptying only, as in
+        // the photos (a refill from the cascade above would count again); at the frames every
+        // emptying counts, as it always did (stored results keep their meaning).
+        holdups: HoldupPasses::new(holdup_every.is_some()),
         write_dir: write_frames,
         count: 0,
         target: sim.target_stderr_deg,
-        passes: Vec::new(),
         kept: None,
     };
     if let Some(d) = write_frames
@@ -457,7 +511,7 @@ pub fn simulate_from(
     let (values, failed) = match point.kind {
         Measurement::Repose => (grab.angles, grab.failed),
         Measurement::Discharge => match sim.discharge {
-            DischargeMeasure::Holdup => (discharge_from_holdups(&grab.holdups), 0),
+            DischargeMeasure::Holdup => (std::mem::take(&mut grab.holdups.angles), 0),
             DischargeMeasure::Frames => {
                 let Some(circle) = grab.circle else {
                     return fail("no frames were rendered".into(), t0);
@@ -755,6 +809,135 @@ mod tests {
             (r.angle_deg, r.stderr_deg, r.samples),
             (Some(30.5), None, 16)
         );
+    }
+
+    /// Records every lifter's (tip angle, pocket count) each `interval` from the first call.
+    struct Pockets {
+        interval: f64,
+        samples: Vec<Vec<(f64, usize)>>,
+    }
+
+    impl Observer for Pockets {
+        fn interval(&self) -> f64 {
+            self.interval
+        }
+        fn observe(&mut self, world: &World, geometry: &DrumGeometry) -> std::io::Result<()> {
+            let h = lifter_holdup(&world.particles.position, geometry, drum_angle(world));
+            self.samples
+                .push(h.iter().map(|l| (l.tip_deg, l.particles)).collect());
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_holdup_looked_at_every_tenth_of_a_degree_resolves_the_passes_the_frames_quantise() {
+        let text = "material = \"dry\"\n[[experiment]]\nkind = \"discharge\"\n\
+            drum = { configuration = \"4L+0I\", diameter_m = 0.2, length_m = 0.04, lifters = [\
+            {angle_deg = 270.0, radial_leg_m = 0.03, tip_leg_m = 0.025}, \
+            {angle_deg = 0.0, radial_leg_m = 0.03, tip_leg_m = 0.025}, \
+            {angle_deg = 90.0, radial_leg_m = 0.03, tip_leg_m = 0.025}, \
+            {angle_deg = 180.0, radial_leg_m = 0.03, tip_leg_m = 0.025}] }\n\
+            fill = 0.2\nrpm = 20.0\nmeasured = { mean_deg = 120.0 }\nwarmup_s = 0.5\n\
+            measure_s = 2.5\nframe_interval_s = 0.02\n[parameters]\n\
+            sliding_friction_pw = { min = 0.2, max = 0.8 }\n[simulation]\n\
+            discharge = \"holdup\"\n";
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(text, "<test>").unwrap();
+        let c = f.resolve(Path::new("t.toml")).unwrap();
+        let (p, m) = (&c.points[0], &c.material);
+        // The default: every 0.1 degree of turn, 1/1200 s at 20 rpm (0.02 s frames: 2.4 deg).
+        let fine = c.simulation.clone();
+        assert_eq!(fine.holdup_step_deg, 0.1);
+        let h = holdup_interval(p, &fine).unwrap();
+        assert!((h - 1.0 / 1200.0).abs() < 1e-15, "{h}");
+        let frames = SimulationSpec {
+            holdup_step_deg: 0.0,
+            ..fine.clone()
+        };
+        assert_eq!(holdup_interval(p, &frames), None);
+        let bed = bed(p, m, &fine, None).unwrap();
+        let r = simulate(p, m, m, &bed, &fine, None);
+        // The same run, its pockets recorded at the same looks.
+        let dt = time_step(p, m, &fine);
+        let mut world = drum_world(&p.geometry, m, &bed, p.rpm, dt).unwrap();
+        let mut rec = Pockets {
+            interval: h,
+            samples: Vec::new(),
+        };
+        let mut obs: [&mut dyn Observer; 1] = [&mut rec];
+        run(
+            &mut world,
+            &p.geometry,
+            p.warmup_s + p.measure_s,
+            &mut obs,
+            Some(vec![p.warmup_s]),
+            None,
+            |_, _| {},
+        )
+        .unwrap();
+        let passes = |every: usize, first_only: bool| {
+            let mut g = HoldupPasses::new(first_only);
+            for s in rec.samples.iter().step_by(every) {
+                g.push(s.clone());
+            }
+            g.angles
+        };
+        let fine_passes = passes(1, true);
+        let n = fine_passes.len();
+        assert!(n >= 2, "{fine_passes:?}");
+        assert_eq!(r.samples, n, "the point's passes are those of its looks");
+        let mean = fine_passes.iter().sum::<f64>() / n as f64;
+        assert!((r.angle_deg.unwrap() - mean).abs() < 1e-9);
+        // Every 24th look is a frame: each frame-sampled emptying lies within the frame that
+        // brackets a fine one (half a frame, 1.2 deg, from its midpoint), and the fine ones
+        // are not bound to the frames' midpoints.
+        let coarse = passes(24, false);
+        assert!(!coarse.is_empty());
+        for a in &fine_passes {
+            let near = coarse
+                .iter()
+                .map(|c| (c - a).abs())
+                .fold(f64::INFINITY, f64::min);
+            assert!(near <= 1.2 + 0.1, "{a} vs {coarse:?}");
+        }
+        let off = fine_passes
+            .iter()
+            .map(|a| {
+                coarse
+                    .iter()
+                    .map(|c| (c - a).abs())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            off > 0.1,
+            "finer than the frames: {fine_passes:?} vs {coarse:?}"
+        );
+    }
+
+    #[test]
+    fn a_pass_counts_its_first_emptying_once_when_asked_and_every_one_otherwise() {
+        // Lifter 1 empties at 120-121, is refilled by the cascade and empties again at 126,
+        // leaves the range, and empties on its next pass at 130.
+        let looks = [
+            (119.0, 2),
+            (121.0, 0),
+            (123.0, 1),
+            (125.0, 0),
+            (182.0, 0),
+            (10.0, 5),
+            (129.0, 1),
+            (131.0, 0),
+        ];
+        let run = |first_only| {
+            let mut g = HoldupPasses::new(first_only);
+            for &(t, n) in &looks {
+                g.push(vec![(t, n)]);
+            }
+            g.angles
+        };
+        assert_eq!(run(true), vec![120.0, 130.0]);
+        assert_eq!(run(false), vec![120.0, 124.0, 130.0]);
     }
 
     #[test]

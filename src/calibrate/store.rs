@@ -137,6 +137,10 @@ struct KeyInputs<'a> {
     /// `target_stderr_deg` of sequential measurement (absent when off).
     #[serde(skip_serializing_if = "Option::is_none")]
     target_stderr: Option<u64>,
+    /// The holdup's look at the pockets when more often than the frames (absent at the
+    /// frames: older keys stay valid).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    holdup_every: Option<u64>,
 }
 
 impl<'a> KeyInputs<'a> {
@@ -166,6 +170,7 @@ impl<'a> KeyInputs<'a> {
             view: point.view,
             warm_start: sim.warm_start.then_some(sim.warm_start_s.to_bits()),
             target_stderr: sim.target_stderr_deg.map(f64::to_bits),
+            holdup_every: super::point::holdup_interval(point, sim).map(f64::to_bits),
         }
     }
 
@@ -876,6 +881,22 @@ mod tests {
             Store::key(&a.points[0], &m, &a.simulation, "other bed"),
             "the settled bed"
         );
+        // The holdup's step is an input only of a discharge point measured by its holdup more
+        // often than at its frames: a holdup at the frames keeps the key it had before steps.
+        let mut d = calibration(30.0);
+        d.points[0].kind = crate::config::calibration::Measurement::Discharge;
+        d.simulation.discharge = crate::config::calibration::DischargeMeasure::Holdup;
+        d.simulation.holdup_step_deg = 0.0;
+        assert!(!inputs(&d).contains("holdup_every"), "{}", inputs(&d));
+        let at_frames = key(&d, 0.4);
+        d.simulation.holdup_step_deg = 0.1;
+        assert!(inputs(&d).contains("holdup_every"), "{}", inputs(&d));
+        assert_ne!(key(&d, 0.4), at_frames, "the holdup's step");
+        d.simulation.holdup_step_deg = 90.0; // coarser than the frames: at the frames
+        assert_eq!(key(&d, 0.4), at_frames);
+        let mut r = calibration(30.0);
+        r.simulation.holdup_step_deg = 0.0;
+        assert_eq!(key(&a, 0.4), key(&r, 0.4), "a repose point: no holdup");
     }
 
     #[test]

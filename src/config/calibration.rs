@@ -483,6 +483,10 @@ pub struct SimulationSpec {
     /// angle is below this, degrees (default: off, it measures for `measure_s`).
     #[serde(default)]
     pub target_stderr_deg: Option<f64>,
+    /// With `discharge = "holdup"`: the drum's turn between two looks at the pockets, degrees
+    /// (0: at the frames, every `frame_interval_s`).
+    #[serde(default = "default_holdup_step")]
+    pub holdup_step_deg: f64,
 }
 
 fn default_warmup() -> f64 {
@@ -505,6 +509,11 @@ fn default_packing() -> f64 {
 fn default_warm_start_s() -> f64 {
     0.5
 }
+/// The pockets' look for the holdup discharge angle: every 0.1 degree of turn, well below its
+/// spread between passes (about 1 degree in the study's drums).
+fn default_holdup_step() -> f64 {
+    0.1
+}
 
 impl Default for SimulationSpec {
     fn default() -> Self {
@@ -522,6 +531,7 @@ impl Default for SimulationSpec {
             warm_start: false,
             warm_start_s: default_warm_start_s(),
             target_stderr_deg: None,
+            holdup_step_deg: default_holdup_step(),
         }
     }
 }
@@ -845,6 +855,13 @@ impl CalibrationFile {
             return Err(err(format!(
                 "[simulation] warm_start_s = {} s must be a finite time >= 0",
                 sim.warm_start_s
+            )));
+        }
+        if !(sim.holdup_step_deg.is_finite() && (0.0..=10.0).contains(&sim.holdup_step_deg)) {
+            return Err(err(format!(
+                "[simulation] holdup_step_deg = {} must be an angle from 0 (at the frames) to 10 \
+                 degrees",
+                sim.holdup_step_deg
             )));
         }
         if let Some(v) = sim.target_stderr_deg

@@ -12,6 +12,8 @@ fn main() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // Ctrl-C or SIGTERM removes the folder locks this run holds before it ends.
+    drumcal::exec::interrupt::install();
     let cli = cli::Cli::parse();
     if let Err(e) = cli::run(cli) {
         eprintln!("error: {e}");

@@ -160,7 +160,6 @@ pub fn slurm_executor(
     slurm
         .check()
         .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", what.display())))?;
-    drumcal::exec::interrupt::install();
     Ok(std::sync::Arc::new(slurm))
 }
 

@@ -1,6 +1,7 @@
-//! Ctrl-C (SIGINT) and SIGTERM of a driver waiting on its Slurm jobs: while it waits, the
-//! signal is noted and the wait cancels the jobs (or leaves them, `--detach`) and exits; at
-//! any other time the signal does what it always did (the process ends).
+//! Ctrl-C (SIGINT) and SIGTERM (a job's time limit): while a driver waits on its Slurm jobs,
+//! the signal is noted and the wait cancels the jobs (or leaves them, `--detach`) and exits;
+//! at any other time the process removes its folder locks and ends as the signal ends it.
+//! A signal the process was started ignoring (a background job's SIGINT) stays ignored.
 
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
@@ -14,7 +15,8 @@ extern "C" fn on_signal(sig: libc::c_int) {
     if WAITING.load(Ordering::SeqCst) {
         SIGNAL.store(sig, Ordering::SeqCst);
     } else {
-        // Async-signal-safe: back to the default action, and raised again.
+        // Async-signal-safe: unlink the locks, back to the default action, raised again.
+        crate::output::safe::release_held_locks();
         unsafe {
             libc::signal(sig, libc::SIG_DFL);
             libc::raise(sig);
@@ -27,8 +29,11 @@ pub fn install() {
     #[cfg(unix)]
     unsafe {
         let h = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-        libc::signal(libc::SIGINT, h);
-        libc::signal(libc::SIGTERM, h);
+        for sig in [libc::SIGINT, libc::SIGTERM] {
+            if libc::signal(sig, h) == libc::SIG_IGN {
+                libc::signal(sig, libc::SIG_IGN);
+            }
+        }
     }
 }
 

@@ -414,6 +414,8 @@ impl Slurm {
                 ));
             }
         }
+        // No destructor runs on exit: the folder locks go first.
+        crate::output::safe::release_held_locks();
         std::process::exit(128 + sig);
     }
 

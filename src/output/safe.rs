@@ -5,7 +5,9 @@
 //!   renamed, so a reader sees the old file or the new one, never a part; the temporary is
 //!   removed when the write fails.
 //! - [`Sink`]: the writer the stores use, so a test can make the disk fail on demand.
-//! - [`FolderLock`]: one run per output folder; a lock left by a dead process is taken over.
+//! - [`FolderLock`]: one run per output folder; a lock left by a dead process is taken over, a
+//!   lock of another machine's process (a shared filesystem) is not; a signal that ends the
+//!   process removes its locks ([`release_held_locks`]).
 //! - [`seal`] / [`unseal`]: a content checksum on a JSON record, so an edited or corrupted
 //!   record is recognised and recomputed instead of reused.
 
@@ -232,14 +234,97 @@ pub fn unseal<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, Unseal> {
 /// The lock file's name inside a locked folder.
 pub const LOCK_FILE: &str = ".drumcal.lock";
 
-/// One run per output folder: a lock file naming the process that holds it, removed when
-/// the lock is dropped. A lock whose process is gone (killed) is taken over.
+/// One run per output folder: a lock file naming the process that holds it and its machine
+/// (`pid`, the command, the host name: a line each), removed when the lock is dropped or
+/// when a signal ends the process. A lock whose process is gone (killed) is taken over; one
+/// of another machine, whose processes cannot be seen from here, is not.
 #[derive(Debug)]
 pub struct FolderLock {
     path: PathBuf,
     /// False for a lock this process already held when it was acquired again (a study's
     /// run inside the study's own lock): dropping it leaves the outer lock in place.
     owned: bool,
+    /// Its slot among the locks a signal removes ([`release_held_locks`]).
+    slot: Option<usize>,
+}
+
+/// The lock files this process holds, for a signal's handler to remove (no destructor runs
+/// when a signal or `process::exit` ends the process). Fixed slots of leaked C strings: the
+/// handler may only read them and call `unlink`.
+#[cfg(unix)]
+static HELD: [std::sync::atomic::AtomicPtr<libc::c_char>; 16] =
+    [const { std::sync::atomic::AtomicPtr::new(std::ptr::null_mut()) }; 16];
+
+/// Puts `path` among the locks a signal removes: its slot (`None` when all are taken).
+fn hold(path: &Path) -> Option<usize> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        use std::sync::atomic::Ordering;
+        let c = std::ffi::CString::new(path.as_os_str().as_bytes()).ok()?;
+        let ptr = c.into_raw();
+        for (i, slot) in HELD.iter().enumerate() {
+            if slot
+                .compare_exchange(
+                    std::ptr::null_mut(),
+                    ptr,
+                    Ordering::SeqCst,
+                    Ordering::SeqCst,
+                )
+                .is_ok()
+            {
+                return Some(i);
+            }
+        }
+        // SAFETY: `ptr` came from `into_raw` above and was stored nowhere.
+        drop(unsafe { std::ffi::CString::from_raw(ptr) });
+        None
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        None
+    }
+}
+
+/// Takes a lock out of the signal's list (its string is left allocated: a handler running on
+/// another thread may be reading it).
+fn unhold(slot: usize) {
+    #[cfg(unix)]
+    HELD[slot].store(std::ptr::null_mut(), std::sync::atomic::Ordering::SeqCst);
+    #[cfg(not(unix))]
+    let _ = slot;
+}
+
+/// Removes every lock file this process holds: for a signal's handler (async-signal-safe:
+/// atomic loads and `unlink` only) or just before `process::exit`.
+pub fn release_held_locks() {
+    #[cfg(unix)]
+    for slot in &HELD {
+        let p = slot.swap(std::ptr::null_mut(), std::sync::atomic::Ordering::SeqCst);
+        if !p.is_null() {
+            // SAFETY: a NUL-terminated path leaked by `hold`, never freed.
+            unsafe {
+                libc::unlink(p);
+            }
+        }
+    }
+}
+
+/// This machine's name (empty when it cannot be read).
+fn host_name() -> String {
+    #[cfg(unix)]
+    {
+        let mut buf = [0u8; 256];
+        // SAFETY: the buffer is writable for its length; the name is NUL-terminated within it
+        // on success (the last byte is kept 0).
+        let r = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len() - 1) };
+        if r == 0 {
+            let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+            return String::from_utf8_lossy(&buf[..end]).trim().to_string();
+        }
+    }
+    String::new()
 }
 
 /// A folder that another live run holds.
@@ -247,14 +332,16 @@ pub struct FolderLock {
 pub enum LockError {
     /// Another drumcal process holds the folder.
     #[error(
-        "{dir} is in use by another drumcal run (pid {pid}{what}); wait for it to finish or \
-         give another --out. If no such process is running, delete {lock}"
+        "{dir} is in use by another drumcal run (pid {pid}{host}{what}); wait for it to finish \
+         or give another --out. If no such process is running, delete {lock}"
     )]
     Busy {
         /// The folder.
         dir: String,
         /// The holder's pid.
         pid: u32,
+        /// The holder's machine when it is another one, with a leading ", on ".
+        host: String,
         /// The holder's command, with a leading ", ".
         what: String,
         /// The lock file.
@@ -279,7 +366,12 @@ impl FolderLock {
             path: path.display().to_string(),
             source,
         };
-        let body = format!("{}\n{}\n", std::process::id(), what.replace('\n', " "));
+        let me = host_name();
+        let body = format!(
+            "{}\n{}\n{me}\n",
+            std::process::id(),
+            what.replace('\n', " ")
+        );
         for _ in 0..3 {
             match std::fs::OpenOptions::new()
                 .write(true)
@@ -288,7 +380,12 @@ impl FolderLock {
             {
                 Ok(mut f) => {
                     f.write_all(body.as_bytes()).map_err(io)?;
-                    return Ok(FolderLock { path, owned: true });
+                    let slot = hold(&path);
+                    return Ok(FolderLock {
+                        path,
+                        owned: true,
+                        slot,
+                    });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                     let text = match std::fs::read_to_string(&path) {
@@ -299,17 +396,33 @@ impl FolderLock {
                     };
                     let mut lines = text.lines();
                     let pid = lines.next().and_then(|l| l.trim().parse::<u32>().ok());
+                    let what = lines.next().unwrap_or("").trim();
+                    // A lock written before host names were kept is of this machine.
+                    let host = lines.next().map(str::trim).unwrap_or("");
+                    let elsewhere = !host.is_empty() && host != me;
                     match pid {
                         // Held by this process already: a nested acquire, which must not
                         // release the outer lock when it is dropped.
-                        Some(pid) if pid == std::process::id() => {
-                            return Ok(FolderLock { path, owned: false });
+                        Some(pid) if pid == std::process::id() && !elsewhere => {
+                            return Ok(FolderLock {
+                                path,
+                                owned: false,
+                                slot: None,
+                            });
                         }
-                        Some(pid) if alive(pid) => {
-                            let what = lines.next().unwrap_or("").trim();
+                        // Another machine's process cannot be checked from here: held.
+                        Some(pid) if elsewhere || alive(pid) => {
                             return Err(LockError::Busy {
                                 dir: dir.display().to_string(),
                                 pid,
+                                host: if elsewhere {
+                                    format!(
+                                        ", on {host}, another machine whose processes cannot \
+                                         be checked from here"
+                                    )
+                                } else {
+                                    String::new()
+                                },
                                 what: if what.is_empty() {
                                     String::new()
                                 } else {
@@ -343,10 +456,15 @@ impl FolderLock {
 
 impl Drop for FolderLock {
     fn drop(&mut self) {
+        if let Some(slot) = self.slot {
+            unhold(slot);
+        }
         // Only a lock that is still ours: never one another run has taken over meanwhile.
         let ours = self.owned
             && std::fs::read_to_string(&self.path).is_ok_and(|t| {
-                t.lines().next().map(str::trim) == Some(&std::process::id().to_string())
+                let mut l = t.lines().map(str::trim);
+                l.next() == Some(&std::process::id().to_string())
+                    && l.nth(1).is_none_or(|h| h.is_empty() || h == host_name())
             });
         if ours {
             let _ = std::fs::remove_file(&self.path);
@@ -463,6 +581,48 @@ mod tests {
         // An empty lock (a process killed while writing it) is taken over too.
         std::fs::write(d.path().join(LOCK_FILE), "").unwrap();
         FolderLock::acquire(d.path(), "x").unwrap();
+    }
+
+    #[test]
+    fn a_lock_names_its_machine_and_another_machines_lock_is_never_taken_over() {
+        let d = tempfile::tempdir().unwrap();
+        let lock = FolderLock::acquire(d.path(), "calibrate a.toml").unwrap();
+        let text = std::fs::read_to_string(lock.path()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                std::process::id().to_string().as_str(),
+                "calibrate a.toml",
+                host_name().as_str()
+            ]
+        );
+        assert!(!host_name().is_empty());
+        // A process of another machine (a driver on another node of a shared filesystem):
+        // its pid means nothing here, dead or not, even our own.
+        for pid in ["4294967".to_string(), std::process::id().to_string()] {
+            std::fs::write(lock.path(), format!("{pid}\ncalibrate b.toml\nnode-17\n")).unwrap();
+            let msg = FolderLock::acquire(d.path(), "calibrate c.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains(&format!("pid {pid}, on node-17, another machine"))
+                    && msg.contains("calibrate b.toml")
+                    && msg.contains("delete"),
+                "{msg}"
+            );
+        }
+        // Not ours to remove when dropped.
+        drop(lock);
+        assert!(d.path().join(LOCK_FILE).exists());
+        // This machine's dead process: taken over, as a lock without a host line is.
+        std::fs::write(
+            d.path().join(LOCK_FILE),
+            format!("4294967\nkilled\n{}\n", host_name()),
+        )
+        .unwrap();
+        drop(FolderLock::acquire(d.path(), "x").unwrap());
+        assert!(!d.path().join(LOCK_FILE).exists());
     }
 
     #[test]

@@ -578,6 +578,52 @@ fn calibration_json(res: &Path) -> serde_json::Value {
 }
 
 #[test]
+fn sigterm_and_ctrl_c_of_a_calibration_remove_its_lock_and_the_rerun_continues() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let file = tiny(root, 5.0);
+    let out = root.join("results");
+    let lock = out.join(".drumcal.lock");
+    let store = out.join("tiny/evaluations");
+    for (sig, name) in [(libc::SIGTERM, "TERM"), (libc::SIGINT, "INT")] {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_drumcal"))
+            .args(["calibrate", file.to_str().unwrap(), "--out"])
+            .arg(&out)
+            .arg("--cache")
+            .arg(root.join("cache"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // Signalled while it simulates (its lock taken, its beds settled and cached).
+        let t0 = std::time::Instant::now();
+        while !(lock.exists() && root.join("cache").exists()) {
+            assert!(
+                t0.elapsed().as_secs() < 120,
+                "SIG{name}: the run never started"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        assert!(
+            lock.exists() && child.try_wait().unwrap().is_none(),
+            "SIG{name}: still running"
+        );
+        // SAFETY: a signal to our own child.
+        assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
+        let status = child.wait().unwrap();
+        assert_eq!(status.signal(), Some(sig), "SIG{name}: {status:?}");
+        assert!(!lock.exists(), "SIG{name}: the lock is removed");
+    }
+    // The store is intact: the same command runs to the end from it.
+    assert!(store.exists());
+    let (code, stdout, stderr) = calibrate(root, &[file.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(!lock.exists());
+}
+
+#[test]
 fn a_second_run_on_an_out_folder_in_use_is_refused_and_a_dead_runs_lock_taken_over() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();

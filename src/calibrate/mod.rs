@@ -14,6 +14,7 @@
 //!   the progress), and the budget and convergence test as the solver's `terminate()`.
 //! - [`space`]: the unit cube, log space for rolling friction, the Latin-hypercube design.
 //! - [`confirm`]: the search's best candidates again on more beds; the best on average wins.
+//! - [`status`]: where a calibration stands, from its log (`calibrate --status`).
 //! - [`solve`]: design -> Nelder–Mead or particle swarm -> confirmation -> sensitivity ->
 //!   [`report`] (and [`html`]: report.html, the same in pictures).
 
@@ -28,6 +29,7 @@ pub mod search;
 pub mod sequential;
 pub mod solve;
 pub mod space;
+pub mod status;
 pub mod store;
 pub mod surrogate;
 pub mod synthetic;

@@ -35,6 +35,10 @@ pub struct CalibrateArgs {
     /// JSON object per line; a failed one is `{"calibration": .., "error": ..}`).
     #[arg(long)]
     pub json: bool,
+    /// Print where each calibration stands (running or stopped) from its log: the budget
+    /// used, the best, the answer now with its intervals; simulates and writes nothing.
+    #[arg(long)]
+    pub status: bool,
     /// Where the simulations run.
     #[command(flatten)]
     pub exec: super::ExecutorArgs,
@@ -56,6 +60,14 @@ pub fn run_command(args: CalibrateArgs, threads: Option<usize>) -> Result<(), Cl
                 c.name
             )));
         }
+    }
+    if args.status {
+        for c in &cals {
+            let s = drumcal::calibrate::status::status(c, &args.out)
+                .map_err(|e| CliError::BadInput(anyhow::anyhow!(e)))?;
+            print!("{s}");
+        }
+        return Ok(());
     }
     let kind = |c: &Calibration| args.exec.executor.unwrap_or(c.executor.kind);
     if args.exec.dry_run {

@@ -586,6 +586,11 @@ fn sigterm_and_ctrl_c_of_a_calibration_remove_its_lock_and_the_rerun_continues()
     let out = root.join("results");
     let lock = out.join(".drumcal.lock");
     let store = out.join("tiny/evaluations");
+    // --status before anything ran: nothing logged, named.
+    let status = || calibrate(root, &[file.to_str().unwrap()], &["--status"]);
+    let (code, _, stderr) = status();
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("no evaluations logged in"), "{stderr}");
     for (sig, name) in [(libc::SIGTERM, "TERM"), (libc::SIGINT, "INT")] {
         let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_drumcal"))
             .args(["calibrate", file.to_str().unwrap(), "--out"])
@@ -621,6 +626,28 @@ fn sigterm_and_ctrl_c_of_a_calibration_remove_its_lock_and_the_rerun_continues()
     let (code, stdout, stderr) = calibrate(root, &[file.to_str().unwrap()], &[]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(!lock.exists());
+    // --status of the finished run: from its log, simulating and writing nothing.
+    let before: Vec<_> = std::fs::read_dir(out.join("tiny"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let (code, stdout, stderr) = status();
+    assert_eq!(code, 0, "{stderr}");
+    for part in [
+        "tiny: no run holds the folder now",
+        "evaluations.jsonl",
+        "5/5 of the budget",
+        "best so far: evaluation ",
+        "the answer now: evaluation ",
+        "sliding_friction_pp = ",
+    ] {
+        assert!(stdout.contains(part), "{part:?} in {stdout}");
+    }
+    let after: Vec<_> = std::fs::read_dir(out.join("tiny"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(before, after, "nothing written");
 }
 
 #[test]

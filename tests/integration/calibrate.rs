@@ -621,6 +621,15 @@ fn sigterm_and_ctrl_c_of_a_calibration_remove_its_lock_and_the_rerun_continues()
         assert_eq!(status.signal(), Some(sig), "SIG{name}: {status:?}");
         assert!(!lock.exists(), "SIG{name}: the lock is removed");
     }
+    // --status of the killed run: its live log, no holder.
+    let (code, stdout, stderr) = status();
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("tiny: no run holds the folder now")
+            && stdout.contains(".evaluations.jsonl.tmp")
+            && stdout.contains("/5 of the budget"),
+        "{stdout}"
+    );
     // The store is intact: the same command runs to the end from it.
     assert!(store.exists());
     let (code, stdout, stderr) = calibrate(root, &[file.to_str().unwrap()], &[]);

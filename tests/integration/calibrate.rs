@@ -591,8 +591,24 @@ fn sigterm_and_ctrl_c_of_a_calibration_remove_its_lock_and_the_rerun_continues()
     let (code, _, stderr) = status();
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("no evaluations logged in"), "{stderr}");
-    for (sig, name) in [(libc::SIGTERM, "TERM"), (libc::SIGINT, "INT")] {
-        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_drumcal"))
+    // SIGTERM; SIGINT (Ctrl-C); SIGINT to a run started with it ignored (a background job of
+    // a script), which goes on until a SIGTERM.
+    for (sig, name, ignored) in [
+        (libc::SIGTERM, "TERM", false),
+        (libc::SIGINT, "INT", false),
+        (libc::SIGTERM, "INT ignored, then TERM", true),
+    ] {
+        let mut cmd = super::drumcal_command();
+        if ignored {
+            // SAFETY: only an async-signal-safe call between fork and exec.
+            unsafe {
+                std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+                    libc::signal(libc::SIGINT, libc::SIG_IGN);
+                    Ok(())
+                });
+            }
+        }
+        let mut child = cmd
             .args(["calibrate", file.to_str().unwrap(), "--out"])
             .arg(&out)
             .arg("--cache")
@@ -601,9 +617,12 @@ fn sigterm_and_ctrl_c_of_a_calibration_remove_its_lock_and_the_rerun_continues()
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap();
-        // Signalled while it simulates (its lock taken, its beds settled and cached).
+        // Signalled while it simulates (its lock taken, its beds settled, its log begun).
+        let live = out
+            .join("tiny")
+            .join(format!(".evaluations.jsonl.tmp{}", child.id()));
         let t0 = std::time::Instant::now();
-        while !(lock.exists() && root.join("cache").exists()) {
+        while !(lock.exists() && live.exists()) {
             assert!(
                 t0.elapsed().as_secs() < 120,
                 "SIG{name}: the run never started"
@@ -615,6 +634,15 @@ fn sigterm_and_ctrl_c_of_a_calibration_remove_its_lock_and_the_rerun_continues()
             lock.exists() && child.try_wait().unwrap().is_none(),
             "SIG{name}: still running"
         );
+        if ignored {
+            // SAFETY: a signal to our own child.
+            assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            assert!(
+                lock.exists() && child.try_wait().unwrap().is_none(),
+                "an ignored SIGINT stays ignored"
+            );
+        }
         // SAFETY: a signal to our own child.
         assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
         let status = child.wait().unwrap();

@@ -16,6 +16,20 @@ mod verify_suite;
 mod views;
 mod vision;
 
+/// The drumcal binary as a command that takes Ctrl-C as from a terminal: a test run as a
+/// background job would pass SIGINT on ignored, and drumcal keeps an ignored signal ignored.
+pub fn drumcal_command() -> std::process::Command {
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_drumcal"));
+    // SAFETY: only an async-signal-safe call between fork and exec.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            Ok(())
+        });
+    }
+    cmd
+}
+
 /// Runs the drumcal binary: (exit code, stdout, stderr).
 pub fn drumcal(args: &[&str]) -> (i32, String, String) {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_drumcal"))

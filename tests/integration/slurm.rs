@@ -120,7 +120,7 @@ fn until(what: &str, mut f: impl FnMut() -> bool) {
 }
 
 fn spawn(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_drumcal"))
+    super::drumcal_command()
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

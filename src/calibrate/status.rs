@@ -6,7 +6,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::objective::Evaluation;
+use super::objective::{Evaluation, Phase};
 use super::search::{best, budget_used};
 use super::{bayes, uncertainty};
 use crate::config::calibration::{Calibration, Method};
@@ -83,7 +83,18 @@ pub fn status(cal: &Calibration, out: &Path) -> Result<String, String> {
         computed.len(),
         evals.iter().filter(|e| e.reused).count()
     );
-    if !computed.is_empty() && used < budget {
+    // Confirmation or sensitivity runs logged: the search is over, whatever budget is left.
+    let after: Vec<&Evaluation> = evals
+        .iter()
+        .filter(|e| matches!(e.phase, Phase::Confirm | Phase::Sensitivity))
+        .collect();
+    if !after.is_empty() {
+        let _ = write!(
+            s,
+            "; the search has ended, {} evaluations after it so far (confirmation, sensitivity)",
+            after.len()
+        );
+    } else if !computed.is_empty() && used < budget {
         let each = computed.iter().map(|e| e.wall_s).sum::<f64>() / computed.len() as f64;
         let left = (budget - used) as f64 * each;
         let _ = write!(
@@ -145,6 +156,71 @@ pub fn status(cal: &Calibration, out: &Path) -> Result<String, String> {
 mod tests {
     use super::*;
 
+    fn eval(index: usize, phase: Phase, wall_s: f64) -> Evaluation {
+        Evaluation {
+            index,
+            phase,
+            unit: vec![0.1 * index as f64],
+            parameters: [("sliding_friction_pp".to_string(), 0.1 * index as f64)].into(),
+            angles: vec![Some(30.0 + index as f64)],
+            stds: vec![None],
+            stderrs: vec![],
+            samples: vec![3],
+            score_deg: 5.0 - index as f64,
+            mae_deg: None,
+            reused: false,
+            wall_s,
+            errors: vec![],
+            bed_seed: None,
+        }
+    }
+
+    #[test]
+    fn the_status_counts_the_budget_its_pace_and_an_ended_search() {
+        let d = tempfile::tempdir().unwrap();
+        let text = "name = \"st\"\nmaterial = \"dry\"\n[[experiment]]\ndrum = { configuration = \
+            \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }\nfill = 0.15\nrpm = 10.0\n\
+            measured = { mean_deg = 30 }\n[parameters]\nsliding_friction_pp = { min = 0.1, max = \
+            0.8 }\n[solver]\nevaluations = 10\n";
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(text, "<test>").unwrap();
+        let cal = f.resolve(&d.path().join("st.toml")).unwrap();
+        let dir = d.path().join("st");
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |evals: &[Evaluation]| {
+            let lines: Vec<String> = evals
+                .iter()
+                .map(|e| serde_json::to_string(e).unwrap() + "\n")
+                .collect();
+            std::fs::write(dir.join("evaluations.jsonl"), lines.concat()).unwrap();
+        };
+        let mut evals = vec![
+            eval(1, Phase::Design, 100.0),
+            eval(2, Phase::Design, 300.0),
+            eval(3, Phase::Solver, 200.0),
+        ];
+        write(&evals);
+        let s = status(&cal, d.path()).unwrap();
+        assert!(s.contains("st: no run holds the folder now"), "{s}");
+        // 200 s each over 3 computed, 7 left of 10.
+        assert!(
+            s.contains("3/10 of the budget (3 computed, 0 from the store); 200 s an evaluation, about 23 min"),
+            "{s}"
+        );
+        assert!(
+            s.contains("best so far: evaluation 3, score 2.00 deg"),
+            "{s}"
+        );
+        // Sensitivity probes logged: the search is over (a stop on the gain or the parameters).
+        evals.push(eval(4, Phase::Sensitivity, 100.0));
+        write(&evals);
+        let s = status(&cal, d.path()).unwrap();
+        assert!(
+            s.contains("the search has ended, 1 evaluations after it") && !s.contains("about"),
+            "{s}"
+        );
+    }
+
     #[test]
     fn the_newest_log_is_read_and_a_half_written_last_line_left_out() {
         let d = tempfile::tempdir().unwrap();
@@ -156,7 +232,7 @@ mod tests {
         let live = d.path().join(".evaluations.jsonl.tmp123");
         let e = Evaluation {
             index: 1,
-            phase: super::super::objective::Phase::Design,
+            phase: Phase::Design,
             unit: vec![0.5],
             parameters: Default::default(),
             angles: vec![Some(30.0)],

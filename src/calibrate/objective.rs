@@ -104,6 +104,30 @@ pub fn closed_in(search: &[&Evaluation], window: usize, tol: f64) -> bool {
     })
 }
 
+#[cfg(test)]
+impl Evaluation {
+    /// A one-point evaluation for tests: at the cube's centre, angle 30 deg (3 samples), score
+    /// and MAE 1 deg, 0.5 s, computed.
+    pub(crate) fn fixture(index: usize, phase: Phase) -> Evaluation {
+        Evaluation {
+            index,
+            phase,
+            unit: vec![0.5],
+            parameters: BTreeMap::new(),
+            angles: vec![Some(30.0)],
+            stds: vec![None],
+            stderrs: vec![],
+            samples: vec![3],
+            score_deg: 1.0,
+            mae_deg: Some(1.0),
+            reused: false,
+            wall_s: 0.5,
+            errors: Vec::new(),
+            bed_seed: None,
+        }
+    }
+}
+
 /// Score of simulated angles against the measurements: (score with penalties, plain MAE).
 pub fn score(cal: &Calibration, angles: &[Option<f64>]) -> (f64, Option<f64>) {
     let (mut num, mut den, mut plain, mut ok) = (0.0, 0.0, 0.0, 0usize);

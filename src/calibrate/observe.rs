@@ -240,28 +240,12 @@ impl Observer for Progress {
 
 #[cfg(test)]
 mod tests {
-    use std::collections::BTreeMap;
 
     use super::*;
     use crate::calibrate::objective::Phase;
 
     fn eval(index: usize) -> Evaluation {
-        Evaluation {
-            index,
-            phase: Phase::Design,
-            unit: vec![0.5],
-            parameters: BTreeMap::new(),
-            angles: vec![Some(30.0)],
-            stds: vec![None],
-            stderrs: vec![],
-            samples: vec![3],
-            score_deg: 1.0,
-            mae_deg: Some(1.0),
-            reused: false,
-            wall_s: 0.5,
-            errors: Vec::new(),
-            bed_seed: None,
-        }
+        Evaluation::fixture(index, Phase::Design)
     }
 
     #[test]

@@ -370,15 +370,6 @@ impl HoldupPasses {
     }
 }
 
-/// [`HoldupPasses`] counting every emptying, over samples `(time, lifters)`.
-pub fn discharge_from_holdups(holdups: &[(f64, Vec<(f64, usize)>)]) -> Vec<f64> {
-    let mut p = HoldupPasses::new(false);
-    for (_, h) in holdups {
-        p.push(h.clone());
-    }
-    p.angles
-}
-
 fn discharge_options(
     point: &OperatingPoint,
     base: &MaterialFile,
@@ -938,6 +929,15 @@ mod tests {
         };
         assert_eq!(run(true), vec![120.0, 130.0]);
         assert_eq!(run(false), vec![120.0, 124.0, 130.0]);
+    }
+
+    /// [`HoldupPasses`] counting every emptying, over samples `(time, lifters)`.
+    fn discharge_from_holdups(holdups: &[(f64, Vec<(f64, usize)>)]) -> Vec<f64> {
+        let mut p = HoldupPasses::new(false);
+        for (_, h) in holdups {
+            p.push(h.clone());
+        }
+        p.angles
     }
 
     #[test]

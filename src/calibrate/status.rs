@@ -20,7 +20,8 @@ pub fn log_of(dir: &Path) -> Option<PathBuf> {
         .filter_map(Result::ok)
         .filter(|e| {
             let n = e.file_name().to_string_lossy().to_string();
-            n == "evaluations.jsonl" || n.starts_with(".evaluations.jsonl.tmp")
+            let file = crate::output::safe::temporary_owner(&n).map_or(n.as_str(), |(f, _)| f);
+            file == "evaluations.jsonl"
         })
         .filter_map(|e| Some((e.metadata().ok()?.modified().ok()?, e.path())))
         .max_by_key(|(t, _)| *t)
@@ -158,20 +159,13 @@ mod tests {
 
     fn eval(index: usize, phase: Phase, wall_s: f64) -> Evaluation {
         Evaluation {
-            index,
-            phase,
             unit: vec![0.1 * index as f64],
             parameters: [("sliding_friction_pp".to_string(), 0.1 * index as f64)].into(),
             angles: vec![Some(30.0 + index as f64)],
-            stds: vec![None],
-            stderrs: vec![],
-            samples: vec![3],
             score_deg: 5.0 - index as f64,
             mae_deg: None,
-            reused: false,
             wall_s,
-            errors: vec![],
-            bed_seed: None,
+            ..Evaluation::fixture(index, phase)
         }
     }
 
@@ -231,20 +225,8 @@ mod tests {
         std::thread::sleep(std::time::Duration::from_millis(20));
         let live = d.path().join(".evaluations.jsonl.tmp123");
         let e = Evaluation {
-            index: 1,
-            phase: Phase::Design,
-            unit: vec![0.5],
-            parameters: Default::default(),
-            angles: vec![Some(30.0)],
-            stds: vec![None],
-            stderrs: vec![],
-            samples: vec![3],
-            score_deg: 1.0,
-            mae_deg: Some(1.0),
-            reused: false,
             wall_s: 2.0,
-            errors: vec![],
-            bed_seed: None,
+            ..Evaluation::fixture(1, Phase::Design)
         };
         let line = serde_json::to_string(&e).unwrap();
         std::fs::write(&live, format!("{line}\n{}", &line[..20])).unwrap();

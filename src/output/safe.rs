@@ -86,6 +86,13 @@ pub fn temporary_of(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
 }
 
+/// The file a temporary named `name` is written for, and the pid writing it
+/// ([`temporary_of`]'s `.NAME.tmpPID`); `None` for any other name.
+pub fn temporary_owner(name: &str) -> Option<(&str, u32)> {
+    let (file, pid) = name.strip_prefix('.')?.rsplit_once(".tmp")?;
+    Some((file, pid.parse().ok()?))
+}
+
 /// Writes `bytes` to `path` atomically: into a temporary in the same folder, synced, then
 /// renamed over `path`. On failure the temporary is removed and `path` is as it was.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
@@ -117,11 +124,7 @@ pub fn sweep_temporaries(dir: &Path) -> usize {
     let mut removed = 0;
     for e in entries.filter_map(Result::ok) {
         let name = e.file_name().to_string_lossy().into_owned();
-        let Some(pid) = name
-            .strip_prefix('.')
-            .and_then(|n| n.rsplit_once(".tmp"))
-            .and_then(|(_, pid)| pid.parse::<u32>().ok())
-        else {
+        let Some((_, pid)) = temporary_owner(&name) else {
             continue;
         };
         if (pid == std::process::id() || !alive(pid)) && std::fs::remove_file(e.path()).is_ok() {

@@ -253,6 +253,13 @@ fn calibration_file_errors_name_the_field() {
             "std_deg = -4.2",
         ),
         (
+            format!(
+                "{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n\
+                 [simulation]\nholdup_step_deg = -1\n"
+            ),
+            "[simulation] holdup_step_deg = -1 must be an angle from 0 (at the frames) to 10",
+        ),
+        (
             format!("{base}[parameters]\nsliding_friction_pp = {{ min = 0.1, max = 0.8 }}\n")
                 .replace("mean_deg = 30.0", "mean_deg = 3000"),
             "mean_deg = 3000",

@@ -15,7 +15,8 @@
 //! 10, 15 and 20 % and the three lifter drums (10L+0I, 10L+1I, 10L+4I) at 20 %, each at 3, 5, 10 and 15 rpm), timed
 //! with the seed twin's settings (repose: the warm start's lead and the full `measure_s`;
 //! discharge: half a revolution cold, half a revolution measured), `N` evaluations per level
-//! (default the twin's budget plus its 8 confirmation and sensitivity probes), two levels. On
+//! (default: as many as the twin's finished run logged in `evaluations.jsonl` beside its store,
+//! else its budget plus its 8 confirmation and sensitivity probes), two levels. On
 //! this machine the points share its threads; on a cluster of nodes of `--cores` each, through
 //! the Slurm executor, every round (the initial design at once, then `batch` proposals) is one
 //! job array of one-thread tasks, so a round takes its longest point (or more waves of
@@ -114,6 +115,13 @@ fn hours(s: f64) -> String {
     }
 }
 
+/// The evaluations a finished run logged: the lines of `evaluations.jsonl` beside its store.
+fn logged_evaluations(store: &Path) -> Option<usize> {
+    let log = std::fs::read_to_string(store.parent()?.join("evaluations.jsonl")).ok()?;
+    let n = log.lines().filter(|l| !l.trim().is_empty()).count();
+    (n > 0).then_some(n)
+}
+
 fn main() -> anyhow::Result<()> {
     let args = args::Args::from_env();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -123,9 +131,15 @@ fn main() -> anyhow::Result<()> {
         root.join("results/reference/seed_twin/evaluations"),
     );
     let twin = Calibration::load(&cal_file)?;
-    let evaluations: usize = match args.value("--evaluations") {
-        Some(n) => n.parse()?,
-        None => twin.solver.evaluations + 8,
+    let (evaluations, counted): (usize, &str) = match args.value("--evaluations") {
+        Some(n) => (n.parse()?, "--evaluations"),
+        None => match logged_evaluations(&store) {
+            Some(n) => (n, "as many as the twin's finished run logged"),
+            None => (
+                twin.solver.evaluations + 8,
+                "the twin's budget plus 8 probes",
+            ),
+        },
     };
     let nodes: Vec<usize> = args
         .value("--nodes")
@@ -230,7 +244,7 @@ fn main() -> anyhow::Result<()> {
     let here_threads = 2.0;
     println!(
         "\nOne evaluation (24 points): {:.0} thread-s dry, {:.0} wet; longest point {:.0} s dry. \
-         {evaluations} evaluations at each of the 2 moisture levels: {} of one thread.",
+         {evaluations} evaluations ({counted}) at each of the 2 moisture levels: {} of one thread.",
         per_eval[0],
         per_eval[1],
         longest[0],

@@ -229,10 +229,13 @@ pub struct Sensitivity {
 pub const MIN_EFFECT_DEG: f64 = 0.2;
 
 /// Builds the note: a parameter is determined when it moves at least one angle by more than
-/// max(0.2 deg, 2 x that point's noise).
+/// max(0.2 deg, 2 x that point's noise). `samples` are the frames or passes behind each
+/// point's simulated mean at the optimum; for an undetermined parameter the warning names the
+/// point that came closest and the samples it would need (see [`closest_point`]).
 pub fn sensitivity_from(
     rows: Vec<SensitivityRow>,
     noise: &[f64],
+    samples: &[usize],
     cal: &Calibration,
 ) -> Sensitivity {
     let mut determined = Vec::new();
@@ -248,10 +251,31 @@ pub fn sensitivity_from(
             max = max.max(c.abs());
         }
         if !ok {
+            let remedy = match closest_point(&r.angle_change_deg, noise, samples) {
+                Some(c) => format!(
+                    "closest is {} ({:+.2} deg against a threshold of {:.2}): if that change is \
+                     real (one probe's change is uncertain by +- {:.2} deg), a standard error \
+                     below {:.2} deg there, about {} samples of its simulated mean instead of \
+                     {} (a `measure_s` that long, and a `target_stderr_deg` below it), would \
+                     determine it",
+                    cal.points[c.point].name,
+                    c.change_deg,
+                    (2.0 * noise[c.point]).max(MIN_EFFECT_DEG),
+                    std::f64::consts::SQRT_2 * noise[c.point],
+                    c.change_deg.abs() / 2.0,
+                    c.samples_needed,
+                    samples[c.point]
+                ),
+                None => format!(
+                    "no point moves it by more than {MIN_EFFECT_DEG} deg, so longer measurement \
+                     would not either: it needs an operating point of another kind (a fill \
+                     level, speed or drum that responds to it) or a direct measurement"
+                ),
+            };
             warnings.push(format!(
                 "{}: moving it from {} to {} changes no simulated angle by more than its noise \
                  (largest change {max:.2} deg over {} points): the data do not determine it; \
-                 fix it from a direct measurement or add operating points that respond to it",
+                 {remedy}",
                 r.parameter,
                 r.low,
                 r.high,
@@ -266,6 +290,43 @@ pub fn sensitivity_from(
         determined,
         warnings,
     }
+}
+
+/// The point of an undetermined parameter that needs the fewest samples to see its change.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Closest {
+    /// Index of the operating point.
+    pub point: usize,
+    /// Its angle change across the probe, degrees.
+    pub change_deg: f64,
+    /// Samples (frames or passes) that bring twice its standard error below that change.
+    pub samples_needed: usize,
+}
+
+/// Among the points whose change exceeds `MIN_EFFECT_DEG` (where only noise hides it), the one
+/// with the largest change over its noise; the standard error falls as one over the root of
+/// the samples, so k samples at error n reach |change| / 2 at k (2 n / |change|)^2. None when
+/// no change exceeds `MIN_EFFECT_DEG`: then more samples cannot help.
+pub fn closest_point(changes: &[Option<f64>], noise: &[f64], samples: &[usize]) -> Option<Closest> {
+    changes
+        .iter()
+        .zip(noise)
+        .zip(samples)
+        .enumerate()
+        .filter_map(|(i, ((c, &n), &k))| {
+            let c = (*c)?;
+            (c.abs() > MIN_EFFECT_DEG && n > 0.0).then_some((i, c, n, k))
+        })
+        .max_by(|a, b| (a.1.abs() / a.2).total_cmp(&(b.1.abs() / b.2)))
+        .map(|(i, c, n, k)| {
+            let need = k.max(1) as f64 * (2.0 * n / c.abs()).powi(2);
+            Closest {
+                point: i,
+                change_deg: c,
+                // Strictly below: one more than the break-even count.
+                samples_needed: need.floor() as usize + 1,
+            }
+        })
 }
 
 #[derive(Serialize)]
@@ -1012,6 +1073,71 @@ mod tests {
     }
 
     #[test]
+    fn an_undetermined_parameter_names_the_point_and_samples_that_would_determine_it() {
+        // Point 1 has the larger change but point 2 the larger change over its noise; point 0
+        // moves by less than MIN_EFFECT_DEG, where no sample count helps.
+        let changes = [Some(0.15), Some(0.9), Some(0.6), None];
+        let noise = [0.01, 0.6, 0.2, 0.1];
+        let samples = [20, 5, 10, 10];
+        let c = closest_point(&changes, &noise, &samples).unwrap();
+        assert_eq!(c.point, 2);
+        // 10 samples at 0.2 deg; 0.3 deg needs 10 x (0.4 / 0.6)^2 = 4.44, so 5.
+        assert_eq!(c.samples_needed, 5);
+        // A change of exactly twice the noise breaks even: one sample more than the count.
+        let c = closest_point(&[Some(0.8)], &[0.4], &[9]).unwrap();
+        assert_eq!(c.samples_needed, 10);
+        assert_eq!(
+            closest_point(&[Some(0.19), None], &[0.01, 0.1], &[5, 5]),
+            None
+        );
+
+        let text = "material = \"dry\"\n[[experiment]]\nname = \"slow\"\ndrum = { configuration \
+                    = \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }\nfill = 0.15\nrpm = 5.0\n\
+                    measured = { mean_deg = 30.0 }\n[[experiment]]\nname = \"fast\"\ndrum = { \
+                    configuration = \"0L+0I\", diameter_m = 0.2, length_m = 0.05 }\nfill = 0.15\n\
+                    rpm = 15.0\nmeasured = { mean_deg = 35.0 }\n[parameters]\n\
+                    sliding_friction_pp = { min = 0.1, max = 0.8 }\n\
+                    rolling_friction_pp = { min = 1e-6, max = 3e-4 }\n";
+        let f: crate::config::calibration::CalibrationFile =
+            crate::config::parse_toml(text, "<test>").unwrap();
+        let cal = f.resolve(Path::new("t.toml")).unwrap();
+        let row = |name: &str, changes: [f64; 2]| SensitivityRow {
+            parameter: name.into(),
+            low: 0.4,
+            high: 0.5,
+            angle_change_deg: changes.map(Some).to_vec(),
+        };
+        let s = sensitivity_from(
+            vec![
+                row("sliding_friction_pp", [2.0, 0.1]),
+                row("rolling_friction_pp", [0.1, 0.5]),
+            ],
+            &[0.3, 0.5],
+            &[8, 8],
+            &cal,
+        );
+        assert_eq!(s.determined, [true, false]);
+        assert_eq!(s.warnings.len(), 1);
+        let w = &s.warnings[0];
+        // 8 samples at 0.5 deg; 0.25 deg needs 8 x (1.0 / 0.5)^2 = 32, so 33.
+        assert!(w.starts_with("rolling_friction_pp:"), "{w}");
+        assert!(w.contains("closest is fast (+0.50 deg"), "{w}");
+        assert!(w.contains("about 33 samples"), "{w}");
+        assert!(w.contains("instead of 8"), "{w}");
+        let s = sensitivity_from(
+            vec![row("rolling_friction_pp", [0.1, -0.15])],
+            &[0.3, 0.5],
+            &[8, 8],
+            &cal,
+        );
+        assert!(
+            s.warnings[0].contains("no point moves it by more than 0.2 deg"),
+            "{}",
+            s.warnings[0]
+        );
+    }
+
+    #[test]
     fn every_output_is_written_whole_or_not_at_all() {
         let text = "material = \"dry\"\n[[experiment]]\ndrum = { configuration = \"0L+0I\", \
                     diameter_m = 0.2, length_m = 0.05 }\nfill = 0.15\nrpm = 10.0\nmeasured = \
@@ -1035,7 +1161,7 @@ mod tests {
             name: "t".into(),
             best: best.clone(),
             evaluations: vec![best],
-            sensitivity: Some(sensitivity_from(vec![row], &[0.1], &cal)),
+            sensitivity: Some(sensitivity_from(vec![row], &[0.1], &[10], &cal)),
             confirmation: None,
             stopped: SearchEnd::Budget,
             wall_s: 1.0,

@@ -883,7 +883,7 @@ fn sensitivity(
         .zip(&best.samples)
         .map(|(s, &k)| s.map_or(0.0, |s| s / (k.max(1) as f64).sqrt()))
         .collect();
-    Ok(report::sensitivity_from(rows, &noise, cal))
+    Ok(report::sensitivity_from(rows, &noise, &best.samples, cal))
 }
 
 /// The earlier calibration `name` (`[solver] prior`): its store and logged evaluations, and

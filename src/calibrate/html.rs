@@ -277,6 +277,17 @@ fn parameters(h: &mut String, cal: &Calibration, o: &Outcome) {
         );
     }
     h.push_str("</table>\n");
+    // What the probe found undetermined, and what would determine it (sensitivity.md).
+    if let Some(s) = o.sensitivity.as_ref().filter(|s| !s.warnings.is_empty()) {
+        h.push_str(
+            "<div class=\"note\" id=\"sensitivity-warnings\"><p>The sensitivity probe \
+             (sensitivity.md):</p><ul>\n",
+        );
+        for w in &s.warnings {
+            let _ = writeln!(h, "<li>{}</li>", esc(w));
+        }
+        h.push_str("</ul></div>\n");
+    }
     match u {
         Some(u) => {
             let _ = writeln!(
@@ -1503,7 +1514,13 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut cal = calibration();
         with_photo(&mut cal.points[0], dir.path());
-        let o = outcome(&cal);
+        let mut o = outcome(&cal);
+        o.sensitivity = Some(crate::calibrate::report::Sensitivity {
+            rows: Vec::new(),
+            noise_deg: Vec::new(),
+            determined: vec![true, false],
+            warnings: vec!["rolling_friction_pp: closest is B <i> (+0.50 deg)".into()],
+        });
         let html = report(&cal, &o).unwrap();
         // DRUMCAL_REPORT_SAMPLE=PATH keeps the page, to look at it in a browser
         // (scripts/render_report.sh PATH OUT.png).
@@ -1539,6 +1556,14 @@ mod tests {
         assert!(html.contains("0.3000 to 0.4500"));
         assert!(html.contains("<td class=\"num\">1.08e-6</td><td>1e-6 to 3e-4 (log)</td>"));
         assert!(html.contains("-0.72"));
+        // The probe's warning, with what would determine the parameter, below the table.
+        let warn = &html[html.find("id=\"sensitivity-warnings\"").expect("warnings")..];
+        assert!(
+            warn[..warn.find("</div>").unwrap()]
+                .contains("<li>rolling_friction_pp: closest is B &lt;i&gt; (+0.50 deg)</li>"),
+            "{warn}"
+        );
+        assert!(html.contains("<td>moves no angle beyond its noise</td>"));
         // Names are escaped, never markup.
         assert!(html.contains("q &lt;b&gt; &amp; &quot;x&quot;"));
         assert!(!html.contains("<b>") && !html.contains("B <i>"));

@@ -58,11 +58,7 @@ fn main() -> anyhow::Result<()> {
     let space = Space {
         parameters: cal.parameters.clone(),
     };
-    let names: Vec<String> = cal
-        .parameters
-        .iter()
-        .map(|p| p.parameter.name().to_string())
-        .collect();
+    let names = space.names();
     let values = names
         .iter()
         .map(|n| {

@@ -89,11 +89,10 @@ fn main() -> anyhow::Result<()> {
             .map(|(p, v)| (p.name().to_string(), *v))
             .collect(),
     };
-    let names: Vec<String> = cal
-        .parameters
-        .iter()
-        .map(|p| p.parameter.name().to_string())
-        .collect();
+    let space = Space {
+        parameters: cal.parameters.clone(),
+    };
+    let names = space.names();
     for n in &names {
         anyhow::ensure!(truth.contains_key(n), "--truth: no value for {n}");
     }
@@ -109,9 +108,6 @@ fn main() -> anyhow::Result<()> {
             sink: Arc::new(Disk),
         },
     )?;
-    let space = Space {
-        parameters: cal.parameters.clone(),
-    };
     let values: Vec<f64> = names.iter().map(|n| truth[n]).collect();
     let unit = space.unit(&values);
     let store = Store::open(&results.join("truth"))?;

@@ -26,6 +26,14 @@ pub fn round_sig(x: f64) -> f64 {
 }
 
 impl Space {
+    /// The parameters' names, one per coordinate.
+    pub fn names(&self) -> Vec<String> {
+        self.parameters
+            .iter()
+            .map(|p| p.parameter.name().to_string())
+            .collect()
+    }
+
     /// Number of coordinates.
     pub fn dim(&self) -> usize {
         self.parameters.len()

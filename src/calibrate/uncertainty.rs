@@ -228,11 +228,7 @@ pub fn assess(
     let space = super::space::Space {
         parameters: cal.parameters.clone(),
     };
-    let names: Vec<String> = cal
-        .parameters
-        .iter()
-        .map(|p| p.parameter.name().to_string())
-        .collect();
+    let names = space.names();
     let mut intervals = BTreeMap::new();
     let mut intervals_given_others = BTreeMap::new();
     let mut identifiability = BTreeMap::new();

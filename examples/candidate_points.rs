@@ -153,7 +153,10 @@ fn main() -> anyhow::Result<()> {
         samples[i] = (se.iter().map(|(_, k)| *k as f64).sum::<f64>() / m).round() as usize;
     }
     let s = report::sensitivity_from(rows, &noise, &samples, &cal);
-    let mut md = report::sensitivity_markdown(&cal, &s);
+    let mut md = report::sensitivity_markdown(&cal, &s).replace(
+        "Every fitted parameter is determined by the data.",
+        "Every probed parameter moves some candidate point beyond its noise.",
+    );
     md.push_str("\n| probe | parameters | angles (deg) | samples |\n|---|---|---|---|\n");
     for (side, e) in &probes {
         let angles: Vec<String> = e

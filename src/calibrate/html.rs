@@ -74,7 +74,7 @@ h2 { border-bottom: 2px solid #ccc; padding-bottom: 4px; margin-top: 36px; }
 table { border-collapse: collapse; margin: 12px 0; }
 th, td { border: 1px solid #ccc; padding: 4px 10px; text-align: left; }
 th { background: #f2f2f2; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 .flag { border: 3px solid #c62828; background: #fdecea; padding: 10px 16px; margin: 16px 0;
   border-radius: 6px; }
 .flag h2 { border: none; margin: 0 0 6px; color: #c62828; font-size: 1.2em; }

@@ -116,21 +116,9 @@ fn main() -> anyhow::Result<()> {
     let mut probes = Vec::new();
     for n in &probed {
         let j = names.iter().position(|m| m == n).unwrap_or_default();
-        let (mut lo, mut hi) = (centre.clone(), centre.clone());
-        lo[j] = (lo[j] - h).max(0.0);
-        hi[j] = (hi[j] + h).min(1.0);
+        let (lo, hi) = report::probe_pair(&centre, j, h);
         let (a, b) = (measure(&lo), measure(&hi));
-        rows.push(SensitivityRow {
-            parameter: n.clone(),
-            low: a.parameters[n],
-            high: b.parameters[n],
-            angle_change_deg: a
-                .angles
-                .iter()
-                .zip(&b.angles)
-                .map(|(x, y)| Some((*y)? - (*x)?))
-                .collect(),
-        });
+        rows.push(SensitivityRow::between(n, &a, &b));
         probes.extend([("low", a), ("high", b)]);
     }
     // The noise of a point's simulated mean, as the calibration's probe takes it (std over the

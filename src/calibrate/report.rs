@@ -212,6 +212,32 @@ pub struct SensitivityRow {
     pub angle_change_deg: Vec<Option<f64>>,
 }
 
+impl SensitivityRow {
+    /// Parameter `name` probed at `low` and `high`: its two values and every angle's change.
+    pub fn between(name: &str, low: &Evaluation, high: &Evaluation) -> Self {
+        SensitivityRow {
+            parameter: name.to_string(),
+            low: low.parameters[name],
+            high: high.parameters[name],
+            angle_change_deg: low
+                .angles
+                .iter()
+                .zip(&high.angles)
+                .map(|(x, y)| Some((*y)? - (*x)?))
+                .collect(),
+        }
+    }
+}
+
+/// The unit-cube points a step `h` below and above `centre` along coordinate `j`, clipped to
+/// the cube (one-sided at a bound).
+pub fn probe_pair(centre: &[f64], j: usize, h: f64) -> (Vec<f64>, Vec<f64>) {
+    let (mut lo, mut hi) = (centre.to_vec(), centre.to_vec());
+    lo[j] = (lo[j] - h).max(0.0);
+    hi[j] = (hi[j] + h).min(1.0);
+    (lo, hi)
+}
+
 /// The sensitivity note.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Sensitivity {
@@ -227,6 +253,11 @@ pub struct Sensitivity {
 
 /// Smallest angle change taken as a real effect, degrees.
 pub const MIN_EFFECT_DEG: f64 = 0.2;
+
+/// The change a point's angle must exceed to count: max(`MIN_EFFECT_DEG`, 2 x its noise).
+fn threshold_deg(noise: f64) -> f64 {
+    (2.0 * noise).max(MIN_EFFECT_DEG)
+}
 
 /// Builds the note: a parameter is determined when it moves at least one angle by more than
 /// max(0.2 deg, 2 x that point's noise). `samples` are the frames or passes behind each
@@ -246,7 +277,7 @@ pub fn sensitivity_from(
             .angle_change_deg
             .iter()
             .zip(noise)
-            .any(|(c, &n)| c.is_some_and(|c| c.abs() > (2.0 * n).max(MIN_EFFECT_DEG)));
+            .any(|(c, &n)| c.is_some_and(|c| c.abs() > threshold_deg(n)));
         for c in r.angle_change_deg.iter().flatten() {
             max = max.max(c.abs());
         }
@@ -260,7 +291,7 @@ pub fn sensitivity_from(
                      determine it",
                     cal.points[c.point].name,
                     c.change_deg,
-                    (2.0 * noise[c.point]).max(MIN_EFFECT_DEG),
+                    threshold_deg(noise[c.point]),
                     std::f64::consts::SQRT_2 * noise[c.point],
                     c.change_deg.abs() / 2.0,
                     c.samples_needed,

@@ -831,13 +831,7 @@ fn sensitivity(
         progress,
         "{spinner} sensitivity {pos}/{len} [{elapsed_precise}] ETA {eta}",
     );
-    let probes = |j: usize| {
-        let mut lo = best.unit.clone();
-        let mut hi = best.unit.clone();
-        lo[j] = (lo[j] - h).max(0.0);
-        hi[j] = (hi[j] + h).min(1.0);
-        (lo, hi)
-    };
+    let probes = |j: usize| report::probe_pair(&best.unit, j, h);
     // Every probe at once (one job array on a cluster).
     let requests: Vec<(Vec<f64>, usize)> = (0..n)
         .flat_map(|j| {
@@ -858,22 +852,7 @@ fn sensitivity(
             .inspect_err(|_| pb.finish_and_clear())?;
         pb.inc(1);
         let p = &problem.space.parameters[j];
-        let (vlo, vhi) = (a.parameters[p.name()], b.parameters[p.name()]);
-        let changes: Vec<Option<f64>> = a
-            .angles
-            .iter()
-            .zip(&b.angles)
-            .map(|(x, y)| match (x, y) {
-                (Some(x), Some(y)) => Some(y - x),
-                _ => None,
-            })
-            .collect();
-        rows.push(SensitivityRow {
-            parameter: p.name().to_string(),
-            low: vlo,
-            high: vhi,
-            angle_change_deg: changes,
-        });
+        rows.push(SensitivityRow::between(p.name(), &a, &b));
     }
     pb.finish_and_clear();
     // The noise of a simulated mean angle: its standard error over the frames or passes.
